@@ -1,0 +1,12 @@
+//! selfplan's coordinator library: scenario and robot files (loading, validation), the filter
+//! hierarchy, in-process batch evaluation and the plan files the `selfplan` binary writes.
+
+pub mod evaluate;
+pub mod filters;
+pub mod planfile;
+pub mod scenario;
+
+pub use evaluate::ThreadedEvaluator;
+pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
+pub use planfile::{PlanFile, PlanFileError, read_plan_ids};
+pub use scenario::{Scenario, ScenarioError, TaskSpec, load_robot};

@@ -1,0 +1,401 @@
+//! `selfplan`: the command line. Thin wiring of the libraries to files and the terminal.
+//!
+//! Exit codes: 0 a verified plan reached the goal (or a listing succeeded); 1 the search or the
+//! verified plan did not reach the goal; 2 bad input (scenario, robot or plan file, flags, an
+//! output path that cannot be written); 3 an internal error.
+
+use anyhow::Context as _;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use selfplan_coordinator::planfile::ScenarioRef;
+use selfplan_coordinator::{PlanFile, Scenario, ThreadedEvaluator, apply_filters, read_plan_ids};
+use selfplan_island::{Control, SearchSpec, StopReason, run_search};
+use selfplan_proto::{Evaluation, Inventory, ModuleId};
+use selfplan_sim::Simulator;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "selfplan",
+    version,
+    about = "Self-planning for planetary robotic explorers (Farritor & Dubowsky)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// List the action-module inventory (the paper's Table 1).
+    Inventory,
+    /// Apply the filter hierarchy to a scenario and show what is removed and why.
+    Filters { scenario: PathBuf },
+    /// Search for a plan, verify it by re-simulation and write it as JSON.
+    Plan(PlanArgs),
+    /// Re-simulate a plan file against a scenario.
+    Verify { scenario: PathBuf, plan: PathBuf },
+}
+
+#[derive(clap::Args, Debug)]
+struct PlanArgs {
+    scenario: PathBuf,
+    /// Master seed; every random stream derives from it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where to write the plan.
+    #[arg(long, default_value = "plan.json")]
+    out: PathBuf,
+    /// Number of islands (populations); default from the scenario's [islands] count.
+    #[arg(long)]
+    islands: Option<u32>,
+    /// Evaluation threads; default: the machine's cores.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// An error with its exit code.
+struct Failure {
+    code: u8,
+    error: anyhow::Error,
+}
+
+fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
+    Failure {
+        code: 2,
+        error: e.into(),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let result = match cli.command {
+        Command::Inventory => inventory(),
+        Command::Filters { scenario } => filters(&scenario),
+        Command::Plan(args) => plan(&args),
+        Command::Verify { scenario, plan } => verify(&scenario, &plan),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(f) => {
+            eprintln!("selfplan: error: {:#}", f.error);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+fn inventory() -> Result<u8, Failure> {
+    let inv = Inventory::paper();
+    println!("{:<6} {:<38} {:<28} used by", "id", "description", "needs");
+    for m in inv.iter() {
+        let needs: Vec<String> = m.needs.iter().map(ToString::to_string).collect();
+        let uses = match &m.uses {
+            selfplan_proto::Uses::Tasks(k) => {
+                k.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+            }
+            selfplan_proto::Uses::LimbRole(n) => {
+                format!("locomotion if limb {n} is a leg, manipulation if a manipulator")
+            }
+        };
+        let needs = if needs.is_empty() {
+            "-".to_string()
+        } else {
+            needs.join(", ")
+        };
+        println!(
+            "{:<6} {:<38} {:<28} {}",
+            m.id.to_string(),
+            m.description,
+            needs,
+            uses
+        );
+    }
+    println!("{} modules", inv.len());
+    Ok(0)
+}
+
+fn load(path: &Path) -> Result<Scenario, Failure> {
+    Scenario::load(path).map_err(bad_input)
+}
+
+fn filters(path: &Path) -> Result<u8, Failure> {
+    let sc = load(path)?;
+    let inv = Inventory::paper();
+    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    println!(
+        "scenario {} ({}), robot {}",
+        sc.name,
+        path.display(),
+        sc.robot.name
+    );
+    println!("{} modules in the inventory; removed:", inv.len());
+    println!(
+        "{:<6} {:<38} {:<8} {:<16} reason",
+        "id", "description", "level", "filter"
+    );
+    for r in &report.removed {
+        println!(
+            "{:<6} {:<38} {:<8} {:<16} {}",
+            r.id.to_string(),
+            r.description,
+            r.level.name(),
+            r.filter,
+            r.reason
+        );
+    }
+    println!("{} removed", report.removed.len());
+    let ids: Vec<String> = report
+        .reduced
+        .ids()
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    println!(
+        "reduced inventory ({} modules): {}",
+        report.reduced.len(),
+        ids.join(" ")
+    );
+    Ok(0)
+}
+
+fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, Failure> {
+    Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, inv)
+        .with_context(|| format!("{}: cannot start the simulation", sc.path.display()))
+        .map_err(bad_input)
+}
+
+fn plan(args: &PlanArgs) -> Result<u8, Failure> {
+    let started = Instant::now();
+    let sc = load(&args.scenario)?;
+    let inv = Inventory::paper();
+    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    let sim = build_sim(&sc, &inv)?;
+    let islands = args.islands.unwrap_or(sc.islands.count);
+    if islands == 0 {
+        return Err(bad_input(anyhow::anyhow!(
+            "--islands 0: at least one island is needed"
+        )));
+    }
+    let migration = sc.islands.policy(islands).map_err(|(k, v, why)| {
+        bad_input(anyhow::anyhow!("{}: {k} = {v}: {why}", sc.path.display()))
+    })?;
+    check_writable(&args.out)?;
+    let genes = report.reduced.ids();
+    let spec = SearchSpec {
+        seed: args.seed,
+        islands,
+        ga: sc.ga,
+        stop: sc.stop,
+        migration,
+        genes: genes.clone(),
+    };
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let mut evaluator = ThreadedEvaluator::new(&sim, threads);
+    let interrupted = Arc::new(AtomicBool::new(false));
+    install_interrupt(&interrupted);
+    let bar = progress_bar(args.quiet, sc.stop.max_generations);
+    let wall = sc.stop.max_wall_seconds;
+    let mut last = (Instant::now(), 0u64);
+    let result = run_search(&spec, &mut evaluator, &mut |p| {
+        let now = Instant::now();
+        let dt = now.duration_since(last.0).as_secs_f64();
+        if dt >= 0.25 {
+            let rate = (p.evaluations - last.1) as f64 / dt;
+            bar.set_message(format!(
+                "best {:.3}  evaluations {}  {:.0} evals/s",
+                p.best_fitness, p.evaluations, rate
+            ));
+            last = (now, p.evaluations);
+        }
+        bar.set_position(p.generation);
+        if interrupted.load(Ordering::SeqCst) {
+            return Control::Stop(StopReason::Interrupted);
+        }
+        if wall.is_some_and(|w| started.elapsed().as_secs_f64() >= w) {
+            return Control::Stop(StopReason::WallTime);
+        }
+        Control::Continue
+    })
+    .map_err(|e| Failure {
+        code: 3,
+        error: e.into(),
+    })?;
+    bar.finish_and_clear();
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let Some(best) = result.best else {
+        return Err(Failure {
+            code: 3,
+            error: anyhow::anyhow!("the search produced no plan"),
+        });
+    };
+    // Never trust a fitness we did not just compute: re-simulate the best plan.
+    let check = sim.evaluate(&best.plan);
+    let verified = same_bits(&check, &best.eval);
+    print_table(&best.plan, check.executed);
+    print_figures(&check);
+    println!(
+        "search: {:?} after {} generations, {} evaluations ({} simulated) on {} island(s), {:.1} s; re-simulation {}",
+        result.reason,
+        result.generations,
+        result.evaluations,
+        result.simulations,
+        islands,
+        wall_seconds,
+        if verified { "matches" } else { "DIFFERS" }
+    );
+    let file = PlanFile {
+        scenario: ScenarioRef {
+            name: sc.name.clone(),
+            path: sc.path.display().to_string(),
+            sha256: sc.sha256.clone(),
+        },
+        seed: args.seed,
+        finished: result.reason != StopReason::Interrupted,
+        stop_reason: format!("{:?}", result.reason).to_lowercase(),
+        islands,
+        reduced_inventory: genes.iter().map(|g| g.get()).collect(),
+        plan: best.plan.iter().map(|g| g.get()).collect(),
+        executed: check.executed,
+        fitness: check.fitness,
+        reached: check.reached,
+        energy: check.energy,
+        distance: check.distance,
+        stop: check.stop.clone(),
+        evaluations: result.evaluations,
+        simulations: result.simulations,
+        generations: result.generations,
+        wall_seconds,
+        verified,
+    };
+    write_json(&args.out, &file)?;
+    println!("wrote {}", args.out.display());
+    Ok(if check.reached && verified { 0 } else { 1 })
+}
+
+fn verify(scenario: &Path, plan_path: &Path) -> Result<u8, Failure> {
+    let sc = load(scenario)?;
+    let inv = Inventory::paper();
+    let plan = read_plan_ids(plan_path, &inv).map_err(bad_input)?;
+    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    let outside: Vec<String> = plan
+        .iter()
+        .filter(|id| !report.reduced.contains(**id))
+        .map(ToString::to_string)
+        .collect();
+    if !outside.is_empty() {
+        eprintln!(
+            "selfplan: note: the plan uses modules outside the reduced inventory: {}",
+            outside.join(" ")
+        );
+    }
+    let sim = build_sim(&sc, &inv)?;
+    let e = sim.evaluate(&plan);
+    print_table(&plan, e.executed);
+    print_figures(&e);
+    Ok(if e.reached { 0 } else { 1 })
+}
+
+fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
+    a.fitness.to_bits() == b.fitness.to_bits()
+        && a.executed == b.executed
+        && a.reached == b.reached
+        && a.energy.to_bits() == b.energy.to_bits()
+}
+
+fn print_figures(e: &Evaluation) {
+    println!(
+        "executed {} modules; reached {}; fitness {:.4}; energy {:.2} J; distance to goal {:.4} m",
+        e.executed, e.reached, e.fitness, e.energy, e.distance
+    );
+    if let Some(s) = &e.stop {
+        println!(
+            "stopped at module #{} ({}): {}: {}",
+            s.module_index + 1,
+            s.module,
+            s.constraint,
+            s.detail
+        );
+    }
+}
+
+/// The executed prefix in the form of the paper's Table 2: (script #, action #) pairs, four
+/// pairs a row.
+fn print_table(plan: &[ModuleId], executed: u32) {
+    let shown = &plan[..(executed as usize).min(plan.len())];
+    let rows = shown.len().div_ceil(4);
+    println!(
+        "{}",
+        "script #  action #   ".repeat(4.min(shown.len().max(1)))
+    );
+    for r in 0..rows {
+        let mut line = String::new();
+        for c in 0..4 {
+            let i = c * rows + r;
+            if let Some(id) = shown.get(i) {
+                line.push_str(&format!("{:>8}  {:>8}   ", i + 1, id.get()));
+            }
+        }
+        println!("{}", line.trim_end());
+    }
+}
+
+fn progress_bar(quiet: bool, generations: Option<u64>) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(generations, ProgressDrawTarget::stderr());
+    let style = ProgressStyle::with_template("{elapsed_precise} generation {pos}/{len} {wide_msg}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar
+}
+
+fn check_writable(out: &Path) -> Result<(), Failure> {
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--out {}: directory {} does not exist",
+            out.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(file).map_err(|e| Failure {
+        code: 3,
+        error: e.into(),
+    })?;
+    // Write beside the target and rename, so a reader never sees half a file.
+    let tmp = out.with_extension("json.tmp");
+    std::fs::write(&tmp, text + "\n")
+        .and_then(|()| std::fs::rename(&tmp, out))
+        .with_context(|| format!("cannot write {}", out.display()))
+        .map_err(bad_input)
+}
+
+fn install_interrupt(flag: &Arc<AtomicBool>) {
+    let f = Arc::clone(flag);
+    if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
+        eprintln!("selfplan: warning: cannot handle SIGINT/SIGTERM: {e}");
+    }
+}

@@ -1,0 +1,93 @@
+//! The JSON plan file `selfplan plan` writes and `selfplan verify` reads.
+
+use selfplan_proto::{Inventory, ModuleId, Stop};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// What `selfplan plan` writes.
+#[derive(Clone, Debug, Serialize)]
+pub struct PlanFile {
+    pub scenario: ScenarioRef,
+    pub seed: u64,
+    /// False when the search was interrupted before a stopping rule held.
+    pub finished: bool,
+    pub stop_reason: String,
+    pub islands: u32,
+    pub reduced_inventory: Vec<u16>,
+    /// The plan's module ids (the paper's numbers).
+    pub plan: Vec<u16>,
+    /// Modules executed before the goal or the first violation.
+    pub executed: u32,
+    pub fitness: f64,
+    pub reached: bool,
+    pub energy: f64,
+    pub distance: f64,
+    pub stop: Option<Stop>,
+    /// Plans assessed by the search (simulated or known from a parent).
+    pub evaluations: u64,
+    /// Plans actually simulated.
+    pub simulations: u64,
+    pub generations: u64,
+    pub wall_seconds: f64,
+    /// Whether the final plan was re-simulated and matched the search's figures.
+    pub verified: bool,
+}
+
+/// The scenario a plan belongs to.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScenarioRef {
+    pub name: String,
+    pub path: String,
+    pub sha256: String,
+}
+
+/// Why a plan file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanFileError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not JSON: {message}")]
+    Json { path: PathBuf, message: String },
+    #[error("{path}: key `plan` is missing or not an array of module ids")]
+    NoPlan { path: PathBuf },
+    #[error("{path}: plan[{index}] = {value}: not a module id of the inventory")]
+    BadId {
+        path: PathBuf,
+        index: usize,
+        value: String,
+    },
+}
+
+/// Reads the `plan` array of a plan file and checks every id against `inventory`.
+pub fn read_plan_ids(path: &Path, inventory: &Inventory) -> Result<Vec<ModuleId>, PlanFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| PlanFileError::Read {
+        path: path.into(),
+        source,
+    })?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| PlanFileError::Json {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+    let arr = value
+        .get("plan")
+        .and_then(|p| p.as_array())
+        .ok_or_else(|| PlanFileError::NoPlan { path: path.into() })?;
+    arr.iter()
+        .enumerate()
+        .map(|(index, v)| {
+            let id = v.as_u64().and_then(|n| u16::try_from(n).ok()).map(ModuleId);
+            match id {
+                Some(id) if inventory.contains(id) => Ok(id),
+                _ => Err(PlanFileError::BadId {
+                    path: path.into(),
+                    index,
+                    value: v.to_string(),
+                }),
+            }
+        })
+        .collect()
+}

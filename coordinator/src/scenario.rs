@@ -1,0 +1,527 @@
+//! Scenario and robot files: TOML schema, loading, and validation with errors that name the file,
+//! the key, the value and the allowed range. The only I/O of the libraries lives here.
+
+use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
+use selfplan_proto::TaskKind;
+use selfplan_sim::{
+    EnergyModel, FitnessWeights, Increments, JointModel, RobotModel, SimConfig, StartPose, Step,
+};
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Why a scenario or robot file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: {key} = {value}: {reason}")]
+    Invalid {
+        path: PathBuf,
+        key: String,
+        value: String,
+        reason: String,
+    },
+}
+
+/// The `[task]` table.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Reached when the body's centre is at x >= goal_x, standing stably on its legs (metres).
+    pub goal_x: f64,
+    /// The kinds of task this one needs (task filters keep the modules serving one of them).
+    #[serde(default = "default_needs")]
+    pub needs: Vec<TaskKind>,
+    /// A lateral goal (metres); when absent the task is planar (the terrain is uniform in y) and
+    /// the physics filter drops modules that turn or step sideways.
+    #[serde(default)]
+    pub goal_y: Option<f64>,
+}
+
+fn default_needs() -> Vec<TaskKind> {
+    vec![TaskKind::Locomotion]
+}
+
+/// The `[terrain]` table.
+#[derive(Clone, Debug, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainSpec {
+    #[serde(default)]
+    pub step: Vec<Step>,
+}
+
+/// The `[sim]` table: tolerances and constants.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSpec {
+    pub stability_margin: f64,
+    pub contact_tolerance: f64,
+    pub gravity: f64,
+}
+
+impl Default for SimSpec {
+    fn default() -> Self {
+        let d = SimConfig::with_goal(0.0);
+        SimSpec {
+            stability_margin: d.stability_margin,
+            contact_tolerance: d.contact_tolerance,
+            gravity: d.gravity,
+        }
+    }
+}
+
+/// The `[islands]` table: how many populations and how they migrate.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IslandsSpec {
+    pub count: u32,
+    /// `"ring"`, `"full"`, or `"edges"` with `edges`.
+    pub topology: String,
+    /// Directed edges `[from, to]` for `topology = "edges"`.
+    pub edges: Vec<[u32; 2]>,
+    /// Generations between migrations.
+    pub interval: u64,
+    /// Migrants each island sends each neighbour.
+    pub migrants: usize,
+}
+
+impl Default for IslandsSpec {
+    fn default() -> Self {
+        let m = MigrationPolicy::default();
+        IslandsSpec {
+            count: 4,
+            topology: "ring".into(),
+            edges: Vec::new(),
+            interval: m.interval,
+            migrants: m.count,
+        }
+    }
+}
+
+impl IslandsSpec {
+    /// The migration policy for `islands` islands, or (key, value, reason) of what is wrong.
+    pub fn policy(&self, islands: u32) -> Result<MigrationPolicy, (&'static str, String, String)> {
+        let topology = match self.topology.as_str() {
+            "ring" => Topology::Ring,
+            "full" => Topology::Full,
+            "edges" => Topology::Edges(self.edges.iter().map(|e| (e[0], e[1])).collect()),
+            other => {
+                return Err((
+                    "islands.topology",
+                    format!("{other:?}"),
+                    "must be \"ring\", \"full\" or \"edges\"".into(),
+                ));
+            }
+        };
+        topology
+            .validate(islands)
+            .map_err(|e| ("islands.edges", format!("{:?}", self.edges), e.to_string()))?;
+        if self.interval == 0 {
+            return Err(("islands.interval", "0".into(), "must be at least 1".into()));
+        }
+        Ok(MigrationPolicy {
+            topology,
+            interval: self.interval,
+            count: self.migrants,
+        })
+    }
+}
+
+/// A scenario file as written.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    /// Robot file, relative to the scenario file; omitted, the paper's robot.
+    #[serde(default)]
+    robot: Option<PathBuf>,
+    task: TaskSpec,
+    #[serde(default)]
+    start: StartPose,
+    #[serde(default)]
+    terrain: TerrainSpec,
+    #[serde(default)]
+    increments: Increments,
+    #[serde(default)]
+    energy: EnergyModel,
+    #[serde(default)]
+    fitness: FitnessWeights,
+    #[serde(default)]
+    sim: SimSpec,
+    #[serde(default)]
+    ga: GaParams,
+    #[serde(default)]
+    stop: StopRules,
+    #[serde(default)]
+    islands: IslandsSpec,
+}
+
+/// A loaded, validated scenario.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    pub name: String,
+    pub path: PathBuf,
+    /// SHA-256 of the scenario file's bytes, hex.
+    pub sha256: String,
+    pub robot: RobotModel,
+    pub robot_path: Option<PathBuf>,
+    pub task: TaskSpec,
+    pub steps: Vec<Step>,
+    pub sim: SimConfig,
+    pub ga: GaParams,
+    pub stop: StopRules,
+    pub islands: IslandsSpec,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file and the robot file it names.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let bytes = std::fs::read(path).map_err(|source| ScenarioError::Read {
+            path: path.into(),
+            source,
+        })?;
+        let text = String::from_utf8(bytes.clone()).map_err(|e| ScenarioError::Parse {
+            path: path.into(),
+            message: format!("not UTF-8: {e}"),
+        })?;
+        let file: ScenarioFile = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        let sha256 = hex(&Sha256::digest(&bytes));
+        let (robot, robot_path) = match &file.robot {
+            Some(rel) => {
+                let rp = path.parent().unwrap_or(Path::new(".")).join(rel);
+                (load_robot(&rp)?, Some(rp))
+            }
+            None => (RobotModel::paper(), None),
+        };
+        let mut steps = file.terrain.step.clone();
+        let v = Validator { path };
+        validate_scenario(&v, &file, &mut steps)?;
+        let sim = SimConfig {
+            increments: file.increments,
+            energy: file.energy,
+            fitness: file.fitness,
+            start: file.start,
+            goal_x: file.task.goal_x,
+            stability_margin: file.sim.stability_margin,
+            contact_tolerance: file.sim.contact_tolerance,
+            gravity: file.sim.gravity,
+        };
+        Ok(Scenario {
+            name: file.name,
+            path: path.into(),
+            sha256,
+            robot,
+            robot_path,
+            task: file.task,
+            steps,
+            sim,
+            ga: file.ga,
+            stop: file.stop,
+            islands: file.islands,
+        })
+    }
+}
+
+/// Reads and validates a robot file.
+pub fn load_robot(path: &Path) -> Result<RobotModel, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        path: path.into(),
+        source,
+    })?;
+    let robot: RobotModel = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    validate_robot(&Validator { path }, &robot)?;
+    Ok(robot)
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes
+        .iter()
+        .fold(String::with_capacity(bytes.len() * 2), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        })
+}
+
+struct Validator<'a> {
+    path: &'a Path,
+}
+
+impl Validator<'_> {
+    fn err(
+        &self,
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.path.into(),
+            key: key.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    /// `value` finite and within `[lo, hi]`.
+    fn range(
+        &self,
+        key: &str,
+        value: f64,
+        lo: f64,
+        hi: f64,
+        unit: &str,
+    ) -> Result<(), ScenarioError> {
+        if value.is_finite() && value >= lo && value <= hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                key,
+                value,
+                format!("must be a finite number within [{lo}, {hi}] {unit}"),
+            ))
+        }
+    }
+
+    /// `value` finite and within `(0, hi]`.
+    fn positive(&self, key: &str, value: f64, hi: f64, unit: &str) -> Result<(), ScenarioError> {
+        if value.is_finite() && value > 0.0 && value <= hi {
+            Ok(())
+        } else {
+            Err(self.err(
+                key,
+                value,
+                format!("must be a finite number within (0, {hi}] {unit}"),
+            ))
+        }
+    }
+}
+
+fn validate_scenario(
+    v: &Validator,
+    f: &ScenarioFile,
+    steps: &mut [Step],
+) -> Result<(), ScenarioError> {
+    if f.name.trim().is_empty() {
+        return Err(v.err("name", "\"\"", "must not be empty"));
+    }
+    v.range("task.goal_x", f.task.goal_x, -100.0, 100.0, "m")?;
+    if let Some(y) = f.task.goal_y {
+        v.range("task.goal_y", y, -100.0, 100.0, "m")?;
+    }
+    if f.task.needs.is_empty() {
+        return Err(v.err("task.needs", "[]", "must name at least one kind of task"));
+    }
+    v.range("start.x", f.start.x, -100.0, 100.0, "m")?;
+    v.positive("start.height", f.start.height, 2.0, "m")?;
+    v.range("start.pitch", f.start.pitch, -1.5, 1.5, "rad")?;
+    for (i, s) in steps.iter().enumerate() {
+        let key = |k: &str| format!("terrain.step[{i}].{k}");
+        v.range(&key("at"), s.at, -100.0, 100.0, "m")?;
+        if !s.rise.is_finite() || s.rise == 0.0 || s.rise.abs() > 1.0 {
+            return Err(v.err(
+                key("rise"),
+                s.rise,
+                "must be a finite, non-zero number within [-1, 1] m",
+            ));
+        }
+        if let Some(run) = s.run {
+            v.positive(&key("run"), run, 100.0, "m")?;
+        }
+        if i > 0 {
+            let prev = steps[i - 1];
+            if s.at <= prev.at {
+                return Err(v.err(
+                    key("at"),
+                    s.at,
+                    format!(
+                        "must be greater than terrain.step[{}].at = {}",
+                        i - 1,
+                        prev.at
+                    ),
+                ));
+            }
+            if let Some(run) = prev.run {
+                if s.at < prev.at + run - 1e-9 {
+                    return Err(v.err(
+                        key("at"),
+                        s.at,
+                        format!(
+                            "lies on the tread of terrain.step[{}] (at {} + run {})",
+                            i - 1,
+                            prev.at,
+                            run
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    let inc = &f.increments;
+    v.positive(
+        "increments.body_translation",
+        inc.body_translation,
+        0.5,
+        "m",
+    )?;
+    v.positive("increments.body_rotation", inc.body_rotation, 1.5, "rad")?;
+    v.positive(
+        "increments.limb_translation",
+        inc.limb_translation,
+        0.5,
+        "m",
+    )?;
+    v.range(
+        "increments.swing_clearance",
+        inc.swing_clearance,
+        0.0,
+        0.5,
+        "m",
+    )?;
+    v.positive("increments.drive", inc.drive, 1.0, "m")?;
+    v.positive("increments.turn", inc.turn, 3.2, "rad")?;
+    let e = &f.energy;
+    v.positive("energy.budget", e.budget, 1.0e9, "J")?;
+    for (k, x) in [
+        ("energy.per_module", e.per_module),
+        ("energy.laser_scan", e.laser_scan),
+        ("energy.video", e.video),
+        ("energy.communicate", e.communicate),
+        ("energy.sleep", e.sleep),
+        ("energy.recharge", e.recharge),
+    ] {
+        v.range(k, x, 0.0, 1.0e6, "J")?;
+    }
+    let w = &f.fitness;
+    v.range("fitness.distance", w.distance, 0.0, 1.0e6, "per m")?;
+    v.range("fitness.power", w.power, 0.0, 1.0e6, "per J")?;
+    v.range("fitness.goal", w.goal, 0.0, 1.0e6, "")?;
+    v.range("fitness.feet_share", w.feet_share, 0.0, 1.0, "")?;
+    v.range(
+        "sim.stability_margin",
+        f.sim.stability_margin,
+        0.0,
+        0.5,
+        "m",
+    )?;
+    v.range(
+        "sim.contact_tolerance",
+        f.sim.contact_tolerance,
+        0.0,
+        0.01,
+        "m",
+    )?;
+    v.positive("sim.gravity", f.sim.gravity, 100.0, "m/s^2")?;
+    v.range("ga.tail_mean", f.ga.tail_mean, 0.0, 1.0e4, "modules")?;
+    f.ga.validate().map_err(|e| match e {
+        selfplan_island::GaError::Param { key, value, reason } => {
+            v.err(format!("ga.{key}"), value, reason)
+        }
+        other => v.err("ga", "?", other.to_string()),
+    })?;
+    if !(1..=1024).contains(&f.islands.count) {
+        return Err(v.err("islands.count", f.islands.count, "must be within [1, 1024]"));
+    }
+    f.islands
+        .policy(f.islands.count)
+        .map_err(|(k, val, why)| v.err(k, val, why))?;
+    if let Some(s) = f.stop.max_wall_seconds {
+        v.positive("stop.max_wall_seconds", s, 1.0e7, "s")?;
+    }
+    for (k, x) in [
+        ("stop.max_generations", f.stop.max_generations),
+        ("stop.max_evaluations", f.stop.max_evaluations),
+        ("stop.stall_generations", f.stop.stall_generations),
+    ] {
+        if x == Some(0) {
+            return Err(v.err(k, 0, "must be at least 1 (omit it for no limit)"));
+        }
+    }
+    Ok(())
+}
+
+fn validate_robot(v: &Validator, r: &RobotModel) -> Result<(), ScenarioError> {
+    let b = &r.body;
+    v.positive("body.length", b.length, 10.0, "m")?;
+    v.positive("body.width", b.width, 10.0, "m")?;
+    v.positive("body.height", b.height, 10.0, "m")?;
+    v.positive("body.mass", b.mass, 1.0e4, "kg")?;
+    let l = &r.limb_model;
+    v.positive("limb_model.thigh", l.thigh, 10.0, "m")?;
+    v.positive("limb_model.shank", l.shank, 10.0, "m")?;
+    v.range("limb_model.thigh_mass", l.thigh_mass, 0.0, 1.0e4, "kg")?;
+    v.range("limb_model.shank_mass", l.shank_mass, 0.0, 1.0e4, "kg")?;
+    v.positive("limb_model.radius", l.radius, 1.0, "m")?;
+    let joint = |name: &str, j: &JointModel| -> Result<(), ScenarioError> {
+        let key = format!("limb_model.{name}");
+        v.range(
+            &format!("{key}.min"),
+            j.min,
+            -std::f64::consts::PI,
+            std::f64::consts::PI,
+            "rad",
+        )?;
+        v.range(
+            &format!("{key}.max"),
+            j.max,
+            -std::f64::consts::PI,
+            std::f64::consts::PI,
+            "rad",
+        )?;
+        if j.min > j.max {
+            return Err(v.err(
+                format!("{key}.min"),
+                j.min,
+                format!("must not exceed {key}.max = {}", j.max),
+            ));
+        }
+        v.positive(&format!("{key}.torque"), j.torque, 1.0e6, "N m")
+    };
+    joint("hip_yaw", &l.hip_yaw)?;
+    joint("hip_pitch", &l.hip_pitch)?;
+    joint("knee", &l.knee)?;
+    if r.limbs.is_empty() {
+        return Err(v.err("limb", "[]", "the robot needs at least one limb"));
+    }
+    for (i, m) in r.limbs.iter().enumerate() {
+        if !(1..=6).contains(&m.id) {
+            return Err(v.err(
+                format!("limb[{i}].id"),
+                m.id,
+                "must be within [1, 6] (the inventory's limbs)",
+            ));
+        }
+        if r.limbs[..i].iter().any(|o| o.id == m.id) {
+            return Err(v.err(format!("limb[{i}].id"), m.id, "appears twice"));
+        }
+        for (k, arr) in [("mount", &m.mount), ("home", &m.home)] {
+            for (c, x) in arr.iter().enumerate() {
+                v.range(&format!("limb[{i}].{k}[{c}]"), *x, -10.0, 10.0, "m")?;
+            }
+        }
+        if let Some(o) = m.outward {
+            for (c, x) in o.iter().enumerate() {
+                v.range(&format!("limb[{i}].outward[{c}]"), *x, -1.0, 1.0, "")?;
+            }
+            if o[0] == 0.0 && o[1] == 0.0 {
+                return Err(v.err(
+                    format!("limb[{i}].outward"),
+                    "[0, 0]",
+                    "must be a non-zero direction",
+                ));
+            }
+        }
+    }
+    Ok(())
+}

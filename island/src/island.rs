@@ -1,0 +1,594 @@
+//! One GA population (an island): breeding with elitism, batched evaluation by whoever holds the
+//! simulator, best-so-far and stall tracking, and the stopping rules.
+
+use crate::ops::{
+    LengthBounds, crossover, delete_gene, insert_gene, mutate, random_plan, tournament,
+};
+use crate::rng::{Purpose, derive_rng};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use selfplan_proto::{Evaluation, ModuleId, Plan};
+use serde::{Deserialize, Serialize};
+
+/// GA settings (scenario `[ga]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GaParams {
+    /// Plans per generation.
+    pub population: usize,
+    /// Members drawn per tournament.
+    pub tournament: usize,
+    /// Probability that a pair of parents is crossed (else copied).
+    pub crossover_rate: f64,
+    /// Probability that a child gets one mutation (a gene swapped for a module of the reduced
+    /// inventory, the paper's operator).
+    pub mutation_rate: f64,
+    /// Probability that a child gets a module inserted (beyond the paper; 0 turns it off).
+    pub insert_rate: f64,
+    /// Probability that a child loses a module (beyond the paper; 0 turns it off).
+    pub delete_rate: f64,
+    /// The best plans copied unchanged into the next generation.
+    pub elitism: usize,
+    pub min_length: usize,
+    pub max_length: usize,
+    /// Length range of the random initial plans.
+    pub init_min_length: usize,
+    pub init_max_length: usize,
+    /// Draw crossover cuts and mutation sites only where they can change the outcome: in the
+    /// executed prefix and at the module that stopped the simulation (genes after it are never
+    /// looked at). `false` draws them anywhere in the plan, as the paper does.
+    pub focus: bool,
+    /// Mean distance (modules) before the active end at which half of the cuts and mutations
+    /// fall (see [`crate::ops::draw_site`]); 0 draws every site uniformly, as the paper does.
+    pub tail_mean: f64,
+}
+
+impl Default for GaParams {
+    fn default() -> Self {
+        GaParams {
+            population: 40,
+            tournament: 3,
+            crossover_rate: 0.9,
+            mutation_rate: 0.5,
+            insert_rate: 0.2,
+            delete_rate: 0.2,
+            elitism: 2,
+            min_length: 1,
+            max_length: 800,
+            init_min_length: 20,
+            init_max_length: 200,
+            focus: true,
+            tail_mean: 8.0,
+        }
+    }
+}
+
+/// When a search stops (scenario `[ga]` too). Wall time is the caller's: the library reads no
+/// clock.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StopRules {
+    pub max_generations: Option<u64>,
+    pub max_evaluations: Option<u64>,
+    pub stop_on_goal: bool,
+    /// Generations without improvement of the best fitness.
+    pub stall_generations: Option<u64>,
+    pub max_wall_seconds: Option<f64>,
+}
+
+impl Default for StopRules {
+    fn default() -> Self {
+        StopRules {
+            max_generations: Some(8000),
+            max_evaluations: Some(320_000),
+            stop_on_goal: true,
+            stall_generations: None,
+            max_wall_seconds: None,
+        }
+    }
+}
+
+/// Why a search stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    Goal,
+    Generations,
+    Evaluations,
+    Stall,
+    WallTime,
+    Interrupted,
+}
+
+/// Bad GA settings.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GaError {
+    #[error("ga.{key} = {value}: {reason}")]
+    Param {
+        key: &'static str,
+        value: String,
+        reason: &'static str,
+    },
+    #[error("the reduced inventory is empty: no module to build plans from")]
+    NoGenes,
+    #[error("{got} evaluations for a batch of {expected} plans")]
+    BatchSize { expected: usize, got: usize },
+}
+
+impl GaParams {
+    /// Checks the settings' ranges.
+    pub fn validate(&self) -> Result<(), GaError> {
+        let bad = |key, value: String, reason| Err(GaError::Param { key, value, reason });
+        if self.population < 2 {
+            return bad(
+                "population",
+                self.population.to_string(),
+                "must be at least 2",
+            );
+        }
+        if self.tournament < 1 {
+            return bad(
+                "tournament",
+                self.tournament.to_string(),
+                "must be at least 1",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.crossover_rate) {
+            return bad(
+                "crossover_rate",
+                self.crossover_rate.to_string(),
+                "must be within [0, 1]",
+            );
+        }
+        for (key, rate) in [
+            ("mutation_rate", self.mutation_rate),
+            ("insert_rate", self.insert_rate),
+            ("delete_rate", self.delete_rate),
+        ] {
+            if !(0.0..=1.0).contains(&rate) {
+                return bad(key, rate.to_string(), "must be within [0, 1]");
+            }
+        }
+        if self.elitism >= self.population {
+            return bad(
+                "elitism",
+                self.elitism.to_string(),
+                "must be below the population",
+            );
+        }
+        if self.min_length < 1 || self.min_length > self.max_length {
+            return bad(
+                "min_length",
+                self.min_length.to_string(),
+                "must be within [1, max_length]",
+            );
+        }
+        if self.init_min_length < self.min_length || self.init_min_length > self.init_max_length {
+            return bad(
+                "init_min_length",
+                self.init_min_length.to_string(),
+                "must be within [min_length, init_max_length]",
+            );
+        }
+        if self.init_max_length > self.max_length {
+            return bad(
+                "init_max_length",
+                self.init_max_length.to_string(),
+                "must not exceed max_length",
+            );
+        }
+        Ok(())
+    }
+
+    fn bounds(&self) -> LengthBounds {
+        LengthBounds {
+            min: self.min_length,
+            max: self.max_length,
+        }
+    }
+}
+
+/// An evaluated plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    pub plan: Plan,
+    pub eval: Evaluation,
+}
+
+/// A plan of the coming generation; `known` when its evaluation follows from a parent's.
+#[derive(Clone, Debug)]
+struct Pending {
+    plan: Plan,
+    known: Option<Evaluation>,
+}
+
+/// A recorded improvement of the island's best plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Improvement {
+    pub generation: u64,
+    pub evaluations: u64,
+    pub old: Option<Member>,
+    pub new: Member,
+}
+
+/// One population.
+#[derive(Debug)]
+pub struct Island {
+    id: u32,
+    params: GaParams,
+    genes: Vec<ModuleId>,
+    rng: ChaCha8Rng,
+    members: Vec<Member>,
+    pending: Vec<Pending>,
+    generation: u64,
+    evaluations: u64,
+    simulations: u64,
+    best: Option<Member>,
+    stall: u64,
+    improvements: Vec<Improvement>,
+}
+
+impl Island {
+    /// A new island with a random initial population drawn from `genes` (the reduced inventory).
+    pub fn new(
+        id: u32,
+        master_seed: u64,
+        params: GaParams,
+        genes: Vec<ModuleId>,
+    ) -> Result<Island, GaError> {
+        params.validate()?;
+        if genes.is_empty() {
+            return Err(GaError::NoGenes);
+        }
+        let mut init = derive_rng(master_seed, id, Purpose::Init);
+        let pending = (0..params.population)
+            .map(|_| Pending {
+                plan: random_plan(
+                    &genes,
+                    params.init_min_length,
+                    params.init_max_length,
+                    &mut init,
+                ),
+                known: None,
+            })
+            .collect();
+        Ok(Island {
+            id,
+            params,
+            genes,
+            rng: derive_rng(master_seed, id, Purpose::Evolve),
+            members: Vec::new(),
+            pending,
+            generation: 0,
+            evaluations: 0,
+            simulations: 0,
+            best: None,
+            stall: 0,
+            improvements: Vec::new(),
+        })
+    }
+
+    /// This island's number.
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &GaParams {
+        &self.params
+    }
+
+    /// The genes mutation draws from.
+    pub fn genes(&self) -> &[ModuleId] {
+        &self.genes
+    }
+
+    /// Generations completed.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Plans assessed (simulated, or known from a parent without simulating).
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    /// Plans actually simulated.
+    pub fn simulations(&self) -> u64 {
+        self.simulations
+    }
+
+    /// The best plan so far.
+    pub fn best(&self) -> Option<&Member> {
+        self.best.as_ref()
+    }
+
+    /// Generations since the best fitness last rose.
+    pub fn stall(&self) -> u64 {
+        self.stall
+    }
+
+    /// Every improvement of the best plan, in order.
+    pub fn improvements(&self) -> &[Improvement] {
+        &self.improvements
+    }
+
+    /// The current (evaluated) generation.
+    pub fn members(&self) -> &[Member] {
+        &self.members
+    }
+
+    /// The plans of the coming generation that need a simulation, in a fixed order.
+    pub fn batch(&self) -> Vec<Plan> {
+        self.pending
+            .iter()
+            .filter(|p| p.known.is_none())
+            .map(|p| p.plan.clone())
+            .collect()
+    }
+
+    /// Completes the coming generation with the evaluations of [`Island::batch`]'s plans (same
+    /// order) and makes it current.
+    pub fn complete(&mut self, results: Vec<Evaluation>) -> Result<(), GaError> {
+        let expected = self.pending.iter().filter(|p| p.known.is_none()).count();
+        if results.len() != expected {
+            return Err(GaError::BatchSize {
+                expected,
+                got: results.len(),
+            });
+        }
+        let mut results = results.into_iter();
+        let pending = std::mem::take(&mut self.pending);
+        self.evaluations += pending.len() as u64;
+        self.simulations += expected as u64;
+        let mut fresh = Vec::with_capacity(pending.len());
+        for p in pending {
+            let eval = match p.known {
+                Some(e) => e,
+                None => results
+                    .next()
+                    .ok_or(GaError::BatchSize { expected, got: 0 })?,
+            };
+            fresh.push(Member { plan: p.plan, eval });
+        }
+        // Elites of the previous generation stay; the fresh plans fill the rest.
+        let mut next = self.elites();
+        next.extend(fresh);
+        next.truncate(self.params.population);
+        self.members = next;
+        self.generation += 1;
+        self.update_best();
+        Ok(())
+    }
+
+    fn elites(&self) -> Vec<Member> {
+        let mut order: Vec<usize> = (0..self.members.len()).collect();
+        order.sort_by(|&a, &b| {
+            self.members[b]
+                .eval
+                .fitness
+                .total_cmp(&self.members[a].eval.fitness)
+                .then(a.cmp(&b))
+        });
+        order
+            .into_iter()
+            .take(self.params.elitism)
+            .map(|i| self.members[i].clone())
+            .collect()
+    }
+
+    fn update_best(&mut self) {
+        let top = self.members.iter().reduce(|a, b| {
+            if b.eval.fitness > a.eval.fitness {
+                b
+            } else {
+                a
+            }
+        });
+        let Some(top) = top else { return };
+        let better = self
+            .best
+            .as_ref()
+            .is_none_or(|b| top.eval.fitness > b.eval.fitness);
+        if better {
+            self.improvements.push(Improvement {
+                generation: self.generation,
+                evaluations: self.evaluations,
+                old: self.best.clone(),
+                new: top.clone(),
+            });
+            self.best = Some(top.clone());
+            self.stall = 0;
+        } else {
+            self.stall += 1;
+        }
+    }
+
+    /// Breeds the coming generation from the current one: tournament selection, crossover,
+    /// mutation. The elites are kept by [`Island::complete`].
+    pub fn breed(&mut self) {
+        let fitness: Vec<f64> = self.members.iter().map(|m| m.eval.fitness).collect();
+        let want = self
+            .params
+            .population
+            .saturating_sub(self.params.elitism.min(self.members.len()));
+        let mut pending = Vec::with_capacity(want + 1);
+        while pending.len() < want {
+            let a = tournament(&fitness, self.params.tournament, &mut self.rng);
+            let b = tournament(&fitness, self.params.tournament, &mut self.rng);
+            let (pa, pb) = (&self.members[a], &self.members[b]);
+            let (ra, rb) = (self.active(pa), self.active(pb));
+            let (children, cuts) = if self.rng.random_bool(self.params.crossover_rate) {
+                let x = crossover(
+                    &pa.plan,
+                    ra,
+                    &pb.plan,
+                    rb,
+                    self.params.tail_mean,
+                    self.params.bounds(),
+                    &mut self.rng,
+                );
+                ([x.child_a, x.child_b], x.cuts)
+            } else {
+                ([pa.plan.clone(), pb.plan.clone()], None)
+            };
+            let heads = [
+                (pa, cuts.map_or(pa.plan.len(), |c| c.0)),
+                (pb, cuts.map_or(pb.plan.len(), |c| c.1)),
+            ];
+            for ((mut plan, (head, cut)), active) in children.into_iter().zip(heads).zip([ra, rb]) {
+                if pending.len() >= want {
+                    break;
+                }
+                let mut kept = cut;
+                // The child starts with the parent's first `cut` genes; its active part is at
+                // most the parent's.
+                let last = if self.params.focus {
+                    active
+                } else {
+                    plan.len()
+                };
+                let p = self.params;
+                if self.rng.random_bool(p.mutation_rate) {
+                    if let Some(at) =
+                        mutate(&mut plan, last, p.tail_mean, &self.genes, &mut self.rng)
+                    {
+                        kept = kept.min(at);
+                    }
+                }
+                if self.rng.random_bool(p.insert_rate) {
+                    if let Some(at) = insert_gene(
+                        &mut plan,
+                        last,
+                        p.tail_mean,
+                        &self.genes,
+                        p.max_length,
+                        &mut self.rng,
+                    ) {
+                        kept = kept.min(at);
+                    }
+                }
+                if self.rng.random_bool(p.delete_rate) {
+                    if let Some(at) =
+                        delete_gene(&mut plan, last, p.tail_mean, p.min_length, &mut self.rng)
+                    {
+                        kept = kept.min(at);
+                    }
+                }
+                let known = inherited(head, kept);
+                pending.push(Pending { plan, known });
+            }
+        }
+        self.pending = pending;
+    }
+
+    /// The last position worth cutting or mutating in a member's plan (see [`GaParams::focus`]).
+    fn active(&self, m: &Member) -> usize {
+        if !self.params.focus {
+            return m.plan.len();
+        }
+        match &m.eval.stop {
+            Some(s) => s.module_index as usize,
+            None => m.plan.len(),
+        }
+    }
+
+    /// Receives a migrant: it replaces the worst member if it is fitter. Returns whether it did.
+    pub fn immigrate(&mut self, migrant: Member) -> bool {
+        let worst = self
+            .members
+            .iter()
+            .enumerate()
+            .reduce(|a, b| {
+                if b.1.eval.fitness < a.1.eval.fitness {
+                    b
+                } else {
+                    a
+                }
+            })
+            .map(|(i, m)| (i, m.eval.fitness));
+        match worst {
+            Some((i, f)) if migrant.eval.fitness > f => {
+                self.members[i] = migrant;
+                self.update_best_after_migration();
+                true
+            }
+            _ => false,
+        }
+    }
+
+    fn update_best_after_migration(&mut self) {
+        let top = self.members.iter().reduce(|a, b| {
+            if b.eval.fitness > a.eval.fitness {
+                b
+            } else {
+                a
+            }
+        });
+        if let Some(top) = top {
+            if self
+                .best
+                .as_ref()
+                .is_none_or(|b| top.eval.fitness > b.eval.fitness)
+            {
+                self.improvements.push(Improvement {
+                    generation: self.generation,
+                    evaluations: self.evaluations,
+                    old: self.best.clone(),
+                    new: top.clone(),
+                });
+                self.best = Some(top.clone());
+                self.stall = 0;
+            }
+        }
+    }
+
+    /// The `k` fittest members (ties by position), for migration.
+    pub fn emigrants(&self, k: usize) -> Vec<Member> {
+        let mut order: Vec<usize> = (0..self.members.len()).collect();
+        order.sort_by(|&a, &b| {
+            self.members[b]
+                .eval
+                .fitness
+                .total_cmp(&self.members[a].eval.fitness)
+                .then(a.cmp(&b))
+        });
+        order
+            .into_iter()
+            .take(k)
+            .map(|i| self.members[i].clone())
+            .collect()
+    }
+
+    /// Which stopping rule holds now, if any (wall time excepted: see [`StopRules`]).
+    pub fn should_stop(&self, rules: &StopRules) -> Option<StopReason> {
+        if rules.stop_on_goal && self.best.as_ref().is_some_and(|b| b.eval.reached) {
+            return Some(StopReason::Goal);
+        }
+        if rules.max_generations.is_some_and(|g| self.generation >= g) {
+            return Some(StopReason::Generations);
+        }
+        if rules.max_evaluations.is_some_and(|e| self.evaluations >= e) {
+            return Some(StopReason::Evaluations);
+        }
+        if rules.stall_generations.is_some_and(|s| self.stall >= s) {
+            return Some(StopReason::Stall);
+        }
+        None
+    }
+}
+
+/// A child that keeps its parent's genes `0..kept` has the parent's evaluation when those genes
+/// cover everything the parent's simulation looked at: the executed prefix and the module that
+/// stopped it (or the prefix that reached the goal). The simulator being deterministic, the
+/// child's simulation would give the same result bit for bit.
+fn inherited(parent: &Member, kept: usize) -> Option<Evaluation> {
+    let e = &parent.eval;
+    let looked_at = match (&e.stop, e.reached) {
+        (Some(s), _) => s.module_index as usize + 1,
+        (None, true) => e.executed as usize,
+        // The plan ran out of modules: a longer child might go further.
+        (None, false) => return None,
+    };
+    (kept >= looked_at).then(|| e.clone())
+}

@@ -1,0 +1,21 @@
+//! selfplan's genetic algorithm: populations of plans (chromosomes of module ids), tournament
+//! selection, single-point crossover with an independent cut in each parent, mutation to a
+//! module of the reduced inventory, elitism and the stopping rules. Pure: no I/O, no clock;
+//! whoever holds the simulator evaluates the batches.
+
+pub mod island;
+pub mod migration;
+pub mod ops;
+pub mod rng;
+pub mod search;
+
+pub use island::{GaError, GaParams, Improvement, Island, Member, StopReason, StopRules};
+pub use migration::{Delivery, MigrationError, MigrationPolicy, Topology, migrate};
+pub use ops::{
+    Crossed, LengthBounds, crossover, delete_gene, draw_site, insert_gene, mutate, random_plan,
+    tournament,
+};
+pub use rng::{Purpose, derive_rng};
+pub use search::{
+    BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_of, run_search,
+};

@@ -1,0 +1,84 @@
+//! What an evaluation of a plan returns: fitness, how far it got, and which constraint stopped it.
+
+use crate::module::ModuleId;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// The constraints the simulator checks after every module, in the order it checks them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Constraint {
+    /// The module cannot apply in the state it meets (lowering a foot that already stands, a
+    /// module whose limb or equipment the robot lacks, a grasp while already holding ...).
+    Inapplicable,
+    /// A foot out of reach or a joint past its limit.
+    KinematicLimit,
+    /// A body or limb shape penetrates the terrain.
+    TerrainInterference,
+    /// Limbs colliding with each other or with the body.
+    LimbInterference,
+    /// The centre of mass is not inside the support polygon with the required margin.
+    StaticStability,
+    /// A joint torque beyond its limit.
+    ActuatorSaturation,
+    /// Energy spent beyond the budget.
+    Power,
+}
+
+impl Constraint {
+    /// Every constraint, in checking order.
+    pub const ALL: [Constraint; 7] = [
+        Constraint::Inapplicable,
+        Constraint::KinematicLimit,
+        Constraint::TerrainInterference,
+        Constraint::LimbInterference,
+        Constraint::StaticStability,
+        Constraint::ActuatorSaturation,
+        Constraint::Power,
+    ];
+
+    /// The snake-case name used in files and logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Constraint::Inapplicable => "inapplicable",
+            Constraint::KinematicLimit => "kinematic_limit",
+            Constraint::TerrainInterference => "terrain_interference",
+            Constraint::LimbInterference => "limb_interference",
+            Constraint::StaticStability => "static_stability",
+            Constraint::ActuatorSaturation => "actuator_saturation",
+            Constraint::Power => "power",
+        }
+    }
+}
+
+impl fmt::Display for Constraint {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Where and why a simulation stopped before the goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stop {
+    pub constraint: Constraint,
+    /// 0-based index of the offending module in the plan.
+    pub module_index: u32,
+    pub module: ModuleId,
+    /// A human-readable account (which limb, which joint, by how much).
+    pub detail: String,
+}
+
+/// The result of simulating one plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    pub fitness: f64,
+    /// Modules executed without violation (the successful prefix).
+    pub executed: u32,
+    pub reached: bool,
+    /// Energy spent by the executed prefix, joules.
+    pub energy: f64,
+    /// Distance to the goal after the executed prefix, metres.
+    pub distance: f64,
+    /// Why the simulation stopped; `None` when the goal was reached or the plan ran out.
+    pub stop: Option<Stop>,
+}

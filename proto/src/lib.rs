@@ -1,0 +1,10 @@
+//! Shared types of selfplan: action-module ids, the paper's Table 1 inventory, plans and evaluation
+//! results. Every other crate speaks in these types; this crate does no I/O.
+
+pub mod eval;
+pub mod inventory;
+pub mod module;
+
+pub use eval::{Constraint, Evaluation, Stop};
+pub use inventory::{Inventory, ModuleSpec, Need, TaskKind, Uses};
+pub use module::{Axis, ModuleId, ModuleKind, Plan, Sign};

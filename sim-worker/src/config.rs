@@ -1,0 +1,147 @@
+//! The simulator's settings: module increments, tolerances, the energy model, the fitness
+//! weights, the goal and the start pose. Scenario files carry them (see the coordinator).
+
+use serde::{Deserialize, Serialize};
+
+const INCH: f64 = 0.0254;
+
+/// The fixed size of each module's motion.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Increments {
+    /// Body translation per module (001-006), metres.
+    pub body_translation: f64,
+    /// Body rotation per module (011-016), radians.
+    pub body_rotation: f64,
+    /// Limb tip translation per module (N01-N06), metres.
+    pub limb_translation: f64,
+    /// How far above the highest terrain under its path a stepping foot swings, metres.
+    pub swing_clearance: f64,
+    /// Wheel drive per module (051, 052), metres.
+    pub drive: f64,
+    /// Wheel turn per module (055, 056), radians.
+    pub turn: f64,
+}
+
+impl Default for Increments {
+    fn default() -> Self {
+        Increments {
+            body_translation: INCH,
+            body_rotation: 5f64.to_radians(),
+            limb_translation: INCH,
+            swing_clearance: 0.5 * INCH,
+            drive: 2.0 * INCH,
+            turn: 10f64.to_radians(),
+        }
+    }
+}
+
+/// Energy spent by modules, joules, and the budget.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnergyModel {
+    /// The budget a plan may spend, joules.
+    pub budget: f64,
+    /// Electronics and control overhead of every module, joules.
+    pub per_module: f64,
+    pub laser_scan: f64,
+    pub video: f64,
+    pub communicate: f64,
+    pub sleep: f64,
+    /// Energy a recharge module gives back (never below zero spent), joules.
+    pub recharge: f64,
+}
+
+impl Default for EnergyModel {
+    fn default() -> Self {
+        EnergyModel {
+            budget: 2000.0,
+            per_module: 0.2,
+            laser_scan: 5.0,
+            video: 2.0,
+            communicate: 10.0,
+            sleep: 0.05,
+            recharge: 20.0,
+        }
+    }
+}
+
+/// The weights of f = a1 (D0 - D) - a2 P + a3 delta (see `fitness`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitnessWeights {
+    /// a1, per metre of progress.
+    pub distance: f64,
+    /// a2, per joule.
+    pub power: f64,
+    /// a3, for reaching the goal.
+    pub goal: f64,
+    /// Share of the feet in the robot's distance to the goal (0 = body only, 1 = feet only).
+    pub feet_share: f64,
+}
+
+impl Default for FitnessWeights {
+    fn default() -> Self {
+        FitnessWeights {
+            distance: 100.0,
+            power: 0.01,
+            goal: 50.0,
+            feet_share: 0.8,
+        }
+    }
+}
+
+/// The body's pose at the start.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartPose {
+    /// x of the body's centre, metres.
+    pub x: f64,
+    /// Height of the body's centre above the terrain under it, metres.
+    pub height: f64,
+    /// Body pitch, radians (REP 103: positive is nose down).
+    pub pitch: f64,
+}
+
+impl Default for StartPose {
+    fn default() -> Self {
+        StartPose {
+            x: 0.0,
+            height: 6.0 * INCH,
+            pitch: 0.0,
+        }
+    }
+}
+
+/// Everything the simulator needs besides the robot and the terrain.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimConfig {
+    pub increments: Increments,
+    pub energy: EnergyModel,
+    pub fitness: FitnessWeights,
+    pub start: StartPose,
+    /// The goal: the body's centre at x >= goal_x with every leg standing, stable.
+    pub goal_x: f64,
+    /// Required distance of the centre of mass inside the support polygon, metres.
+    pub stability_margin: f64,
+    /// How far a shape may touch into the terrain without counting as interference, metres.
+    pub contact_tolerance: f64,
+    /// Gravitational acceleration, m/s^2.
+    pub gravity: f64,
+}
+
+impl SimConfig {
+    /// Settings with every default and this goal.
+    pub fn with_goal(goal_x: f64) -> SimConfig {
+        SimConfig {
+            increments: Increments::default(),
+            energy: EnergyModel::default(),
+            fitness: FitnessWeights::default(),
+            start: StartPose::default(),
+            goal_x,
+            stability_margin: 0.005,
+            contact_tolerance: 0.001,
+            gravity: 9.81,
+        }
+    }
+}

@@ -1,0 +1,191 @@
+//! Limb kinematics: closed-form inverse kinematics of a hip-yaw, hip-pitch, knee limb with the knee
+//! bending upwards, the limb's joint positions, and joint torques from loads.
+
+use crate::robot::{JOINT_NAMES, LimbModel, LimbMount};
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// A 3-vector in metres (world or body frame as stated).
+pub type V3 = Vector3<f64>;
+
+/// A limb's solved pose, world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LimbPose {
+    pub hip: V3,
+    pub knee: V3,
+    pub tip: V3,
+    /// Hip yaw, hip pitch, knee, radians.
+    pub q: [f64; 3],
+    /// Unit axis of hip yaw (body z).
+    pub yaw_axis: V3,
+    /// Unit axis of hip pitch and knee (normal to the limb's plane).
+    pub pitch_axis: V3,
+}
+
+/// Why a tip position is not reachable.
+#[derive(Clone, Debug, PartialEq)]
+pub enum IkError {
+    OutOfReach {
+        distance: f64,
+        reach: f64,
+    },
+    JointLimit {
+        joint: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+impl std::fmt::Display for IkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            IkError::OutOfReach { distance, reach } => {
+                write!(f, "tip {distance:.4} m from the hip, reach {reach:.4} m")
+            }
+            IkError::JointLimit {
+                joint,
+                value,
+                min,
+                max,
+            } => {
+                write!(f, "{joint} {value:.3} rad outside [{min:.3}, {max:.3}]")
+            }
+        }
+    }
+}
+
+/// Solves limb `mount` for a tip at `tip` (world) with the body at `body_pos`, `body_rot`.
+pub fn solve_limb(
+    model: &LimbModel,
+    mount: &LimbMount,
+    body_pos: &V3,
+    body_rot: &UnitQuaternion<f64>,
+    tip: &V3,
+) -> Result<LimbPose, IkError> {
+    let hip = body_pos + body_rot * V3::from(mount.mount);
+    let p = body_rot.inverse() * (tip - hip);
+    let [ox, oy] = mount.outward_dir();
+    let rho = (p.x * p.x + p.y * p.y).sqrt();
+    let (yaw, u) = if rho < 1e-9 {
+        (0.0, V3::new(ox, oy, 0.0))
+    } else {
+        (
+            (ox * p.y - oy * p.x).atan2(ox * p.x + oy * p.y),
+            V3::new(p.x / rho, p.y / rho, 0.0),
+        )
+    };
+    let (l1, l2) = (model.thigh, model.shank);
+    let d = (rho * rho + p.z * p.z).sqrt();
+    if d > l1 + l2 {
+        return Err(IkError::OutOfReach {
+            distance: d,
+            reach: l1 + l2,
+        });
+    }
+    let cos_inner = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+    let knee = std::f64::consts::PI - cos_inner.acos();
+    let alpha = p.z.atan2(rho);
+    let beta = (l2 * knee.sin()).atan2(l1 + l2 * knee.cos());
+    let pitch = alpha + beta;
+    let q = [yaw, pitch, knee];
+    for (i, joint) in model.joints().iter().enumerate() {
+        if q[i] < joint.min || q[i] > joint.max || !q[i].is_finite() {
+            return Err(IkError::JointLimit {
+                joint: JOINT_NAMES[i],
+                value: q[i],
+                min: joint.min,
+                max: joint.max,
+            });
+        }
+    }
+    let z = V3::z();
+    let knee_body = (u * pitch.cos() + z * pitch.sin()) * l1;
+    Ok(LimbPose {
+        hip,
+        knee: hip + body_rot * knee_body,
+        tip: *tip,
+        q,
+        yaw_axis: body_rot * z,
+        pitch_axis: body_rot * u.cross(&z),
+    })
+}
+
+impl LimbPose {
+    /// Joint torques (hip yaw, hip pitch, knee) that hold the limb against a force `force` applied
+    /// to its tip and the weight of its own segments, newton metres (signed).
+    pub fn torques(&self, model: &LimbModel, force: &V3, gravity: f64) -> [f64; 3] {
+        let thigh_mid = (self.hip + self.knee) / 2.0;
+        let shank_mid = (self.knee + self.tip) / 2.0;
+        let g_thigh = V3::new(0.0, 0.0, -model.thigh_mass * gravity);
+        let g_shank = V3::new(0.0, 0.0, -model.shank_mass * gravity);
+        let about_hip = (self.tip - self.hip).cross(force)
+            + (thigh_mid - self.hip).cross(&g_thigh)
+            + (shank_mid - self.hip).cross(&g_shank);
+        let about_knee =
+            (self.tip - self.knee).cross(force) + (shank_mid - self.knee).cross(&g_shank);
+        [
+            self.yaw_axis.dot(&about_hip),
+            self.pitch_axis.dot(&about_hip),
+            self.pitch_axis.dot(&about_knee),
+        ]
+    }
+
+    /// The limb's centre of mass weighted sum (mass times position) and mass.
+    pub fn mass_moment(&self, model: &LimbModel) -> (V3, f64) {
+        let thigh_mid = (self.hip + self.knee) / 2.0;
+        let shank_mid = (self.knee + self.tip) / 2.0;
+        (
+            thigh_mid * model.thigh_mass + shank_mid * model.shank_mass,
+            model.mass(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::RobotModel;
+
+    #[test]
+    fn solved_pose_reaches_the_tip_with_segment_lengths() {
+        let robot = RobotModel::paper();
+        let mount = &robot.limbs[0];
+        let body = V3::new(0.0, 0.0, 0.15);
+        let rot = UnitQuaternion::identity();
+        let tip = V3::new(0.09, 0.13, 0.0);
+        let pose = solve_limb(&robot.limb_model, mount, &body, &rot, &tip).expect("reachable");
+        assert!(((pose.knee - pose.hip).norm() - robot.limb_model.thigh).abs() < 1e-9);
+        assert!(((pose.tip - pose.knee).norm() - robot.limb_model.shank).abs() < 1e-9);
+        assert!(pose.knee.z > pose.hip.z.min(tip.z), "knee bends upwards");
+    }
+
+    #[test]
+    fn a_tip_beyond_reach_is_refused() {
+        let robot = RobotModel::paper();
+        let body = V3::new(0.0, 0.0, 0.15);
+        let rot = UnitQuaternion::identity();
+        let tip = V3::new(0.0762, 0.5, 0.0);
+        let err = solve_limb(&robot.limb_model, &robot.limbs[0], &body, &rot, &tip);
+        assert!(matches!(err, Err(IkError::OutOfReach { .. })));
+    }
+
+    #[test]
+    fn a_tip_behind_the_yaw_range_hits_the_joint_limit() {
+        let robot = RobotModel::paper();
+        let body = V3::new(0.0, 0.0, 0.15);
+        let rot = UnitQuaternion::identity();
+        // Limb 1 (front left) reaching far forward along the body: yaw near -90 degrees.
+        let tip = V3::new(0.0762 + 0.15, 0.0508 + 0.01, 0.0);
+        let err = solve_limb(&robot.limb_model, &robot.limbs[0], &body, &rot, &tip);
+        assert!(
+            matches!(
+                err,
+                Err(IkError::JointLimit {
+                    joint: "hip_yaw",
+                    ..
+                })
+            ),
+            "{err:?}"
+        );
+    }
+}
