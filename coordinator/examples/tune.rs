@@ -17,10 +17,12 @@ fn main() {
     let mut robot = RobotModel::paper();
     robot.limb_model.hip_yaw.min = -env("YAW", 1.2);
     robot.limb_model.hip_yaw.max = env("YAW", 1.2);
-    let at = env("AT", 0.5);
+    let at = env("AT", 0.508);
     let mut cfg = SimConfig::with_goal(at + env("GOAL", 0.15));
     cfg.stability_margin = env("MARGIN", 0.005);
     cfg.fitness.feet_share = env("FEET", 0.8);
+    cfg.fitness.laggard_share = env("LAG", 0.5);
+    cfg.increments.limb_translation = env("LIMBX", 0.0254);
     let sim = Simulator::new(
         robot,
         cfg,

@@ -408,6 +408,7 @@ fn validate_scenario(
     v.range("fitness.power", w.power, 0.0, 1.0e6, "per J")?;
     v.range("fitness.goal", w.goal, 0.0, 1.0e6, "")?;
     v.range("fitness.feet_share", w.feet_share, 0.0, 1.0, "")?;
+    v.range("fitness.laggard_share", w.laggard_share, 0.0, 1.0, "")?;
     v.range(
         "sim.stability_margin",
         f.sim.stability_margin,

@@ -4,7 +4,7 @@ use selfplan_sim::*;
 fn main() {
     let robot = RobotModel::paper();
 
-    let at = 0.5;
+    let at = 0.508;
     let mut cfg = SimConfig::with_goal(at + 0.15);
     cfg.start.x = 0.0;
     let sim = Simulator::new(

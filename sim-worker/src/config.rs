@@ -78,6 +78,8 @@ pub struct FitnessWeights {
     pub goal: f64,
     /// Share of the feet in the robot's distance to the goal (0 = body only, 1 = feet only).
     pub feet_share: f64,
+    /// Share of the farthest foot in the feet's distance (0 = their mean, 1 = the laggard only).
+    pub laggard_share: f64,
 }
 
 impl Default for FitnessWeights {
@@ -87,6 +89,7 @@ impl Default for FitnessWeights {
             power: 0.01,
             goal: 50.0,
             feet_share: 0.8,
+            laggard_share: 0.75,
         }
     }
 }

@@ -303,20 +303,27 @@ impl Simulator {
     }
 
     /// The robot's distance to the goal: a blend (`feet_share`) of the body centre's distance to
-    /// its target and the mean of the feet's distances to theirs, in the x-z plane. A raised foot
-    /// counts where it last stood: only standing feet make progress.
+    /// its target and the feet's distances to theirs (the mean, blended by `laggard_share` with
+    /// the farthest foot's), in the x-z plane. A raised foot counts where it last stood: only
+    /// standing feet make progress.
     pub fn distance(&self, state: &State) -> f64 {
         let xz = |a: &V3, b: &V3| ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt();
         let body = xz(&state.body_pos, &self.body_target);
-        let (sum, n) = self
+        let (sum, max, n) = self
             .tip_targets
             .iter()
             .zip(&state.limbs)
             .filter_map(|(t, l)| t.map(|t| xz(&l.foothold, &t)))
-            .fold((0.0, 0usize), |(s, n), d| (s + d, n + 1));
-        let feet = if n > 0 { sum / n as f64 } else { body };
-        let share = self.cfg.fitness.feet_share;
-        (1.0 - share) * body + share * feet
+            .fold((0.0, 0.0f64, 0usize), |(s, m, n), d| {
+                (s + d, m.max(d), n + 1)
+            });
+        let w = &self.cfg.fitness;
+        let feet = if n > 0 {
+            (1.0 - w.laggard_share) * sum / n as f64 + w.laggard_share * max
+        } else {
+            body
+        };
+        (1.0 - w.feet_share) * body + w.feet_share * feet
     }
 
     fn kind_of(&self, id: ModuleId) -> Option<ModuleKind> {

@@ -1,0 +1,122 @@
+//! Benchmark of issue 2: the 5 in step over seeds 1..=N (env `BENCH_SEEDS`, default 10) within
+//! the paper's budget, and the simulator's throughput in modules per second on one core.
+//! Run: `cargo bench -p selfplan-coordinator --bench step`. Prints Markdown for BENCHMARKS.md.
+
+use selfplan_coordinator::{Scenario, ThreadedEvaluator, apply_filters};
+use selfplan_island::{BatchEvaluator, Control, SearchSpec, run_search};
+use selfplan_proto::Inventory;
+use selfplan_sim::Simulator;
+use std::path::Path;
+use std::time::Instant;
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+fn main() {
+    let seeds: u64 = std::env::var("BENCH_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10);
+    let scenario =
+        std::env::var("BENCH_SCENARIO").unwrap_or_else(|_| "scenarios/step-5in.toml".into());
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(&scenario);
+    let sc = match Scenario::load(&path) {
+        Ok(sc) => sc,
+        Err(e) => {
+            eprintln!("bench: {e}");
+            std::process::exit(2);
+        }
+    };
+    let inv = Inventory::paper();
+    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    let sim = match Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &inv) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("bench: {e}");
+            std::process::exit(2);
+        }
+    };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("| seed | reached | evaluations | generations | wall s | plan executed |");
+    println!("|---:|:---:|---:|---:|---:|---:|");
+    let (mut evals, mut walls, mut ok) = (Vec::new(), Vec::new(), 0);
+    let mut last_islands = Vec::new();
+    for seed in 1..=seeds {
+        let migration = match sc.islands.policy(sc.islands.count) {
+            Ok(m) => m,
+            Err((k, v, why)) => {
+                eprintln!("bench: {k} = {v}: {why}");
+                std::process::exit(2);
+            }
+        };
+        let spec = SearchSpec {
+            seed,
+            islands: sc.islands.count,
+            ga: sc.ga,
+            stop: sc.stop,
+            migration,
+            genes: report.reduced.ids(),
+        };
+        let t0 = Instant::now();
+        let mut ev = ThreadedEvaluator::new(&sim, threads);
+        let Ok(r) = run_search(&spec, &mut ev, &mut |_| Control::Continue) else {
+            eprintln!("bench: bad GA settings");
+            std::process::exit(2);
+        };
+        let wall = t0.elapsed().as_secs_f64();
+        let Some(best) = r.best.clone() else { continue };
+        let verified = sim.evaluate(&best.plan) == best.eval;
+        let reached = best.eval.reached && verified;
+        if reached {
+            ok += 1;
+            evals.push(r.evaluations as f64);
+            walls.push(wall);
+        }
+        println!(
+            "| {seed} | {} | {} | {} | {wall:.1} | {} |",
+            if reached { "yes" } else { "no" },
+            r.evaluations,
+            r.generations,
+            best.eval.executed
+        );
+        last_islands = r.islands;
+    }
+    println!();
+    println!(
+        "{}: {ok}/{seeds} seeds reached and verified; median to the first successful plan: {:.0} evaluations, {:.1} s wall on {threads} threads",
+        sc.name,
+        median(&mut evals),
+        median(&mut walls)
+    );
+    // Throughput on one core: re-simulate the last run's final populations for about 3 s.
+    let plans: Vec<_> = last_islands
+        .iter()
+        .flat_map(|i| i.members().iter().map(|m| m.plan.clone()))
+        .collect();
+    let mut ev = ThreadedEvaluator::new(&sim, 1);
+    let t0 = Instant::now();
+    let mut rounds = 0;
+    while t0.elapsed().as_secs_f64() < 3.0 && !plans.is_empty() {
+        ev.evaluate_batch(&plans);
+        rounds += 1;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "simulator throughput: {:.0} modules/s on one core ({} plans x {rounds} rounds, {:.1} modules a plan)",
+        ev.modules as f64 / secs,
+        plans.len(),
+        ev.modules as f64 / (plans.len().max(1) * rounds.max(1)) as f64
+    );
+}

@@ -1,0 +1,235 @@
+//! Property tests of the GA operators and the search's determinism.
+
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use selfplan_island::{
+    BatchEvaluator, Control, GaParams, Island, LengthBounds, MigrationPolicy, SearchSpec,
+    StopRules, crossover, delete_gene, draw_site, insert_gene, mutate, run_search,
+};
+use selfplan_proto::{Evaluation, ModuleId, Plan};
+
+fn ids(v: &[u16]) -> Vec<ModuleId> {
+    v.iter().copied().map(ModuleId).collect()
+}
+
+fn plan_strategy() -> impl Strategy<Value = Vec<ModuleId>> {
+    proptest::collection::vec(0u16..1000, 0..80).prop_map(|v| ids(&v))
+}
+
+proptest! {
+    #[test]
+    fn crossover_joins_a_head_of_a_to_a_tail_of_b(
+        a in plan_strategy(), b in plan_strategy(), seed in any::<u64>(),
+        min in 0usize..20, extra in 0usize..200, tail in 0.0f64..20.0,
+    ) {
+        let bounds = LengthBounds { min, max: min + extra };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let x = crossover(&a, a.len(), &b, b.len(), tail, bounds, &mut rng);
+        match x.cuts {
+            Some((c1, c2)) => {
+                prop_assert!(c1 <= a.len() && c2 <= b.len());
+                prop_assert_eq!(&x.child_a[..c1], &a[..c1]);
+                prop_assert_eq!(&x.child_a[c1..], &b[c2..]);
+                prop_assert_eq!(&x.child_b[..c2], &b[..c2]);
+                prop_assert_eq!(&x.child_b[c2..], &a[c1..]);
+                prop_assert!(bounds.contains(x.child_a.len()));
+                prop_assert!(bounds.contains(x.child_b.len()));
+                // Genes are conserved between the two children.
+                prop_assert_eq!(x.child_a.len() + x.child_b.len(), a.len() + b.len());
+            }
+            None => {
+                prop_assert_eq!(&x.child_a, &a);
+                prop_assert_eq!(&x.child_b, &b);
+            }
+        }
+    }
+
+    #[test]
+    fn crossover_cuts_stay_within_the_given_ranges(
+        a in plan_strategy(), b in plan_strategy(), seed in any::<u64>(), ra in 0usize..80, rb in 0usize..80,
+    ) {
+        let bounds = LengthBounds { min: 0, max: 1000 };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let x = crossover(&a, ra, &b, rb, 8.0, bounds, &mut rng);
+        let (c1, c2) = x.cuts.expect("wide bounds always succeed");
+        prop_assert!(c1 <= ra.min(a.len()));
+        prop_assert!(c2 <= rb.min(b.len()));
+    }
+
+    #[test]
+    fn mutation_draws_only_from_the_reduced_inventory(
+        mut plan in plan_strategy(), genes in proptest::collection::vec(0u16..1000, 1..30), seed in any::<u64>(),
+        last in 0usize..100,
+    ) {
+        let genes = ids(&genes);
+        let before = plan.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let at = mutate(&mut plan, last, 8.0, &genes, &mut rng);
+        prop_assert_eq!(plan.len(), before.len());
+        match at {
+            Some(at) => {
+                prop_assert!(at <= last);
+                prop_assert!(genes.contains(&plan[at]));
+                for i in (0..plan.len()).filter(|&i| i != at) {
+                    prop_assert_eq!(plan[i], before[i]);
+                }
+            }
+            None => prop_assert!(before.is_empty()),
+        }
+    }
+
+    #[test]
+    fn insertion_and_deletion_respect_bounds_and_genes(
+        plan in plan_strategy(), genes in proptest::collection::vec(0u16..1000, 1..30), seed in any::<u64>(),
+        min in 0usize..10, max in 10usize..100,
+    ) {
+        let genes = ids(&genes);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut p = plan.clone();
+        if let Some(at) = insert_gene(&mut p, usize::MAX, 4.0, &genes, max, &mut rng) {
+            prop_assert!(plan.len() < max);
+            prop_assert_eq!(p.len(), plan.len() + 1);
+            prop_assert!(genes.contains(&p[at]));
+            prop_assert_eq!(&p[..at], &plan[..at]);
+            prop_assert_eq!(&p[at + 1..], &plan[at..]);
+        } else {
+            prop_assert!(plan.len() >= max);
+        }
+        let mut q = plan.clone();
+        if let Some(at) = delete_gene(&mut q, usize::MAX, 4.0, min, &mut rng) {
+            prop_assert!(plan.len() > min);
+            prop_assert_eq!(&q[..at], &plan[..at]);
+            prop_assert_eq!(&q[at..], &plan[at + 1..]);
+        } else {
+            prop_assert!(plan.len() <= min);
+        }
+    }
+
+    #[test]
+    fn sites_stay_in_range(last in 0usize..500, tail in 0.0f64..100.0, seed in any::<u64>()) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..20 {
+            prop_assert!(draw_site(last, tail, &mut rng) <= last);
+        }
+    }
+}
+
+/// A pure stand-in for the simulator: a plan "executes" while its genes keep ascending; fitness
+/// is the executed length.
+#[derive(Debug)]
+struct Ascending;
+
+impl BatchEvaluator for Ascending {
+    fn evaluate_batch(&mut self, plans: &[Plan]) -> Vec<Evaluation> {
+        plans
+            .iter()
+            .map(|p| {
+                let mut n = 0;
+                while n + 1 < p.len() && p[n + 1] > p[n] {
+                    n += 1;
+                }
+                let executed = (n + usize::from(!p.is_empty())).min(p.len());
+                let stop = (executed < p.len()).then(|| selfplan_proto::Stop {
+                    constraint: selfplan_proto::Constraint::Inapplicable,
+                    module_index: executed as u32,
+                    module: p[executed],
+                    detail: String::new(),
+                });
+                Evaluation {
+                    fitness: executed as f64,
+                    executed: executed as u32,
+                    reached: executed >= 8,
+                    energy: 0.0,
+                    distance: 0.0,
+                    stop,
+                }
+            })
+            .collect()
+    }
+}
+
+fn spec(seed: u64, islands: u32) -> SearchSpec {
+    SearchSpec {
+        seed,
+        islands,
+        ga: GaParams {
+            population: 20,
+            init_max_length: 30,
+            ..GaParams::default()
+        },
+        stop: StopRules {
+            max_generations: Some(60),
+            ..StopRules::default()
+        },
+        migration: MigrationPolicy::default(),
+        genes: ids(&(1..=20).collect::<Vec<_>>()),
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_bits() {
+    for islands in [1, 3] {
+        let a = run_search(&spec(7, islands), &mut Ascending, &mut |_| {
+            Control::Continue
+        })
+        .expect("runs");
+        let b = run_search(&spec(7, islands), &mut Ascending, &mut |_| {
+            Control::Continue
+        })
+        .expect("runs");
+        let (pa, pb) = (a.best.expect("best"), b.best.expect("best"));
+        assert_eq!(pa.plan, pb.plan);
+        assert_eq!(pa.eval.fitness.to_bits(), pb.eval.fitness.to_bits());
+        assert_eq!(a.evaluations, b.evaluations);
+        let c = run_search(&spec(8, islands), &mut Ascending, &mut |_| {
+            Control::Continue
+        })
+        .expect("runs");
+        assert!(c.best.is_some());
+    }
+}
+
+#[test]
+fn the_search_climbs_the_toy_landscape() {
+    let mut s = spec(3, 2);
+    s.stop.max_generations = Some(500);
+    let r = run_search(&s, &mut Ascending, &mut |_| Control::Continue).expect("runs");
+    assert!(
+        r.best.expect("best").eval.reached,
+        "8 ascending genes out of 20 are easy to find"
+    );
+}
+
+#[test]
+fn the_best_fitness_of_an_island_never_decreases() {
+    let mut island = Island::new(0, 5, spec(5, 1).ga, spec(5, 1).genes).expect("island");
+    let mut last = f64::NEG_INFINITY;
+    for _ in 0..40 {
+        let batch = island.batch();
+        let results = Ascending.evaluate_batch(&batch);
+        island.complete(results).expect("sizes match");
+        let best = island.best().expect("best").eval.fitness;
+        assert!(best >= last);
+        last = best;
+        island.breed();
+    }
+}
+
+#[test]
+fn a_batch_of_the_wrong_size_is_refused() {
+    let mut island = Island::new(0, 5, spec(5, 1).ga, spec(5, 1).genes).expect("island");
+    assert!(island.complete(Vec::new()).is_err());
+}
+
+#[test]
+fn bad_parameters_name_the_key() {
+    let ga = GaParams {
+        elitism: 50,
+        population: 40,
+        ..GaParams::default()
+    };
+    let err = Island::new(0, 1, ga, ids(&[1])).expect_err("refused");
+    assert!(err.to_string().contains("elitism"), "{err}");
+    assert!(Island::new(0, 1, GaParams::default(), Vec::new()).is_err());
+}

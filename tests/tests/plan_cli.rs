@@ -1,0 +1,165 @@
+//! `selfplan plan`, `verify`, `inventory` and `filters` run as a user runs them.
+
+use selfplan_e2e::{binary, run, scenario, scratch};
+use std::time::Duration;
+
+const LIMIT: Duration = Duration::from_secs(240);
+
+/// A short walk on a small budget: 3 in forward.
+fn short_walk(s: String) -> String {
+    s.replace("goal_x = 0.6096            # 24 in", "goal_x = 0.0762")
+        .replace("max_generations = 2000", "max_generations = 400")
+        .replace("count = 4", "count = 2")
+}
+
+fn json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("plan file")).expect("JSON")
+}
+
+#[test]
+fn plan_reaches_a_short_goal_and_writes_a_verified_plan() {
+    let dir = scratch("plan-ok");
+    let sc = scenario(&dir, short_walk);
+    let out = dir.join("plan.json");
+    let bin = binary("selfplan");
+    let r = run(
+        &bin,
+        &[
+            "plan",
+            sc.to_str().unwrap_or_default(),
+            "--seed",
+            "3",
+            "--out",
+            "plan.json",
+            "--quiet",
+        ],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(0), "{}\n{}", r.stdout, r.stderr);
+    let v = json(&out);
+    assert_eq!(v["reached"], true);
+    assert_eq!(v["verified"], true);
+    assert_eq!(v["finished"], true);
+    assert_eq!(v["seed"], 3);
+    assert_eq!(v["scenario"]["name"], "walk-24in");
+    assert_eq!(v["scenario"]["sha256"].as_str().map(str::len), Some(64));
+    assert_eq!(v["reduced_inventory"].as_array().map(Vec::len), Some(28));
+    let plan = v["plan"].as_array().expect("plan");
+    let executed = v["executed"].as_u64().expect("executed");
+    assert!(executed >= 1 && executed as usize <= plan.len());
+    for key in [
+        "fitness",
+        "energy",
+        "evaluations",
+        "wall_seconds",
+        "generations",
+    ] {
+        assert!(v[key].is_number(), "{key}");
+    }
+    assert!(
+        r.stdout.contains("script #"),
+        "prints the plan as the paper's Table 2"
+    );
+    let check = run(
+        &bin,
+        &["verify", sc.to_str().unwrap_or_default(), "plan.json"],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(check.code, Some(0), "{}\n{}", check.stdout, check.stderr);
+    assert!(check.stdout.contains("reached true"));
+}
+
+#[test]
+fn plan_without_reaching_exits_1_and_still_writes_the_best() {
+    let dir = scratch("plan-short");
+    let sc = scenario(&dir, |s| {
+        short_walk(s).replace("max_generations = 400", "max_generations = 2")
+    });
+    let bin = binary("selfplan");
+    let r = run(
+        &bin,
+        &[
+            "plan",
+            sc.to_str().unwrap_or_default(),
+            "--out",
+            "p.json",
+            "--quiet",
+        ],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(1), "{}\n{}", r.stdout, r.stderr);
+    let v = json(&dir.join("p.json"));
+    assert_eq!(v["reached"], false);
+    assert_eq!(v["stop_reason"], "generations");
+    let check = run(
+        &bin,
+        &["verify", sc.to_str().unwrap_or_default(), "p.json"],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(check.code, Some(1));
+}
+
+#[test]
+fn the_same_seed_gives_the_same_plan() {
+    let dir = scratch("determinism");
+    let sc = scenario(&dir, |s| {
+        short_walk(s).replace("max_generations = 400", "max_generations = 30")
+    });
+    let bin = binary("selfplan");
+    let mut plans = Vec::new();
+    for (name, threads) in [("a.json", "1"), ("b.json", "2")] {
+        let r = run(
+            &bin,
+            &[
+                "plan",
+                sc.to_str().unwrap_or_default(),
+                "--seed",
+                "9",
+                "--out",
+                name,
+                "--threads",
+                threads,
+                "--quiet",
+            ],
+            &dir,
+            LIMIT,
+        );
+        assert!(matches!(r.code, Some(0 | 1)), "{}", r.stderr);
+        let v = json(&dir.join(name));
+        plans.push((v["plan"].clone(), v["fitness"].as_f64().map(f64::to_bits)));
+    }
+    assert_eq!(plans[0], plans[1]);
+}
+
+#[test]
+fn inventory_and_filters_report_the_paper() {
+    let dir = scratch("listings");
+    let bin = binary("selfplan");
+    let inv = run(&bin, &["inventory"], &dir, LIMIT);
+    assert_eq!(inv.code, Some(0));
+    assert!(inv.stdout.contains("66 modules"));
+    for id in ["001", "016", "610", "051", "923"] {
+        assert!(inv.stdout.lines().any(|l| l.starts_with(id)), "{id}");
+    }
+    let sc = selfplan_e2e::root().join("scenarios/step-5in.toml");
+    let f = run(
+        &bin,
+        &["filters", sc.to_str().unwrap_or_default()],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(f.code, Some(0), "{}", f.stderr);
+    assert!(f.stdout.contains("reduced inventory (28 modules)"));
+    for id in [
+        "901", "902", "910", "911", "912", "922", "923", "051", "052", "055", "056", "501", "610",
+    ] {
+        assert!(
+            f.stdout.lines().any(|l| l.starts_with(id)),
+            "{id} listed as removed"
+        );
+    }
+}
