@@ -18,7 +18,7 @@ fn main() {
     robot.limb_model.hip_yaw.min = -env("YAW", 1.2);
     robot.limb_model.hip_yaw.max = env("YAW", 1.2);
     let at = env("AT", 0.508);
-    let mut cfg = SimConfig::with_goal(at + env("GOAL", 0.15));
+    let mut cfg = SimConfig::with_goal(env("GOALX", 0.65));
     cfg.stability_margin = env("MARGIN", 0.005);
     cfg.fitness.feet_share = env("FEET", 0.8);
     cfg.fitness.laggard_share = env("LAG", 0.5);
@@ -71,6 +71,18 @@ fn main() {
     let mut ev = ThreadedEvaluator::new(&sim, env("THREADS", 1.0) as usize);
     let t0 = std::time::Instant::now();
     let r = run_search(&spec, &mut ev, &mut |_| Control::Continue).expect("search");
+    for i in &r.islands {
+        let b = i.best().expect("b");
+        eprintln!(
+            "island {} best {:.3} exec {} stall {} last-improvement gen {:?} improvements {}",
+            i.id(),
+            b.eval.fitness,
+            b.eval.executed,
+            i.stall(),
+            i.improvements().last().map(|x| x.generation),
+            i.improvements().len()
+        );
+    }
     let b = r.best.expect("best");
     println!(
         "seed {seed}: {:?} gen {} evals {} best {:.3} exec {} reached {} t {:.1}s",

@@ -43,7 +43,8 @@ enum Command {
 
 #[derive(clap::Args, Debug)]
 struct PlanArgs {
-    scenario: PathBuf,
+    /// Scenario file; omitted, the built-in 5 in step (scenarios/step-5in.toml).
+    scenario: Option<PathBuf>,
     /// Master seed; every random stream derives from it.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -179,7 +180,10 @@ fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, Failure> {
 
 fn plan(args: &PlanArgs) -> Result<u8, Failure> {
     let started = Instant::now();
-    let sc = load(&args.scenario)?;
+    let sc = match &args.scenario {
+        Some(path) => load(path)?,
+        None => Scenario::builtin().map_err(bad_input)?,
+    };
     let inv = Inventory::paper();
     let report = apply_filters(&inv, &sc.task, &sc.robot);
     let sim = build_sim(&sc, &inv)?;

@@ -163,6 +163,11 @@ struct ScenarioFile {
     islands: IslandsSpec,
 }
 
+/// Loads the robot file a scenario names (relative path as written), returning the robot and
+/// where it came from.
+pub type RobotLoader<'a> =
+    dyn Fn(&Path) -> Result<(RobotModel, Option<PathBuf>), ScenarioError> + 'a;
+
 /// A loaded, validated scenario.
 #[derive(Clone, Debug)]
 pub struct Scenario {
@@ -187,20 +192,41 @@ impl Scenario {
             path: path.into(),
             source,
         })?;
-        let text = String::from_utf8(bytes.clone()).map_err(|e| ScenarioError::Parse {
+        Scenario::from_bytes(&bytes, path, &|rel| {
+            let rp = path.parent().unwrap_or(Path::new(".")).join(rel);
+            load_robot(&rp).map(|r| (r, Some(rp)))
+        })
+    }
+
+    /// The built-in default: the paper's 5 in step (`scenarios/step-5in.toml`) with the paper's
+    /// robot, compiled into the binary.
+    pub fn builtin() -> Result<Scenario, ScenarioError> {
+        const SCENARIO: &str = include_str!("../../scenarios/step-5in.toml");
+        const ROBOT: &str = include_str!("../../robots/paper-robot.toml");
+        let label = Path::new("<built-in>/scenarios/step-5in.toml");
+        Scenario::from_bytes(SCENARIO.as_bytes(), label, &|_| {
+            let rp = Path::new("<built-in>/robots/paper-robot.toml");
+            parse_robot(ROBOT, rp).map(|r| (r, Some(rp.to_path_buf())))
+        })
+    }
+
+    /// Parses and validates scenario text; `robot` loads the robot file the scenario names.
+    pub fn from_bytes(
+        bytes: &[u8],
+        path: &Path,
+        robot: &RobotLoader<'_>,
+    ) -> Result<Scenario, ScenarioError> {
+        let text = std::str::from_utf8(bytes).map_err(|e| ScenarioError::Parse {
             path: path.into(),
             message: format!("not UTF-8: {e}"),
         })?;
-        let file: ScenarioFile = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: path.into(),
             message: e.to_string(),
         })?;
-        let sha256 = hex(&Sha256::digest(&bytes));
+        let sha256 = hex(&Sha256::digest(bytes));
         let (robot, robot_path) = match &file.robot {
-            Some(rel) => {
-                let rp = path.parent().unwrap_or(Path::new(".")).join(rel);
-                (load_robot(&rp)?, Some(rp))
-            }
+            Some(rel) => robot(rel)?,
             None => (RobotModel::paper(), None),
         };
         let mut steps = file.terrain.step.clone();
@@ -238,7 +264,12 @@ pub fn load_robot(path: &Path) -> Result<RobotModel, ScenarioError> {
         path: path.into(),
         source,
     })?;
-    let robot: RobotModel = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+    parse_robot(&text, path)
+}
+
+/// Parses and validates robot text (`path` names it in errors).
+pub fn parse_robot(text: &str, path: &Path) -> Result<RobotModel, ScenarioError> {
+    let robot: RobotModel = toml::from_str(text).map_err(|e| ScenarioError::Parse {
         path: path.into(),
         message: e.to_string(),
     })?;
@@ -352,19 +383,19 @@ fn validate_scenario(
                     ),
                 ));
             }
-            if let Some(run) = prev.run {
-                if s.at < prev.at + run - 1e-9 {
-                    return Err(v.err(
-                        key("at"),
-                        s.at,
-                        format!(
-                            "lies on the tread of terrain.step[{}] (at {} + run {})",
-                            i - 1,
-                            prev.at,
-                            run
-                        ),
-                    ));
-                }
+            if let Some(run) = prev.run
+                && s.at < prev.at + run - 1e-9
+            {
+                return Err(v.err(
+                    key("at"),
+                    s.at,
+                    format!(
+                        "lies on the tread of terrain.step[{}] (at {} + run {})",
+                        i - 1,
+                        prev.at,
+                        run
+                    ),
+                ));
             }
         }
     }

@@ -378,30 +378,20 @@ impl Island {
     }
 
     fn update_best(&mut self) {
-        let top = self.members.iter().reduce(|a, b| {
-            if b.eval.fitness > a.eval.fitness {
-                b
-            } else {
-                a
-            }
-        });
-        let Some(top) = top else { return };
-        let better = self
-            .best
-            .as_ref()
-            .is_none_or(|b| top.eval.fitness > b.eval.fitness);
-        if better {
-            self.improvements.push(Improvement {
-                generation: self.generation,
-                evaluations: self.evaluations,
-                old: self.best.clone(),
-                new: top.clone(),
-            });
-            self.best = Some(top.clone());
-            self.stall = 0;
+        if self.top_improves() {
+            self.record_best();
         } else {
             self.stall += 1;
         }
+    }
+
+    /// Whether the fittest member beats the best so far.
+    fn top_improves(&self) -> bool {
+        self.top().is_some_and(|top| {
+            self.best
+                .as_ref()
+                .is_none_or(|b| top.eval.fitness > b.eval.fitness)
+        })
     }
 
     /// Breeds the coming generation from the current one: tournament selection, crossover,
@@ -449,32 +439,28 @@ impl Island {
                     plan.len()
                 };
                 let p = self.params;
-                if self.rng.random_bool(p.mutation_rate) {
-                    if let Some(at) =
-                        mutate(&mut plan, last, p.tail_mean, &self.genes, &mut self.rng)
-                    {
-                        kept = kept.min(at);
-                    }
-                }
-                if self.rng.random_bool(p.insert_rate) {
-                    if let Some(at) = insert_gene(
-                        &mut plan,
-                        last,
-                        p.tail_mean,
-                        &self.genes,
-                        p.max_length,
-                        &mut self.rng,
-                    ) {
-                        kept = kept.min(at);
-                    }
-                }
-                if self.rng.random_bool(p.delete_rate) {
-                    if let Some(at) =
-                        delete_gene(&mut plan, last, p.tail_mean, p.min_length, &mut self.rng)
-                    {
-                        kept = kept.min(at);
-                    }
-                }
+                let rng = &mut self.rng;
+                let sites = [
+                    rng.random_bool(p.mutation_rate)
+                        .then(|| mutate(&mut plan, last, p.tail_mean, &self.genes, rng))
+                        .flatten(),
+                    rng.random_bool(p.insert_rate)
+                        .then(|| {
+                            insert_gene(
+                                &mut plan,
+                                last,
+                                p.tail_mean,
+                                &self.genes,
+                                p.max_length,
+                                rng,
+                            )
+                        })
+                        .flatten(),
+                    rng.random_bool(p.delete_rate)
+                        .then(|| delete_gene(&mut plan, last, p.tail_mean, p.min_length, rng))
+                        .flatten(),
+                ];
+                kept = sites.into_iter().flatten().fold(kept, usize::min);
                 let known = inherited(head, kept);
                 pending.push(Pending { plan, known });
             }
@@ -518,28 +504,33 @@ impl Island {
     }
 
     fn update_best_after_migration(&mut self) {
-        let top = self.members.iter().reduce(|a, b| {
+        if self.top_improves() {
+            self.record_best();
+        }
+    }
+
+    /// The fittest current member (ties go to the first).
+    fn top(&self) -> Option<&Member> {
+        self.members.iter().reduce(|a, b| {
             if b.eval.fitness > a.eval.fitness {
                 b
             } else {
                 a
             }
-        });
-        if let Some(top) = top {
-            if self
-                .best
-                .as_ref()
-                .is_none_or(|b| top.eval.fitness > b.eval.fitness)
-            {
-                self.improvements.push(Improvement {
-                    generation: self.generation,
-                    evaluations: self.evaluations,
-                    old: self.best.clone(),
-                    new: top.clone(),
-                });
-                self.best = Some(top.clone());
-                self.stall = 0;
-            }
+        })
+    }
+
+    /// Makes the current top member the best, recording the improvement.
+    fn record_best(&mut self) {
+        if let Some(top) = self.top().cloned() {
+            self.improvements.push(Improvement {
+                generation: self.generation,
+                evaluations: self.evaluations,
+                old: self.best.take(),
+                new: top.clone(),
+            });
+            self.best = Some(top);
+            self.stall = 0;
         }
     }
 

@@ -85,7 +85,7 @@ impl Default for MigrationPolicy {
 impl MigrationPolicy {
     /// Whether islands migrate after completing `generation`.
     pub fn due(&self, generation: u64) -> bool {
-        self.interval > 0 && generation > 0 && generation % self.interval == 0
+        self.interval > 0 && generation > 0 && generation.is_multiple_of(self.interval)
     }
 }
 

@@ -159,7 +159,7 @@ impl RobotModel {
         let arm = |id: u8, y: f64| LimbMount {
             id,
             role: LimbRole::Manipulator,
-            mount: [-1.0 * IN, y, 2.0 * IN + 0.01],
+            mount: [-IN, y, 2.0 * IN + 0.01],
             home: [0.08, 0.0, 0.0],
             outward: Some([1.0, 0.0]),
         };
@@ -195,7 +195,7 @@ impl RobotModel {
                 leg(3, -4.0 * IN, 2.0 * IN),
                 leg(4, -4.0 * IN, -2.0 * IN),
                 arm(5, 1.0 * IN),
-                arm(6, -1.0 * IN),
+                arm(6, -IN),
             ],
         }
     }

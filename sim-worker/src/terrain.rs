@@ -48,16 +48,16 @@ impl Terrain {
         // Levels to return to after a bounded tread: (x where it ends, level to return to).
         let mut pending: Option<(f64, f64)> = None;
         for s in steps {
-            if let Some((end, back)) = pending.take() {
-                if s.at > end + 1e-9 {
-                    segments.push(Segment {
-                        x0: x,
-                        x1: end,
-                        z: level,
-                    });
-                    x = end;
-                    level = back;
-                }
+            if let Some((end, back)) = pending.take()
+                && s.at > end + 1e-9
+            {
+                segments.push(Segment {
+                    x0: x,
+                    x1: end,
+                    z: level,
+                });
+                x = end;
+                level = back;
             }
             segments.push(Segment {
                 x0: x,

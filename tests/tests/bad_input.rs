@@ -83,5 +83,5 @@ fn missing_files_and_bad_plans_exit_2() {
         &dir,
         &["no/such/dir"],
     );
-    expect_2(&["plan"], &dir, &[]);
+    expect_2(&["plan", "--seed", "x"], &dir, &["--seed"]);
 }
