@@ -41,13 +41,19 @@ pub struct GaParams {
     /// Mean distance (modules) before the active end at which half of the cuts and mutations
     /// fall (see [`crate::ops::draw_site`]); 0 draws every site uniformly, as the paper does.
     pub tail_mean: f64,
+    /// Generations without improvement after which the island starts again from random plans
+    /// (its best so far is kept as the record); 0 never restarts.
+    pub restart_after: u64,
+    /// The gain in fitness that counts as progress for `restart_after` (smaller gains, such as
+    /// saving a little energy on the same moves, do not).
+    pub restart_min_gain: f64,
 }
 
 impl Default for GaParams {
     fn default() -> Self {
         GaParams {
             population: 40,
-            tournament: 3,
+            tournament: 5,
             crossover_rate: 0.9,
             mutation_rate: 0.5,
             insert_rate: 0.2,
@@ -58,7 +64,9 @@ impl Default for GaParams {
             init_min_length: 20,
             init_max_length: 200,
             focus: true,
-            tail_mean: 8.0,
+            tail_mean: 3.0,
+            restart_after: 150,
+            restart_min_gain: 0.1,
         }
     }
 }
@@ -131,6 +139,20 @@ impl GaParams {
                 "tournament",
                 self.tournament.to_string(),
                 "must be at least 1",
+            );
+        }
+        if !(self.restart_min_gain.is_finite() && self.restart_min_gain >= 0.0) {
+            return bad(
+                "restart_min_gain",
+                self.restart_min_gain.to_string(),
+                "must be a finite number >= 0",
+            );
+        }
+        if !(self.tail_mean.is_finite() && self.tail_mean >= 0.0) {
+            return bad(
+                "tail_mean",
+                self.tail_mean.to_string(),
+                "must be a finite number >= 0",
             );
         }
         if !(0.0..=1.0).contains(&self.crossover_rate) {
@@ -226,6 +248,13 @@ pub struct Island {
     best: Option<Member>,
     stall: u64,
     improvements: Vec<Improvement>,
+    /// The initial-population stream, also used by restarts.
+    init: ChaCha8Rng,
+    restarts: u64,
+    /// Best fitness and stall since the last restart.
+    lineage_best: f64,
+    lineage_stall: u64,
+    restarted_at: u64,
 }
 
 impl Island {
@@ -265,6 +294,11 @@ impl Island {
             best: None,
             stall: 0,
             improvements: Vec::new(),
+            init,
+            restarts: 0,
+            lineage_best: f64::NEG_INFINITY,
+            lineage_stall: 0,
+            restarted_at: 0,
         })
     }
 
@@ -383,6 +417,15 @@ impl Island {
         } else {
             self.stall += 1;
         }
+        let top = self.top().map_or(f64::NEG_INFINITY, |m| m.eval.fitness);
+        if top > self.lineage_best + self.params.restart_min_gain
+            || self.lineage_best == f64::NEG_INFINITY
+        {
+            self.lineage_best = top;
+            self.lineage_stall = 0;
+        } else {
+            self.lineage_stall += 1;
+        }
     }
 
     /// Whether the fittest member beats the best so far.
@@ -397,6 +440,10 @@ impl Island {
     /// Breeds the coming generation from the current one: tournament selection, crossover,
     /// mutation. The elites are kept by [`Island::complete`].
     pub fn breed(&mut self) {
+        if self.params.restart_after > 0 && self.lineage_stall >= self.params.restart_after {
+            self.restart();
+            return;
+        }
         let fitness: Vec<f64> = self.members.iter().map(|m| m.eval.fitness).collect();
         let want = self
             .params
@@ -468,6 +515,34 @@ impl Island {
         self.pending = pending;
     }
 
+    /// Starts again from random plans: the coming generation is random and the current members
+    /// are dropped (no elites survive), so the island leaves the local optimum it was stuck in.
+    /// The best so far stays on record.
+    fn restart(&mut self) {
+        let p = self.params;
+        self.members.clear();
+        self.pending = (0..p.population)
+            .map(|_| Pending {
+                plan: random_plan(
+                    &self.genes,
+                    p.init_min_length,
+                    p.init_max_length,
+                    &mut self.init,
+                ),
+                known: None,
+            })
+            .collect();
+        self.lineage_best = f64::NEG_INFINITY;
+        self.lineage_stall = 0;
+        self.restarts += 1;
+        self.restarted_at = self.generation;
+    }
+
+    /// How many times the island started again (see [`GaParams::restart_after`]).
+    pub fn restarts(&self) -> u64 {
+        self.restarts
+    }
+
     /// The last position worth cutting or mutating in a member's plan (see [`GaParams::focus`]).
     fn active(&self, m: &Member) -> usize {
         if !self.params.focus {
@@ -480,7 +555,12 @@ impl Island {
     }
 
     /// Receives a migrant: it replaces the worst member if it is fitter. Returns whether it did.
+    /// An island that restarted takes no migrants until its new lineage has had `restart_after`
+    /// generations of its own (else its neighbours' local optimum would take it over at once).
     pub fn immigrate(&mut self, migrant: Member) -> bool {
+        if self.restarts > 0 && self.generation < self.restarted_at + self.params.restart_after {
+            return false;
+        }
         let worst = self
             .members
             .iter()
