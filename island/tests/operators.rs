@@ -233,3 +233,79 @@ fn bad_parameters_name_the_key() {
     assert!(err.to_string().contains("elitism"), "{err}");
     assert!(Island::new(0, 1, GaParams::default(), Vec::new()).is_err());
 }
+
+/// Every plan scores the same: the island can only stall.
+#[derive(Debug)]
+struct Flat;
+
+impl BatchEvaluator for Flat {
+    fn evaluate_batch(&mut self, plans: &[Plan]) -> Vec<Evaluation> {
+        plans
+            .iter()
+            .map(|_| Evaluation {
+                fitness: 1.0,
+                executed: 0,
+                reached: false,
+                energy: 0.0,
+                distance: 1.0,
+                stop: None,
+            })
+            .collect()
+    }
+}
+
+#[test]
+fn a_stalled_island_restarts_and_takes_no_migrants_meanwhile() {
+    let ga = GaParams {
+        population: 10,
+        restart_after: 5,
+        ..GaParams::default()
+    };
+    let mut island = Island::new(0, 1, ga, ids(&[1, 2, 3])).expect("island");
+    let mut generations = 0;
+    while island.restarts() == 0 && generations < 50 {
+        let batch = island.batch();
+        island
+            .complete(Flat.evaluate_batch(&batch))
+            .expect("sizes match");
+        island.breed();
+        generations += 1;
+    }
+    assert_eq!(island.restarts(), 1);
+    assert_eq!(
+        generations, 6,
+        "first generation sets the lineage's best, five more stall"
+    );
+    // A restart draws a whole new population: every plan needs simulating.
+    assert_eq!(island.batch().len(), 10);
+    let batch = island.batch();
+    island
+        .complete(Flat.evaluate_batch(&batch))
+        .expect("sizes match");
+    let migrant = selfplan_island::Member {
+        plan: ids(&[1]),
+        eval: Evaluation {
+            fitness: 9.0,
+            ..Flat.evaluate_batch(&[ids(&[1])])[0].clone()
+        },
+    };
+    assert!(
+        !island.immigrate(migrant.clone()),
+        "quarantined after a restart"
+    );
+    let never = GaParams {
+        population: 10,
+        restart_after: 0,
+        ..GaParams::default()
+    };
+    let mut other = Island::new(1, 1, never, ids(&[1, 2, 3])).expect("island");
+    let batch = other.batch();
+    other
+        .complete(Flat.evaluate_batch(&batch))
+        .expect("sizes match");
+    assert!(
+        other.immigrate(migrant),
+        "a better migrant replaces the worst"
+    );
+    assert_eq!(other.best().map(|b| b.eval.fitness), Some(9.0));
+}
