@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// Why a scenario or robot file cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read {
         path: PathBuf,
         source: std::io::Error,
@@ -225,13 +225,14 @@ impl Scenario {
             message: e.to_string(),
         })?;
         let sha256 = hex(&Sha256::digest(bytes));
+        // The scenario's own keys first, then the robot file it names.
+        let mut steps = file.terrain.step.clone();
+        let v = Validator { path };
+        validate_scenario(&v, &file, &mut steps)?;
         let (robot, robot_path) = match &file.robot {
             Some(rel) => robot(rel)?,
             None => (RobotModel::paper(), None),
         };
-        let mut steps = file.terrain.step.clone();
-        let v = Validator { path };
-        validate_scenario(&v, &file, &mut steps)?;
         let sim = SimConfig {
             increments: file.increments,
             energy: file.energy,
