@@ -163,3 +163,46 @@ fn inventory_and_filters_report_the_paper() {
         );
     }
 }
+
+#[test]
+fn sigint_writes_the_best_plan_so_far_marked_unfinished() {
+    let dir = scratch("sigint");
+    let sc = selfplan_e2e::root().join("scenarios/stairs-4x4in.toml");
+    let bin = binary("selfplan");
+    let mut child = std::process::Command::new(&bin)
+        .args([
+            "plan",
+            sc.to_str().unwrap_or_default(),
+            "--out",
+            "p.json",
+            "--quiet",
+        ])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn");
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = child.id().to_string();
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .expect("kill");
+    assert!(sent.success());
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no exit within 60 s of SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(status.code(), Some(1));
+    let v = json(&dir.join("p.json"));
+    assert_eq!(v["finished"], false);
+    assert_eq!(v["stop_reason"], "interrupted");
+    assert!(v["plan"].as_array().is_some_and(|p| !p.is_empty()));
+}
