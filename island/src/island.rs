@@ -554,6 +554,33 @@ impl Island {
         }
     }
 
+    /// Checks a migrant as any received plan is checked (see [`selfplan_proto::check_plan`]): ids
+    /// within this island's reduced inventory, length within bounds, finite fitness.
+    pub fn check_migrant(&self, m: &Member) -> Result<(), selfplan_proto::Refusal> {
+        let genes: Vec<u16> = m.plan.iter().map(|g| g.get()).collect();
+        let header = selfplan_proto::PlanHeader::new(
+            selfplan_proto::MessageKind::Migrant,
+            0,
+            0,
+            self.generation,
+            m.eval.fitness,
+            m.eval.executed,
+            &genes,
+        );
+        let rules = selfplan_proto::PlanRules::new(
+            0,
+            self.genes.clone(),
+            self.params.min_length,
+            self.params.max_length,
+        );
+        selfplan_proto::check_plan(
+            &header,
+            &genes,
+            selfplan_proto::MessageKind::Migrant,
+            &rules,
+        )
+    }
+
     /// Receives a migrant: it replaces the worst member if it is fitter. Returns whether it did.
     /// An island that restarted takes no migrants until its new lineage has had `restart_after`
     /// generations of its own (else its neighbours' local optimum would take it over at once).

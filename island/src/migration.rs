@@ -96,7 +96,12 @@ pub struct Delivery {
     pub to: u32,
     pub generation: u64,
     pub fitness: f64,
+    /// [`selfplan_proto::plan_hash`] of the migrant's genes.
+    pub plan_hash: u64,
     pub accepted: bool,
+    /// Why it was not accepted: a [`selfplan_proto::Refusal`]'s name, or `not_better` when it was
+    /// valid but no fitter than the destination's worst member.
+    pub reason: Option<String>,
 }
 
 /// Exchanges migrants among `islands` (index = island id) at a barrier: every island's emigrants
@@ -114,14 +119,20 @@ pub fn migrate(islands: &mut [Island], policy: &MigrationPolicy) -> Vec<Delivery
             for m in &outgoing[from as usize] {
                 let island = &mut islands[to as usize];
                 let generation = island.generation();
-                let fitness = m.eval.fitness;
-                let accepted = island.immigrate(m.clone());
+                let genes: Vec<u16> = m.plan.iter().map(|g| g.get()).collect();
+                let (accepted, reason) = match island.check_migrant(m) {
+                    Err(refusal) => (false, Some(refusal.name().to_string())),
+                    Ok(()) if island.immigrate(m.clone()) => (true, None),
+                    Ok(()) => (false, Some("not_better".to_string())),
+                };
                 deliveries.push(Delivery {
                     from,
                     to,
                     generation,
-                    fitness,
+                    fitness: m.eval.fitness,
+                    plan_hash: selfplan_proto::plan_hash(&genes),
                     accepted,
+                    reason,
                 });
             }
         }

@@ -309,3 +309,78 @@ fn a_stalled_island_restarts_and_takes_no_migrants_meanwhile() {
     );
     assert_eq!(other.best().map(|b| b.eval.fitness), Some(9.0));
 }
+
+#[test]
+fn ring_migration_delivers_each_migrant_to_the_successor_once() {
+    let ga = GaParams {
+        population: 10,
+        init_max_length: 30,
+        ..GaParams::default()
+    };
+    let genes = ids(&(1..=20).collect::<Vec<_>>());
+    let mut islands: Vec<Island> = (0..3)
+        .map(|i| Island::new(i, 4, ga, genes.clone()).expect("island"))
+        .collect();
+    for island in &mut islands {
+        let batch = island.batch();
+        island
+            .complete(Ascending.evaluate_batch(&batch))
+            .expect("sizes match");
+    }
+    let before: Vec<f64> = islands
+        .iter()
+        .map(|i| i.best().map_or(0.0, |b| b.eval.fitness))
+        .collect();
+    let policy = MigrationPolicy {
+        count: 2,
+        ..MigrationPolicy::default()
+    };
+    let log = selfplan_island::migrate(&mut islands, &policy);
+    assert_eq!(log.len(), 6);
+    for from in 0..3u32 {
+        let sent: Vec<_> = log.iter().filter(|d| d.from == from).collect();
+        assert_eq!(sent.len(), 2);
+        assert!(sent.iter().all(|d| d.to == (from + 1) % 3));
+    }
+    for d in &log {
+        assert_eq!(d.accepted, d.reason.is_none());
+    }
+    for (i, island) in islands.iter().enumerate() {
+        assert!(
+            island.best().map_or(0.0, |b| b.eval.fitness) >= before[i],
+            "best never decreases"
+        );
+    }
+}
+
+#[test]
+fn malformed_migrants_are_refused_with_a_reason() {
+    let ga = GaParams {
+        population: 10,
+        max_length: 40,
+        init_max_length: 30,
+        ..GaParams::default()
+    };
+    let mut island = Island::new(0, 4, ga, ids(&[1, 2, 3])).expect("island");
+    let batch = island.batch();
+    island
+        .complete(Ascending.evaluate_batch(&batch))
+        .expect("sizes match");
+    let ok = Ascending.evaluate_batch(&[ids(&[1, 2, 3])]).remove(0);
+    let member = |plan: Vec<ModuleId>, fitness: f64| selfplan_island::Member {
+        plan,
+        eval: Evaluation {
+            fitness,
+            ..ok.clone()
+        },
+    };
+    assert_eq!(island.check_migrant(&member(ids(&[1, 2, 3]), 3.0)), Ok(()));
+    let refused = |m| island.check_migrant(&m).map_err(|r| r.name());
+    assert_eq!(refused(member(ids(&[1, 2, 9]), 3.0)), Err("unknown_module"));
+    assert_eq!(
+        refused(member(ids(&[1, 2, 3]), f64::NAN)),
+        Err("non_finite_fitness")
+    );
+    assert_eq!(refused(member(ids(&[1; 41]), 3.0)), Err("length"));
+    assert_eq!(refused(member(Vec::new(), 3.0)), Err("length"));
+}

@@ -1,0 +1,345 @@
+//! Messages of the island system and the checks every received plan passes before it is used.
+//!
+//! A plan travels as a slice of module ids behind a fixed `#[repr(C)]` header (written in place
+//! by the transport, not serialised). Whatever the transport, a receiver runs [`check_plan`]:
+//! protocol version, run id, declared and actual length within bounds, every id in the reduced
+//! inventory, a finite fitness, an executed count within the plan. A refused plan is dropped with
+//! its [`Refusal`] logged and counted; it never reaches a population.
+
+use crate::module::ModuleId;
+use std::fmt;
+
+/// Bumped on any change of a message's layout or meaning.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// What a message carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[repr(u16)]
+pub enum MessageKind {
+    /// An elite plan sent to a neighbour island, with its fitness.
+    #[default]
+    Migrant = 1,
+    /// A plan to evaluate.
+    Evaluate = 2,
+    /// An island's best plan, reported to the coordinator.
+    Best = 3,
+}
+
+/// The fixed header in front of a plan's module ids.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[repr(C)]
+pub struct PlanHeader {
+    pub version: u16,
+    pub kind: u16,
+    /// Sending island.
+    pub island: u32,
+    /// Identifies the run, so that two runs never mix.
+    pub run: u64,
+    pub generation: u64,
+    pub fitness: f64,
+    /// Modules the sender's simulation executed.
+    pub executed: u32,
+    /// Number of module ids that follow.
+    pub len: u32,
+    /// [`plan_hash`] of the ids, for the migration log.
+    pub plan_hash: u64,
+}
+
+impl PlanHeader {
+    /// A header for `genes` with the current protocol version.
+    pub fn new(
+        kind: MessageKind,
+        run: u64,
+        island: u32,
+        generation: u64,
+        fitness: f64,
+        executed: u32,
+        genes: &[u16],
+    ) -> Self {
+        PlanHeader {
+            version: PROTOCOL_VERSION,
+            kind: kind as u16,
+            island,
+            run,
+            generation,
+            fitness,
+            executed,
+            len: u32::try_from(genes.len()).unwrap_or(u32::MAX),
+            plan_hash: plan_hash(genes),
+        }
+    }
+}
+
+/// FNV-1a over the ids' little-endian bytes: a stable name for a plan in logs.
+pub fn plan_hash(genes: &[u16]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for g in genes {
+        for b in g.to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// What a receiver accepts.
+#[derive(Clone, Debug)]
+pub struct PlanRules {
+    pub run: u64,
+    /// The reduced inventory, sorted ascending.
+    pub genes: Vec<ModuleId>,
+    pub min_len: usize,
+    pub max_len: usize,
+}
+
+impl PlanRules {
+    /// Rules for `run` with `genes` (sorted here) and length bounds.
+    pub fn new(run: u64, mut genes: Vec<ModuleId>, min_len: usize, max_len: usize) -> Self {
+        genes.sort_unstable();
+        genes.dedup();
+        PlanRules {
+            run,
+            genes,
+            min_len,
+            max_len,
+        }
+    }
+}
+
+/// Why a received plan was refused.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Refusal {
+    Version { got: u16, want: u16 },
+    Kind { got: u16, want: u16 },
+    Run { got: u64, want: u64 },
+    DeclaredLength { declared: u32, actual: usize },
+    Length { len: usize, min: usize, max: usize },
+    UnknownModule { index: usize, id: u16 },
+    NonFiniteFitness(f64),
+    Executed { executed: u32, len: usize },
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Refusal::Version { got, want } => write!(f, "protocol version {got}, expected {want}"),
+            Refusal::Kind { got, want } => write!(f, "message kind {got}, expected {want}"),
+            Refusal::Run { got, want } => write!(f, "run {got:#x}, expected {want:#x}"),
+            Refusal::DeclaredLength { declared, actual } => {
+                write!(f, "header declares {declared} modules, {actual} arrived")
+            }
+            Refusal::Length { len, min, max } => write!(f, "length {len} outside [{min}, {max}]"),
+            Refusal::UnknownModule { index, id } => {
+                write!(
+                    f,
+                    "module {id:03} at position {index} is not in the reduced inventory"
+                )
+            }
+            Refusal::NonFiniteFitness(x) => write!(f, "fitness {x} is not finite"),
+            Refusal::Executed { executed, len } => {
+                write!(f, "executed {executed} of a plan of {len}")
+            }
+        }
+    }
+}
+
+impl Refusal {
+    /// A short stable name, for counters and logs.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Refusal::Version { .. } => "version",
+            Refusal::Kind { .. } => "kind",
+            Refusal::Run { .. } => "run",
+            Refusal::DeclaredLength { .. } => "declared_length",
+            Refusal::Length { .. } => "length",
+            Refusal::UnknownModule { .. } => "unknown_module",
+            Refusal::NonFiniteFitness(_) => "non_finite_fitness",
+            Refusal::Executed { .. } => "executed",
+        }
+    }
+}
+
+/// Checks a received plan of `kind` against `rules`, in the order the fields are listed.
+pub fn check_plan(
+    header: &PlanHeader,
+    genes: &[u16],
+    kind: MessageKind,
+    rules: &PlanRules,
+) -> Result<(), Refusal> {
+    if header.version != PROTOCOL_VERSION {
+        return Err(Refusal::Version {
+            got: header.version,
+            want: PROTOCOL_VERSION,
+        });
+    }
+    if header.kind != kind as u16 {
+        return Err(Refusal::Kind {
+            got: header.kind,
+            want: kind as u16,
+        });
+    }
+    if header.run != rules.run {
+        return Err(Refusal::Run {
+            got: header.run,
+            want: rules.run,
+        });
+    }
+    if header.len as usize != genes.len() {
+        return Err(Refusal::DeclaredLength {
+            declared: header.len,
+            actual: genes.len(),
+        });
+    }
+    if genes.len() < rules.min_len || genes.len() > rules.max_len {
+        return Err(Refusal::Length {
+            len: genes.len(),
+            min: rules.min_len,
+            max: rules.max_len,
+        });
+    }
+    if let Some((index, &id)) = genes
+        .iter()
+        .enumerate()
+        .find(|(_, g)| rules.genes.binary_search(&ModuleId(**g)).is_err())
+    {
+        return Err(Refusal::UnknownModule { index, id });
+    }
+    if !header.fitness.is_finite() {
+        return Err(Refusal::NonFiniteFitness(header.fitness));
+    }
+    if header.executed as usize > genes.len() {
+        return Err(Refusal::Executed {
+            executed: header.executed,
+            len: genes.len(),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const GENES: [u16; 6] = [1, 2, 101, 201, 301, 410];
+
+    fn rules() -> PlanRules {
+        PlanRules::new(0xfeed, GENES.iter().copied().map(ModuleId).collect(), 1, 50)
+    }
+
+    fn good(genes: &[u16]) -> PlanHeader {
+        PlanHeader::new(
+            MessageKind::Migrant,
+            0xfeed,
+            3,
+            40,
+            12.5,
+            genes.len() as u32 / 2,
+            genes,
+        )
+    }
+
+    #[test]
+    fn malformed_migrants_are_refused_with_a_reason() {
+        let genes = [1u16, 101, 2, 410];
+        let r = rules();
+        assert_eq!(
+            check_plan(&good(&genes), &genes, MessageKind::Migrant, &r),
+            Ok(())
+        );
+        let cases: Vec<(PlanHeader, Vec<u16>, &str)> = vec![
+            (
+                PlanHeader {
+                    version: 9,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "version",
+            ),
+            (
+                PlanHeader {
+                    kind: MessageKind::Best as u16,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "kind",
+            ),
+            (
+                PlanHeader {
+                    run: 1,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "run",
+            ),
+            (
+                PlanHeader {
+                    len: 7,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "declared_length",
+            ),
+            (good(&[]), vec![], "length"),
+            (good(&[1; 51]), vec![1; 51], "length"),
+            (good(&[1, 999]), vec![1, 999], "unknown_module"),
+            (
+                PlanHeader {
+                    fitness: f64::NAN,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "non_finite_fitness",
+            ),
+            (
+                PlanHeader {
+                    fitness: f64::INFINITY,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "non_finite_fitness",
+            ),
+            (
+                PlanHeader {
+                    executed: 5,
+                    ..good(&genes)
+                },
+                genes.to_vec(),
+                "executed",
+            ),
+        ];
+        for (h, g, want) in cases {
+            let err = check_plan(&h, &g, MessageKind::Migrant, &r).expect_err(want);
+            assert_eq!(err.name(), want, "{err}");
+            assert!(!err.to_string().is_empty());
+        }
+    }
+
+    #[test]
+    fn the_plan_hash_is_stable_and_order_sensitive() {
+        assert_eq!(plan_hash(&[]), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(plan_hash(&[1, 2]), plan_hash(&[1, 2]));
+        assert_ne!(plan_hash(&[1, 2]), plan_hash(&[2, 1]));
+    }
+
+    proptest! {
+        #[test]
+        fn valid_plans_pass(idx in proptest::collection::vec(0usize..GENES.len(), 1..50), fitness in -1e6f64..1e6) {
+            let genes: Vec<u16> = idx.iter().map(|&i| GENES[i]).collect();
+            let h = PlanHeader { fitness, ..good(&genes) };
+            prop_assert_eq!(check_plan(&h, &genes, MessageKind::Migrant, &rules()), Ok(()));
+        }
+
+        #[test]
+        fn one_foreign_id_is_always_refused(
+            idx in proptest::collection::vec(0usize..GENES.len(), 1..50), at in any::<prop::sample::Index>(), id in 0u16..1000,
+        ) {
+            prop_assume!(!GENES.contains(&id));
+            let mut genes: Vec<u16> = idx.iter().map(|&i| GENES[i]).collect();
+            let at = at.index(genes.len());
+            genes[at] = id;
+            let h = good(&genes);
+            prop_assert_eq!(check_plan(&h, &genes, MessageKind::Migrant, &rules()), Err(Refusal::UnknownModule { index: at, id }));
+        }
+    }
+}
