@@ -396,19 +396,7 @@ impl Island {
     }
 
     fn elites(&self) -> Vec<Member> {
-        let mut order: Vec<usize> = (0..self.members.len()).collect();
-        order.sort_by(|&a, &b| {
-            self.members[b]
-                .eval
-                .fitness
-                .total_cmp(&self.members[a].eval.fitness)
-                .then(a.cmp(&b))
-        });
-        order
-            .into_iter()
-            .take(self.params.elitism)
-            .map(|i| self.members[i].clone())
-            .collect()
+        self.emigrants(self.params.elitism)
     }
 
     fn update_best(&mut self) {
