@@ -46,7 +46,7 @@ fn load_err(path: &Path) -> String {
 
 #[test]
 fn shipped_scenarios_load_and_start() {
-    for name in ["step-5in", "walk-24in", "stairs-4x4in"] {
+    for name in ["step-5in", "step-5in-paper-ga", "walk-24in", "stairs-4x4in"] {
         let sc = Scenario::load(&root().join(format!("scenarios/{name}.toml"))).expect(name);
         assert_eq!(sc.name, name);
         assert_eq!(sc.sha256.len(), 64);
