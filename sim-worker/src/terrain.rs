@@ -51,13 +51,7 @@ impl Terrain {
             if let Some((end, back)) = pending.take()
                 && s.at > end + 1e-9
             {
-                segments.push(Segment {
-                    x0: x,
-                    x1: end,
-                    z: level,
-                });
-                x = end;
-                level = back;
+                end_tread(&mut segments, &mut x, &mut level, end, back);
             }
             segments.push(Segment {
                 x0: x,
@@ -72,13 +66,7 @@ impl Terrain {
             }
         }
         if let Some((end, back)) = pending {
-            segments.push(Segment {
-                x0: x,
-                x1: end,
-                z: level,
-            });
-            x = end;
-            level = back;
+            end_tread(&mut segments, &mut x, &mut level, end, back);
         }
         segments.push(Segment {
             x0: x,
@@ -140,6 +128,17 @@ impl Terrain {
             .filter(move |(_, _, s)| s.x1 > lo && s.x0 <= hi && s.z > z_min)
             .map(|(p, c, _)| (p, c))
     }
+}
+
+/// Closes the tread running from `x` at `level` at `end`; the terrain drops back to `back`.
+fn end_tread(segments: &mut Vec<Segment>, x: &mut f64, level: &mut f64, end: f64, back: f64) {
+    segments.push(Segment {
+        x0: *x,
+        x1: end,
+        z: *level,
+    });
+    *x = end;
+    *level = back;
 }
 
 #[cfg(test)]
