@@ -68,11 +68,16 @@ pub fn run_search(
         .collect::<Result<Vec<_>, _>>()?;
     let reason = loop {
         // One generation of every island, evaluated as one batch.
-        let batches: Vec<Vec<Plan>> = islands.iter().map(Island::batch).collect();
-        let all: Vec<Plan> = batches.iter().flatten().cloned().collect();
+        let mut sizes = Vec::with_capacity(islands.len());
+        let mut all: Vec<Plan> = Vec::new();
+        for island in &islands {
+            let batch = island.batch();
+            sizes.push(batch.len());
+            all.extend(batch);
+        }
         let mut results = evaluator.evaluate_batch(&all).into_iter();
-        for (island, batch) in islands.iter_mut().zip(&batches) {
-            let mine: Vec<Evaluation> = results.by_ref().take(batch.len()).collect();
+        for (island, size) in islands.iter_mut().zip(sizes) {
+            let mine: Vec<Evaluation> = results.by_ref().take(size).collect();
             island.complete(mine)?;
         }
         let generation = islands[0].generation();

@@ -149,6 +149,22 @@ impl BatchEvaluator for Ascending {
     }
 }
 
+/// An island after its first generation, evaluated by `evaluator`.
+fn evaluated(
+    id: u32,
+    seed: u64,
+    ga: GaParams,
+    genes: Vec<ModuleId>,
+    evaluator: &mut dyn BatchEvaluator,
+) -> Island {
+    let mut island = Island::new(id, seed, ga, genes).expect("island");
+    let batch = island.batch();
+    island
+        .complete(evaluator.evaluate_batch(&batch))
+        .expect("sizes match");
+    island
+}
+
 fn spec(seed: u64, islands: u32) -> SearchSpec {
     SearchSpec {
         seed,
@@ -298,11 +314,7 @@ fn a_stalled_island_restarts_and_takes_no_migrants_meanwhile() {
         restart_after: 0,
         ..GaParams::default()
     };
-    let mut other = Island::new(1, 1, never, ids(&[1, 2, 3])).expect("island");
-    let batch = other.batch();
-    other
-        .complete(Flat.evaluate_batch(&batch))
-        .expect("sizes match");
+    let mut other = evaluated(1, 1, never, ids(&[1, 2, 3]), &mut Flat);
     assert!(
         other.immigrate(migrant),
         "a better migrant replaces the worst"
@@ -319,14 +331,8 @@ fn ring_migration_delivers_each_migrant_to_the_successor_once() {
     };
     let genes = ids(&(1..=20).collect::<Vec<_>>());
     let mut islands: Vec<Island> = (0..3)
-        .map(|i| Island::new(i, 4, ga, genes.clone()).expect("island"))
+        .map(|i| evaluated(i, 4, ga, genes.clone(), &mut Ascending))
         .collect();
-    for island in &mut islands {
-        let batch = island.batch();
-        island
-            .complete(Ascending.evaluate_batch(&batch))
-            .expect("sizes match");
-    }
     let before: Vec<f64> = islands
         .iter()
         .map(|i| i.best().map_or(0.0, |b| b.eval.fitness))
@@ -361,11 +367,7 @@ fn malformed_migrants_are_refused_with_a_reason() {
         init_max_length: 30,
         ..GaParams::default()
     };
-    let mut island = Island::new(0, 4, ga, ids(&[1, 2, 3])).expect("island");
-    let batch = island.batch();
-    island
-        .complete(Ascending.evaluate_batch(&batch))
-        .expect("sizes match");
+    let island = evaluated(0, 4, ga, ids(&[1, 2, 3]), &mut Ascending);
     let ok = Ascending.evaluate_batch(&[ids(&[1, 2, 3])]).remove(0);
     let member = |plan: Vec<ModuleId>, fitness: f64| selfplan_island::Member {
         plan,

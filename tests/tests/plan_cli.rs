@@ -1,6 +1,6 @@
 //! `selfplan plan`, `verify`, `inventory` and `filters` run as a user runs them.
 
-use selfplan_e2e::{binary, run, scenario, scratch};
+use selfplan_e2e::{Run, binary, run, scenario, scratch};
 use std::time::Duration;
 
 const LIMIT: Duration = Duration::from_secs(240);
@@ -12,6 +12,13 @@ fn short_walk(s: String) -> String {
         .replace("count = 4", "count = 2")
 }
 
+/// `selfplan SUBCOMMAND SCENARIO ARGS...` in `dir`, bounded by `LIMIT`.
+fn selfplan(dir: &std::path::Path, subcommand: &str, sc: &std::path::Path, args: &[&str]) -> Run {
+    let mut all = vec![subcommand, sc.to_str().unwrap_or_default()];
+    all.extend_from_slice(args);
+    run(&binary("selfplan"), &all, dir, LIMIT)
+}
+
 fn json(path: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("plan file")).expect("JSON")
 }
@@ -21,20 +28,11 @@ fn plan_reaches_a_short_goal_and_writes_a_verified_plan() {
     let dir = scratch("plan-ok");
     let sc = scenario(&dir, short_walk);
     let out = dir.join("plan.json");
-    let bin = binary("selfplan");
-    let r = run(
-        &bin,
-        &[
-            "plan",
-            sc.to_str().unwrap_or_default(),
-            "--seed",
-            "3",
-            "--out",
-            "plan.json",
-            "--quiet",
-        ],
+    let r = selfplan(
         &dir,
-        LIMIT,
+        "plan",
+        &sc,
+        &["--seed", "3", "--out", "plan.json", "--quiet"],
     );
     assert_eq!(r.code, Some(0), "{}\n{}", r.stdout, r.stderr);
     let v = json(&out);
@@ -61,12 +59,7 @@ fn plan_reaches_a_short_goal_and_writes_a_verified_plan() {
         r.stdout.contains("script #"),
         "prints the plan as the paper's Table 2"
     );
-    let check = run(
-        &bin,
-        &["verify", sc.to_str().unwrap_or_default(), "plan.json"],
-        &dir,
-        LIMIT,
-    );
+    let check = selfplan(&dir, "verify", &sc, &["plan.json"]);
     assert_eq!(check.code, Some(0), "{}\n{}", check.stdout, check.stderr);
     assert!(check.stdout.contains("reached true"));
 }
@@ -77,29 +70,12 @@ fn plan_without_reaching_exits_1_and_still_writes_the_best() {
     let sc = scenario(&dir, |s| {
         short_walk(s).replace("max_generations = 400", "max_generations = 2")
     });
-    let bin = binary("selfplan");
-    let r = run(
-        &bin,
-        &[
-            "plan",
-            sc.to_str().unwrap_or_default(),
-            "--out",
-            "p.json",
-            "--quiet",
-        ],
-        &dir,
-        LIMIT,
-    );
+    let r = selfplan(&dir, "plan", &sc, &["--out", "p.json", "--quiet"]);
     assert_eq!(r.code, Some(1), "{}\n{}", r.stdout, r.stderr);
     let v = json(&dir.join("p.json"));
     assert_eq!(v["reached"], false);
     assert_eq!(v["stop_reason"], "generations");
-    let check = run(
-        &bin,
-        &["verify", sc.to_str().unwrap_or_default(), "p.json"],
-        &dir,
-        LIMIT,
-    );
+    let check = selfplan(&dir, "verify", &sc, &["p.json"]);
     assert_eq!(check.code, Some(1));
 }
 
@@ -109,14 +85,13 @@ fn the_same_seed_gives_the_same_plan() {
     let sc = scenario(&dir, |s| {
         short_walk(s).replace("max_generations = 400", "max_generations = 30")
     });
-    let bin = binary("selfplan");
     let mut plans = Vec::new();
     for (name, threads) in [("a.json", "1"), ("b.json", "2")] {
-        let r = run(
-            &bin,
+        let r = selfplan(
+            &dir,
+            "plan",
+            &sc,
             &[
-                "plan",
-                sc.to_str().unwrap_or_default(),
                 "--seed",
                 "9",
                 "--out",
@@ -125,8 +100,6 @@ fn the_same_seed_gives_the_same_plan() {
                 threads,
                 "--quiet",
             ],
-            &dir,
-            LIMIT,
         );
         assert!(matches!(r.code, Some(0 | 1)), "{}", r.stderr);
         let v = json(&dir.join(name));
