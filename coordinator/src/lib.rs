@@ -5,8 +5,10 @@ pub mod evaluate;
 pub mod filters;
 pub mod planfile;
 pub mod scenario;
+pub mod tracker;
 
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
-pub use planfile::{PlanFile, PlanFileError, read_plan_ids};
+pub use planfile::{Faults, PlanFile, PlanFileError, read_plan_ids};
+pub use tracker::{Reported, RunTracker, TrackError};
 pub use scenario::{Scenario, ScenarioError, TaskSpec, load_robot};

@@ -31,6 +31,30 @@ pub struct PlanFile {
     pub wall_seconds: f64,
     /// Whether the final plan was re-simulated and matched the search's figures.
     pub verified: bool,
+    /// `deterministic` or `async` (island processes), or `in-process`.
+    pub mode: String,
+    /// Sim-worker processes (0 in-process).
+    pub workers: u32,
+    /// The run's name (its iceoryx2 services are `selfplan/<run>/...`).
+    pub run: Option<String>,
+    /// Island of the best plan.
+    pub best_island: Option<u32>,
+    /// Faults met and migration counts (island processes only).
+    pub faults: Option<Faults>,
+}
+
+/// Counters of a run of island processes, summed over islands.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Faults {
+    pub workers_restarted: u32,
+    pub islands_lost: Vec<u32>,
+    pub plans_retried: u64,
+    pub plans_quarantined: u64,
+    pub late_results: u64,
+    pub undelivered: u64,
+    pub migrants_sent: u64,
+    pub migrants_accepted: u64,
+    pub migrants_refused: u64,
 }
 
 /// The scenario a plan belongs to.

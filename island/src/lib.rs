@@ -3,18 +3,24 @@
 //! module of the reduced inventory, elitism and the stopping rules. Pure: no I/O, no clock;
 //! whoever holds the simulator evaluates the batches.
 
+pub mod dispatch;
+pub mod exchange;
 pub mod island;
 pub mod migration;
 pub mod ops;
 pub mod rng;
 pub mod search;
+pub mod spec;
 
+pub use dispatch::{Assignment, Dispatch, Verdict, WorkerStatus, quarantine_evaluation};
+pub use exchange::{Arrivals, MigrantRefusal};
 pub use island::{GaError, GaParams, Improvement, Island, Member, StopReason, StopRules};
 pub use migration::{Delivery, MigrationError, MigrationPolicy, Topology, migrate};
 pub use ops::{
     Crossed, LengthBounds, crossover, delete_gene, draw_site, insert_gene, mutate, random_plan,
     tournament,
 };
+pub use spec::IslandSpec;
 pub use rng::{Purpose, derive_rng};
 pub use search::{
     BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_of, run_search,

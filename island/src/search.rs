@@ -47,7 +47,7 @@ pub struct SearchResult {
 }
 
 /// Settings of a search.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SearchSpec {
     pub seed: u64,
     pub islands: u32,

@@ -3,6 +3,7 @@
 
 pub mod eval;
 pub mod inventory;
+pub mod ipc;
 pub mod module;
 pub mod wire;
 

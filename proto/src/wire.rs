@@ -6,7 +6,9 @@
 //! inventory, a finite fitness, an executed count within the plan. A refused plan is dropped with
 //! its [`Refusal`] logged and counted; it never reaches a population.
 
+use crate::eval::{Constraint, Evaluation, Stop};
 use crate::module::ModuleId;
+use iceoryx2::prelude::ZeroCopySend;
 use std::fmt;
 
 /// Bumped on any change of a message's layout or meaning.
@@ -25,9 +27,11 @@ pub enum MessageKind {
     Best = 3,
 }
 
-/// The fixed header in front of a plan's module ids.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+/// The fixed header in front of a plan's module ids. One layout serves the three plan-carrying
+/// messages; which fields mean something depends on `kind` (see each field).
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
+#[type_name("selfplan.PlanHeader.v1")]
 pub struct PlanHeader {
     pub version: u16,
     pub kind: u16,
@@ -43,6 +47,78 @@ pub struct PlanHeader {
     pub len: u32,
     /// [`plan_hash`] of the ids, for the migration log.
     pub plan_hash: u64,
+    /// Migrant: the destination island.
+    pub to: u32,
+    /// Evaluate: the plan's position in its island's batch.
+    pub index: u32,
+    /// Evaluate: which attempt at this plan (a result answers one attempt).
+    pub attempt: u32,
+    /// Migrant: rank among the migrants the sender sends this destination this generation, and
+    /// how many it sends (so the receiver knows when it has them all).
+    pub rank: u16,
+    pub of: u16,
+    /// Best: whether the plan reaches the goal (0 or 1).
+    pub reached: u8,
+    /// Best: energy (J) and distance to the goal (m) of the sender's evaluation.
+    pub energy: f64,
+    pub distance: f64,
+    /// Best: the island's evaluations so far.
+    pub evaluations: u64,
+    /// Migrant and Best: the stop of the sender's evaluation (see [`encode_stop`]).
+    pub constraint: u8,
+    pub stop_index: u32,
+    pub stop_module: u16,
+}
+
+impl PlanHeader {
+    /// Copies an evaluation's figures into the header (fitness, executed, reached, energy,
+    /// distance, stop).
+    pub fn set_evaluation(&mut self, e: &Evaluation) {
+        self.fitness = e.fitness;
+        self.executed = e.executed;
+        self.reached = u8::from(e.reached);
+        self.energy = e.energy;
+        self.distance = e.distance;
+        (self.constraint, self.stop_index, self.stop_module) = encode_stop(e.stop.as_ref());
+    }
+
+    /// The evaluation the header carries (the stop's free-text detail does not travel).
+    pub fn evaluation(&self) -> Evaluation {
+        Evaluation {
+            fitness: self.fitness,
+            executed: self.executed,
+            reached: self.reached != 0,
+            energy: self.energy,
+            distance: self.distance,
+            stop: decode_stop(self.constraint, self.stop_index, self.stop_module),
+        }
+    }
+}
+
+/// A stop as (constraint's position in [`Constraint::ALL`] plus one, module index, module id);
+/// (0, 0, 0) for none.
+pub fn encode_stop(stop: Option<&Stop>) -> (u8, u32, u16) {
+    match stop {
+        Some(s) => {
+            let pos = Constraint::ALL
+                .iter()
+                .position(|c| *c == s.constraint)
+                .map_or(0, |p| p as u8 + 1);
+            (pos, s.module_index, s.module.get())
+        }
+        None => (0, 0, 0),
+    }
+}
+
+/// The inverse of [`encode_stop`]; an unknown constraint code reads as no stop.
+pub fn decode_stop(constraint: u8, module_index: u32, module: u16) -> Option<Stop> {
+    let c = Constraint::ALL.get((constraint as usize).checked_sub(1)?)?;
+    Some(Stop {
+        constraint: *c,
+        module_index,
+        module: ModuleId(module),
+        detail: String::new(),
+    })
 }
 
 impl PlanHeader {
@@ -66,6 +142,7 @@ impl PlanHeader {
             executed,
             len: u32::try_from(genes.len()).unwrap_or(u32::MAX),
             plan_hash: plan_hash(genes),
+            ..PlanHeader::default()
         }
     }
 }

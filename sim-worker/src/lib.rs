@@ -1,15 +1,17 @@
 //! selfplan's quasi-static simulator: the robot model, the terrain and the constraint checks that
 //! give a plan its fitness. Pure: no I/O, no clock; the same inputs give the same bits.
 //!
-//! The binary `selfplan-sim-worker` (issue 3) wraps [`Simulator::evaluate`] in a process.
+//! The binary `selfplan-sim-worker` wraps [`Simulator::evaluate`] in a process.
 
 pub mod config;
 pub mod kinematics;
 pub mod robot;
 pub mod sim;
+pub mod spec;
 pub mod terrain;
 
 pub use config::{EnergyModel, FitnessWeights, Increments, SimConfig, StartPose};
 pub use robot::{BodyModel, Equipment, JointModel, LimbModel, LimbMount, LimbRole, RobotModel};
 pub use sim::{Outcome, SimError, Simulator, State, Violation};
+pub use spec::WorkerSpec;
 pub use terrain::{Step, Terrain};

@@ -1,4 +1,5 @@
-//! `selfplan`: the command line. Thin wiring of the libraries to files and the terminal.
+//! `selfplan`: the command line. Thin wiring of the libraries to files, processes and the
+//! terminal.
 //!
 //! Exit codes: 0 a verified plan reached the goal (or a listing succeeded); 1 the search or the
 //! verified plan did not reach the goal; 2 bad input (scenario, robot or plan file, flags, an
@@ -8,8 +9,10 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use selfplan_coordinator::planfile::ScenarioRef;
-use selfplan_coordinator::{PlanFile, Scenario, ThreadedEvaluator, apply_filters, read_plan_ids};
-use selfplan_island::{Control, SearchSpec, StopReason, run_search};
+use selfplan_coordinator::{
+    Faults, PlanFile, Scenario, ThreadedEvaluator, apply_filters, read_plan_ids,
+};
+use selfplan_island::{Control, Member, SearchSpec, StopReason, run_search};
 use selfplan_proto::{Evaluation, Inventory, ModuleId};
 use selfplan_sim::Simulator;
 use std::path::{Path, PathBuf};
@@ -17,6 +20,8 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+mod cluster;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -51,13 +56,40 @@ struct PlanArgs {
     /// Where to write the plan.
     #[arg(long, default_value = "plan.json")]
     out: PathBuf,
-    /// Number of islands (populations); default from the scenario's [islands] count.
+    /// Number of islands (populations, one process each); default from the scenario's
+    /// [islands] count.
     #[arg(long)]
     islands: Option<u32>,
-    /// Evaluation threads; default: the machine's cores.
+    /// Sim-worker processes; default: the machine's cores.
+    #[arg(long)]
+    workers: Option<u32>,
+    /// Asynchronous migration (no generation barriers): more throughput, results depend on
+    /// scheduling. Default: deterministic.
+    #[arg(long = "async")]
+    asynchronous: bool,
+    /// Run every island in this process, evaluating on --threads threads (no iceoryx2).
+    #[arg(long)]
+    in_process: bool,
+    /// Evaluation threads of --in-process; default: the machine's cores.
     #[arg(long)]
     threads: Option<usize>,
-    /// No progress bar.
+    /// Name of the run (its iceoryx2 services are selfplan/<run>/...); default: unique.
+    #[arg(long)]
+    run: Option<String>,
+    /// Directory where each island writes island-<n>.jsonl: migrants sent and received,
+    /// progress, worker faults.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Seconds a sim-worker may hold plans without answering before they go to the others.
+    #[arg(long, default_value_t = 10.0)]
+    worker_deadline: f64,
+    /// Lost attempts after which a plan is quarantined with the worst fitness.
+    #[arg(long, default_value_t = 3)]
+    max_tries: u32,
+    /// Fault injection for tests: sim-workers abort on plans whose hash is a multiple of N.
+    #[arg(long, hide = true)]
+    fault_crash_modulo: Option<u64>,
+    /// No progress display.
     #[arg(long)]
     quiet: bool,
 }
@@ -206,16 +238,171 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
         migration,
         genes: genes.clone(),
     };
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let mut evaluator = ThreadedEvaluator::new(&sim, threads);
     let interrupted = Arc::new(AtomicBool::new(false));
     install_interrupt(&interrupted);
-    let bar = progress_bar(args.quiet, sc.stop.max_generations);
-    let wall = sc.stop.max_wall_seconds;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let outcome = if args.in_process {
+        search_in_process(args, &spec, &sim, args.threads.unwrap_or(cores), &interrupted, started)?
+    } else {
+        let workers = args
+            .workers
+            .unwrap_or(u32::try_from(cores).unwrap_or(1));
+        if workers == 0 {
+            return Err(bad_input(anyhow::anyhow!(
+                "--workers 0: at least one sim-worker is needed (or --in-process)"
+            )));
+        }
+        if !(args.worker_deadline.is_finite() && args.worker_deadline > 0.0) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--worker-deadline {}: must be a positive number of seconds",
+                args.worker_deadline
+            )));
+        }
+        if let Some(dir) = &args.log
+            && !dir.is_dir()
+        {
+            return Err(bad_input(anyhow::anyhow!(
+                "--log {}: not a directory",
+                dir.display()
+            )));
+        }
+        let run = match &args.run {
+            Some(r) if valid_run_name(r) => r.clone(),
+            Some(r) => {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--run {r:?}: use 1 to 64 letters, digits, '-' or '_'"
+                )));
+            }
+            None => default_run_name(),
+        };
+        let opts = cluster::ClusterOptions {
+            run,
+            workers,
+            deterministic: !args.asynchronous,
+            log_dir: args.log.clone(),
+            worker_deadline: std::time::Duration::from_secs_f64(args.worker_deadline),
+            max_tries: args.max_tries.max(1),
+            crash_modulo: args.fault_crash_modulo,
+            quiet: args.quiet,
+            wall_seconds: sc.stop.max_wall_seconds,
+        };
+        let o = cluster::run_cluster(&sc, &spec, &opts, &interrupted).map_err(|e| Failure {
+            code: 3,
+            error: e,
+        })?;
+        Outcome {
+            best: o.best,
+            best_island: o.best_island,
+            reason: o.reason,
+            generations: o.generations,
+            evaluations: o.evaluations,
+            simulations: o.simulations,
+            mode: if opts.deterministic { "deterministic" } else { "async" }.to_string(),
+            workers,
+            run: Some(opts.run.clone()),
+            faults: Some(o.faults),
+        }
+    };
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let Some(best) = outcome.best else {
+        return Err(Failure {
+            code: 3,
+            error: anyhow::anyhow!("the search produced no plan"),
+        });
+    };
+    // Never trust a fitness we did not just compute: re-simulate the best plan.
+    let check = sim.evaluate(&best.plan);
+    let verified = same_bits(&check, &best.eval);
+    print_table(&best.plan, check.executed);
+    print_figures(&check);
+    println!(
+        "search: {:?} after {} generations, {} evaluations ({} simulated) on {} island(s), {} ({} sim-workers), {:.1} s; re-simulation {}",
+        outcome.reason,
+        outcome.generations,
+        outcome.evaluations,
+        outcome.simulations,
+        islands,
+        outcome.mode,
+        outcome.workers,
+        wall_seconds,
+        if verified { "matches" } else { "DIFFERS" }
+    );
+    if let Some(f) = &outcome.faults {
+        println!(
+            "migrants: {} sent, {} accepted, {} refused; faults: {} worker restart(s), {} plan(s) resent, {} quarantined, {} late result(s) dropped, {} undelivered, islands lost {:?}",
+            f.migrants_sent,
+            f.migrants_accepted,
+            f.migrants_refused,
+            f.workers_restarted,
+            f.plans_retried,
+            f.plans_quarantined,
+            f.late_results,
+            f.undelivered,
+            f.islands_lost
+        );
+    }
+    let file = PlanFile {
+        scenario: ScenarioRef {
+            name: sc.name.clone(),
+            path: sc.path.display().to_string(),
+            sha256: sc.sha256.clone(),
+        },
+        seed: args.seed,
+        finished: outcome.reason != StopReason::Interrupted,
+        stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
+        islands,
+        reduced_inventory: genes.iter().map(|g| g.get()).collect(),
+        plan: best.plan.iter().map(|g| g.get()).collect(),
+        executed: check.executed,
+        fitness: check.fitness,
+        reached: check.reached,
+        energy: check.energy,
+        distance: check.distance,
+        stop: check.stop.clone(),
+        evaluations: outcome.evaluations,
+        simulations: outcome.simulations,
+        generations: outcome.generations,
+        wall_seconds,
+        verified,
+        mode: outcome.mode,
+        workers: outcome.workers,
+        run: outcome.run,
+        best_island: outcome.best_island,
+        faults: outcome.faults,
+    };
+    write_json(&args.out, &file)?;
+    println!("wrote {}", args.out.display());
+    Ok(if check.reached && verified { 0 } else { 1 })
+}
+
+/// What either kind of search found.
+struct Outcome {
+    best: Option<Member>,
+    best_island: Option<u32>,
+    reason: StopReason,
+    generations: u64,
+    evaluations: u64,
+    simulations: u64,
+    mode: String,
+    workers: u32,
+    run: Option<String>,
+    faults: Option<Faults>,
+}
+
+/// Every island in this process, batches evaluated on `threads` threads.
+fn search_in_process(
+    args: &PlanArgs,
+    spec: &SearchSpec,
+    sim: &Simulator,
+    threads: usize,
+    interrupted: &Arc<AtomicBool>,
+    started: Instant,
+) -> Result<Outcome, Failure> {
+    let mut evaluator = ThreadedEvaluator::new(sim, threads);
+    let bar = progress_bar(args.quiet, spec.stop.max_generations);
+    let wall = spec.stop.max_wall_seconds;
     let mut last = (Instant::now(), 0u64);
-    let result = run_search(&spec, &mut evaluator, &mut |p| {
+    let result = run_search(spec, &mut evaluator, &mut |p| {
         let now = Instant::now();
         let dt = now.duration_since(last.0).as_secs_f64();
         if dt >= 0.25 {
@@ -240,55 +427,32 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
         error: e.into(),
     })?;
     bar.finish_and_clear();
-    let wall_seconds = started.elapsed().as_secs_f64();
-    let Some(best) = result.best else {
-        return Err(Failure {
-            code: 3,
-            error: anyhow::anyhow!("the search produced no plan"),
-        });
-    };
-    // Never trust a fitness we did not just compute: re-simulate the best plan.
-    let check = sim.evaluate(&best.plan);
-    let verified = same_bits(&check, &best.eval);
-    print_table(&best.plan, check.executed);
-    print_figures(&check);
-    println!(
-        "search: {:?} after {} generations, {} evaluations ({} simulated) on {} island(s), {:.1} s; re-simulation {}",
-        result.reason,
-        result.generations,
-        result.evaluations,
-        result.simulations,
-        islands,
-        wall_seconds,
-        if verified { "matches" } else { "DIFFERS" }
-    );
-    let file = PlanFile {
-        scenario: ScenarioRef {
-            name: sc.name.clone(),
-            path: sc.path.display().to_string(),
-            sha256: sc.sha256.clone(),
-        },
-        seed: args.seed,
-        finished: result.reason != StopReason::Interrupted,
-        stop_reason: format!("{:?}", result.reason).to_lowercase(),
-        islands,
-        reduced_inventory: genes.iter().map(|g| g.get()).collect(),
-        plan: best.plan.iter().map(|g| g.get()).collect(),
-        executed: check.executed,
-        fitness: check.fitness,
-        reached: check.reached,
-        energy: check.energy,
-        distance: check.distance,
-        stop: check.stop.clone(),
+    Ok(Outcome {
+        best: result.best,
+        best_island: result.best_island,
+        reason: result.reason,
+        generations: result.generations,
         evaluations: result.evaluations,
         simulations: result.simulations,
-        generations: result.generations,
-        wall_seconds,
-        verified,
-    };
-    write_json(&args.out, &file)?;
-    println!("wrote {}", args.out.display());
-    Ok(if check.reached && verified { 0 } else { 1 })
+        mode: "in-process".to_string(),
+        workers: 0,
+        run: None,
+        faults: None,
+    })
+}
+
+fn valid_run_name(r: &str) -> bool {
+    (1..=64).contains(&r.len())
+        && r.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+}
+
+/// A name no other run on this machine has: the process id and the start time.
+fn default_run_name() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!("{}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
 }
 
 fn verify(scenario: &Path, plan_path: &Path) -> Result<u8, Failure> {

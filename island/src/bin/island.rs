@@ -1,0 +1,588 @@
+//! `selfplan-island`: one GA population as a process. Sends its batches to the sim-workers over
+//! iceoryx2, takes their results, evolves, exchanges migrants with its neighbours and reports
+//! progress and improvements to the coordinator. Started by `selfplan plan`, not by hand.
+//!
+//! Exit codes: 0 shut down by the coordinator (or it went away); 2 bad arguments or spec; 3 an
+//! iceoryx2 or internal error.
+
+use anyhow::{Context as _, anyhow};
+use clap::Parser;
+use iceoryx2::prelude::*;
+use selfplan_island::{
+    Arrivals, Assignment, Dispatch, Island, IslandSpec, Member, MigrantRefusal, Verdict,
+};
+use selfplan_proto::ipc::{
+    self, Control, ControlKind, ControlSubscriber, Ipc, PlanPublisher, PlanSubscriber, Report,
+    ReportKind, ReportPublisher, ResultSubscriber, Wake, WakeListener, WakeNotifier,
+};
+use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader, PlanRules};
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(name = "selfplan-island", about = "One island of a selfplan run (started by `selfplan plan`)")]
+struct Args {
+    /// The island spec the coordinator wrote (postcard).
+    #[arg(long)]
+    spec: PathBuf,
+    /// This island's number.
+    #[arg(long)]
+    island: u32,
+}
+
+/// How often a waiting island looks at its deadlines and its parent.
+const TICK: Duration = Duration::from_millis(100);
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(2);
+        }
+    };
+    let spec = match read_spec(&args.spec) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("selfplan-island: error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(spec, args.island) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("selfplan-island {}: error: {e:#}", args.island);
+            ExitCode::from(3)
+        }
+    }
+}
+
+fn read_spec(path: &PathBuf) -> anyhow::Result<IslandSpec> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    postcard::from_bytes(&bytes).with_context(|| format!("{}: not an island spec", path.display()))
+}
+
+/// Where the island is in its generation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Evaluating,
+    /// Generation completed; waiting for this generation's migrants.
+    Barrier(u64),
+    /// Stopped evolving; waiting for Shutdown.
+    Finished,
+}
+
+struct Ports {
+    work: Vec<PlanPublisher>,
+    work_wake: Vec<WakeNotifier>,
+    results: ResultSubscriber,
+    inbox: PlanSubscriber,
+    outbox: BTreeMap<u32, (PlanPublisher, WakeNotifier)>,
+    best: PlanPublisher,
+    report: ReportPublisher,
+    coordinator: WakeNotifier,
+    control: ControlSubscriber,
+}
+
+#[derive(Default)]
+struct Counters {
+    sent: u64,
+    accepted: u64,
+    refused: u64,
+    undelivered: u64,
+}
+
+struct Proc {
+    spec: IslandSpec,
+    id: u32,
+    island: Island,
+    ports: Ports,
+    dispatch: Dispatch,
+    arrivals: Arrivals,
+    phase: Phase,
+    stop_at: Option<u64>,
+    stop_now: bool,
+    last_best: Option<(u64, u64)>,
+    counters: Counters,
+    log: Option<std::io::BufWriter<std::fs::File>>,
+    epoch: Instant,
+    lost_islands: Vec<u32>,
+    /// The plans of the batch being evaluated (index = position in the dispatch).
+    batch: Vec<selfplan_proto::Plan>,
+}
+
+fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
+    let layout = spec.layout.clone();
+    if id >= layout.islands {
+        return Err(anyhow!("--island {id}: the run has {} islands", layout.islands));
+    }
+    let term = Arc::new(AtomicBool::new(false));
+    let t = Arc::clone(&term);
+    ctrlc::set_handler(move || t.store(true, Ordering::SeqCst))
+        .context("cannot handle SIGINT/SIGTERM")?;
+    let node = ipc::create_node(&format!("selfplan-island-{id}"))?;
+    let mut work = Vec::new();
+    let mut work_wake = Vec::new();
+    for w in 0..layout.workers {
+        work.push(layout.work(&node, w)?.publisher()?);
+        work_wake.push(layout.wake(&node, Wake::Worker(w))?.notifier()?);
+    }
+    let topology = &spec.search.migration.topology;
+    let mut outbox = BTreeMap::new();
+    for to in topology.neighbours(id, layout.islands) {
+        let p = layout.inbox(&node, to)?.publisher()?;
+        let n = layout.wake(&node, Wake::Island(to))?.notifier()?;
+        outbox.insert(to, (p, n));
+    }
+    let senders: Vec<u32> = (0..layout.islands)
+        .filter(|&f| topology.neighbours(f, layout.islands).contains(&id))
+        .collect();
+    let ports = Ports {
+        work,
+        work_wake,
+        results: layout.results(&node, id)?.subscriber()?,
+        inbox: layout.inbox(&node, id)?.subscriber()?,
+        outbox,
+        best: layout.best(&node)?.publisher()?,
+        report: layout.report(&node)?.publisher()?,
+        coordinator: layout.wake(&node, Wake::Coordinator)?.notifier()?,
+        control: layout.control(&node)?.subscriber()?,
+    };
+    let listener: WakeListener = layout.wake(&node, Wake::Island(id))?.listener()?;
+    let ga = spec.search.ga;
+    let island = Island::new(id, spec.search.seed, ga, spec.search.genes.clone())?;
+    let rules = PlanRules::new(
+        layout.run_id,
+        spec.search.genes.clone(),
+        ga.min_length,
+        ga.max_length,
+    );
+    let log = match &spec.log_dir {
+        Some(dir) => {
+            let path = dir.join(format!("island-{id}.jsonl"));
+            let f = std::fs::File::create(&path)
+                .with_context(|| format!("cannot create {}", path.display()))?;
+            Some(std::io::BufWriter::new(f))
+        }
+        None => None,
+    };
+    let mut p = Proc {
+        dispatch: Dispatch::new(
+            layout.workers,
+            spec.max_tries,
+            Duration::from_millis(spec.worker_deadline_ms),
+        ),
+        arrivals: Arrivals::new(rules, senders),
+        spec,
+        id,
+        island,
+        ports,
+        phase: Phase::Evaluating,
+        stop_at: None,
+        stop_now: false,
+        last_best: None,
+        counters: Counters::default(),
+        log,
+        epoch: Instant::now(),
+        lost_islands: Vec::new(),
+        batch: Vec::new(),
+    };
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| anyhow!("iceoryx2 waitset: {e:?}"))?;
+    let _guard = waitset
+        .attach_notification(&listener)
+        .map_err(|e| anyhow!("iceoryx2 waitset attach: {e:?}"))?;
+    let parent = p.spec.parent;
+    p.batch = p.island.batch();
+    p.dispatch.start(0, &p.batch);
+    loop {
+        if term.load(Ordering::SeqCst) {
+            tracing::info!(island = id, "terminated by signal");
+            break;
+        }
+        if std::os::unix::process::parent_id() != parent {
+            tracing::warn!(island = id, "the coordinator is gone; exiting");
+            break;
+        }
+        if p.step()? == Flow::Exit {
+            break;
+        }
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
+            .map_err(|e| anyhow!("iceoryx2 waitset wait: {e:?}"))?;
+        listener
+            .try_wait(|_| {})
+            .map_err(|e| anyhow!("iceoryx2 listener: {e:?}"))?;
+    }
+    if let Some(log) = &mut p.log {
+        log.flush().context("cannot write the island log")?;
+    }
+    Ok(())
+}
+
+#[derive(PartialEq, Eq)]
+enum Flow {
+    Continue,
+    Exit,
+}
+
+impl Proc {
+    fn now(&self) -> Duration {
+        self.epoch.elapsed()
+    }
+
+    fn run_id(&self) -> u64 {
+        self.spec.layout.run_id
+    }
+
+    fn log(&mut self, value: serde_json::Value) {
+        if let Some(log) = &mut self.log
+            && let Err(e) = writeln!(log, "{value}")
+        {
+            tracing::error!(island = self.id, "cannot write the island log: {e}");
+            self.log = None;
+        }
+    }
+
+    /// Handles whatever arrived, then advances as far as it can.
+    fn step(&mut self) -> anyhow::Result<Flow> {
+        if self.drain_control()? == Flow::Exit {
+            return Ok(Flow::Exit);
+        }
+        self.drain_results()?;
+        self.drain_inbox()?;
+        let now = self.now();
+        for w in self.dispatch.check_deadlines(now) {
+            tracing::warn!(island = self.id, worker = w, "worker silent past the deadline: its plans go to the others");
+            self.log(serde_json::json!({"event": "worker", "island": self.id, "worker": w, "status": "hung"}));
+        }
+        loop {
+            let g = self.island.generation();
+            let told = self.stop_now || self.stop_at.is_some_and(|s| g >= s);
+            if self.phase == Phase::Evaluating && told {
+                // The batch under way is past the end of the run: drop it.
+                self.finish()?;
+            }
+            match self.phase {
+                Phase::Finished => return Ok(Flow::Continue),
+                Phase::Evaluating => {
+                    self.send_assignments()?;
+                    let Some(results) = self.dispatch.take_results() else {
+                        return Ok(Flow::Continue);
+                    };
+                    self.island.complete(results)?;
+                    let g = self.island.generation();
+                    let migrates = self.spec.layout.islands > 1 && self.spec.search.migration.due(g);
+                    if migrates {
+                        self.emigrate(g)?;
+                        self.phase = Phase::Barrier(g);
+                    } else {
+                        self.after_generation(g)?;
+                    }
+                }
+                Phase::Barrier(g) => {
+                    if self.spec.deterministic {
+                        if self.stop_at.is_some_and(|s| s < g) || self.stop_now {
+                            // The run ended before this barrier: nobody sends its migrants.
+                            self.finish()?;
+                            continue;
+                        }
+                        if !self.arrivals.missing(g).is_empty() {
+                            return Ok(Flow::Continue);
+                        }
+                        let migrants = self.arrivals.take(g);
+                        self.immigrate(g, migrants);
+                    } else {
+                        let migrants = self.arrivals.take_up_to(g);
+                        self.immigrate(g, migrants);
+                    }
+                    self.after_generation(g)?;
+                }
+            }
+        }
+    }
+
+    fn drain_control(&mut self) -> anyhow::Result<Flow> {
+        let run = self.run_id();
+        while let Some(sample) = self
+            .ports
+            .control
+            .receive()
+            .map_err(|e| anyhow!("control receive: {e:?}"))?
+        {
+            let c: Control = *sample.payload();
+            let now = self.now();
+            match c.kind_for(run) {
+                Some(ControlKind::Shutdown) => return Ok(Flow::Exit),
+                Some(ControlKind::StopAt) => {
+                    self.stop_at = Some(self.stop_at.map_or(c.value, |s| s.min(c.value)));
+                }
+                Some(ControlKind::StopNow) => self.stop_now = true,
+                Some(ControlKind::WorkerLost) => {
+                    let n = self.dispatch.worker_lost(c.target);
+                    tracing::info!(island = self.id, worker = c.target, resent = n, "worker lost");
+                    self.log(serde_json::json!({"event": "worker", "island": self.id, "worker": c.target, "status": "lost", "taken_back": n}));
+                }
+                Some(ControlKind::WorkerUp) => self.dispatch.worker_up(c.target, now),
+                Some(ControlKind::IslandLost) => {
+                    self.arrivals.sender_lost(c.target);
+                    self.ports.outbox.remove(&c.target);
+                    self.lost_islands.push(c.target);
+                    self.log(serde_json::json!({"event": "island_lost", "island": self.id, "lost": c.target}));
+                }
+                None => tracing::warn!(island = self.id, "ignored a control message of another run or protocol"),
+            }
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn drain_results(&mut self) -> anyhow::Result<()> {
+        let run = self.run_id();
+        while let Some(sample) = self
+            .ports
+            .results
+            .receive()
+            .map_err(|e| anyhow!("results receive: {e:?}"))?
+        {
+            let r = *sample.payload();
+            drop(sample);
+            if !ipc::result_is_for(&r, run) || r.island != self.id {
+                tracing::warn!(island = self.id, "ignored a result of another run, protocol or island");
+                continue;
+            }
+            let now = self.now();
+            let verdict =
+                self.dispatch
+                    .accept(r.generation, r.index, r.attempt, r.worker, r.evaluation(), now);
+            if verdict != Verdict::Accepted {
+                tracing::debug!(island = self.id, ?verdict, index = r.index, "result dropped");
+            }
+        }
+        Ok(())
+    }
+
+    fn drain_inbox(&mut self) -> anyhow::Result<()> {
+        while let Some(sample) = self
+            .ports
+            .inbox
+            .receive()
+            .map_err(|e| anyhow!("inbox receive: {e:?}"))?
+        {
+            let header = *sample.user_header();
+            let genes: Vec<u16> = sample.payload().to_vec();
+            drop(sample);
+            if let Err(why) = self.arrivals.offer(&header, &genes) {
+                self.refused(&header, &genes, &why);
+            }
+        }
+        Ok(())
+    }
+
+    fn refused(&mut self, h: &PlanHeader, genes: &[u16], why: &MigrantRefusal) {
+        self.counters.refused += 1;
+        tracing::warn!(island = self.id, from = h.island, generation = h.generation, reason = why.name(), "migrant refused: {why}");
+        let fitness = if h.fitness.is_finite() {
+            serde_json::json!(h.fitness)
+        } else {
+            serde_json::json!(h.fitness.to_string())
+        };
+        self.log(serde_json::json!({
+            "event": "received", "from": h.island, "to": self.id, "generation": h.generation,
+            "rank": h.rank, "plan_hash": selfplan_proto::plan_hash(genes), "fitness": fitness,
+            "len": genes.len(), "accepted": false, "reason": why.name(), "detail": why.to_string(),
+        }));
+    }
+
+    fn send_assignments(&mut self) -> anyhow::Result<()> {
+        let now = self.now();
+        let assignments = self.dispatch.assign(now);
+        if assignments.is_empty() {
+            return Ok(());
+        }
+        let generation = self.dispatch.generation();
+        let mut woken = vec![false; self.ports.work.len()];
+        for a in assignments {
+            let Some(plan) = self.batch.get(a.index as usize) else {
+                continue;
+            };
+            let genes: Vec<u16> = plan.iter().map(|g| g.get()).collect();
+            let header = PlanHeader {
+                index: a.index,
+                attempt: a.attempt,
+                ..PlanHeader::new(MessageKind::Evaluate, self.run_id(), self.id, generation, 0.0, 0, &genes)
+            };
+            match ipc::send_plan(&self.ports.work[a.worker as usize], header, &genes) {
+                Ok(0) => self.undelivered(a, "no subscriber"),
+                Ok(_) => woken[a.worker as usize] = true,
+                Err(e) => self.undelivered(a, &e),
+            }
+        }
+        for (w, n) in self.ports.work_wake.iter().enumerate() {
+            if woken[w]
+                && let Err(e) = n.notify()
+            {
+                tracing::warn!(island = self.id, worker = w, "cannot wake worker: {e:?}");
+            }
+        }
+        Ok(())
+    }
+
+    fn undelivered(&mut self, a: Assignment, why: &str) {
+        tracing::warn!(island = self.id, worker = a.worker, "plan not delivered ({why}): waiting for a ready worker");
+        self.dispatch.undelivered(a);
+    }
+
+    fn emigrate(&mut self, g: u64) -> anyhow::Result<()> {
+        let migrants: Vec<Member> = self.island.emigrants(self.spec.search.migration.count);
+        let of = u16::try_from(migrants.len()).unwrap_or(u16::MAX);
+        let run = self.run_id();
+        let mut records = Vec::new();
+        for (&to, (publisher, wake)) in &self.ports.outbox {
+            for (rank, m) in migrants.iter().enumerate() {
+                let genes: Vec<u16> = m.plan.iter().map(|x| x.get()).collect();
+                let mut header = PlanHeader::new(MessageKind::Migrant, run, self.id, g, 0.0, 0, &genes);
+                header.set_evaluation(&m.eval);
+                header.to = to;
+                header.rank = rank as u16;
+                header.of = of;
+                let delivered = ipc::send_plan(publisher, header, &genes);
+                let ok = matches!(delivered, Ok(n) if n > 0);
+                if !ok {
+                    // The receiver's buffer is full (it is MIGRATION_LEAD migrations behind) or
+                    // it is gone: the migrant is lost, counted and logged here.
+                    tracing::warn!(island = self.id, to, generation = g, "migrant not delivered: {delivered:?}");
+                }
+                records.push((to, rank, header.plan_hash, m.eval.fitness, genes.len(), ok));
+            }
+            if let Err(e) = wake.notify() {
+                tracing::warn!(island = self.id, to, "cannot wake island: {e:?}");
+            }
+        }
+        for (to, rank, hash, fitness, len, ok) in records {
+            if ok {
+                self.counters.sent += 1;
+            } else {
+                self.counters.undelivered += 1;
+            }
+            self.log(serde_json::json!({
+                "event": if ok { "sent" } else { "undelivered" }, "from": self.id, "to": to,
+                "generation": g, "rank": rank, "of": of, "plan_hash": hash, "fitness": fitness, "len": len,
+            }));
+        }
+        Ok(())
+    }
+
+    fn immigrate(&mut self, g: u64, migrants: Vec<(u32, Member)>) {
+        for (rank_in_order, (from, m)) in migrants.into_iter().enumerate() {
+            let genes: Vec<u16> = m.plan.iter().map(|x| x.get()).collect();
+            let fitness = m.eval.fitness;
+            let accepted = self.island.immigrate(m);
+            if accepted {
+                self.counters.accepted += 1;
+            }
+            self.log(serde_json::json!({
+                "event": "received", "from": from, "to": self.id, "generation": g,
+                "order": rank_in_order, "plan_hash": selfplan_proto::plan_hash(&genes),
+                "fitness": fitness, "len": genes.len(), "accepted": accepted,
+                "reason": if accepted { None } else { Some("not_better") },
+            }));
+        }
+    }
+
+    fn after_generation(&mut self, g: u64) -> anyhow::Result<()> {
+        self.report_best(g);
+        self.report(ReportKind::Progress, g);
+        let best = self.island.best().map_or(f64::NEG_INFINITY, |b| b.eval.fitness);
+        let reached = self.island.best().is_some_and(|b| b.eval.reached);
+        self.log(serde_json::json!({
+            "event": "progress", "island": self.id, "generation": g,
+            "evaluations": self.island.evaluations(), "best_fitness": best, "reached": reached,
+        }));
+        let max_gen = self.spec.search.stop.max_generations;
+        if self.stop_now || self.stop_at.is_some_and(|s| g >= s) || max_gen.is_some_and(|m| g >= m) {
+            self.finish()?;
+            return Ok(());
+        }
+        self.island.breed();
+        self.batch = self.island.batch();
+        self.dispatch.start(g, &self.batch);
+        self.phase = Phase::Evaluating;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
+        let g = self.island.generation();
+        self.report(ReportKind::Finished, g);
+        self.phase = Phase::Finished;
+        Ok(())
+    }
+
+    fn report_best(&mut self, g: u64) {
+        let Some(best) = self.island.best() else {
+            return;
+        };
+        let genes: Vec<u16> = best.plan.iter().map(|x| x.get()).collect();
+        let key = (best.eval.fitness.to_bits(), selfplan_proto::plan_hash(&genes));
+        if self.last_best == Some(key) {
+            return;
+        }
+        let mut header = PlanHeader::new(MessageKind::Best, self.run_id(), self.id, g, 0.0, 0, &genes);
+        header.set_evaluation(&best.eval);
+        header.evaluations = self.island.evaluations();
+        match ipc::send_plan(&self.ports.best, header, &genes) {
+            Ok(n) if n > 0 => self.last_best = Some(key),
+            other => {
+                self.counters.undelivered += 1;
+                tracing::error!(island = self.id, generation = g, "best plan not delivered to the coordinator: {other:?}");
+            }
+        }
+    }
+
+    fn report(&mut self, kind: ReportKind, g: u64) {
+        let best = self.island.best();
+        let r = Report {
+            version: PROTOCOL_VERSION,
+            kind: kind as u16,
+            from: self.id,
+            run: self.run_id(),
+            generation: g,
+            evaluations: self.island.evaluations(),
+            simulations: self.island.simulations(),
+            best_fitness: best.map_or(f64::NEG_INFINITY, |b| b.eval.fitness),
+            reached: u8::from(best.is_some_and(|b| b.eval.reached)),
+            stall: self.island.stall(),
+            migrants_sent: self.counters.sent,
+            migrants_accepted: self.counters.accepted,
+            migrants_refused: self.counters.refused,
+            undelivered: self.counters.undelivered,
+            late_results: self.dispatch.late(),
+            retried: self.dispatch.retried(),
+            quarantined: self.dispatch.quarantined(),
+            restarts: self.island.restarts(),
+        };
+        match ipc::send_fixed(&self.ports.report, r) {
+            Ok(n) if n > 0 => {}
+            other => {
+                self.counters.undelivered += 1;
+                tracing::error!(island = self.id, generation = g, "report not delivered to the coordinator: {other:?}");
+            }
+        }
+        if let Err(e) = self.ports.coordinator.notify() {
+            tracing::warn!(island = self.id, "cannot wake the coordinator: {e:?}");
+        }
+    }
+}

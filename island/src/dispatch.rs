@@ -1,0 +1,480 @@
+//! Which worker holds which plan of an island's batch: assignment by load, one accepted result
+//! per plan, resending what a dead or hung worker held, and quarantine of a plan that keeps
+//! killing workers. Pure: the caller passes the time (`now`, from any fixed origin) and does the
+//! sending.
+//!
+//! Every send is an *attempt*; a result answers one attempt and only the plan's current attempt
+//! is accepted, so a late answer from a worker that was given up on is dropped, and a plan never
+//! gets two results.
+
+use selfplan_proto::{Evaluation, Plan};
+use std::time::Duration;
+
+/// How a worker slot stands, from this island's view.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WorkerStatus {
+    Ready,
+    /// Died (the coordinator said so) or took no delivery; back on [`Dispatch::worker_up`].
+    Down,
+    /// Held plans past the deadline without answering; back when it answers anything.
+    Hung,
+}
+
+/// One send to make.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Assignment {
+    pub index: u32,
+    pub worker: u32,
+    pub attempt: u32,
+}
+
+/// What became of a received result.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    Accepted,
+    /// Answers an attempt that was given up (a hung or dead worker's) or a plan already done.
+    Late,
+    /// Of another generation or an index outside the batch.
+    Foreign,
+}
+
+#[derive(Clone, Debug)]
+struct Slot {
+    cost: u64,
+    attempt: u32,
+    /// Attempts lost with a dead or hung worker.
+    tries: u32,
+    at: Option<(u32, Duration)>,
+    result: Option<Evaluation>,
+}
+
+#[derive(Clone, Debug)]
+struct Worker {
+    status: WorkerStatus,
+    last_heard: Duration,
+}
+
+/// The dispatch state of one island.
+#[derive(Clone, Debug)]
+pub struct Dispatch {
+    generation: u64,
+    slots: Vec<Slot>,
+    workers: Vec<Worker>,
+    max_tries: u32,
+    deadline: Duration,
+    retried: u64,
+    quarantined: u64,
+    late: u64,
+}
+
+/// The evaluation a quarantined plan gets: the worst finite fitness, nothing executed.
+pub fn quarantine_evaluation() -> Evaluation {
+    Evaluation {
+        fitness: f64::MIN,
+        executed: 0,
+        reached: false,
+        energy: 0.0,
+        distance: f64::MAX,
+        stop: None,
+    }
+}
+
+impl Dispatch {
+    /// `workers` slots, all ready; a plan is quarantined after `max_tries` lost attempts; a
+    /// worker silent for `deadline` while it holds plans is hung.
+    pub fn new(workers: u32, max_tries: u32, deadline: Duration) -> Dispatch {
+        Dispatch {
+            generation: 0,
+            slots: Vec::new(),
+            workers: (0..workers)
+                .map(|_| Worker {
+                    status: WorkerStatus::Ready,
+                    last_heard: Duration::ZERO,
+                })
+                .collect(),
+            max_tries: max_tries.max(1),
+            deadline,
+            retried: 0,
+            quarantined: 0,
+            late: 0,
+        }
+    }
+
+    /// A new batch for `generation`; nothing is assigned yet.
+    pub fn start(&mut self, generation: u64, plans: &[Plan]) {
+        self.generation = generation;
+        self.slots = plans
+            .iter()
+            .map(|p| Slot {
+                cost: p.len() as u64 + 1,
+                attempt: 0,
+                tries: 0,
+                at: None,
+                result: None,
+            })
+            .collect();
+    }
+
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Sends to make now: every plan without a result or a worker goes to the ready worker with
+    /// the least outstanding cost (longest plans first, ties to the lowest slot).
+    pub fn assign(&mut self, now: Duration) -> Vec<Assignment> {
+        let mut load: Vec<Option<u64>> = self
+            .workers
+            .iter()
+            .map(|w| (w.status == WorkerStatus::Ready).then_some(0))
+            .collect();
+        for s in &self.slots {
+            if let (Some((w, _)), None) = (s.at, &s.result)
+                && let Some(Some(l)) = load.get_mut(w as usize)
+            {
+                *l += s.cost;
+            }
+        }
+        let mut todo: Vec<usize> = (0..self.slots.len())
+            .filter(|&i| self.slots[i].at.is_none() && self.slots[i].result.is_none())
+            .collect();
+        todo.sort_by(|&a, &b| self.slots[b].cost.cmp(&self.slots[a].cost).then(a.cmp(&b)));
+        let mut out = Vec::with_capacity(todo.len());
+        for i in todo {
+            let Some((w, _)) = load
+                .iter()
+                .enumerate()
+                .filter_map(|(w, l)| l.map(|l| (w, l)))
+                .min_by_key(|&(w, l)| (l, w))
+            else {
+                break;
+            };
+            let busy = self.has_outstanding_except(w, i);
+            let slot = &mut self.slots[i];
+            slot.attempt += 1;
+            slot.at = Some((w as u32, now));
+            if let Some(l) = load[w].as_mut() {
+                *l += slot.cost;
+            }
+            // A worker that gets its first plan in a while is measured from now.
+            let worker = &mut self.workers[w];
+            if worker.last_heard < now && !busy {
+                worker.last_heard = now;
+            }
+            out.push(Assignment {
+                index: i as u32,
+                worker: w as u32,
+                attempt: slot.attempt,
+            });
+        }
+        out
+    }
+
+    fn has_outstanding_except(&self, w: usize, except: usize) -> bool {
+        self.slots.iter().enumerate().any(|(i, s)| {
+            i != except && s.result.is_none() && s.at.is_some_and(|(x, _)| x as usize == w)
+        })
+    }
+
+    /// A send reached no subscriber: the plan waits for another worker and the slot is down.
+    pub fn undelivered(&mut self, a: Assignment) {
+        if let Some(s) = self.slots.get_mut(a.index as usize)
+            && s.attempt == a.attempt
+        {
+            s.at = None;
+        }
+        self.set_status(a.worker, WorkerStatus::Down);
+    }
+
+    fn set_status(&mut self, w: u32, status: WorkerStatus) {
+        if let Some(x) = self.workers.get_mut(w as usize) {
+            x.status = status;
+        }
+    }
+
+    /// A result for (`generation`, `index`, `attempt`) from `worker`.
+    pub fn accept(
+        &mut self,
+        generation: u64,
+        index: u32,
+        attempt: u32,
+        worker: u32,
+        eval: Evaluation,
+        now: Duration,
+    ) -> Verdict {
+        if let Some(w) = self.workers.get_mut(worker as usize) {
+            w.last_heard = now;
+            if w.status == WorkerStatus::Hung {
+                w.status = WorkerStatus::Ready;
+            }
+        }
+        if generation != self.generation {
+            // An answer to an earlier batch (given up, and answered since by another worker).
+            self.late += 1;
+            return Verdict::Late;
+        }
+        let Some(slot) = self.slots.get_mut(index as usize) else {
+            return Verdict::Foreign;
+        };
+        let current = slot.at.is_some_and(|(w, _)| w == worker) && slot.attempt == attempt;
+        if slot.result.is_some() || !current {
+            self.late += 1;
+            return Verdict::Late;
+        }
+        slot.result = Some(eval);
+        Verdict::Accepted
+    }
+
+    /// Worker slot `w` died: what it held goes back to be sent again (a lost attempt each) and it
+    /// takes nothing until [`Dispatch::worker_up`]. Returns how many plans were taken back.
+    pub fn worker_lost(&mut self, w: u32) -> usize {
+        self.set_status(w, WorkerStatus::Down);
+        self.take_back(w)
+    }
+
+    /// Worker slot `w` is ready again.
+    pub fn worker_up(&mut self, w: u32, now: Duration) {
+        if let Some(x) = self.workers.get_mut(w as usize) {
+            x.status = WorkerStatus::Ready;
+            x.last_heard = now;
+        }
+    }
+
+    fn take_back(&mut self, w: u32) -> usize {
+        let mut n = 0;
+        for s in &mut self.slots {
+            if s.result.is_none() && s.at.is_some_and(|(x, _)| x == w) {
+                s.at = None;
+                s.tries += 1;
+                n += 1;
+                if s.tries >= self.max_tries {
+                    s.result = Some(quarantine_evaluation());
+                    self.quarantined += 1;
+                } else {
+                    self.retried += 1;
+                }
+            }
+        }
+        n
+    }
+
+    /// Workers that hold plans and have been silent past the deadline are marked hung and what
+    /// they hold is taken back. Returns those workers.
+    pub fn check_deadlines(&mut self, now: Duration) -> Vec<u32> {
+        let mut hung = Vec::new();
+        for w in 0..self.workers.len() {
+            let holds = self
+                .slots
+                .iter()
+                .any(|s| s.result.is_none() && s.at.is_some_and(|(x, _)| x as usize == w));
+            let worker = &self.workers[w];
+            if holds
+                && worker.status == WorkerStatus::Ready
+                && now.saturating_sub(worker.last_heard) > self.deadline
+            {
+                hung.push(w as u32);
+            }
+        }
+        for &w in &hung {
+            self.set_status(w, WorkerStatus::Hung);
+            self.take_back(w);
+        }
+        hung
+    }
+
+    /// Whether every plan of the batch has its result.
+    pub fn is_complete(&self) -> bool {
+        self.slots.iter().all(|s| s.result.is_some())
+    }
+
+    /// The batch's results in plan order, once complete.
+    pub fn take_results(&mut self) -> Option<Vec<Evaluation>> {
+        if !self.is_complete() {
+            return None;
+        }
+        let slots = std::mem::take(&mut self.slots);
+        Some(slots.into_iter().filter_map(|s| s.result).collect())
+    }
+
+    pub fn status(&self, w: u32) -> Option<WorkerStatus> {
+        self.workers.get(w as usize).map(|x| x.status)
+    }
+
+    /// Whether some worker can take plans.
+    pub fn any_ready(&self) -> bool {
+        self.workers.iter().any(|w| w.status == WorkerStatus::Ready)
+    }
+
+    /// Plans sent again after a lost attempt.
+    pub fn retried(&self) -> u64 {
+        self.retried
+    }
+
+    /// Plans given the worst fitness after `max_tries` lost attempts.
+    pub fn quarantined(&self) -> u64 {
+        self.quarantined
+    }
+
+    /// Results dropped as late.
+    pub fn late(&self) -> u64 {
+        self.late
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use selfplan_proto::ModuleId;
+
+    fn plans(lens: &[usize]) -> Vec<Plan> {
+        lens.iter().map(|&n| vec![ModuleId(1); n]).collect()
+    }
+
+    fn eval(f: f64) -> Evaluation {
+        Evaluation {
+            fitness: f,
+            executed: 1,
+            reached: false,
+            energy: 0.0,
+            distance: 1.0,
+            stop: None,
+        }
+    }
+
+    const S: Duration = Duration::from_secs(1);
+
+    #[test]
+    fn a_dead_workers_plans_go_to_the_others_and_its_answers_are_dropped() {
+        let mut d = Dispatch::new(2, 3, 10 * S);
+        d.start(1, &plans(&[5, 5, 5, 5]));
+        let first = d.assign(S);
+        assert_eq!(first.len(), 4);
+        assert_eq!(first.iter().filter(|a| a.worker == 0).count(), 2);
+        let on1: Vec<Assignment> = first.iter().copied().filter(|a| a.worker == 1).collect();
+        for a in first.iter().filter(|a| a.worker == 0) {
+            assert_eq!(
+                d.accept(1, a.index, a.attempt, 0, eval(1.0), S),
+                Verdict::Accepted
+            );
+        }
+        assert_eq!(d.worker_lost(1), 2);
+        let again = d.assign(2 * S);
+        assert_eq!(again.len(), 2);
+        assert!(again.iter().all(|a| a.worker == 0 && a.attempt == 2));
+        // The dead worker's answer, published before it died, is late.
+        assert_eq!(
+            d.accept(1, on1[0].index, on1[0].attempt, 1, eval(1.0), 2 * S),
+            Verdict::Late
+        );
+        for a in &again {
+            assert_eq!(
+                d.accept(1, a.index, a.attempt, 0, eval(2.0), 2 * S),
+                Verdict::Accepted
+            );
+            assert_eq!(
+                d.accept(1, a.index, a.attempt, 0, eval(2.0), 2 * S),
+                Verdict::Late
+            );
+        }
+        assert_eq!(d.take_results().map(|r| r.len()), Some(4));
+        assert_eq!((d.retried(), d.quarantined(), d.late()), (2, 0, 3));
+    }
+
+    #[test]
+    fn a_silent_worker_is_hung_after_the_deadline_and_back_when_it_answers() {
+        let mut d = Dispatch::new(2, 3, 10 * S);
+        d.start(4, &plans(&[3, 3]));
+        let a = d.assign(S);
+        assert!(d.check_deadlines(5 * S).is_empty());
+        let (on0, on1) = (a[0], a[1]);
+        assert_eq!(
+            d.accept(4, on0.index, on0.attempt, on0.worker, eval(1.0), 6 * S),
+            Verdict::Accepted
+        );
+        assert_eq!(d.check_deadlines(12 * S), vec![on1.worker]);
+        assert_eq!(d.status(on1.worker), Some(WorkerStatus::Hung));
+        let b = d.assign(12 * S);
+        assert_eq!(b.len(), 1);
+        assert_eq!(b[0].worker, on0.worker);
+        // The late answer is dropped and the worker is usable again.
+        assert_eq!(
+            d.accept(4, on1.index, on1.attempt, on1.worker, eval(1.0), 13 * S),
+            Verdict::Late
+        );
+        assert_eq!(d.status(on1.worker), Some(WorkerStatus::Ready));
+        assert_eq!(
+            d.accept(4, b[0].index, b[0].attempt, b[0].worker, eval(1.0), 13 * S),
+            Verdict::Accepted
+        );
+        assert!(d.is_complete());
+    }
+
+    #[test]
+    fn a_plan_that_keeps_killing_workers_is_quarantined() {
+        let mut d = Dispatch::new(1, 3, 10 * S);
+        d.start(1, &plans(&[7]));
+        for round in 0..3 {
+            let a = d.assign(S);
+            assert_eq!(a.len(), 1, "round {round}");
+            d.worker_lost(0);
+            d.worker_up(0, S);
+        }
+        assert!(d.assign(S).is_empty());
+        let r = d.take_results().expect("complete");
+        assert_eq!(r[0].fitness, f64::MIN);
+        assert_eq!(d.quarantined(), 1);
+    }
+
+    #[test]
+    fn undelivered_plans_wait_for_a_ready_worker() {
+        let mut d = Dispatch::new(1, 3, 10 * S);
+        d.start(1, &plans(&[2, 2]));
+        let a = d.assign(S);
+        for x in &a {
+            d.undelivered(*x);
+        }
+        assert!(!d.any_ready());
+        assert!(d.assign(S).is_empty());
+        d.worker_up(0, 2 * S);
+        assert_eq!(d.assign(2 * S).len(), 2);
+    }
+
+    proptest! {
+        /// Whatever workers die and however answers arrive, each plan gets exactly one
+        /// accepted result, and the results come back in plan order.
+        #[test]
+        fn every_plan_gets_exactly_one_accepted_result(
+            lens in proptest::collection::vec(1usize..50, 1..40),
+            workers in 1u32..5,
+            deaths in proptest::collection::vec((0u32..5, 0usize..40), 0..6),
+        ) {
+            let mut d = Dispatch::new(workers, 1000, 1000 * S);
+            let ps = plans(&lens);
+            d.start(3, &ps);
+            let mut accepted = vec![0u32; ps.len()];
+            let mut inflight: Vec<Assignment> = d.assign(S);
+            let mut deaths = deaths.into_iter();
+            let mut step = 0usize;
+            while !d.is_complete() {
+                step += 1;
+                prop_assert!(step < 10_000);
+                if let Some((w, at)) = deaths.next() && at <= inflight.len() && w < workers {
+                    d.worker_lost(w);
+                    d.worker_up(w, S);
+                }
+                if let Some(a) = inflight.pop() {
+                    let v = d.accept(3, a.index, a.attempt, a.worker, eval(a.index as f64), S);
+                    if v == Verdict::Accepted {
+                        accepted[a.index as usize] += 1;
+                    }
+                }
+                inflight.extend(d.assign(S));
+            }
+            prop_assert!(accepted.iter().all(|&n| n == 1));
+            let r = d.take_results().expect("complete");
+            for (i, e) in r.iter().enumerate() {
+                prop_assert_eq!(e.fitness, i as f64);
+            }
+        }
+    }
+}

@@ -1,0 +1,25 @@
+//! What the coordinator hands an island process: the run's layout, the search settings (with the
+//! reduced inventory the island and its mutation draw from), the mode and the fault-handling
+//! bounds. Plain data, written by the coordinator as postcard and read once at start.
+
+use crate::search::SearchSpec;
+use selfplan_proto::ipc::Layout;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// One island process's orders.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IslandSpec {
+    pub layout: Layout,
+    pub search: SearchSpec,
+    /// Migration at generation barriers (same seed, same bits) or asynchronous.
+    pub deterministic: bool,
+    /// A worker that holds plans and is silent this long is hung (milliseconds).
+    pub worker_deadline_ms: u64,
+    /// Lost attempts after which a plan is quarantined with the worst fitness.
+    pub max_tries: u32,
+    /// Where the island writes `island-<n>.jsonl` (migrations, progress, worker faults).
+    pub log_dir: Option<PathBuf>,
+    /// The coordinator's process id: the island exits when its parent is no longer this.
+    pub parent: u32,
+}

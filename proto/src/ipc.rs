@@ -1,0 +1,614 @@
+//! The iceoryx2 services of one run: their names, their fixed-size message types and the one
+//! place where every service is sized. Every process opens the services through these functions,
+//! so all openers ask for the same settings and iceoryx2 never refuses a mismatch.
+//!
+//! Sizing (iceoryx2 defaults would silently drop the oldest sample of a full buffer):
+//! - safe overflow is off everywhere and publishers discard rather than block; a sender compares
+//!   [`Publisher::send`]'s delivery count with what it expected, so a lost message is counted and
+//!   logged where it is made;
+//! - buffers are sized from the run's [`Layout`] so that a correct run cannot fill them: an
+//!   island has at most one batch of `batch` plans outstanding, spread over the workers, and a
+//!   worker answers each plan once; migrants may run `MIGRATION_LEAD` migrations ahead.
+//!
+//! Service names are `selfplan/<run>/...`; the run name is unique per run, so two runs on one
+//! machine never mix.
+
+use crate::wire::{PROTOCOL_VERSION, PlanHeader, decode_stop, encode_stop};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The iceoryx2 service variant used between processes.
+pub type Ipc = ipc::Service;
+/// A plan-carrying publisher / subscriber.
+pub type PlanPublisher = Publisher<Ipc, [u16], PlanHeader>;
+pub type PlanSubscriber = Subscriber<Ipc, [u16], PlanHeader>;
+pub type ResultPublisher = Publisher<Ipc, EvalResult, ()>;
+pub type ResultSubscriber = Subscriber<Ipc, EvalResult, ()>;
+pub type ReportPublisher = Publisher<Ipc, Report, ()>;
+pub type ReportSubscriber = Subscriber<Ipc, Report, ()>;
+pub type ControlPublisher = Publisher<Ipc, Control, ()>;
+pub type ControlSubscriber = Subscriber<Ipc, Control, ()>;
+pub type WakeNotifier = Notifier<Ipc>;
+pub type WakeListener = Listener<Ipc>;
+
+/// Migrations a sender may run ahead of a receiver before its migrants are dropped (counted).
+pub const MIGRATION_LEAD: usize = 64;
+
+/// What every process of a run agrees on; the coordinator writes it into each spec.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    /// The run's name, part of every service name.
+    pub run: String,
+    /// [`run_id`] of `run`, carried in every message.
+    pub run_id: u64,
+    pub islands: u32,
+    /// Worker slots; a restarted worker takes its predecessor's slot.
+    pub workers: u32,
+    /// The most plans an island evaluates in one generation (its population).
+    pub batch: u32,
+    /// The longest plan (GA `max_length`).
+    pub max_len: u32,
+    /// Migrants an island sends each neighbour per migration.
+    pub migrants: u32,
+}
+
+/// The u64 that stands for a run name in messages (FNV-1a of its bytes).
+pub fn run_id(run: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in run.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Whose wake-up event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wake {
+    Island(u32),
+    Worker(u32),
+    Coordinator,
+}
+
+/// A service could not be named, opened or given a port.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("iceoryx2 service {service}: {what}: {detail}")]
+    Service {
+        service: String,
+        what: &'static str,
+        detail: String,
+    },
+    #[error("iceoryx2 node {name}: {detail}")]
+    Node { name: String, detail: String },
+}
+
+fn fail(service: &str, what: &'static str, e: impl std::fmt::Debug) -> IpcError {
+    IpcError::Service {
+        service: service.to_string(),
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Evaluation of one plan, as a worker answers it. Fixed size.
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("selfplan.EvalResult.v1")]
+pub struct EvalResult {
+    pub version: u16,
+    /// The stop, as [`encode_stop`] writes it.
+    pub constraint: u8,
+    pub reached: u8,
+    pub worker: u32,
+    pub run: u64,
+    pub island: u32,
+    pub index: u32,
+    pub generation: u64,
+    pub attempt: u32,
+    pub executed: u32,
+    pub plan_hash: u64,
+    pub fitness: f64,
+    pub energy: f64,
+    pub distance: f64,
+    /// Index and id of the module that stopped the plan.
+    pub stop_index: u32,
+    pub stop_module: u16,
+}
+
+/// What an island or worker tells the coordinator. Fixed size.
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("selfplan.Report.v1")]
+pub struct Report {
+    pub version: u16,
+    /// A [`ReportKind`].
+    pub kind: u16,
+    /// Island number, or worker slot for [`ReportKind::WorkerReady`].
+    pub from: u32,
+    pub run: u64,
+    /// Generations completed (after the generation's migration).
+    pub generation: u64,
+    pub evaluations: u64,
+    pub simulations: u64,
+    pub best_fitness: f64,
+    pub reached: u8,
+    pub stall: u64,
+    pub migrants_sent: u64,
+    pub migrants_accepted: u64,
+    pub migrants_refused: u64,
+    /// Messages this process could not deliver (a full buffer).
+    pub undelivered: u64,
+    /// Results dropped: late answers of hung workers, duplicates.
+    pub late_results: u64,
+    pub retried: u64,
+    pub quarantined: u64,
+    pub restarts: u64,
+}
+
+/// What a [`Report`] says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u16)]
+pub enum ReportKind {
+    /// An island finished a generation.
+    Progress = 1,
+    /// An island stopped evolving (told to, or a stopping rule of its own) and waits to be
+    /// shut down; its last Progress and Best reports are final.
+    Finished = 2,
+    /// A worker is subscribed and ready for plans.
+    WorkerReady = 3,
+}
+
+/// The coordinator's orders. Fixed size.
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("selfplan.Control.v1")]
+pub struct Control {
+    pub version: u16,
+    /// A [`ControlKind`].
+    pub kind: u16,
+    pub target: u32,
+    pub run: u64,
+    pub value: u64,
+}
+
+/// What a [`Control`] orders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u16)]
+pub enum ControlKind {
+    /// Evolve up to generation `value`, then finish (deterministic stop).
+    StopAt = 1,
+    /// Finish now.
+    StopNow = 2,
+    /// Worker slot `target` died: resend what it held.
+    WorkerLost = 3,
+    /// Worker slot `target` is (again) ready.
+    WorkerUp = 4,
+    /// Island `target` died: do not wait for its migrants.
+    IslandLost = 5,
+    /// Exit.
+    Shutdown = 6,
+}
+
+impl Control {
+    /// An order of `kind` for the run.
+    pub fn new(run: u64, kind: ControlKind, target: u32, value: u64) -> Control {
+        Control {
+            version: PROTOCOL_VERSION,
+            kind: kind as u16,
+            target,
+            run,
+            value,
+        }
+    }
+
+    /// The order, if the message is of this protocol and run.
+    pub fn kind_for(&self, run: u64) -> Option<ControlKind> {
+        if self.version != PROTOCOL_VERSION || self.run != run {
+            return None;
+        }
+        Some(match self.kind {
+            1 => ControlKind::StopAt,
+            2 => ControlKind::StopNow,
+            3 => ControlKind::WorkerLost,
+            4 => ControlKind::WorkerUp,
+            5 => ControlKind::IslandLost,
+            6 => ControlKind::Shutdown,
+            _ => return None,
+        })
+    }
+}
+
+impl Report {
+    /// The report's kind, if the message is of this protocol and run.
+    pub fn kind_for(&self, run: u64) -> Option<ReportKind> {
+        if self.version != PROTOCOL_VERSION || self.run != run {
+            return None;
+        }
+        Some(match self.kind {
+            1 => ReportKind::Progress,
+            2 => ReportKind::Finished,
+            3 => ReportKind::WorkerReady,
+            _ => return None,
+        })
+    }
+}
+
+/// Creates this process's node, named `name` (for `iceoryx2 node list`), with iceoryx2's own
+/// signal handling off: the binaries handle SIGINT and SIGTERM themselves.
+pub fn create_node(name: &str) -> Result<Node<Ipc>, IpcError> {
+    let node_err = |detail: String| IpcError::Node {
+        name: name.to_string(),
+        detail,
+    };
+    let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| node_err(format!("{e:?}")))
+}
+
+impl Layout {
+    fn name(&self, what: &str) -> Result<(String, ServiceName), IpcError> {
+        let full = format!("selfplan/{}/{what}", self.run);
+        let name = ServiceName::new(&full).map_err(|e| fail(&full, "invalid name", e))?;
+        Ok((full, name))
+    }
+
+    /// Nodes that may have a service open at once: islands, workers and their replacements, the
+    /// coordinator, and room for a test's injector.
+    fn nodes(&self) -> usize {
+        self.islands as usize + 2 * self.workers as usize + 4
+    }
+
+    fn batch(&self) -> usize {
+        self.batch.max(1) as usize
+    }
+
+    fn plan_service(
+        &self,
+        node: &Node<Ipc>,
+        what: &str,
+        publishers: usize,
+        subscribers: usize,
+        buffer: usize,
+    ) -> Result<PlanPorts, IpcError> {
+        let (full, name) = self.name(what)?;
+        let factory = node
+            .service_builder(&name)
+            .publish_subscribe::<[u16]>()
+            .user_header::<PlanHeader>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .max_publishers(publishers)
+            .max_subscribers(subscribers)
+            .max_nodes(self.nodes())
+            .open_or_create()
+            .map_err(|e| fail(&full, "open", e))?;
+        Ok(PlanPorts {
+            full,
+            factory,
+            max_len: self.max_len.max(1) as usize,
+        })
+    }
+
+    fn fixed_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        node: &Node<Ipc>,
+        what: &str,
+        publishers: usize,
+        subscribers: usize,
+        buffer: usize,
+    ) -> Result<FixedPorts<T>, IpcError> {
+        let (full, name) = self.name(what)?;
+        let factory = node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .max_publishers(publishers)
+            .max_subscribers(subscribers)
+            .max_nodes(self.nodes())
+            .open_or_create()
+            .map_err(|e| fail(&full, "open", e))?;
+        Ok(FixedPorts { full, factory })
+    }
+
+    /// Plans to evaluate, for worker slot `worker`: each island publishes, the worker subscribes.
+    pub fn work(&self, node: &Node<Ipc>, worker: u32) -> Result<PlanPorts, IpcError> {
+        self.plan_service(
+            node,
+            &format!("work/{worker}"),
+            self.islands as usize + 2,
+            2,
+            2 * self.batch(),
+        )
+    }
+
+    /// Results for island `island`: every worker publishes, the island subscribes. Room for a
+    /// batch from each worker (late answers of a hung worker included).
+    pub fn results(&self, node: &Node<Ipc>, island: u32) -> Result<FixedPorts<EvalResult>, IpcError> {
+        self.fixed_service(
+            node,
+            &format!("results/{island}"),
+            2 * self.workers as usize + 2,
+            1,
+            2 * self.batch(),
+        )
+    }
+
+    /// Migrants for island `island`: its in-neighbours publish (and a test may inject).
+    pub fn inbox(&self, node: &Node<Ipc>, island: u32) -> Result<PlanPorts, IpcError> {
+        self.plan_service(
+            node,
+            &format!("inbox/{island}"),
+            self.islands as usize + 2,
+            1,
+            self.migrants.max(1) as usize * MIGRATION_LEAD,
+        )
+    }
+
+    /// Every island's improvements of its best plan, for the coordinator.
+    pub fn best(&self, node: &Node<Ipc>) -> Result<PlanPorts, IpcError> {
+        self.plan_service(node, "best", self.islands as usize + 2, 1, 4096)
+    }
+
+    /// Progress of islands and readiness of workers, for the coordinator.
+    pub fn report(&self, node: &Node<Ipc>) -> Result<FixedPorts<Report>, IpcError> {
+        self.fixed_service(node, "report", self.nodes(), 1, 8192)
+    }
+
+    /// The coordinator's orders to every island and worker.
+    pub fn control(&self, node: &Node<Ipc>) -> Result<FixedPorts<Control>, IpcError> {
+        self.fixed_service(node, "control", 2, self.nodes(), 1024)
+    }
+
+    /// The wake-up event of `who`: whoever sends it something notifies it, and it blocks on it.
+    pub fn wake(&self, node: &Node<Ipc>, who: Wake) -> Result<EventPorts, IpcError> {
+        let what = match who {
+            Wake::Island(i) => format!("wake/island/{i}"),
+            Wake::Worker(w) => format!("wake/worker/{w}"),
+            Wake::Coordinator => "wake/coordinator".to_string(),
+        };
+        let (full, name) = self.name(&what)?;
+        let factory = node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(self.nodes())
+            .max_listeners(2)
+            .max_nodes(self.nodes())
+            .open_or_create()
+            .map_err(|e| fail(&full, "open", e))?;
+        Ok(EventPorts { full, factory })
+    }
+}
+
+/// A plan-carrying service, opened.
+#[derive(Debug)]
+pub struct PlanPorts {
+    full: String,
+    factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u16], PlanHeader>,
+    max_len: usize,
+}
+
+impl PlanPorts {
+    /// A publisher whose samples start with room for the longest plan.
+    pub fn publisher(&self) -> Result<PlanPublisher, IpcError> {
+        self.factory
+            .publisher_builder()
+            .initial_max_slice_len(self.max_len)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| fail(&self.full, "publisher", e))
+    }
+
+    pub fn subscriber(&self) -> Result<PlanSubscriber, IpcError> {
+        self.factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| fail(&self.full, "subscriber", e))
+    }
+
+    /// The service's full name, for logs.
+    pub fn name(&self) -> &str {
+        &self.full
+    }
+}
+
+/// Publishes `genes` behind `header` (its `len` and `plan_hash` are set here); returns how many
+/// subscribers received it.
+pub fn send_plan(
+    publisher: &PlanPublisher,
+    mut header: PlanHeader,
+    genes: &[u16],
+) -> Result<usize, String> {
+    header.len = u32::try_from(genes.len()).unwrap_or(u32::MAX);
+    header.plan_hash = crate::wire::plan_hash(genes);
+    let mut sample = publisher
+        .loan_slice_uninit(genes.len())
+        .map_err(|e| format!("loan: {e:?}"))?;
+    *sample.user_header_mut() = header;
+    let sample = sample.write_from_slice(genes);
+    sample.send().map_err(|e| format!("send: {e:?}"))
+}
+
+/// A fixed-size service, opened.
+#[derive(Debug)]
+pub struct FixedPorts<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    full: String,
+    factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> FixedPorts<T> {
+    pub fn publisher(&self) -> Result<Publisher<Ipc, T, ()>, IpcError> {
+        self.factory
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| fail(&self.full, "publisher", e))
+    }
+
+    pub fn subscriber(&self) -> Result<Subscriber<Ipc, T, ()>, IpcError> {
+        self.factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| fail(&self.full, "subscriber", e))
+    }
+
+    pub fn name(&self) -> &str {
+        &self.full
+    }
+}
+
+/// Publishes one fixed-size message; returns how many subscribers received it.
+pub fn send_fixed<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    publisher: &Publisher<Ipc, T, ()>,
+    value: T,
+) -> Result<usize, String> {
+    publisher.send_copy(value).map_err(|e| format!("send: {e:?}"))
+}
+
+/// An event service, opened.
+#[derive(Debug)]
+pub struct EventPorts {
+    full: String,
+    factory: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+}
+
+impl EventPorts {
+    pub fn notifier(&self) -> Result<WakeNotifier, IpcError> {
+        self.factory
+            .notifier_builder()
+            .create()
+            .map_err(|e| fail(&self.full, "notifier", e))
+    }
+
+    pub fn listener(&self) -> Result<WakeListener, IpcError> {
+        self.factory
+            .listener_builder()
+            .create()
+            .map_err(|e| fail(&self.full, "listener", e))
+    }
+
+    pub fn name(&self) -> &str {
+        &self.full
+    }
+}
+
+/// Removes what dead nodes (SIGKILLed processes) of any run left behind: their node files and
+/// their ports in every service, so a service whose last user died goes too. Returns how many
+/// dead nodes were cleaned.
+pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> u64 {
+    let state = node.try_cleanup_dead_nodes();
+    state.cleanups
+}
+
+/// Whether a worker result is of this protocol and run.
+pub fn result_is_for(r: &EvalResult, run: u64) -> bool {
+    r.version == PROTOCOL_VERSION && r.run == run
+}
+
+impl EvalResult {
+    /// The result of `eval` for a plan `request` asked for, answered by `worker`.
+    pub fn answer(request: &PlanHeader, worker: u32, eval: &crate::Evaluation) -> EvalResult {
+        let (constraint, stop_index, stop_module) = encode_stop(eval.stop.as_ref());
+        EvalResult {
+            version: PROTOCOL_VERSION,
+            constraint,
+            reached: u8::from(eval.reached),
+            worker,
+            run: request.run,
+            island: request.island,
+            index: request.index,
+            generation: request.generation,
+            attempt: request.attempt,
+            executed: eval.executed,
+            plan_hash: request.plan_hash,
+            fitness: eval.fitness,
+            energy: eval.energy,
+            distance: eval.distance,
+            stop_index,
+            stop_module,
+        }
+    }
+
+    /// The evaluation it carries. The stop's free-text detail does not travel (the GA does not
+    /// read it; the coordinator re-simulates the final plan and reports it in full).
+    pub fn evaluation(&self) -> crate::Evaluation {
+        crate::Evaluation {
+            fitness: self.fitness,
+            executed: self.executed,
+            reached: self.reached != 0,
+            energy: self.energy,
+            distance: self.distance,
+            stop: decode_stop(self.constraint, self.stop_index, self.stop_module),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Constraint, Evaluation, ModuleId, Stop};
+
+    #[test]
+    fn a_result_carries_every_field_the_ga_reads() {
+        let req = PlanHeader {
+            run: 7,
+            island: 2,
+            index: 5,
+            attempt: 1,
+            generation: 9,
+            ..PlanHeader::default()
+        };
+        for constraint in Constraint::ALL {
+            let e = Evaluation {
+                fitness: 12.25,
+                executed: 4,
+                reached: false,
+                energy: 3.5,
+                distance: 0.25,
+                stop: Some(Stop {
+                    constraint,
+                    module_index: 4,
+                    module: ModuleId(101),
+                    detail: "x".into(),
+                }),
+            };
+            let r = EvalResult::answer(&req, 3, &e);
+            assert!(result_is_for(&r, 7));
+            assert!(!result_is_for(&r, 8));
+            let back = r.evaluation();
+            assert_eq!(back.fitness.to_bits(), e.fitness.to_bits());
+            assert_eq!(back.stop.as_ref().map(|s| s.constraint), Some(constraint));
+            assert_eq!(back.stop.as_ref().map(|s| s.module_index), Some(4));
+            assert_eq!((r.island, r.index, r.attempt, r.worker), (2, 5, 1, 3));
+        }
+    }
+
+    #[test]
+    fn orders_and_reports_of_another_run_or_version_are_ignored() {
+        let c = Control::new(5, ControlKind::StopAt, 0, 40);
+        assert_eq!(c.kind_for(5), Some(ControlKind::StopAt));
+        assert_eq!(c.kind_for(6), None);
+        assert_eq!(Control { version: 9, ..c }.kind_for(5), None);
+        assert_eq!(Control { kind: 99, ..c }.kind_for(5), None);
+        let r = Report {
+            version: PROTOCOL_VERSION,
+            kind: ReportKind::Finished as u16,
+            run: 5,
+            ..Report::default()
+        };
+        assert_eq!(r.kind_for(5), Some(ReportKind::Finished));
+        assert_eq!(Report { kind: 0, ..r }.kind_for(5), None);
+        assert_ne!(run_id("a"), run_id("b"));
+    }
+}

@@ -1,0 +1,185 @@
+//! `selfplan-sim-worker`: evaluates the plans islands send it with the simulator and answers
+//! each with one result, over iceoryx2. Started by `selfplan plan`, not by hand.
+//!
+//! Exit codes: 0 shut down by the coordinator (or it went away); 2 bad arguments or spec; 3 an
+//! iceoryx2 or internal error.
+
+use anyhow::{Context as _, anyhow};
+use clap::Parser;
+use iceoryx2::prelude::*;
+use selfplan_proto::ipc::{
+    self, ControlKind, EvalResult, Ipc, Report, ReportKind, ResultPublisher, Wake, WakeNotifier,
+};
+use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION};
+use selfplan_sim::WorkerSpec;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+#[derive(Parser, Debug)]
+#[command(name = "selfplan-sim-worker", about = "One sim-worker of a selfplan run (started by `selfplan plan`)")]
+struct Args {
+    /// The worker spec the coordinator wrote (postcard).
+    #[arg(long)]
+    spec: PathBuf,
+    /// This worker's slot.
+    #[arg(long)]
+    slot: u32,
+}
+
+/// How often an idle worker looks at its parent.
+const TICK: Duration = Duration::from_millis(200);
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(2);
+        }
+    };
+    let spec: WorkerSpec = match std::fs::read(&args.spec)
+        .with_context(|| format!("cannot read {}", args.spec.display()))
+        .and_then(|b| {
+            postcard::from_bytes(&b)
+                .with_context(|| format!("{}: not a worker spec", args.spec.display()))
+        }) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("selfplan-sim-worker: error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&spec, args.slot) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("selfplan-sim-worker {}: error: {e:#}", args.slot);
+            ExitCode::from(3)
+        }
+    }
+}
+
+fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
+    let layout = &spec.layout;
+    let run = layout.run_id;
+    let sim = spec.simulator().context("cannot build the simulator")?;
+    let term = Arc::new(AtomicBool::new(false));
+    let t = Arc::clone(&term);
+    ctrlc::set_handler(move || t.store(true, Ordering::SeqCst))
+        .context("cannot handle SIGINT/SIGTERM")?;
+    let node = ipc::create_node(&format!("selfplan-sim-worker-{slot}"))?;
+    let work = layout.work(&node, slot)?.subscriber()?;
+    let mut results: Vec<ResultPublisher> = Vec::new();
+    let mut wakes: Vec<WakeNotifier> = Vec::new();
+    for i in 0..layout.islands {
+        results.push(layout.results(&node, i)?.publisher()?);
+        wakes.push(layout.wake(&node, Wake::Island(i))?.notifier()?);
+    }
+    let report = layout.report(&node)?.publisher()?;
+    let coordinator = layout.wake(&node, Wake::Coordinator)?.notifier()?;
+    let control = layout.control(&node)?.subscriber()?;
+    let listener = layout.wake(&node, Wake::Worker(slot))?.listener()?;
+    let ready = Report {
+        version: PROTOCOL_VERSION,
+        kind: ReportKind::WorkerReady as u16,
+        from: slot,
+        run,
+        ..Report::default()
+    };
+    ipc::send_fixed(&report, ready).map_err(|e| anyhow!("cannot report ready: {e}"))?;
+    coordinator
+        .notify()
+        .map_err(|e| anyhow!("cannot wake the coordinator: {e:?}"))?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| anyhow!("iceoryx2 waitset: {e:?}"))?;
+    let _guard = waitset
+        .attach_notification(&listener)
+        .map_err(|e| anyhow!("iceoryx2 waitset attach: {e:?}"))?;
+    let mut dropped = 0u64;
+    loop {
+        if term.load(Ordering::SeqCst) {
+            break;
+        }
+        if std::os::unix::process::parent_id() != spec.parent {
+            tracing::warn!(worker = slot, "the coordinator is gone; exiting");
+            break;
+        }
+        let mut shutdown = false;
+        while let Some(c) = control
+            .receive()
+            .map_err(|e| anyhow!("control receive: {e:?}"))?
+        {
+            if c.payload().kind_for(run) == Some(ControlKind::Shutdown) {
+                shutdown = true;
+            }
+        }
+        if shutdown {
+            break;
+        }
+        // Evaluate everything queued; wake an island when its run of plans in the queue ends.
+        let mut pending_wake: Option<u32> = None;
+        while let Some(sample) = work.receive().map_err(|e| anyhow!("work receive: {e:?}"))? {
+            let h = *sample.user_header();
+            let ok = h.version == PROTOCOL_VERSION
+                && h.kind == MessageKind::Evaluate as u16
+                && h.run == run
+                && h.len as usize == sample.payload().len()
+                && (h.island as usize) < results.len();
+            if !ok {
+                dropped += 1;
+                tracing::warn!(worker = slot, dropped, "dropped a malformed plan request");
+                continue;
+            }
+            let plan: Vec<ModuleId> = sample.payload().iter().copied().map(ModuleId).collect();
+            drop(sample);
+            if let Some(m) = spec.crash_modulo
+                && m > 0
+                && h.plan_hash.is_multiple_of(m)
+            {
+                eprintln!("selfplan-sim-worker {slot}: fault injection: aborting on plan {:#x}", h.plan_hash);
+                std::process::abort();
+            }
+            if let Some(prev) = pending_wake
+                && prev != h.island
+            {
+                wake(&wakes, prev, slot);
+            }
+            let eval = sim.evaluate(&plan);
+            let r = EvalResult::answer(&h, slot, &eval);
+            match ipc::send_fixed(&results[h.island as usize], r) {
+                Ok(n) if n > 0 => {}
+                other => tracing::warn!(worker = slot, island = h.island, "result not delivered: {other:?}"),
+            }
+            pending_wake = Some(h.island);
+        }
+        if let Some(i) = pending_wake {
+            wake(&wakes, i, slot);
+        }
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
+            .map_err(|e| anyhow!("iceoryx2 waitset wait: {e:?}"))?;
+        listener
+            .try_wait(|_| {})
+            .map_err(|e| anyhow!("iceoryx2 listener: {e:?}"))?;
+    }
+    Ok(())
+}
+
+fn wake(wakes: &[WakeNotifier], island: u32, slot: u32) {
+    if let Some(n) = wakes.get(island as usize)
+        && let Err(e) = n.notify()
+    {
+        tracing::warn!(worker = slot, island, "cannot wake island: {e:?}");
+    }
+}

@@ -1,0 +1,35 @@
+//! What the coordinator hands a sim-worker process: the run's layout and everything the
+//! simulator is built from (robot, simulation settings, terrain). Plain data, written by the
+//! coordinator as postcard and read once at start; evaluation is then a pure function of
+//! (this spec, plan), so a plan retried on another worker gets the same answer.
+
+use crate::{RobotModel, SimConfig, SimError, Simulator, Step};
+use selfplan_proto::Inventory;
+use selfplan_proto::ipc::Layout;
+use serde::{Deserialize, Serialize};
+
+/// One sim-worker process's orders.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorkerSpec {
+    pub layout: Layout,
+    pub robot: RobotModel,
+    pub sim: SimConfig,
+    pub steps: Vec<Step>,
+    /// Fault injection for tests of the fault handling: the worker aborts (as a crash would)
+    /// on any plan whose hash is a multiple of this. Never set in a real run.
+    pub crash_modulo: Option<u64>,
+    /// The coordinator's process id: the worker exits when its parent is no longer this.
+    pub parent: u32,
+}
+
+impl WorkerSpec {
+    /// The simulator this spec describes, on the paper's inventory.
+    pub fn simulator(&self) -> Result<Simulator, SimError> {
+        Simulator::new(
+            self.robot.clone(),
+            self.sim,
+            &self.steps,
+            &Inventory::paper(),
+        )
+    }
+}
