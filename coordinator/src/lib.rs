@@ -10,5 +10,5 @@ pub mod tracker;
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
 pub use planfile::{Faults, PlanFile, PlanFileError, read_plan_ids};
-pub use tracker::{Reported, RunTracker, TrackError};
 pub use scenario::{Scenario, ScenarioError, TaskSpec, load_robot};
+pub use tracker::{Reported, RunTracker, TrackError};

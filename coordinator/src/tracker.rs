@@ -173,7 +173,11 @@ impl RunTracker {
     }
 
     fn rule_at(&self, g: u64) -> Option<StopReason> {
-        let states: Vec<Reported> = self.tracks.iter().filter_map(|t| t.at(g).copied()).collect();
+        let states: Vec<Reported> = self
+            .tracks
+            .iter()
+            .filter_map(|t| t.at(g).copied())
+            .collect();
         self.rule_over(&states, g)
     }
 
@@ -200,7 +204,11 @@ impl RunTracker {
 
     /// Asynchronous mode: whether a rule holds on the latest reports.
     pub fn stop_now(&self) -> Option<StopReason> {
-        let states: Vec<Reported> = self.tracks.iter().filter_map(|t| t.latest().copied()).collect();
+        let states: Vec<Reported> = self
+            .tracks
+            .iter()
+            .filter_map(|t| t.latest().copied())
+            .collect();
         let g = self
             .tracks
             .iter()
@@ -299,7 +307,10 @@ mod tests {
                 let b: Vec<Evaluation> = i.batch().iter().map(fake_eval).collect();
                 i.complete(b).unwrap();
             }
-            if lock.iter().any(|i| i.best().is_some_and(|b| b.eval.reached)) {
+            if lock
+                .iter()
+                .any(|i| i.best().is_some_and(|b| b.eval.reached))
+            {
                 reference = Some(g);
                 break;
             }
@@ -325,7 +336,8 @@ mod tests {
                     let before = i.best().map(|b| b.eval.fitness);
                     i.complete(b).unwrap();
                     if i.best().map(|b| b.eval.fitness) != before {
-                        t.best(k as u32, i.generation(), i.best().unwrap().clone()).unwrap();
+                        t.best(k as u32, i.generation(), i.best().unwrap().clone())
+                            .unwrap();
                     }
                     t.progress(k as u32, report(i)).unwrap();
                     i.breed();

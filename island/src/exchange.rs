@@ -96,9 +96,10 @@ impl Arrivals {
         }
         let from = header.island;
         if !self.senders.contains(&from) {
-            return Err(valid
-                .err()
-                .map_or(MigrantRefusal::NotNeighbour { from }, MigrantRefusal::Invalid));
+            return Err(valid.err().map_or(
+                MigrantRefusal::NotNeighbour { from },
+                MigrantRefusal::Invalid,
+            ));
         }
         if let Err(r) = &valid
             && matches!(
@@ -132,7 +133,11 @@ impl Arrivals {
         // a migrant that will not come.
         match valid {
             Ok(()) => {
-                let plan = genes.iter().copied().map(selfplan_proto::ModuleId).collect();
+                let plan = genes
+                    .iter()
+                    .copied()
+                    .map(selfplan_proto::ModuleId)
+                    .collect();
                 self.slots.insert(
                     key,
                     Some(Member {
@@ -213,7 +218,15 @@ mod tests {
     }
 
     fn header(from: u32, generation: u64, rank: u16, of: u16, fitness: f64) -> PlanHeader {
-        let mut h = PlanHeader::new(MessageKind::Migrant, 9, from, generation, fitness, 1, &[1, 2]);
+        let mut h = PlanHeader::new(
+            MessageKind::Migrant,
+            9,
+            from,
+            generation,
+            fitness,
+            1,
+            &[1, 2],
+        );
         h.rank = rank;
         h.of = of;
         h
@@ -228,7 +241,11 @@ mod tests {
         assert_eq!(a.missing(20), vec![1]);
         a.offer(&header(1, 20, 0, 1, 7.0), &[1, 2]).unwrap();
         assert!(a.missing(20).is_empty());
-        let got: Vec<(u32, f64)> = a.take(20).into_iter().map(|(f, m)| (f, m.eval.fitness)).collect();
+        let got: Vec<(u32, f64)> = a
+            .take(20)
+            .into_iter()
+            .map(|(f, m)| (f, m.eval.fitness))
+            .collect();
         assert_eq!(got, vec![(1, 7.0), (3, 6.0), (3, 5.0)]);
         assert_eq!(
             a.offer(&header(1, 20, 0, 1, 7.0), &[1, 2]),
@@ -242,7 +259,11 @@ mod tests {
         let cases: Vec<(PlanHeader, Vec<u16>, &str)> = vec![
             (header(5, 20, 0, 1, 1.0), vec![1, 2], "not_neighbour"),
             (header(5, 20, 0, 1, 1.0), vec![1, 77], "unknown_module"),
-            (header(0, 20, 0, 1, f64::NAN), vec![1, 2], "non_finite_fitness"),
+            (
+                header(0, 20, 0, 1, f64::NAN),
+                vec![1, 2],
+                "non_finite_fitness",
+            ),
             (
                 PlanHeader {
                     version: PROTOCOL_VERSION + 1,
@@ -275,7 +296,11 @@ mod tests {
         a.offer(&header(0, 40, 0, 1, 2.0), &[1, 2]).unwrap();
         a.offer(&header(0, 20, 0, 1, 1.0), &[1, 2]).unwrap();
         a.offer(&header(0, 60, 0, 1, 3.0), &[1, 2]).unwrap();
-        let got: Vec<f64> = a.take_up_to(45).into_iter().map(|(_, m)| m.eval.fitness).collect();
+        let got: Vec<f64> = a
+            .take_up_to(45)
+            .into_iter()
+            .map(|(_, m)| m.eval.fitness)
+            .collect();
         assert_eq!(got, vec![1.0, 2.0]);
         assert_eq!(a.take_up_to(60).len(), 1);
     }

@@ -569,11 +569,21 @@ impl Island {
         )
     }
 
+    /// The fitness of the worst current member (what a migrant must beat).
+    pub fn worst_fitness(&self) -> Option<f64> {
+        self.members.iter().map(|m| m.eval.fitness).reduce(f64::min)
+    }
+
+    /// Whether the island restarted recently and so takes no migrants (see [`Island::immigrate`]).
+    pub fn in_restart_quarantine(&self) -> bool {
+        self.restarts > 0 && self.generation < self.restarted_at + self.params.restart_after
+    }
+
     /// Receives a migrant: it replaces the worst member if it is fitter. Returns whether it did.
     /// An island that restarted takes no migrants until its new lineage has had `restart_after`
     /// generations of its own (else its neighbours' local optimum would take it over at once).
     pub fn immigrate(&mut self, migrant: Member) -> bool {
-        if self.restarts > 0 && self.generation < self.restarted_at + self.params.restart_after {
+        if self.in_restart_quarantine() {
             return false;
         }
         let worst = self

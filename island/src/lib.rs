@@ -20,8 +20,8 @@ pub use ops::{
     Crossed, LengthBounds, crossover, delete_gene, draw_site, insert_gene, mutate, random_plan,
     tournament,
 };
-pub use spec::IslandSpec;
 pub use rng::{Purpose, derive_rng};
 pub use search::{
     BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_of, run_search,
 };
+pub use spec::IslandSpec;

@@ -241,6 +241,9 @@ impl Report {
 /// Creates this process's node, named `name` (for `iceoryx2 node list`), with iceoryx2's own
 /// signal handling off: the binaries handle SIGINT and SIGTERM themselves.
 pub fn create_node(name: &str) -> Result<Node<Ipc>, IpcError> {
+    // iceoryx2 warns on stderr that it found no config file; its defaults are what we want, and
+    // every service is sized here. Its errors still show.
+    set_log_level(LogLevel::Error);
     let node_err = |detail: String| IpcError::Node {
         name: name.to_string(),
         detail,
@@ -334,7 +337,11 @@ impl Layout {
 
     /// Results for island `island`: every worker publishes, the island subscribes. Room for a
     /// batch from each worker (late answers of a hung worker included).
-    pub fn results(&self, node: &Node<Ipc>, island: u32) -> Result<FixedPorts<EvalResult>, IpcError> {
+    pub fn results(
+        &self,
+        node: &Node<Ipc>,
+        island: u32,
+    ) -> Result<FixedPorts<EvalResult>, IpcError> {
         self.fixed_service(
             node,
             &format!("results/{island}"),
@@ -394,7 +401,8 @@ impl Layout {
 #[derive(Debug)]
 pub struct PlanPorts {
     full: String,
-    factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u16], PlanHeader>,
+    factory:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u16], PlanHeader>,
     max_len: usize,
 }
 
@@ -473,7 +481,9 @@ pub fn send_fixed<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     publisher: &Publisher<Ipc, T, ()>,
     value: T,
 ) -> Result<usize, String> {
-    publisher.send_copy(value).map_err(|e| format!("send: {e:?}"))
+    publisher
+        .send_copy(value)
+        .map_err(|e| format!("send: {e:?}"))
 }
 
 /// An event service, opened.

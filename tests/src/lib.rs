@@ -2,7 +2,7 @@
 //! scratch scenarios. Every wait is bounded.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The workspace root.
@@ -68,12 +68,172 @@ pub fn run(bin: &Path, args: &[&str], cwd: &Path, limit: Duration) -> Run {
     }
 }
 
+/// A scratch directory for one test, removed when the test passes (kept when it fails, to look
+/// at).
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
 /// A fresh scratch directory for one test.
-pub fn scratch(test: &str) -> PathBuf {
+pub fn scratch(test: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("selfplan-e2e-{}-{test}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
+    Scratch(dir)
+}
+
+/// Starts `bin args` in `cwd` without waiting; output goes to `cwd/<log>.out` and `.err`.
+pub fn start(bin: &Path, args: &[&str], cwd: &Path, log: &str) -> Child {
+    let out = std::fs::File::create(cwd.join(format!("{log}.out"))).expect("log file");
+    let err = std::fs::File::create(cwd.join(format!("{log}.err"))).expect("log file");
+    Command::new(bin)
+        .args(args)
+        .current_dir(cwd)
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .expect("spawn")
+}
+
+/// Waits for `child` up to `limit`; kills it (and returns `None`) past that.
+pub fn wait_for(child: &mut Child, limit: Duration) -> Option<ExitStatus> {
+    let start = Instant::now();
+    loop {
+        match child.try_wait().expect("wait") {
+            Some(s) => return Some(s),
+            None if start.elapsed() > limit => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return None;
+            }
+            None => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+/// Polls `cond` every 20 ms up to `limit`; whether it came true.
+pub fn wait_until(limit: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    cond()
+}
+
+/// The processes whose parent is `pid`, with their command lines.
+pub fn children(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in entries.flatten() {
+        let Some(p) = e.file_name().to_str().and_then(|n| n.parse::<u32>().ok()) else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...: comm may hold spaces, so split after the last ')'.
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|x| x.parse::<u32>().ok());
+        if ppid == Some(pid) {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline"))
+                .map(|b| String::from_utf8_lossy(&b).replace('\0', " "))
+                .unwrap_or_default();
+            out.push((p, cmd));
+        }
+    }
+    out
+}
+
+/// Whether process `pid` exists (and is not a zombie).
+pub fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit_once(')')
+                .and_then(|(_, r)| r.split_whitespace().next().map(|st| st != "Z"))
+        })
+        .unwrap_or(false)
+}
+
+/// Sends `signal` (e.g. "-KILL") to `pid` with kill(1).
+pub fn signal(pid: u32, signal: &str) {
+    let ok = Command::new("kill")
+        .args([signal, &pid.to_string()])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(ok, "kill {signal} {pid} failed");
+}
+
+/// Every JSON line of a file (none if it does not exist).
+pub fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect()
+}
+
+/// iceoryx2's files of nodes and services (its one global management file is kept by design).
+pub fn ipc_files() -> std::collections::BTreeSet<PathBuf> {
+    fn walk(dir: &Path, out: &mut std::collections::BTreeSet<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if !p.to_string_lossy().contains("global_mgmt") {
+                out.insert(p);
+            }
+        }
+    }
+    let mut out = std::collections::BTreeSet::new();
+    walk(Path::new("/dev/shm"), &mut out);
+    walk(Path::new("/tmp/iceoryx2"), &mut out);
+    out.retain(|p| {
+        !p.starts_with("/dev/shm")
+            || p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("iox2"))
+    });
+    out
+}
+
+/// Serialises the tests that start process trees: they compete for 2 cores, count iceoryx2
+/// files and send signals, so they run one at a time.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// Writes the walk scenario with `edit` applied into `dir`, robot file alongside.

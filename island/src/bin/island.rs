@@ -25,7 +25,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
-#[command(name = "selfplan-island", about = "One island of a selfplan run (started by `selfplan plan`)")]
+#[command(
+    name = "selfplan-island",
+    about = "One island of a selfplan run (started by `selfplan plan`)"
+)]
 struct Args {
     /// The island spec the coordinator wrote (postcard).
     #[arg(long)]
@@ -126,7 +129,10 @@ struct Proc {
 fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
     let layout = spec.layout.clone();
     if id >= layout.islands {
-        return Err(anyhow!("--island {id}: the run has {} islands", layout.islands));
+        return Err(anyhow!(
+            "--island {id}: the run has {} islands",
+            layout.islands
+        ));
     }
     let term = Arc::new(AtomicBool::new(false));
     let t = Arc::clone(&term);
@@ -267,7 +273,11 @@ impl Proc {
         self.drain_inbox()?;
         let now = self.now();
         for w in self.dispatch.check_deadlines(now) {
-            tracing::warn!(island = self.id, worker = w, "worker silent past the deadline: its plans go to the others");
+            tracing::warn!(
+                island = self.id,
+                worker = w,
+                "worker silent past the deadline: its plans go to the others"
+            );
             self.log(serde_json::json!({"event": "worker", "island": self.id, "worker": w, "status": "hung"}));
         }
         loop {
@@ -286,7 +296,8 @@ impl Proc {
                     };
                     self.island.complete(results)?;
                     let g = self.island.generation();
-                    let migrates = self.spec.layout.islands > 1 && self.spec.search.migration.due(g);
+                    let migrates =
+                        self.spec.layout.islands > 1 && self.spec.search.migration.due(g);
                     if migrates {
                         self.emigrate(g)?;
                         self.phase = Phase::Barrier(g);
@@ -334,7 +345,12 @@ impl Proc {
                 Some(ControlKind::StopNow) => self.stop_now = true,
                 Some(ControlKind::WorkerLost) => {
                     let n = self.dispatch.worker_lost(c.target);
-                    tracing::info!(island = self.id, worker = c.target, resent = n, "worker lost");
+                    tracing::info!(
+                        island = self.id,
+                        worker = c.target,
+                        resent = n,
+                        "worker lost"
+                    );
                     self.log(serde_json::json!({"event": "worker", "island": self.id, "worker": c.target, "status": "lost", "taken_back": n}));
                 }
                 Some(ControlKind::WorkerUp) => self.dispatch.worker_up(c.target, now),
@@ -344,7 +360,10 @@ impl Proc {
                     self.lost_islands.push(c.target);
                     self.log(serde_json::json!({"event": "island_lost", "island": self.id, "lost": c.target}));
                 }
-                None => tracing::warn!(island = self.id, "ignored a control message of another run or protocol"),
+                None => tracing::warn!(
+                    island = self.id,
+                    "ignored a control message of another run or protocol"
+                ),
             }
         }
         Ok(Flow::Continue)
@@ -361,15 +380,28 @@ impl Proc {
             let r = *sample.payload();
             drop(sample);
             if !ipc::result_is_for(&r, run) || r.island != self.id {
-                tracing::warn!(island = self.id, "ignored a result of another run, protocol or island");
+                tracing::warn!(
+                    island = self.id,
+                    "ignored a result of another run, protocol or island"
+                );
                 continue;
             }
             let now = self.now();
-            let verdict =
-                self.dispatch
-                    .accept(r.generation, r.index, r.attempt, r.worker, r.evaluation(), now);
+            let verdict = self.dispatch.accept(
+                r.generation,
+                r.index,
+                r.attempt,
+                r.worker,
+                r.evaluation(),
+                now,
+            );
             if verdict != Verdict::Accepted {
-                tracing::debug!(island = self.id, ?verdict, index = r.index, "result dropped");
+                tracing::debug!(
+                    island = self.id,
+                    ?verdict,
+                    index = r.index,
+                    "result dropped"
+                );
             }
         }
         Ok(())
@@ -394,7 +426,13 @@ impl Proc {
 
     fn refused(&mut self, h: &PlanHeader, genes: &[u16], why: &MigrantRefusal) {
         self.counters.refused += 1;
-        tracing::warn!(island = self.id, from = h.island, generation = h.generation, reason = why.name(), "migrant refused: {why}");
+        tracing::warn!(
+            island = self.id,
+            from = h.island,
+            generation = h.generation,
+            reason = why.name(),
+            "migrant refused: {why}"
+        );
         let fitness = if h.fitness.is_finite() {
             serde_json::json!(h.fitness)
         } else {
@@ -423,7 +461,15 @@ impl Proc {
             let header = PlanHeader {
                 index: a.index,
                 attempt: a.attempt,
-                ..PlanHeader::new(MessageKind::Evaluate, self.run_id(), self.id, generation, 0.0, 0, &genes)
+                ..PlanHeader::new(
+                    MessageKind::Evaluate,
+                    self.run_id(),
+                    self.id,
+                    generation,
+                    0.0,
+                    0,
+                    &genes,
+                )
             };
             match ipc::send_plan(&self.ports.work[a.worker as usize], header, &genes) {
                 Ok(0) => self.undelivered(a, "no subscriber"),
@@ -442,7 +488,11 @@ impl Proc {
     }
 
     fn undelivered(&mut self, a: Assignment, why: &str) {
-        tracing::warn!(island = self.id, worker = a.worker, "plan not delivered ({why}): waiting for a ready worker");
+        tracing::warn!(
+            island = self.id,
+            worker = a.worker,
+            "plan not delivered ({why}): waiting for a ready worker"
+        );
         self.dispatch.undelivered(a);
     }
 
@@ -454,7 +504,8 @@ impl Proc {
         for (&to, (publisher, wake)) in &self.ports.outbox {
             for (rank, m) in migrants.iter().enumerate() {
                 let genes: Vec<u16> = m.plan.iter().map(|x| x.get()).collect();
-                let mut header = PlanHeader::new(MessageKind::Migrant, run, self.id, g, 0.0, 0, &genes);
+                let mut header =
+                    PlanHeader::new(MessageKind::Migrant, run, self.id, g, 0.0, 0, &genes);
                 header.set_evaluation(&m.eval);
                 header.to = to;
                 header.rank = rank as u16;
@@ -464,7 +515,12 @@ impl Proc {
                 if !ok {
                     // The receiver's buffer is full (it is MIGRATION_LEAD migrations behind) or
                     // it is gone: the migrant is lost, counted and logged here.
-                    tracing::warn!(island = self.id, to, generation = g, "migrant not delivered: {delivered:?}");
+                    tracing::warn!(
+                        island = self.id,
+                        to,
+                        generation = g,
+                        "migrant not delivered: {delivered:?}"
+                    );
                 }
                 records.push((to, rank, header.plan_hash, m.eval.fitness, genes.len(), ok));
             }
@@ -490,15 +546,22 @@ impl Proc {
         for (rank_in_order, (from, m)) in migrants.into_iter().enumerate() {
             let genes: Vec<u16> = m.plan.iter().map(|x| x.get()).collect();
             let fitness = m.eval.fitness;
+            let worst = self.island.worst_fitness();
+            let quarantined = self.island.in_restart_quarantine();
             let accepted = self.island.immigrate(m);
             if accepted {
                 self.counters.accepted += 1;
             }
+            let reason = match (accepted, quarantined) {
+                (true, _) => None,
+                (false, true) => Some("restart_quarantine"),
+                (false, false) => Some("not_better"),
+            };
             self.log(serde_json::json!({
                 "event": "received", "from": from, "to": self.id, "generation": g,
                 "order": rank_in_order, "plan_hash": selfplan_proto::plan_hash(&genes),
                 "fitness": fitness, "len": genes.len(), "accepted": accepted,
-                "reason": if accepted { None } else { Some("not_better") },
+                "worst_before": worst, "reason": reason,
             }));
         }
     }
@@ -506,14 +569,24 @@ impl Proc {
     fn after_generation(&mut self, g: u64) -> anyhow::Result<()> {
         self.report_best(g);
         self.report(ReportKind::Progress, g);
-        let best = self.island.best().map_or(f64::NEG_INFINITY, |b| b.eval.fitness);
+        let best = self
+            .island
+            .best()
+            .map_or(f64::NEG_INFINITY, |b| b.eval.fitness);
         let reached = self.island.best().is_some_and(|b| b.eval.reached);
         self.log(serde_json::json!({
             "event": "progress", "island": self.id, "generation": g,
             "evaluations": self.island.evaluations(), "best_fitness": best, "reached": reached,
         }));
+        if let Some(log) = &mut self.log
+            && let Err(e) = log.flush()
+        {
+            tracing::error!(island = self.id, "cannot write the island log: {e}");
+            self.log = None;
+        }
         let max_gen = self.spec.search.stop.max_generations;
-        if self.stop_now || self.stop_at.is_some_and(|s| g >= s) || max_gen.is_some_and(|m| g >= m) {
+        if self.stop_now || self.stop_at.is_some_and(|s| g >= s) || max_gen.is_some_and(|m| g >= m)
+        {
             self.finish()?;
             return Ok(());
         }
@@ -536,18 +609,26 @@ impl Proc {
             return;
         };
         let genes: Vec<u16> = best.plan.iter().map(|x| x.get()).collect();
-        let key = (best.eval.fitness.to_bits(), selfplan_proto::plan_hash(&genes));
+        let key = (
+            best.eval.fitness.to_bits(),
+            selfplan_proto::plan_hash(&genes),
+        );
         if self.last_best == Some(key) {
             return;
         }
-        let mut header = PlanHeader::new(MessageKind::Best, self.run_id(), self.id, g, 0.0, 0, &genes);
+        let mut header =
+            PlanHeader::new(MessageKind::Best, self.run_id(), self.id, g, 0.0, 0, &genes);
         header.set_evaluation(&best.eval);
         header.evaluations = self.island.evaluations();
         match ipc::send_plan(&self.ports.best, header, &genes) {
             Ok(n) if n > 0 => self.last_best = Some(key),
             other => {
                 self.counters.undelivered += 1;
-                tracing::error!(island = self.id, generation = g, "best plan not delivered to the coordinator: {other:?}");
+                tracing::error!(
+                    island = self.id,
+                    generation = g,
+                    "best plan not delivered to the coordinator: {other:?}"
+                );
             }
         }
     }
@@ -578,7 +659,11 @@ impl Proc {
             Ok(n) if n > 0 => {}
             other => {
                 self.counters.undelivered += 1;
-                tracing::error!(island = self.id, generation = g, "report not delivered to the coordinator: {other:?}");
+                tracing::error!(
+                    island = self.id,
+                    generation = g,
+                    "report not delivered to the coordinator: {other:?}"
+                );
             }
         }
         if let Err(e) = self.ports.coordinator.notify() {

@@ -19,7 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 #[derive(Parser, Debug)]
-#[command(name = "selfplan-sim-worker", about = "One sim-worker of a selfplan run (started by `selfplan plan`)")]
+#[command(
+    name = "selfplan-sim-worker",
+    about = "One sim-worker of a selfplan run (started by `selfplan plan`)"
+)]
 struct Args {
     /// The worker spec the coordinator wrote (postcard).
     #[arg(long)]
@@ -147,7 +150,10 @@ fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
                 && m > 0
                 && h.plan_hash.is_multiple_of(m)
             {
-                eprintln!("selfplan-sim-worker {slot}: fault injection: aborting on plan {:#x}", h.plan_hash);
+                eprintln!(
+                    "selfplan-sim-worker {slot}: fault injection: aborting on plan {:#x}",
+                    h.plan_hash
+                );
                 std::process::abort();
             }
             if let Some(prev) = pending_wake
@@ -159,7 +165,17 @@ fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
             let r = EvalResult::answer(&h, slot, &eval);
             match ipc::send_fixed(&results[h.island as usize], r) {
                 Ok(n) if n > 0 => {}
-                other => tracing::warn!(worker = slot, island = h.island, "result not delivered: {other:?}"),
+                // The island is gone (it finished, or died): nobody waits for this result.
+                Ok(_) => tracing::debug!(
+                    worker = slot,
+                    island = h.island,
+                    "result for a departed island"
+                ),
+                Err(e) => tracing::warn!(
+                    worker = slot,
+                    island = h.island,
+                    "result not delivered: {e}"
+                ),
             }
             pending_wake = Some(h.island);
         }

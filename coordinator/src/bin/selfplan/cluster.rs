@@ -67,6 +67,36 @@ struct Proc {
     child: Child,
 }
 
+/// Run directories (spec files) live in the temporary directory under this prefix.
+const RUN_DIR_PREFIX: &str = "selfplan-run-";
+
+/// Removes the run directories of coordinators that died without cleaning up (SIGKILL).
+fn remove_stale_run_dirs() {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        let is_run = e
+            .file_name()
+            .to_str()
+            .is_some_and(|n| n.starts_with(RUN_DIR_PREFIX));
+        if !is_run {
+            continue;
+        }
+        let owner = std::fs::read_to_string(path.join("pid"))
+            .ok()
+            .and_then(|p| p.trim().parse::<u32>().ok());
+        let alive = owner.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
+        if owner.is_some() && !alive {
+            match std::fs::remove_dir_all(&path) {
+                Ok(()) => tracing::info!("removed {} of a dead run", path.display()),
+                Err(e) => tracing::warn!("cannot remove {}: {e}", path.display()),
+            }
+        }
+    }
+}
+
 /// Finds a sibling executable of this one (`selfplan-island`, `selfplan-sim-worker`).
 fn sibling(name: &str) -> anyhow::Result<PathBuf> {
     let me = std::env::current_exe().context("cannot find the selfplan executable")?;
@@ -207,9 +237,12 @@ pub fn run_cluster(
     };
     let island_exe = sibling("selfplan-island")?;
     let worker_exe = sibling("selfplan-sim-worker")?;
-    let dir = std::env::temp_dir().join(format!("selfplan-{}", opts.run));
+    remove_stale_run_dirs();
+    let dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}", opts.run));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let parent = std::process::id();
+    std::fs::write(dir.join("pid"), parent.to_string())
+        .with_context(|| format!("cannot write {}", dir.join("pid").display()))?;
     let island_spec = IslandSpec {
         layout: layout.clone(),
         search: search.clone(),
@@ -380,7 +413,9 @@ pub fn run_cluster(
                         .flatten()
                         .is_some_and(|r| r.kind == ReportKind::Finished as u16);
                     if !clean {
-                        display.note(format!("island {i} died ({how}); the others go on without it"));
+                        display.note(format!(
+                            "island {i} died ({how}); the others go on without it"
+                        ));
                         faults.islands_lost.push(i);
                         let _ = tracker.lost(i);
                         c.order(ControlKind::IslandLost, i, 0);

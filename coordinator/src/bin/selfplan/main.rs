@@ -60,6 +60,18 @@ struct PlanArgs {
     /// [islands] count.
     #[arg(long)]
     islands: Option<u32>,
+    /// Migration topology: ring, full, or edges (with --edges); default from the scenario.
+    #[arg(long)]
+    topology: Option<String>,
+    /// Directed migration edges for --topology edges, as FROM-TO pairs: 0-1,1-2,2-0.
+    #[arg(long)]
+    edges: Option<String>,
+    /// Generations between migrations; default from the scenario.
+    #[arg(long)]
+    migration_interval: Option<u64>,
+    /// Migrants each island sends each neighbour; default from the scenario.
+    #[arg(long)]
+    migrants: Option<usize>,
     /// Sim-worker processes; default: the machine's cores.
     #[arg(long)]
     workers: Option<u32>,
@@ -225,7 +237,23 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
             "--islands 0: at least one island is needed"
         )));
     }
-    let migration = sc.islands.policy(islands).map_err(|(k, v, why)| {
+    let mut layout = sc.islands.clone();
+    if let Some(t) = &args.topology {
+        layout.topology.clone_from(t);
+    }
+    if let Some(e) = &args.edges {
+        layout.edges = parse_edges(e).map_err(bad_input)?;
+        if args.topology.is_none() {
+            layout.topology = "edges".into();
+        }
+    }
+    if let Some(i) = args.migration_interval {
+        layout.interval = i;
+    }
+    if let Some(m) = args.migrants {
+        layout.migrants = m;
+    }
+    let migration = layout.policy(islands).map_err(|(k, v, why)| {
         bad_input(anyhow::anyhow!("{}: {k} = {v}: {why}", sc.path.display()))
     })?;
     check_writable(&args.out)?;
@@ -242,11 +270,16 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
     install_interrupt(&interrupted);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let outcome = if args.in_process {
-        search_in_process(args, &spec, &sim, args.threads.unwrap_or(cores), &interrupted, started)?
+        search_in_process(
+            args,
+            &spec,
+            &sim,
+            args.threads.unwrap_or(cores),
+            &interrupted,
+            started,
+        )?
     } else {
-        let workers = args
-            .workers
-            .unwrap_or(u32::try_from(cores).unwrap_or(1));
+        let workers = args.workers.unwrap_or(u32::try_from(cores).unwrap_or(1));
         if workers == 0 {
             return Err(bad_input(anyhow::anyhow!(
                 "--workers 0: at least one sim-worker is needed (or --in-process)"
@@ -286,10 +319,8 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
             quiet: args.quiet,
             wall_seconds: sc.stop.max_wall_seconds,
         };
-        let o = cluster::run_cluster(&sc, &spec, &opts, &interrupted).map_err(|e| Failure {
-            code: 3,
-            error: e,
-        })?;
+        let o = cluster::run_cluster(&sc, &spec, &opts, &interrupted)
+            .map_err(|e| Failure { code: 3, error: e })?;
         Outcome {
             best: o.best,
             best_island: o.best_island,
@@ -297,7 +328,12 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
             generations: o.generations,
             evaluations: o.evaluations,
             simulations: o.simulations,
-            mode: if opts.deterministic { "deterministic" } else { "async" }.to_string(),
+            mode: if opts.deterministic {
+                "deterministic"
+            } else {
+                "async"
+            }
+            .to_string(),
             workers,
             run: Some(opts.run.clone()),
             faults: Some(o.faults),
@@ -439,6 +475,25 @@ fn search_in_process(
         run: None,
         faults: None,
     })
+}
+
+/// `0-1,1-2` as edges.
+fn parse_edges(text: &str) -> anyhow::Result<Vec<[u32; 2]>> {
+    text.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let (a, b) = p
+                .trim()
+                .split_once('-')
+                .ok_or_else(|| anyhow::anyhow!("--edges {text}: {p:?} is not FROM-TO"))?;
+            let n = |x: &str| {
+                x.trim()
+                    .parse::<u32>()
+                    .map_err(|e| anyhow::anyhow!("--edges {text}: {x:?}: {e}"))
+            };
+            Ok([n(a)?, n(b)?])
+        })
+        .collect()
 }
 
 fn valid_run_name(r: &str) -> bool {
