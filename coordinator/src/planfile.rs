@@ -27,6 +27,9 @@ pub struct PlanFile {
     pub evaluations: u64,
     /// Plans actually simulated.
     pub simulations: u64,
+    /// Modules simulated over the whole run (executed, plus the one that stopped each plan),
+    /// including work past the stopping generation: the measure of throughput.
+    pub modules_simulated: u64,
     pub generations: u64,
     pub wall_seconds: f64,
     /// Whether the final plan was re-simulated and matched the search's figures.

@@ -135,6 +135,9 @@ pub struct Report {
     pub generation: u64,
     pub evaluations: u64,
     pub simulations: u64,
+    /// Modules the workers simulated for this island (executed, plus the one that stopped each
+    /// plan): the measure of simulation work.
+    pub modules: u64,
     pub best_fitness: f64,
     pub reached: u8,
     pub stall: u64,

@@ -122,6 +122,8 @@ struct Proc {
     log: Option<std::io::BufWriter<std::fs::File>>,
     epoch: Instant,
     lost_islands: Vec<u32>,
+    /// Modules simulated for this island's accepted results.
+    modules: u64,
     /// The plans of the batch being evaluated (index = position in the dispatch).
     batch: Vec<selfplan_proto::Plan>,
 }
@@ -204,6 +206,7 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
         epoch: Instant::now(),
         lost_islands: Vec::new(),
         batch: Vec::new(),
+        modules: 0,
     };
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -387,15 +390,19 @@ impl Proc {
                 continue;
             }
             let now = self.now();
+            let eval = r.evaluation();
+            let cost = u64::from(eval.executed) + u64::from(eval.stop.is_some());
             let verdict = self.dispatch.accept(
                 r.generation,
                 r.index,
                 r.attempt,
                 r.worker,
-                r.evaluation(),
+                eval,
                 now,
             );
-            if verdict != Verdict::Accepted {
+            if verdict == Verdict::Accepted {
+                self.modules += cost;
+            } else {
                 tracing::debug!(
                     island = self.id,
                     ?verdict,
@@ -643,6 +650,7 @@ impl Proc {
             generation: g,
             evaluations: self.island.evaluations(),
             simulations: self.island.simulations(),
+            modules: self.modules,
             best_fitness: best.map_or(f64::NEG_INFINITY, |b| b.eval.fitness),
             reached: u8::from(best.is_some_and(|b| b.eval.reached)),
             stall: self.island.stall(),

@@ -44,6 +44,7 @@ pub struct ClusterOutcome {
     pub generations: u64,
     pub evaluations: u64,
     pub simulations: u64,
+    pub modules: u64,
     pub faults: Faults,
 }
 
@@ -514,6 +515,7 @@ pub fn run_cluster(
         generations,
         evaluations,
         simulations,
+        modules: latest.iter().flatten().map(|r| r.modules).sum(),
         faults,
     })
 }

@@ -328,6 +328,7 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
             generations: o.generations,
             evaluations: o.evaluations,
             simulations: o.simulations,
+            modules: o.modules,
             mode: if opts.deterministic {
                 "deterministic"
             } else {
@@ -397,6 +398,7 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
         stop: check.stop.clone(),
         evaluations: outcome.evaluations,
         simulations: outcome.simulations,
+        modules_simulated: outcome.modules,
         generations: outcome.generations,
         wall_seconds,
         verified,
@@ -419,6 +421,7 @@ struct Outcome {
     generations: u64,
     evaluations: u64,
     simulations: u64,
+    modules: u64,
     mode: String,
     workers: u32,
     run: Option<String>,
@@ -470,6 +473,7 @@ fn search_in_process(
         generations: result.generations,
         evaluations: result.evaluations,
         simulations: result.simulations,
+        modules: evaluator.modules,
         mode: "in-process".to_string(),
         workers: 0,
         run: None,
