@@ -19,7 +19,9 @@ fn selfplan() -> PathBuf {
     let p = root().join("target/release/selfplan");
     for name in ["selfplan", "selfplan-island", "selfplan-sim-worker"] {
         if !root().join("target/release").join(name).is_file() {
-            eprintln!("bench: target/release/{name} missing: run cargo build --release --workspace");
+            eprintln!(
+                "bench: target/release/{name} missing: run cargo build --release --workspace"
+            );
             std::process::exit(2);
         }
     }
@@ -67,7 +69,10 @@ fn fixed_walk(gens: u64) -> PathBuf {
     let sc = std::fs::read_to_string(root().join("scenarios/walk-24in.toml")).unwrap_or_default();
     let robot = root().join("robots/paper-robot.toml");
     let text = sc
-        .replace("max_generations = 2000", &format!("max_generations = {gens}"))
+        .replace(
+            "max_generations = 2000",
+            &format!("max_generations = {gens}"),
+        )
         .replace("max_evaluations = 320000", "max_evaluations = 100000000")
         .replace("stop_on_goal = true", "stop_on_goal = false")
         .replace("../robots/paper-robot.toml", &robot.display().to_string());
@@ -91,10 +96,15 @@ fn rate(v: &Value) -> f64 {
 fn throughput(workers: &str) {
     let sc = fixed_walk(400);
     let (mut inproc, mut procs) = (Vec::new(), Vec::new());
-    println!("| round | in-process, {workers} threads: modules/s | processes, {workers} workers: modules/s |");
+    println!(
+        "| round | in-process, {workers} threads: modules/s | processes, {workers} workers: modules/s |"
+    );
     println!("|---:|---:|---:|");
     for round in 1..=3 {
-        let a = plan(&sc, &["--islands", "4", "--in-process", "--threads", workers]);
+        let a = plan(
+            &sc,
+            &["--islands", "4", "--in-process", "--threads", workers],
+        );
         let b = plan(&sc, &["--islands", "4", "--workers", workers]);
         assert_eq!(a["plan"], b["plan"], "the same GA: the same plan");
         println!("| {round} | {:.0} | {:.0} |", rate(&a), rate(&b));
@@ -159,7 +169,14 @@ fn step(workers: &str) {
     for seed in 1..=seeds {
         let v = plan(
             &sc,
-            &["--seed", &seed.to_string(), "--islands", "4", "--workers", workers],
+            &[
+                "--seed",
+                &seed.to_string(),
+                "--islands",
+                "4",
+                "--workers",
+                workers,
+            ],
         );
         let reached = v["reached"] == true
             && v["verified"] == true

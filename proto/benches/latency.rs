@@ -141,7 +141,8 @@ fn frame(h: &PlanHeader, genes: &[u16]) -> Vec<u8> {
 
 fn read_frame(s: &mut TcpStream, buf: &mut Vec<u8>) {
     let mut len = [0u8; 4];
-    s.read_exact(&mut len).unwrap_or_else(|e| fail("tcp read", e));
+    s.read_exact(&mut len)
+        .unwrap_or_else(|e| fail("tcp read", e));
     buf.resize(u32::from_le_bytes(len) as usize, 0);
     s.read_exact(buf).unwrap_or_else(|e| fail("tcp read", e));
 }
@@ -187,7 +188,15 @@ fn main() {
     let genes = genes();
     let n = rounds();
     let run = format!("latency-{}", std::process::id());
-    let h = PlanHeader::new(MessageKind::Migrant, ipc::run_id(&run), 0, 20, 12.5, 3, &genes);
+    let h = PlanHeader::new(
+        MessageKind::Migrant,
+        ipc::run_id(&run),
+        0,
+        20,
+        12.5,
+        3,
+        &genes,
+    );
 
     // iceoryx2
     let side = iox_side(&run, 0, 1);

@@ -1,7 +1,8 @@
 //! selfplan's quasi-static simulator: the robot model, the terrain and the constraint checks that
 //! give a plan its fitness. Pure: no I/O, no clock; the same inputs give the same bits.
 //!
-//! The binary `selfplan-sim-worker` wraps [`Simulator::evaluate`] in a process.
+//! The `selfplan-sim-worker` process (in the coordinator package) wraps [`Simulator::evaluate`];
+//! [`WorkerSpec`] is what it is built from.
 
 pub mod config;
 pub mod kinematics;

@@ -98,26 +98,11 @@ fn remove_stale_run_dirs() {
     }
 }
 
-/// Finds a sibling executable of this one (`selfplan-island`, `selfplan-sim-worker`).
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let me = std::env::current_exe().context("cannot find the selfplan executable")?;
-    let dir = me.parent().unwrap_or(Path::new("."));
-    let p = dir.join(name);
-    if !p.is_file() {
-        bail!(
-            "{} not found next to {} (build the whole workspace: cargo build --release --workspace)",
-            p.display(),
-            me.display()
-        );
-    }
-    Ok(p)
-}
-
 struct Cluster {
     layout: Layout,
     dir: PathBuf,
-    island_exe: PathBuf,
-    worker_exe: PathBuf,
+    /// This executable: it runs the island and worker processes under their names.
+    exe: PathBuf,
     procs: Vec<Proc>,
     node: Node<Ipc>,
     control: ControlPublisher,
@@ -130,11 +115,13 @@ struct Cluster {
 
 impl Cluster {
     fn spawn(&mut self, role: Role) -> anyhow::Result<()> {
-        let (exe, spec, flag, n) = match role {
-            Role::Island(i) => (&self.island_exe, "island.spec", "--island", i),
-            Role::Worker(w) => (&self.worker_exe, "worker.spec", "--slot", w),
+        let (name, spec, flag, n) = match role {
+            Role::Island(i) => (crate::ISLAND_NAME, "island.spec", "--island", i),
+            Role::Worker(w) => (crate::WORKER_NAME, "worker.spec", "--slot", w),
         };
+        let exe = &self.exe;
         let child = Command::new(exe)
+            .arg0(name)
             .arg("--spec")
             .arg(self.dir.join(spec))
             .arg(flag)
@@ -145,7 +132,7 @@ impl Cluster {
             // then stops everyone in order.
             .process_group(0)
             .spawn()
-            .with_context(|| format!("cannot start {}", exe.display()))?;
+            .with_context(|| format!("cannot start {} as {name}", exe.display()))?;
         self.procs.push(Proc { role, child });
         Ok(())
     }
@@ -236,8 +223,7 @@ pub fn run_cluster(
         max_len: u32::try_from(search.ga.max_length).unwrap_or(u32::MAX),
         migrants: u32::try_from(search.migration.count).unwrap_or(u32::MAX),
     };
-    let island_exe = sibling("selfplan-island")?;
-    let worker_exe = sibling("selfplan-sim-worker")?;
+    let exe = std::env::current_exe().context("cannot find this executable")?;
     remove_stale_run_dirs();
     let dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}", opts.run));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -289,8 +275,7 @@ pub fn run_cluster(
         bests: layout.best(&node)?.subscriber()?,
         layout,
         dir,
-        island_exe,
-        worker_exe,
+        exe,
         procs: Vec::new(),
         node,
         island_wakes,

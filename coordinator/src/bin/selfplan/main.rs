@@ -1,6 +1,9 @@
 //! `selfplan`: the command line. Thin wiring of the libraries to files, processes and the
 //! terminal.
 //!
+//! Run under the name `selfplan-island` or `selfplan-sim-worker` (its `argv[0]`), the executable is
+//! that process instead (see `island_node.rs`, `worker_node.rs`).
+//!
 //! Exit codes: 0 a verified plan reached the goal (or a listing succeeded); 1 the search or the
 //! verified plan did not reach the goal; 2 bad input (scenario, robot or plan file, flags, an
 //! output path that cannot be written); 3 an internal error.
@@ -22,6 +25,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 mod cluster;
+mod island_node;
+mod logging;
+mod worker_node;
+
+/// The names under which this executable runs the island and sim-worker processes (the
+/// coordinator starts itself under them, so the three always come from one build).
+pub const ISLAND_NAME: &str = "selfplan-island";
+pub const WORKER_NAME: &str = "selfplan-sim-worker";
 
 #[derive(Parser, Debug)]
 #[command(
@@ -120,7 +131,19 @@ fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    logging::init();
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let called = args
+        .first()
+        .and_then(|a| Path::new(a).file_name())
+        .and_then(|n| n.to_str())
+        .unwrap_or("selfplan");
+    match called {
+        ISLAND_NAME => return island_node::main(args),
+        WORKER_NAME => return worker_node::main(args),
+        _ => {}
+    }
+    let cli = match Cli::try_parse_from(args) {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();

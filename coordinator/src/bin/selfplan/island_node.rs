@@ -1,6 +1,8 @@
 //! `selfplan-island`: one GA population as a process. Sends its batches to the sim-workers over
 //! iceoryx2, takes their results, evolves, exchanges migrants with its neighbours and reports
-//! progress and improvements to the coordinator. Started by `selfplan plan`, not by hand.
+//! progress and improvements to the coordinator. Started by `selfplan plan`, not by hand: the
+//! coordinator runs its own executable under this name (see `main.rs`), and the
+//! `selfplan-island` binary is the same code on its own.
 //!
 //! Exit codes: 0 shut down by the coordinator (or it went away); 2 bad arguments or spec; 3 an
 //! iceoryx2 or internal error.
@@ -41,15 +43,9 @@ struct Args {
 /// How often a waiting island looks at its deadlines and its parent.
 const TICK: Duration = Duration::from_millis(100);
 
-fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    let args = match Args::try_parse() {
+/// The process's entry, with its command line (`args[0]` is the program name).
+pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
+    let args = match Args::try_parse_from(args) {
         Ok(a) => a,
         Err(e) => {
             let _ = e.print();
@@ -392,14 +388,9 @@ impl Proc {
             let now = self.now();
             let eval = r.evaluation();
             let cost = u64::from(eval.executed) + u64::from(eval.stop.is_some());
-            let verdict = self.dispatch.accept(
-                r.generation,
-                r.index,
-                r.attempt,
-                r.worker,
-                eval,
-                now,
-            );
+            let verdict =
+                self.dispatch
+                    .accept(r.generation, r.index, r.attempt, r.worker, eval, now);
             if verdict == Verdict::Accepted {
                 self.modules += cost;
             } else {

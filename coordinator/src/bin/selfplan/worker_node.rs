@@ -1,5 +1,7 @@
 //! `selfplan-sim-worker`: evaluates the plans islands send it with the simulator and answers
-//! each with one result, over iceoryx2. Started by `selfplan plan`, not by hand.
+//! each with one result, over iceoryx2. Started by `selfplan plan`, not by hand: the coordinator
+//! runs its own executable under this name (see `main.rs`), and the `selfplan-sim-worker` binary
+//! is the same code on its own.
 //!
 //! Exit codes: 0 shut down by the coordinator (or it went away); 2 bad arguments or spec; 3 an
 //! iceoryx2 or internal error.
@@ -35,15 +37,9 @@ struct Args {
 /// How often an idle worker looks at its parent.
 const TICK: Duration = Duration::from_millis(200);
 
-fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    let args = match Args::try_parse() {
+/// The process's entry, with its command line (`args[0]` is the program name).
+pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
+    let args = match Args::try_parse_from(args) {
         Ok(a) => a,
         Err(e) => {
             let _ = e.print();

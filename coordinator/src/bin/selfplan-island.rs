@@ -1,0 +1,12 @@
+//! `selfplan-island` on its own: the island process (`selfplan/island_node.rs`), the same code
+//! the coordinator runs under this name.
+
+#[path = "selfplan/island_node.rs"]
+mod island_node;
+#[path = "selfplan/logging.rs"]
+mod logging;
+
+fn main() -> std::process::ExitCode {
+    logging::init();
+    island_node::main(std::env::args_os().collect())
+}

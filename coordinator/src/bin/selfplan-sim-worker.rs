@@ -1,0 +1,12 @@
+//! `selfplan-sim-worker` on its own: the sim-worker process (`selfplan/worker_node.rs`), the same
+//! code the coordinator runs under this name.
+
+#[path = "selfplan/logging.rs"]
+mod logging;
+#[path = "selfplan/worker_node.rs"]
+mod worker_node;
+
+fn main() -> std::process::ExitCode {
+    logging::init();
+    worker_node::main(std::env::args_os().collect())
+}

@@ -1,0 +1,13 @@
+//! Diagnostics of every selfplan process: `tracing` to stderr, level from `RUST_LOG` (default
+//! `warn`).
+
+/// Installs the subscriber; call once, first thing in `main`.
+pub fn init() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+}
