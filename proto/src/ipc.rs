@@ -85,6 +85,8 @@ pub enum IpcError {
     },
     #[error("iceoryx2 node {name}: {detail}")]
     Node { name: String, detail: String },
+    #[error("iceoryx2 wait on a wake-up event: {detail}")]
+    Wait { detail: String },
 }
 
 fn fail(service: &str, what: &'static str, e: impl std::fmt::Debug) -> IpcError {
@@ -514,6 +516,25 @@ impl EventPorts {
     pub fn name(&self) -> &str {
         &self.full
     }
+}
+
+/// Blocks until someone notifies `listener` or `timeout` passes, then consumes every pending
+/// notification, so that the next wait blocks again instead of returning at once. A signal that
+/// interrupts the wait (SIGINT, SIGTERM: the caller's handler has seen it) ends it like a
+/// notification would.
+pub fn wait_for_wake(
+    listener: &WakeListener,
+    timeout: std::time::Duration,
+) -> Result<(), IpcError> {
+    use iceoryx2::port::listener::ListenerWaitError;
+    let check = |r: Result<u64, ListenerWaitError>| match r {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(IpcError::Wait {
+            detail: format!("{e:?}"),
+        }),
+    };
+    check(listener.timed_wait(|_| {}, timeout))?;
+    check(listener.try_wait(|_| {}))
 }
 
 /// Removes what dead nodes (SIGKILLed processes) of any run left behind: their node files and

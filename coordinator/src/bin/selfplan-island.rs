@@ -5,6 +5,11 @@
 mod island_node;
 #[path = "selfplan/logging.rs"]
 mod logging;
+#[path = "selfplan/process.rs"]
+mod process;
+
+/// The name the process reports itself by.
+const ISLAND_NAME: &str = "selfplan-island";
 
 fn main() -> std::process::ExitCode {
     logging::init();

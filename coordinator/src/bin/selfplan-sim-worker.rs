@@ -3,8 +3,13 @@
 
 #[path = "selfplan/logging.rs"]
 mod logging;
+#[path = "selfplan/process.rs"]
+mod process;
 #[path = "selfplan/worker_node.rs"]
 mod worker_node;
+
+/// The name the process reports itself by.
+const WORKER_NAME: &str = "selfplan-sim-worker";
 
 fn main() -> std::process::ExitCode {
     logging::init();

@@ -282,23 +282,6 @@ pub fn run_cluster(
         worker_wakes,
         restarts: 0,
     };
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| anyhow!("iceoryx2 waitset: {e:?}"))?;
-    let _guard = waitset
-        .attach_notification(&listener)
-        .map_err(|e| anyhow!("iceoryx2 waitset attach: {e:?}"))?;
-    let wait = |c: &Cluster| -> anyhow::Result<()> {
-        let _ = c;
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
-            .map_err(|e| anyhow!("iceoryx2 waitset wait: {e:?}"))?;
-        listener
-            .try_wait(|_| {})
-            .map_err(|e| anyhow!("iceoryx2 listener: {e:?}"))?;
-        Ok(())
-    };
 
     // Workers first: islands start sending at once.
     for w in 0..opts.workers {
@@ -320,7 +303,7 @@ pub fn run_cluster(
                 *x = true;
             }
         }
-        wait(&c)?;
+        ipc::wait_for_wake(&listener, TICK)?;
     }
     for i in 0..islands {
         c.spawn(Role::Island(i))?;
@@ -458,7 +441,7 @@ pub fn run_cluster(
                 break;
             }
         }
-        wait(&c)?;
+        ipc::wait_for_wake(&listener, TICK)?;
     }
     c.stop_all();
     display.finish();

@@ -3,74 +3,35 @@
 //! progress and improvements to the coordinator. Started by `selfplan plan`, not by hand: the
 //! coordinator runs its own executable under this name (see `main.rs`), and the
 //! `selfplan-island` binary is the same code on its own.
-//!
-//! Exit codes: 0 shut down by the coordinator (or it went away); 2 bad arguments or spec; 3 an
-//! iceoryx2 or internal error.
+//! Exit codes: those of `process.rs`.
 
 use anyhow::{Context as _, anyhow};
-use clap::Parser;
-use iceoryx2::prelude::*;
 use selfplan_island::{
     Arrivals, Assignment, Dispatch, Island, IslandSpec, Member, MigrantRefusal, Verdict,
 };
 use selfplan_proto::ipc::{
-    self, Control, ControlKind, ControlSubscriber, Ipc, PlanPublisher, PlanSubscriber, Report,
+    self, Control, ControlKind, ControlSubscriber, PlanPublisher, PlanSubscriber, Report,
     ReportKind, ReportPublisher, ResultSubscriber, Wake, WakeListener, WakeNotifier,
 };
 use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader, PlanRules};
 use std::collections::BTreeMap;
 use std::io::Write as _;
-use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "selfplan-island",
-    about = "One island of a selfplan run (started by `selfplan plan`)"
-)]
-struct Args {
-    /// The island spec the coordinator wrote (postcard).
-    #[arg(long)]
-    spec: PathBuf,
-    /// This island's number.
-    #[arg(long)]
-    island: u32,
-}
 
 /// How often a waiting island looks at its deadlines and its parent.
 const TICK: Duration = Duration::from_millis(100);
 
 /// The process's entry, with its command line (`args[0]` is the program name).
 pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
-    let args = match Args::try_parse_from(args) {
-        Ok(a) => a,
-        Err(e) => {
-            let _ = e.print();
-            return ExitCode::from(2);
-        }
-    };
-    let spec = match read_spec(&args.spec) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("selfplan-island: error: {e:#}");
-            return ExitCode::from(2);
-        }
-    };
-    match run(spec, args.island) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("selfplan-island {}: error: {e:#}", args.island);
-            ExitCode::from(3)
-        }
-    }
-}
-
-fn read_spec(path: &PathBuf) -> anyhow::Result<IslandSpec> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    postcard::from_bytes(&bytes).with_context(|| format!("{}: not an island spec", path.display()))
+    crate::process::child_main(
+        crate::ISLAND_NAME,
+        "One island of a selfplan run (started by `selfplan plan`)",
+        "island",
+        args,
+        run,
+    )
 }
 
 /// Where the island is in its generation.
@@ -132,10 +93,7 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
             layout.islands
         ));
     }
-    let term = Arc::new(AtomicBool::new(false));
-    let t = Arc::clone(&term);
-    ctrlc::set_handler(move || t.store(true, Ordering::SeqCst))
-        .context("cannot handle SIGINT/SIGTERM")?;
+    let term = crate::process::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-island-{id}"))?;
     let mut work = Vec::new();
     let mut work_wake = Vec::new();
@@ -204,13 +162,6 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
         batch: Vec::new(),
         modules: 0,
     };
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| anyhow!("iceoryx2 waitset: {e:?}"))?;
-    let _guard = waitset
-        .attach_notification(&listener)
-        .map_err(|e| anyhow!("iceoryx2 waitset attach: {e:?}"))?;
     let parent = p.spec.parent;
     p.batch = p.island.batch();
     p.dispatch.start(0, &p.batch);
@@ -219,19 +170,14 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
             tracing::info!(island = id, "terminated by signal");
             break;
         }
-        if std::os::unix::process::parent_id() != parent {
+        if crate::process::parent_gone(parent) {
             tracing::warn!(island = id, "the coordinator is gone; exiting");
             break;
         }
         if p.step()? == Flow::Exit {
             break;
         }
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
-            .map_err(|e| anyhow!("iceoryx2 waitset wait: {e:?}"))?;
-        listener
-            .try_wait(|_| {})
-            .map_err(|e| anyhow!("iceoryx2 listener: {e:?}"))?;
+        ipc::wait_for_wake(&listener, TICK)?;
     }
     if let Some(log) = &mut p.log {
         log.flush().context("cannot write the island log")?;

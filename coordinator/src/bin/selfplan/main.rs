@@ -27,12 +27,13 @@ use std::time::Instant;
 mod cluster;
 mod island_node;
 mod logging;
+mod process;
 mod worker_node;
 
 /// The names under which this executable runs the island and sim-worker processes (the
 /// coordinator starts itself under them, so the three always come from one build).
-pub const ISLAND_NAME: &str = "selfplan-island";
-pub const WORKER_NAME: &str = "selfplan-sim-worker";
+const ISLAND_NAME: &str = "selfplan-island";
+const WORKER_NAME: &str = "selfplan-sim-worker";
 
 #[derive(Parser, Debug)]
 #[command(

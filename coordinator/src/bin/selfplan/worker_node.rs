@@ -2,79 +2,37 @@
 //! each with one result, over iceoryx2. Started by `selfplan plan`, not by hand: the coordinator
 //! runs its own executable under this name (see `main.rs`), and the `selfplan-sim-worker` binary
 //! is the same code on its own.
-//!
-//! Exit codes: 0 shut down by the coordinator (or it went away); 2 bad arguments or spec; 3 an
-//! iceoryx2 or internal error.
+//! Exit codes: those of `process.rs`.
 
 use anyhow::{Context as _, anyhow};
-use clap::Parser;
-use iceoryx2::prelude::*;
 use selfplan_proto::ipc::{
-    self, ControlKind, EvalResult, Ipc, Report, ReportKind, ResultPublisher, Wake, WakeNotifier,
+    self, ControlKind, EvalResult, Report, ReportKind, ResultPublisher, Wake, WakeNotifier,
 };
 use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION};
 use selfplan_sim::WorkerSpec;
-use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "selfplan-sim-worker",
-    about = "One sim-worker of a selfplan run (started by `selfplan plan`)"
-)]
-struct Args {
-    /// The worker spec the coordinator wrote (postcard).
-    #[arg(long)]
-    spec: PathBuf,
-    /// This worker's slot.
-    #[arg(long)]
-    slot: u32,
-}
 
 /// How often an idle worker looks at its parent.
 const TICK: Duration = Duration::from_millis(200);
 
 /// The process's entry, with its command line (`args[0]` is the program name).
 pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
-    let args = match Args::try_parse_from(args) {
-        Ok(a) => a,
-        Err(e) => {
-            let _ = e.print();
-            return ExitCode::from(2);
-        }
-    };
-    let spec: WorkerSpec = match std::fs::read(&args.spec)
-        .with_context(|| format!("cannot read {}", args.spec.display()))
-        .and_then(|b| {
-            postcard::from_bytes(&b)
-                .with_context(|| format!("{}: not a worker spec", args.spec.display()))
-        }) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("selfplan-sim-worker: error: {e:#}");
-            return ExitCode::from(2);
-        }
-    };
-    match run(&spec, args.slot) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("selfplan-sim-worker {}: error: {e:#}", args.slot);
-            ExitCode::from(3)
-        }
-    }
+    crate::process::child_main(
+        crate::WORKER_NAME,
+        "One sim-worker of a selfplan run (started by `selfplan plan`)",
+        "slot",
+        args,
+        |spec: WorkerSpec, slot| run(&spec, slot),
+    )
 }
 
 fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
     let layout = &spec.layout;
     let run = layout.run_id;
     let sim = spec.simulator().context("cannot build the simulator")?;
-    let term = Arc::new(AtomicBool::new(false));
-    let t = Arc::clone(&term);
-    ctrlc::set_handler(move || t.store(true, Ordering::SeqCst))
-        .context("cannot handle SIGINT/SIGTERM")?;
+    let term = crate::process::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-sim-worker-{slot}"))?;
     let work = layout.work(&node, slot)?.subscriber()?;
     let mut results: Vec<ResultPublisher> = Vec::new();
@@ -98,19 +56,12 @@ fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
     coordinator
         .notify()
         .map_err(|e| anyhow!("cannot wake the coordinator: {e:?}"))?;
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| anyhow!("iceoryx2 waitset: {e:?}"))?;
-    let _guard = waitset
-        .attach_notification(&listener)
-        .map_err(|e| anyhow!("iceoryx2 waitset attach: {e:?}"))?;
     let mut dropped = 0u64;
     loop {
         if term.load(Ordering::SeqCst) {
             break;
         }
-        if std::os::unix::process::parent_id() != spec.parent {
+        if crate::process::parent_gone(spec.parent) {
             tracing::warn!(worker = slot, "the coordinator is gone; exiting");
             break;
         }
@@ -178,12 +129,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
         if let Some(i) = pending_wake {
             wake(&wakes, i, slot);
         }
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
-            .map_err(|e| anyhow!("iceoryx2 waitset wait: {e:?}"))?;
-        listener
-            .try_wait(|_| {})
-            .map_err(|e| anyhow!("iceoryx2 listener: {e:?}"))?;
+        ipc::wait_for_wake(&listener, TICK)?;
     }
     Ok(())
 }
