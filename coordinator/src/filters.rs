@@ -152,6 +152,8 @@ pub fn apply_filters(inventory: &Inventory, task: &TaskSpec, robot: &RobotModel)
             }
         }
     }
+    // A macro serves the task when every module it stands for does.
+    reduced.retain_usable_macros();
     FilterReport { removed, reduced }
 }
 

@@ -3,6 +3,7 @@
 
 pub mod evaluate;
 pub mod filters;
+pub mod pictures;
 pub mod planfile;
 pub mod scenario;
 pub mod tracker;
@@ -10,5 +11,5 @@ pub mod tracker;
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
 pub use planfile::{Faults, PlanFile, PlanFileError, read_plan_ids};
-pub use scenario::{Scenario, ScenarioError, TaskSpec, load_robot};
+pub use scenario::{Scenario, ScenarioError, TaskSpec, load_macros, load_robot, write_macros};
 pub use tracker::{Reported, RunTracker, TrackError};

@@ -2,7 +2,7 @@
 //! the key, the value and the allowed range. The only I/O of the libraries lives here.
 
 use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
-use selfplan_proto::TaskKind;
+use selfplan_proto::{Inventory, Macro, ModuleId, TaskKind};
 use selfplan_sim::{
     EnergyModel, FitnessWeights, Increments, JointModel, RobotModel, SimConfig, StartPose, Step,
 };
@@ -142,6 +142,9 @@ struct ScenarioFile {
     /// Robot file, relative to the scenario file; omitted, the paper's robot.
     #[serde(default)]
     robot: Option<PathBuf>,
+    /// Augmented inventory (macro modules), relative to the scenario file.
+    #[serde(default)]
+    inventory: Option<PathBuf>,
     task: TaskSpec,
     #[serde(default)]
     start: StartPose,
@@ -183,9 +186,24 @@ pub struct Scenario {
     pub ga: GaParams,
     pub stop: StopRules,
     pub islands: IslandsSpec,
+    /// Macro modules of the augmented inventory the scenario names (`inventory = "FILE"`).
+    pub macros: Vec<Macro>,
+    pub inventory_path: Option<PathBuf>,
 }
 
 impl Scenario {
+    /// The paper's inventory with the scenario's macro modules (validated at load).
+    pub fn inventory(&self) -> Inventory {
+        let mut inv = Inventory::paper();
+        for m in &self.macros {
+            // Checked when the scenario was loaded; a failure here cannot happen.
+            if let Err(e) = inv.add_macro(m.clone()) {
+                debug_assert!(false, "{e}");
+            }
+        }
+        inv
+    }
+
     /// Reads and validates a scenario file and the robot file it names.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         let bytes = std::fs::read(path).map_err(|source| ScenarioError::Read {
@@ -229,6 +247,13 @@ impl Scenario {
         let mut steps = file.terrain.step.clone();
         let v = Validator { path };
         validate_scenario(&v, &file, &mut steps)?;
+        let (macros, inventory_path) = match &file.inventory {
+            Some(rel) => {
+                let p = path.parent().unwrap_or(Path::new(".")).join(rel);
+                (load_macros(&p)?, Some(p))
+            }
+            None => (Vec::new(), None),
+        };
         let (robot, robot_path) = match &file.robot {
             Some(rel) => robot(rel)?,
             None => (RobotModel::paper(), None),
@@ -255,8 +280,76 @@ impl Scenario {
             ga: file.ga,
             stop: file.stop,
             islands: file.islands,
+            macros,
+            inventory_path,
         })
     }
+}
+
+/// An augmented inventory file: macro modules over the paper's inventory.
+#[derive(Debug, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+struct AugmentedFile {
+    #[serde(rename = "macro", default)]
+    macros: Vec<MacroEntry>,
+}
+
+#[derive(Debug, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+struct MacroEntry {
+    id: u16,
+    name: String,
+    modules: Vec<u16>,
+}
+
+/// Reads an augmented inventory file (`[[macro]]` entries: `id`, `name`, `modules`), checking
+/// each macro against the paper's inventory.
+pub fn load_macros(path: &Path) -> Result<Vec<Macro>, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        path: path.into(),
+        source,
+    })?;
+    let file: AugmentedFile = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let v = Validator { path };
+    let mut inv = Inventory::paper();
+    let mut out = Vec::new();
+    for (i, e) in file.macros.into_iter().enumerate() {
+        let m = Macro {
+            id: ModuleId(e.id),
+            name: e.name,
+            modules: e.modules.into_iter().map(ModuleId).collect(),
+        };
+        inv.add_macro(m.clone())
+            .map_err(|err| v.err(format!("macro[{i}]"), m.id, err.to_string()))?;
+        out.push(m);
+    }
+    Ok(out)
+}
+
+/// Writes macros as an augmented inventory file that [`load_macros`] reads.
+pub fn write_macros(path: &Path, macros: &[Macro]) -> Result<(), ScenarioError> {
+    let file = AugmentedFile {
+        macros: macros
+            .iter()
+            .map(|m| MacroEntry {
+                id: m.id.get(),
+                name: m.name.clone(),
+                modules: m.modules.iter().map(|x| x.get()).collect(),
+            })
+            .collect(),
+    };
+    let text = toml::to_string(&file).map_err(|e| ScenarioError::Parse {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let header = "# selfplan augmented inventory: macro modules over the paper's Table 1.\n";
+    std::fs::write(path, format!("{header}{text}")).map_err(|source| ScenarioError::Read {
+        path: path.into(),
+        source,
+    })
 }
 
 /// Reads and validates a robot file.

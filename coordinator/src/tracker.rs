@@ -243,6 +243,36 @@ impl RunTracker {
             .fold((0, 0), |(e, s), r| (e + r.evaluations, s + r.simulations))
     }
 
+    /// Island `island`'s improvements: (generation, best plan from then on), in order.
+    pub fn bests(&self, island: u32) -> &[(u64, Member)] {
+        self.tracks
+            .get(island as usize)
+            .map_or(&[][..], |t| &t.bests[..])
+    }
+
+    /// The best fitness over all islands after each generation 1..=`last`.
+    pub fn best_history(&self, last: u64) -> Vec<f64> {
+        (1..=last)
+            .map(|g| {
+                self.best_at(Some(g))
+                    .map_or(f64::NEG_INFINITY, |(_, m)| m.eval.fitness)
+            })
+            .collect()
+    }
+
+    /// The first generation at which some island's best plan reached the goal.
+    pub fn first_reached(&self) -> Option<u64> {
+        self.tracks
+            .iter()
+            .filter_map(|t| {
+                t.bests
+                    .iter()
+                    .find(|(_, m)| m.eval.reached)
+                    .map(|(g, _)| *g)
+            })
+            .min()
+    }
+
     /// Whether decisions follow the deterministic rule.
     pub fn deterministic(&self) -> bool {
         self.deterministic

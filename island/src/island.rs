@@ -674,6 +674,21 @@ impl Island {
     }
 }
 
+/// The size of an improvement of an island's best plan (the paper's look-ahead horizon): the
+/// number of modules from the first position where the new best differs from the old one to the
+/// end of the new best's executed prefix (0 when they differ only after it). Returns (first
+/// differing position, size).
+pub fn improvement_size(old: &Member, new: &Member) -> (usize, usize) {
+    let first = old
+        .plan
+        .iter()
+        .zip(&new.plan)
+        .position(|(a, b)| a != b)
+        .unwrap_or(old.plan.len().min(new.plan.len()));
+    let executed = new.eval.executed as usize;
+    (first, executed.saturating_sub(first))
+}
+
 /// A child that keeps its parent's genes `0..kept` has the parent's evaluation when those genes
 /// cover everything the parent's simulation looked at: the executed prefix and the module that
 /// stopped it (or the prefix that reached the goal). The simulator being deterministic, the

@@ -8,18 +8,22 @@ pub mod exchange;
 pub mod island;
 pub mod migration;
 pub mod ops;
+pub mod patterns;
 pub mod rng;
 pub mod search;
 pub mod spec;
 
 pub use dispatch::{Assignment, Dispatch, Verdict, WorkerStatus, quarantine_evaluation};
 pub use exchange::{Arrivals, MigrantRefusal};
-pub use island::{GaError, GaParams, Improvement, Island, Member, StopReason, StopRules};
+pub use island::{
+    GaError, GaParams, Improvement, Island, Member, StopReason, StopRules, improvement_size,
+};
 pub use migration::{Delivery, MigrationError, MigrationPolicy, Topology, migrate};
 pub use ops::{
     Crossed, LengthBounds, crossover, delete_gene, draw_site, insert_gene, mutate, random_plan,
     tournament,
 };
+pub use patterns::{Pattern, Ranked, rank_patterns, repeated_patterns};
 pub use rng::{Purpose, derive_rng};
 pub use search::{
     BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_of, run_search,

@@ -94,10 +94,44 @@ pub struct ModuleSpec {
     pub uses: Uses,
 }
 
-/// An inventory of action modules, ordered by id.
+/// An inventory of action modules, ordered by id: primitive modules and macro modules.
 #[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct Inventory {
     modules: BTreeMap<ModuleId, ModuleSpec>,
+    #[serde(default)]
+    macros: BTreeMap<ModuleId, Macro>,
+}
+
+/// The lowest id a macro module may have: above every range of the paper's Table 1 (its ids end
+/// at 9xx).
+pub const FIRST_MACRO_ID: u16 = 1000;
+
+/// A macro module: a learned sequence of primitive modules that a plan uses as one gene.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Macro {
+    pub id: ModuleId,
+    pub name: String,
+    /// The primitive modules it stands for, in order.
+    pub modules: Vec<ModuleId>,
+}
+
+/// A macro that cannot join an inventory.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MacroError {
+    #[error("macro {id}: ids of macros start at {FIRST_MACRO_ID}")]
+    IdRange { id: ModuleId },
+    #[error("macro {id}: the id is taken")]
+    Taken { id: ModuleId },
+    #[error("macro {id}: it has no modules")]
+    Empty { id: ModuleId },
+    #[error(
+        "macro {id}: module {module} at position {index} is not a primitive module of the inventory"
+    )]
+    Unknown {
+        id: ModuleId,
+        index: usize,
+        module: ModuleId,
+    },
 }
 
 /// The number of limbs the paper's inventory provides modules for.
@@ -236,6 +270,62 @@ impl Inventory {
         });
     }
 
+    /// Adds a macro module whose constituents are primitive modules of this inventory.
+    pub fn add_macro(&mut self, m: Macro) -> Result<(), MacroError> {
+        if m.id.get() < FIRST_MACRO_ID {
+            return Err(MacroError::IdRange { id: m.id });
+        }
+        if self.contains(m.id) {
+            return Err(MacroError::Taken { id: m.id });
+        }
+        if m.modules.is_empty() {
+            return Err(MacroError::Empty { id: m.id });
+        }
+        if let Some((index, &module)) = m
+            .modules
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !self.modules.contains_key(x))
+        {
+            return Err(MacroError::Unknown {
+                id: m.id,
+                index,
+                module,
+            });
+        }
+        self.macros.insert(m.id, m);
+        Ok(())
+    }
+
+    /// The macro modules, ordered by id.
+    pub fn macros(&self) -> impl Iterator<Item = &Macro> {
+        self.macros.values()
+    }
+
+    /// The macro with this id.
+    pub fn get_macro(&self, id: ModuleId) -> Option<&Macro> {
+        self.macros.get(&id)
+    }
+
+    /// A plan with every macro replaced by its primitive modules.
+    pub fn expand(&self, plan: &[ModuleId]) -> Vec<ModuleId> {
+        let mut out = Vec::with_capacity(plan.len());
+        for id in plan {
+            match self.macros.get(id) {
+                Some(m) => out.extend_from_slice(&m.modules),
+                None => out.push(*id),
+            }
+        }
+        out
+    }
+
+    /// Keeps only the macros whose constituents all remain (after filters removed modules).
+    pub fn retain_usable_macros(&mut self) {
+        let modules = &self.modules;
+        self.macros
+            .retain(|_, m| m.modules.iter().all(|x| modules.contains_key(x)));
+    }
+
     /// Adds or replaces a module.
     pub fn insert(&mut self, spec: ModuleSpec) {
         self.modules.insert(spec.id, spec);
@@ -253,17 +343,17 @@ impl Inventory {
 
     /// Whether the inventory holds this id.
     pub fn contains(&self, id: ModuleId) -> bool {
-        self.modules.contains_key(&id)
+        self.modules.contains_key(&id) || self.macros.contains_key(&id)
     }
 
     /// The number of modules.
     pub fn len(&self) -> usize {
-        self.modules.len()
+        self.modules.len() + self.macros.len()
     }
 
     /// Whether the inventory is empty.
     pub fn is_empty(&self) -> bool {
-        self.modules.is_empty()
+        self.modules.is_empty() && self.macros.is_empty()
     }
 
     /// Modules in id order.
@@ -273,7 +363,11 @@ impl Inventory {
 
     /// Ids in ascending order.
     pub fn ids(&self) -> Vec<ModuleId> {
-        self.modules.keys().copied().collect()
+        self.modules
+            .keys()
+            .chain(self.macros.keys())
+            .copied()
+            .collect()
     }
 }
 

@@ -8,7 +8,9 @@ pub mod module;
 pub mod wire;
 
 pub use eval::{Constraint, Evaluation, Stop};
-pub use inventory::{Inventory, ModuleSpec, Need, TaskKind, Uses};
+pub use inventory::{
+    FIRST_MACRO_ID, Inventory, Macro, MacroError, ModuleSpec, Need, TaskKind, Uses,
+};
 pub use module::{Axis, ModuleId, ModuleKind, Plan, Sign};
 pub use wire::{
     MessageKind, PROTOCOL_VERSION, PlanHeader, PlanRules, Refusal, check_plan, plan_hash,

@@ -87,6 +87,8 @@ pub enum SimError {
     },
     #[error("robot has no legs")]
     NoLegs,
+    #[error(transparent)]
+    Macro(selfplan_proto::MacroError),
 }
 
 /// Ids up to this value are looked up in a dense table.
@@ -103,6 +105,8 @@ pub struct Simulator {
     cfg: SimConfig,
     terrain: Terrain,
     kinds: Vec<Option<ModuleKind>>,
+    /// Macro modules: id -> the primitive modules it stands for.
+    macros: std::collections::BTreeMap<ModuleId, Vec<ModuleId>>,
     start: State,
     /// Body and feet targets for the distance: the start posture moved to the goal.
     body_target: V3,
@@ -130,6 +134,10 @@ impl Simulator {
                 *slot = Some(m.kind);
             }
         }
+        let macros = inventory
+            .macros()
+            .map(|m| (m.id, m.modules.clone()))
+            .collect();
         let b = &robot.body;
         let body_shape = Cuboid::new(Vector::new(
             (b.length / 2.0) as f32,
@@ -137,6 +145,7 @@ impl Simulator {
             (b.height / 2.0) as f32,
         ));
         let mut sim = Simulator {
+            macros,
             start: State {
                 body_pos: V3::zeros(),
                 body_rot: UnitQuaternion::identity(),
@@ -250,27 +259,46 @@ impl Simulator {
         let mut stop = None;
         let mut reached = self.reached(&state);
         if !reached {
-            for (i, &id) in plan.iter().enumerate() {
-                match self.apply(&state, id) {
-                    Ok(next) => {
-                        state = next;
-                        executed += 1;
-                        observe(i, &state);
-                        if self.reached(&state) {
-                            reached = true;
-                            break;
+            'genes: for (i, &id) in plan.iter().enumerate() {
+                // A macro runs as its constituents in order; it stops at the first that violates
+                // a constraint, keeping the state (and so the credit) of those before it.
+                let one = [id];
+                let (parts, is_macro) = match self.macros.get(&id) {
+                    Some(m) => (m.as_slice(), true),
+                    None => (&one[..], false),
+                };
+                for (k, &part) in parts.iter().enumerate() {
+                    match self.apply(&state, part) {
+                        Ok(next) => {
+                            state = next;
+                            observe(i, &state);
+                            if self.reached(&state) {
+                                executed += 1;
+                                reached = true;
+                                break 'genes;
+                            }
+                        }
+                        Err(v) => {
+                            let detail = if is_macro {
+                                format!(
+                                    "constituent {} ({part}) of macro {id}: {}",
+                                    k + 1,
+                                    v.detail
+                                )
+                            } else {
+                                v.detail
+                            };
+                            stop = Some(Stop {
+                                constraint: v.constraint,
+                                module_index: u32::try_from(i).unwrap_or(u32::MAX),
+                                module: id,
+                                detail,
+                            });
+                            break 'genes;
                         }
                     }
-                    Err(v) => {
-                        stop = Some(Stop {
-                            constraint: v.constraint,
-                            module_index: u32::try_from(i).unwrap_or(u32::MAX),
-                            module: id,
-                            detail: v.detail,
-                        });
-                        break;
-                    }
                 }
+                executed += 1;
             }
         }
         let distance = self.distance(&state);

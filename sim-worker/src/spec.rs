@@ -15,6 +15,8 @@ pub struct WorkerSpec {
     pub robot: RobotModel,
     pub sim: SimConfig,
     pub steps: Vec<Step>,
+    /// Macro modules of the run's augmented inventory (checked by the coordinator).
+    pub macros: Vec<selfplan_proto::Macro>,
     /// Fault injection for tests of the fault handling: the worker aborts (as a crash would)
     /// on any plan whose hash is a multiple of this. Never set in a real run.
     pub crash_modulo: Option<u64>,
@@ -23,13 +25,12 @@ pub struct WorkerSpec {
 }
 
 impl WorkerSpec {
-    /// The simulator this spec describes, on the paper's inventory.
+    /// The simulator this spec describes, on the paper's inventory and the run's macros.
     pub fn simulator(&self) -> Result<Simulator, SimError> {
-        Simulator::new(
-            self.robot.clone(),
-            self.sim,
-            &self.steps,
-            &Inventory::paper(),
-        )
+        let mut inv = Inventory::paper();
+        for m in &self.macros {
+            inv.add_macro(m.clone()).map_err(SimError::Macro)?;
+        }
+        Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)
     }
 }

@@ -45,6 +45,9 @@ pub struct ClusterOutcome {
     pub evaluations: u64,
     pub simulations: u64,
     pub modules: u64,
+    pub history: Vec<f64>,
+    pub improvements: Vec<(u32, u64, Option<Member>, Member)>,
+    pub first_success: Option<(u64, u64)>,
     pub faults: Faults,
 }
 
@@ -244,6 +247,7 @@ pub fn run_cluster(
         robot: sc.robot.clone(),
         sim: sc.sim,
         steps: sc.steps.clone(),
+        macros: sc.macros.clone(),
         crash_modulo: opts.crash_modulo,
         parent,
     };
@@ -476,7 +480,25 @@ pub fn run_cluster(
             .max()
             .unwrap_or(0)
     });
+    let history = tracker.best_history(generations);
+    let first_success = tracker
+        .first_reached()
+        .map(|g| (g, tracker.totals_at(Some(g)).0));
+    let improvements = (0..islands)
+        .flat_map(|i| {
+            let bests = tracker.bests(i);
+            bests
+                .iter()
+                .enumerate()
+                .skip(1)
+                .filter(|(_, (g, _))| *g <= generations)
+                .map(move |(k, (g, m))| (i, *g, Some(bests[k - 1].1.clone()), m.clone()))
+        })
+        .collect();
     Ok(ClusterOutcome {
+        history,
+        improvements,
+        first_success,
         best,
         best_island,
         reason,

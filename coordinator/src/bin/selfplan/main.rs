@@ -28,6 +28,7 @@ mod cluster;
 mod island_node;
 mod logging;
 mod process;
+mod study;
 mod worker_node;
 
 /// The names under which this executable runs the island and sim-worker processes (the
@@ -54,8 +55,22 @@ enum Command {
     Filters { scenario: PathBuf },
     /// Search for a plan, verify it by re-simulation and write it as JSON.
     Plan(PlanArgs),
+    /// The look-ahead horizon: the size of every improvement of an island's best plan, as CSV
+    /// and a histogram (the paper's Figure 7).
+    Horizon(study::HorizonArgs),
+    /// Search, find the best plan's repeated pattern (Rabin-Karp), make it a macro module, search
+    /// again with it and compare (the paper's Figures 8 and 9).
+    Learn(study::LearnArgs),
+    /// Draw the robot going through a plan, side view (the paper's Figure 5).
+    Show(study::ShowArgs),
     /// Re-simulate a plan file against a scenario.
-    Verify { scenario: PathBuf, plan: PathBuf },
+    Verify {
+        scenario: PathBuf,
+        plan: PathBuf,
+        /// Also print the executed plan expanded to primitive modules (macros replaced).
+        #[arg(long)]
+        expand: bool,
+    },
 }
 
 #[derive(clap::Args, Debug)]
@@ -68,6 +83,13 @@ struct PlanArgs {
     /// Where to write the plan.
     #[arg(long, default_value = "plan.json")]
     out: PathBuf,
+    #[command(flatten)]
+    flags: RunFlags,
+}
+
+/// How a search runs: islands, migration, processes. Shared by `plan`, `horizon` and `learn`.
+#[derive(clap::Args, Debug, Clone)]
+pub(crate) struct RunFlags {
     /// Number of islands (populations, one process each); default from the scenario's
     /// [islands] count.
     #[arg(long)]
@@ -155,7 +177,14 @@ fn main() -> ExitCode {
         Command::Inventory => inventory(),
         Command::Filters { scenario } => filters(&scenario),
         Command::Plan(args) => plan(&args),
-        Command::Verify { scenario, plan } => verify(&scenario, &plan),
+        Command::Horizon(a) => study::horizon(&a),
+        Command::Learn(a) => study::learn(&a),
+        Command::Show(a) => study::show(&a),
+        Command::Verify {
+            scenario,
+            plan,
+            expand,
+        } => verify(&scenario, &plan, expand),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -202,7 +231,7 @@ fn load(path: &Path) -> Result<Scenario, Failure> {
 
 fn filters(path: &Path) -> Result<u8, Failure> {
     let sc = load(path)?;
-    let inv = Inventory::paper();
+    let inv = sc.inventory();
     let report = apply_filters(&inv, &sc.task, &sc.robot);
     println!(
         "scenario {} ({}), robot {}",
@@ -252,118 +281,21 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
         Some(path) => load(path)?,
         None => Scenario::builtin().map_err(bad_input)?,
     };
-    let inv = Inventory::paper();
-    let report = apply_filters(&inv, &sc.task, &sc.robot);
-    let sim = build_sim(&sc, &inv)?;
-    let islands = args.islands.unwrap_or(sc.islands.count);
-    if islands == 0 {
-        return Err(bad_input(anyhow::anyhow!(
-            "--islands 0: at least one island is needed"
-        )));
-    }
-    let mut layout = sc.islands.clone();
-    if let Some(t) = &args.topology {
-        layout.topology.clone_from(t);
-    }
-    if let Some(e) = &args.edges {
-        layout.edges = parse_edges(e).map_err(bad_input)?;
-        if args.topology.is_none() {
-            layout.topology = "edges".into();
-        }
-    }
-    if let Some(i) = args.migration_interval {
-        layout.interval = i;
-    }
-    if let Some(m) = args.migrants {
-        layout.migrants = m;
-    }
-    let migration = layout.policy(islands).map_err(|(k, v, why)| {
-        bad_input(anyhow::anyhow!("{}: {k} = {v}: {why}", sc.path.display()))
-    })?;
     check_writable(&args.out)?;
-    let genes = report.reduced.ids();
-    let spec = SearchSpec {
-        seed: args.seed,
-        islands,
-        ga: sc.ga,
-        stop: sc.stop,
-        migration,
-        genes: genes.clone(),
-    };
     let interrupted = Arc::new(AtomicBool::new(false));
     install_interrupt(&interrupted);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let outcome = if args.in_process {
-        search_in_process(
-            args,
-            &spec,
-            &sim,
-            args.threads.unwrap_or(cores),
-            &interrupted,
-            started,
-        )?
-    } else {
-        let workers = args.workers.unwrap_or(u32::try_from(cores).unwrap_or(1));
-        if workers == 0 {
-            return Err(bad_input(anyhow::anyhow!(
-                "--workers 0: at least one sim-worker is needed (or --in-process)"
-            )));
-        }
-        if !(args.worker_deadline.is_finite() && args.worker_deadline > 0.0) {
-            return Err(bad_input(anyhow::anyhow!(
-                "--worker-deadline {}: must be a positive number of seconds",
-                args.worker_deadline
-            )));
-        }
-        if let Some(dir) = &args.log
-            && !dir.is_dir()
-        {
-            return Err(bad_input(anyhow::anyhow!(
-                "--log {}: not a directory",
-                dir.display()
-            )));
-        }
-        let run = match &args.run {
-            Some(r) if valid_run_name(r) => r.clone(),
-            Some(r) => {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--run {r:?}: use 1 to 64 letters, digits, '-' or '_'"
-                )));
-            }
-            None => default_run_name(),
-        };
-        let opts = cluster::ClusterOptions {
-            run,
-            workers,
-            deterministic: !args.asynchronous,
-            log_dir: args.log.clone(),
-            worker_deadline: std::time::Duration::from_secs_f64(args.worker_deadline),
-            max_tries: args.max_tries.max(1),
-            crash_modulo: args.fault_crash_modulo,
-            quiet: args.quiet,
-            wall_seconds: sc.stop.max_wall_seconds,
-        };
-        let o = cluster::run_cluster(&sc, &spec, &opts, &interrupted)
-            .map_err(|e| Failure { code: 3, error: e })?;
-        Outcome {
-            best: o.best,
-            best_island: o.best_island,
-            reason: o.reason,
-            generations: o.generations,
-            evaluations: o.evaluations,
-            simulations: o.simulations,
-            modules: o.modules,
-            mode: if opts.deterministic {
-                "deterministic"
-            } else {
-                "async"
-            }
-            .to_string(),
-            workers,
-            run: Some(opts.run.clone()),
-            faults: Some(o.faults),
-        }
-    };
+    let inv = sc.inventory();
+    let sim = build_sim(&sc, &inv)?;
+    let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
+    let outcome = search(
+        &args.flags,
+        &sc,
+        &sim,
+        genes.clone(),
+        args.seed,
+        &interrupted,
+    )?;
+    let islands = outcome.islands;
     let wall_seconds = started.elapsed().as_secs_f64();
     let Some(best) = outcome.best else {
         return Err(Failure {
@@ -437,8 +369,137 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
     Ok(if check.reached && verified { 0 } else { 1 })
 }
 
+/// Runs one search on `sc` with `seed` as `flags` say: island processes, or in process.
+fn search(
+    flags: &RunFlags,
+    sc: &Scenario,
+    sim: &Simulator,
+    genes: Vec<ModuleId>,
+    seed: u64,
+    interrupted: &Arc<AtomicBool>,
+) -> Result<Outcome, Failure> {
+    let started = Instant::now();
+    let islands = flags.islands.unwrap_or(sc.islands.count);
+    if islands == 0 {
+        return Err(bad_input(anyhow::anyhow!(
+            "--islands 0: at least one island is needed"
+        )));
+    }
+    let mut layout = sc.islands.clone();
+    if let Some(t) = &flags.topology {
+        layout.topology.clone_from(t);
+    }
+    if let Some(e) = &flags.edges {
+        layout.edges = parse_edges(e).map_err(bad_input)?;
+        if flags.topology.is_none() {
+            layout.topology = "edges".into();
+        }
+    }
+    if let Some(i) = flags.migration_interval {
+        layout.interval = i;
+    }
+    if let Some(m) = flags.migrants {
+        layout.migrants = m;
+    }
+    let migration = layout.policy(islands).map_err(|(k, v, why)| {
+        bad_input(anyhow::anyhow!("{}: {k} = {v}: {why}", sc.path.display()))
+    })?;
+    let spec = SearchSpec {
+        seed,
+        islands,
+        ga: sc.ga,
+        stop: sc.stop,
+        migration,
+        genes: genes.clone(),
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let outcome = if flags.in_process {
+        search_in_process(
+            flags,
+            &spec,
+            &sim,
+            flags.threads.unwrap_or(cores),
+            interrupted,
+            started,
+        )?
+    } else {
+        let workers = flags.workers.unwrap_or(u32::try_from(cores).unwrap_or(1));
+        if workers == 0 {
+            return Err(bad_input(anyhow::anyhow!(
+                "--workers 0: at least one sim-worker is needed (or --in-process)"
+            )));
+        }
+        if !(flags.worker_deadline.is_finite() && flags.worker_deadline > 0.0) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--worker-deadline {}: must be a positive number of seconds",
+                flags.worker_deadline
+            )));
+        }
+        if let Some(dir) = &flags.log
+            && !dir.is_dir()
+        {
+            return Err(bad_input(anyhow::anyhow!(
+                "--log {}: not a directory",
+                dir.display()
+            )));
+        }
+        let run = match &flags.run {
+            Some(r) if valid_run_name(r) => r.clone(),
+            Some(r) => {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--run {r:?}: use 1 to 64 letters, digits, '-' or '_'"
+                )));
+            }
+            None => default_run_name(),
+        };
+        let opts = cluster::ClusterOptions {
+            run,
+            workers,
+            deterministic: !flags.asynchronous,
+            log_dir: flags.log.clone(),
+            worker_deadline: std::time::Duration::from_secs_f64(flags.worker_deadline),
+            max_tries: flags.max_tries.max(1),
+            crash_modulo: flags.fault_crash_modulo,
+            quiet: flags.quiet,
+            wall_seconds: sc.stop.max_wall_seconds,
+        };
+        let o = cluster::run_cluster(&sc, &spec, &opts, interrupted)
+            .map_err(|e| Failure { code: 3, error: e })?;
+        Outcome {
+            islands,
+            history: o.history,
+            improvements: o.improvements,
+            first_success: o.first_success,
+            best: o.best,
+            best_island: o.best_island,
+            reason: o.reason,
+            generations: o.generations,
+            evaluations: o.evaluations,
+            simulations: o.simulations,
+            modules: o.modules,
+            mode: if opts.deterministic {
+                "deterministic"
+            } else {
+                "async"
+            }
+            .to_string(),
+            workers,
+            run: Some(opts.run.clone()),
+            faults: Some(o.faults),
+        }
+    };
+    Ok(outcome)
+}
+
 /// What either kind of search found.
 struct Outcome {
+    islands: u32,
+    /// Best fitness over all islands after each generation (index 0: generation 1).
+    history: Vec<f64>,
+    /// Every improvement of an island's best plan: (island, generation, old, new).
+    improvements: Vec<(u32, u64, Option<Member>, Member)>,
+    /// (generation, evaluations) when a plan first reached the goal.
+    first_success: Option<(u64, u64)>,
     best: Option<Member>,
     best_island: Option<u32>,
     reason: StopReason,
@@ -454,7 +515,7 @@ struct Outcome {
 
 /// Every island in this process, batches evaluated on `threads` threads.
 fn search_in_process(
-    args: &PlanArgs,
+    args: &RunFlags,
     spec: &SearchSpec,
     sim: &Simulator,
     threads: usize,
@@ -465,7 +526,13 @@ fn search_in_process(
     let bar = progress_bar(args.quiet, spec.stop.max_generations);
     let wall = spec.stop.max_wall_seconds;
     let mut last = (Instant::now(), 0u64);
+    let mut history = Vec::new();
+    let mut first_success = None;
     let result = run_search(spec, &mut evaluator, &mut |p| {
+        history.push(p.best_fitness);
+        if p.reached && first_success.is_none() {
+            first_success = Some((p.generation, p.evaluations));
+        }
         let now = Instant::now();
         let dt = now.duration_since(last.0).as_secs_f64();
         if dt >= 0.25 {
@@ -490,7 +557,20 @@ fn search_in_process(
         error: e.into(),
     })?;
     bar.finish_and_clear();
+    let improvements = result
+        .islands
+        .iter()
+        .flat_map(|i| {
+            i.improvements()
+                .iter()
+                .map(move |m| (i.id(), m.generation, m.old.clone(), m.new.clone()))
+        })
+        .collect();
     Ok(Outcome {
+        islands: spec.islands,
+        history,
+        improvements,
+        first_success,
         best: result.best,
         best_island: result.best_island,
         reason: result.reason,
@@ -538,9 +618,9 @@ fn default_run_name() -> String {
     format!("{}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
 }
 
-fn verify(scenario: &Path, plan_path: &Path) -> Result<u8, Failure> {
+fn verify(scenario: &Path, plan_path: &Path, expand: bool) -> Result<u8, Failure> {
     let sc = load(scenario)?;
-    let inv = Inventory::paper();
+    let inv = sc.inventory();
     let plan = read_plan_ids(plan_path, &inv).map_err(bad_input)?;
     let report = apply_filters(&inv, &sc.task, &sc.robot);
     let outside: Vec<String> = plan
@@ -558,6 +638,20 @@ fn verify(scenario: &Path, plan_path: &Path) -> Result<u8, Failure> {
     let e = sim.evaluate(&plan);
     print_table(&plan, e.executed);
     print_figures(&e);
+    if expand {
+        let shown = &plan[..(e.executed as usize).min(plan.len())];
+        let primitive = inv.expand(shown);
+        let ids: Vec<String> = primitive.iter().map(ToString::to_string).collect();
+        println!(
+            "executed prefix expanded to {} primitive modules: {}",
+            primitive.len(),
+            ids.join(" ")
+        );
+        for m in inv.macros() {
+            let parts: Vec<String> = m.modules.iter().map(ToString::to_string).collect();
+            println!("macro {} ({}): {}", m.id, m.name, parts.join(" "));
+        }
+    }
     Ok(if e.reached { 0 } else { 1 })
 }
 

@@ -1,0 +1,470 @@
+//! The paper's sections V and VI as commands: `horizon` (the look-ahead horizon histogram),
+//! `learn` (search, mine the best plan for a repeated pattern with Rabin-Karp, make it a macro
+//! module, search again with the augmented inventory, compare) and `show` (a side view of a
+//! plan). Each runs its searches on the island system with the flags of `plan` and writes its
+//! files under `--out DIR`.
+
+use crate::{Failure, Outcome, RunFlags, bad_input, build_sim, install_interrupt, load, search};
+use anyhow::Context as _;
+use selfplan_coordinator::pictures::{self, Band};
+use selfplan_coordinator::{Scenario, apply_filters, read_plan_ids, write_macros};
+use selfplan_island::{improvement_size, rank_patterns, repeated_patterns};
+use selfplan_proto::{FIRST_MACRO_ID, Inventory, Macro, ModuleId};
+use selfplan_sim::Simulator;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct HorizonArgs {
+    scenario: PathBuf,
+    /// Seeds 1..=K.
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// Directory for horizon.csv and the histogram (horizon.svg, horizon.png).
+    #[arg(long, default_value = "horizon")]
+    out: PathBuf,
+    #[command(flatten)]
+    flags: RunFlags,
+}
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct LearnArgs {
+    scenario: PathBuf,
+    /// Seeds 1..=K of each search.
+    #[arg(long, default_value_t = 5)]
+    seeds: u64,
+    /// Directory for the augmented inventory, the CSV files and the convergence plot.
+    #[arg(long, default_value = "learn")]
+    out: PathBuf,
+    /// Macros to learn from the best plan.
+    #[arg(long, default_value_t = 1)]
+    macros: usize,
+    /// Shortest and longest pattern considered, in modules.
+    #[arg(long, default_value_t = 4)]
+    min_len: usize,
+    #[arg(long, default_value_t = 40)]
+    max_len: usize,
+    /// Other scenarios to try the learned macros on (with and without them).
+    #[arg(long)]
+    transfer: Vec<PathBuf>,
+    #[command(flatten)]
+    flags: RunFlags,
+}
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct ShowArgs {
+    scenario: PathBuf,
+    plan: PathBuf,
+    /// Directory for side-view.svg and side-view.png.
+    #[arg(long, default_value = "show")]
+    out: PathBuf,
+    /// Draw the robot every N modules; default: about 12 poses over the executed plan.
+    #[arg(long)]
+    every: Option<usize>,
+}
+
+fn make_dir(dir: &Path) -> Result<(), Failure> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("--out {}: cannot create the directory", dir.display()))
+        .map_err(bad_input)
+}
+
+fn write(path: &Path, text: &str) -> Result<(), Failure> {
+    std::fs::write(path, text)
+        .with_context(|| format!("cannot write {}", path.display()))
+        .map_err(bad_input)
+}
+
+fn picture_failure(e: pictures::PictureError) -> Failure {
+    Failure {
+        code: 3,
+        error: e.into(),
+    }
+}
+
+/// A scenario ready to search: its simulator and reduced inventory.
+struct Prepared {
+    sc: Scenario,
+    sim: Simulator,
+    genes: Vec<ModuleId>,
+    inv: Inventory,
+}
+
+fn prepare(sc: Scenario) -> Result<Prepared, Failure> {
+    let inv = sc.inventory();
+    let sim = build_sim(&sc, &inv)?;
+    let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
+    Ok(Prepared {
+        sc,
+        sim,
+        genes,
+        inv,
+    })
+}
+
+fn run_seeds(
+    p: &Prepared,
+    flags: &RunFlags,
+    seeds: u64,
+    what: &str,
+    interrupted: &Arc<AtomicBool>,
+) -> Result<Vec<Outcome>, Failure> {
+    let mut out = Vec::new();
+    for seed in 1..=seeds {
+        let o = search(flags, &p.sc, &p.sim, p.genes.clone(), seed, interrupted)?;
+        let best = o.best.as_ref().map_or(f64::NAN, |b| b.eval.fitness);
+        println!(
+            "{what} seed {seed}: {:?} after {} generations, {} evaluations; best fitness {best:.3}{}",
+            o.reason,
+            o.generations,
+            o.evaluations,
+            if o.first_success.is_some() {
+                " (goal reached)"
+            } else {
+                ""
+            }
+        );
+        out.push(o);
+        if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+            break;
+        }
+    }
+    Ok(out)
+}
+
+pub(crate) fn horizon(args: &HorizonArgs) -> Result<u8, Failure> {
+    let p = prepare(load(&args.scenario)?)?;
+    make_dir(&args.out)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    install_interrupt(&interrupted);
+    let outcomes = run_seeds(&p, &args.flags, args.seeds, "horizon", &interrupted)?;
+    let mut csv = String::from(
+        "seed,island,generation,old_fitness,new_fitness,first_difference,executed,size\n",
+    );
+    let mut sizes = Vec::new();
+    for (k, o) in outcomes.iter().enumerate() {
+        for (island, generation, old, new) in &o.improvements {
+            let Some(old) = old else { continue };
+            let (first, size) = improvement_size(old, new);
+            sizes.push(size);
+            let _ = writeln!(
+                csv,
+                "{},{island},{generation},{},{},{first},{},{size}",
+                k + 1,
+                old.eval.fitness,
+                new.eval.fitness,
+                new.eval.executed
+            );
+        }
+    }
+    write(&args.out.join("horizon.csv"), &csv)?;
+    let n = sizes.len().max(1) as f64;
+    let under5 = sizes.iter().filter(|&&s| s < 5).count() as f64 / n;
+    let over20 = sizes.iter().filter(|&&s| s > 20).count() as f64 / n;
+    let mut sorted = sizes.clone();
+    sorted.sort_unstable();
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0);
+    let title = format!(
+        "{}: improvement sizes over {} seeds ({} improvements)",
+        p.sc.name,
+        outcomes.len(),
+        sizes.len()
+    );
+    let files = pictures::histogram(
+        &args.out.join("horizon"),
+        &title,
+        "modules from the first change to the end of the executed prefix",
+        &sizes,
+        1,
+    )
+    .map_err(picture_failure)?;
+    println!(
+        "{} improvements over {} seeds: {:.0}% under 5 modules, {:.0}% over 20 (the paper: most under 5, some over 20); median {median}",
+        sizes.len(),
+        outcomes.len(),
+        100.0 * under5,
+        100.0 * over20
+    );
+    println!("wrote {}", args.out.join("horizon.csv").display());
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(0)
+}
+
+pub(crate) fn show(args: &ShowArgs) -> Result<u8, Failure> {
+    let sc = load(&args.scenario)?;
+    let inv = sc.inventory();
+    let plan = read_plan_ids(&args.plan, &inv).map_err(bad_input)?;
+    let sim = build_sim(&sc, &inv)?;
+    make_dir(&args.out)?;
+    let e = sim.evaluate(&plan);
+    let every = args
+        .every
+        .unwrap_or_else(|| (e.executed as usize).div_ceil(12).max(1));
+    let view = pictures::side_view_of(&sim, &plan, every);
+    let title = format!(
+        "{}: {} of {} modules executed{}, every {every} shown",
+        sc.name,
+        e.executed,
+        plan.len(),
+        if e.reached { ", goal reached" } else { "" }
+    );
+    let files =
+        pictures::side_view(&args.out.join("side-view"), &title, &view).map_err(picture_failure)?;
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(0)
+}
+
+/// The step of the terrain the robot is at after `i` modules: how many risers the front of its
+/// body has passed.
+fn step_features(sim: &Simulator, sc: &Scenario, plan: &[ModuleId]) -> Vec<usize> {
+    let front = sc.robot.body.length / 2.0;
+    let mut at = Vec::with_capacity(plan.len());
+    let start = sim.start().body_pos.x;
+    at.push(sc.steps.iter().filter(|s| s.at <= start + front).count());
+    sim.run(plan, |_, st| {
+        at.push(
+            sc.steps
+                .iter()
+                .filter(|s| s.at <= st.body_pos.x + front)
+                .count(),
+        );
+    });
+    at
+}
+
+fn summary_row(csv: &mut String, variant: &str, seed: usize, o: &Outcome, inv: &Inventory) {
+    let (g, e) = o
+        .first_success
+        .map_or((String::new(), String::new()), |(g, e)| {
+            (g.to_string(), e.to_string())
+        });
+    let (fitness, length) = o.best.as_ref().map_or((f64::NAN, 0), |b| {
+        let prefix = &b.plan[..(b.eval.executed as usize).min(b.plan.len())];
+        (b.eval.fitness, inv.expand(prefix).len())
+    });
+    let _ = writeln!(
+        csv,
+        "{variant},{seed},{},{g},{e},{fitness},{length}",
+        o.first_success.is_some()
+    );
+}
+
+/// Median, min and max over runs at each generation; a run that stopped early keeps its last
+/// value (its best does not change after the goal).
+fn band(label: &str, outcomes: &[Outcome]) -> Band {
+    let len = outcomes.iter().map(|o| o.history.len()).max().unwrap_or(0);
+    let points = (0..len)
+        .map(|g| {
+            let mut v: Vec<f64> = outcomes
+                .iter()
+                .filter_map(|o| o.history.get(g).or(o.history.last()).copied())
+                .filter(|x| x.is_finite())
+                .collect();
+            v.sort_by(f64::total_cmp);
+            let med = v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
+            let lo = v.first().copied().unwrap_or(f64::NAN);
+            let hi = v.last().copied().unwrap_or(f64::NAN);
+            ((g + 1) as f64, med, lo, hi)
+        })
+        .filter(|p| p.1.is_finite())
+        .collect();
+    Band {
+        label: label.to_string(),
+        points,
+    }
+}
+
+fn report(variant: &str, outcomes: &[Outcome]) -> String {
+    let ok: Vec<&(u64, u64)> = outcomes
+        .iter()
+        .filter_map(|o| o.first_success.as_ref())
+        .collect();
+    let mut gens: Vec<u64> = ok.iter().map(|x| x.0).collect();
+    let mut evals: Vec<u64> = ok.iter().map(|x| x.1).collect();
+    gens.sort_unstable();
+    evals.sort_unstable();
+    let mut fit: Vec<f64> = outcomes
+        .iter()
+        .filter_map(|o| o.best.as_ref().map(|b| b.eval.fitness))
+        .collect();
+    fit.sort_by(f64::total_cmp);
+    format!(
+        "{variant}: {}/{} seeds reached the goal; median to the first success {} generations, {} evaluations; median final fitness {:.3}",
+        ok.len(),
+        outcomes.len(),
+        gens.get(gens.len() / 2)
+            .map_or("-".into(), ToString::to_string),
+        evals
+            .get(evals.len() / 2)
+            .map_or("-".into(), ToString::to_string),
+        fit.get(fit.len() / 2).copied().unwrap_or(f64::NAN)
+    )
+}
+
+pub(crate) fn learn(args: &LearnArgs) -> Result<u8, Failure> {
+    let base = prepare(load(&args.scenario)?)?;
+    make_dir(&args.out)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    install_interrupt(&interrupted);
+    // 1. Search with the scenario's inventory.
+    let before = run_seeds(&base, &args.flags, args.seeds, "before", &interrupted)?;
+    // 2. Mine the best plan of all seeds (ties to the lower seed).
+    let best = before
+        .iter()
+        .filter_map(|o| o.best.as_ref())
+        .reduce(|a, b| {
+            if b.eval.fitness > a.eval.fitness {
+                b
+            } else {
+                a
+            }
+        })
+        .ok_or_else(|| Failure {
+            code: 3,
+            error: anyhow::anyhow!("no search produced a plan"),
+        })?;
+    let prefix = base
+        .inv
+        .expand(&best.plan[..(best.eval.executed as usize).min(best.plan.len())]);
+    let features = step_features(&base.sim, &base.sc, &prefix);
+    let found = repeated_patterns(&prefix, args.min_len, args.max_len);
+    let ranked = rank_patterns(found, |i| features.get(i).copied());
+    println!(
+        "best plan: {} modules executed (fitness {:.3}); {} repeated patterns of {}..={} modules",
+        prefix.len(),
+        best.eval.fitness,
+        ranked.len(),
+        args.min_len,
+        args.max_len
+    );
+    for r in ranked.iter().take(5) {
+        let ids: Vec<String> = r.pattern.genes.iter().map(ToString::to_string).collect();
+        println!(
+            "  {} modules x {} at {:?} (steps {}), score {:.0}: {}",
+            r.pattern.genes.len(),
+            r.pattern.positions.len(),
+            r.pattern.positions,
+            r.features,
+            r.score,
+            ids.join(" ")
+        );
+    }
+    let first_free = base
+        .inv
+        .macros()
+        .map(|m| m.id.get() + 1)
+        .max()
+        .unwrap_or(FIRST_MACRO_ID + 1);
+    let mut macros: Vec<Macro> = base.sc.macros.clone();
+    let mut learned = Vec::new();
+    for (k, r) in ranked.iter().take(args.macros).enumerate() {
+        let id = ModuleId(first_free + k as u16);
+        let m = Macro {
+            id,
+            name: format!("learned-{}-{}", base.sc.name, k + 1),
+            modules: r.pattern.genes.clone(),
+        };
+        learned.push(m.clone());
+        macros.push(m);
+    }
+    if learned.is_empty() {
+        return Err(Failure {
+            code: 1,
+            error: anyhow::anyhow!(
+                "the best plan repeats no pattern of {}..={} modules",
+                args.min_len,
+                args.max_len
+            ),
+        });
+    }
+    let inv_path = args.out.join("augmented-inventory.toml");
+    write_macros(&inv_path, &macros).map_err(bad_input)?;
+    println!(
+        "wrote {} ({} macro module(s))",
+        inv_path.display(),
+        learned.len()
+    );
+    // 3. Search again with the augmented inventory.
+    let mut sc2 = base.sc.clone();
+    sc2.macros = macros.clone();
+    let aug = prepare(sc2)?;
+    let after = run_seeds(&aug, &args.flags, args.seeds, "after", &interrupted)?;
+    // 4. Compare.
+    let mut conv = String::from("variant,seed,generation,best_fitness\n");
+    let mut summary = String::from(
+        "variant,seed,reached,generations_to_success,evaluations_to_success,final_fitness,executed_primitive_modules\n",
+    );
+    for (variant, outs, inv) in [("before", &before, &base.inv), ("after", &after, &aug.inv)] {
+        for (k, o) in outs.iter().enumerate() {
+            for (g, f) in o.history.iter().enumerate() {
+                let _ = writeln!(conv, "{variant},{},{},{f}", k + 1, g + 1);
+            }
+            summary_row(&mut summary, variant, k + 1, o, inv);
+        }
+    }
+    write(&args.out.join("convergence.csv"), &conv)?;
+    write(&args.out.join("summary.csv"), &summary)?;
+    let bands = [
+        band("paper inventory", &before),
+        band("with the learned macro", &after),
+    ];
+    let files = pictures::convergence(
+        &args.out.join("convergence"),
+        &format!(
+            "{}: best fitness over {} seeds (median, min-max)",
+            base.sc.name, args.seeds
+        ),
+        &bands,
+    )
+    .map_err(picture_failure)?;
+    println!("{}", report("before", &before));
+    println!("{}", report("after", &after));
+    // 5. Transfer to other terrain.
+    for t in &args.transfer {
+        let tb = prepare(load(t)?)?;
+        let mut with = tb.sc.clone();
+        with.macros = macros.clone();
+        let ta = prepare(with)?;
+        let name = tb.sc.name.clone();
+        let b = run_seeds(
+            &tb,
+            &args.flags,
+            args.seeds,
+            &format!("{name} before"),
+            &interrupted,
+        )?;
+        let a = run_seeds(
+            &ta,
+            &args.flags,
+            args.seeds,
+            &format!("{name} after"),
+            &interrupted,
+        )?;
+        let mut s = String::from(
+            "variant,seed,reached,generations_to_success,evaluations_to_success,final_fitness,executed_primitive_modules\n",
+        );
+        for (k, o) in b.iter().enumerate() {
+            summary_row(&mut s, "before", k + 1, o, &tb.inv);
+        }
+        for (k, o) in a.iter().enumerate() {
+            summary_row(&mut s, "after", k + 1, o, &ta.inv);
+        }
+        write(&args.out.join(format!("transfer-{name}.csv")), &s)?;
+        println!("transfer to {name}:");
+        println!("  {}", report("before", &b));
+        println!("  {}", report("after", &a));
+    }
+    for f in ["convergence.csv", "summary.csv"] {
+        println!("wrote {}", args.out.join(f).display());
+    }
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(0)
+}

@@ -1,0 +1,428 @@
+//! Pictures a reader would rather look at than read: the look-ahead horizon histogram, the
+//! convergence curves of `learn`, and a side view of the robot going through a plan (the paper's
+//! Figure 5). Drawn with plotters, each as SVG and PNG, text in the DejaVu Sans font shipped in
+//! `assets/` (so no system font is needed).
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use selfplan_proto::ModuleId;
+use selfplan_sim::Simulator;
+use std::path::{Path, PathBuf};
+
+/// A picture could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PictureError {
+    #[error("cannot draw {path}: {detail}")]
+    Draw { path: PathBuf, detail: String },
+}
+
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const SIZE: (u32, u32) = (1000, 600);
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The font is part of this build; should it be refused, text is left out.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// Draws `draw` into `stem.svg` and `stem.png`; returns both paths.
+fn both(
+    stem: &Path,
+    draw: &dyn Fn(Backend) -> Result<(), String>,
+) -> Result<Vec<PathBuf>, PictureError> {
+    register_font();
+    let mut out = Vec::new();
+    for ext in ["svg", "png"] {
+        let path = stem.with_extension(ext);
+        let fail = |detail: String| PictureError::Draw {
+            path: path.clone(),
+            detail,
+        };
+        let backend = if ext == "svg" {
+            Backend::Svg(path.clone())
+        } else {
+            Backend::Png(path.clone())
+        };
+        draw(backend).map_err(fail)?;
+        out.push(path);
+    }
+    Ok(out)
+}
+
+/// Which file a picture goes to.
+#[derive(Debug)]
+enum Backend {
+    Svg(PathBuf),
+    Png(PathBuf),
+}
+
+macro_rules! on_backend {
+    ($backend:expr, $root:ident => $body:expr) => {
+        match $backend {
+            Backend::Svg(p) => {
+                let $root = SVGBackend::new(&p, SIZE).into_drawing_area();
+                $body?;
+                $root.present().map_err(|e| e.to_string())
+            }
+            Backend::Png(p) => {
+                let $root = BitMapBackend::new(&p, SIZE).into_drawing_area();
+                $body?;
+                $root.present().map_err(|e| e.to_string())
+            }
+        }
+    };
+}
+
+/// A histogram of `values` in bins of `bin`, as `stem.svg` and `stem.png`.
+pub fn histogram(
+    stem: &Path,
+    title: &str,
+    x_label: &str,
+    values: &[usize],
+    bin: usize,
+) -> Result<Vec<PathBuf>, PictureError> {
+    let bin = bin.max(1);
+    let top = values.iter().copied().max().unwrap_or(0) / bin + 1;
+    let mut counts = vec![0usize; top];
+    for v in values {
+        counts[v / bin] += 1;
+    }
+    let ymax = counts.iter().copied().max().unwrap_or(1).max(1);
+    both(
+        stem,
+        &|backend| on_backend!(backend, root => draw_histogram(&root, title, x_label, &counts, bin, ymax)),
+    )
+}
+
+fn draw_histogram<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    x_label: &str,
+    counts: &[usize],
+    bin: usize,
+    ymax: usize,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let xmax = counts.len() * bin;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 24))
+        .margin(20)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0usize..xmax, 0usize..ymax + ymax / 10 + 1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("improvements")
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(counts.iter().enumerate().map(|(i, &c)| {
+            Rectangle::new([(i * bin, 0), ((i + 1) * bin, c)], BLUE.mix(0.6).filled())
+        }))
+        .map_err(e)?;
+    Ok(())
+}
+
+/// One curve with its spread: (generation, median, low, high) points.
+#[derive(Clone, Debug)]
+pub struct Band {
+    pub label: String,
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Best fitness against generation, a median line and a min-max band per variant.
+pub fn convergence(stem: &Path, title: &str, bands: &[Band]) -> Result<Vec<PathBuf>, PictureError> {
+    both(
+        stem,
+        &|backend| on_backend!(backend, root => draw_convergence(&root, title, bands)),
+    )
+}
+
+fn draw_convergence<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    bands: &[Band],
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let pts = bands.iter().flat_map(|b| b.points.iter());
+    let (mut x1, mut y0, mut y1) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for &(g, _, lo, hi) in pts {
+        x1 = x1.max(g);
+        y0 = y0.min(lo);
+        y1 = y1.max(hi);
+    }
+    if !y0.is_finite() || !y1.is_finite() {
+        (y0, y1) = (0.0, 1.0);
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-3);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 24))
+        .margin(20)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..x1, (y0 - pad)..(y1 + pad))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("generation")
+        .y_desc("best fitness")
+        .draw()
+        .map_err(e)?;
+    let colours = [BLUE, RED, GREEN, MAGENTA, CYAN];
+    for (k, b) in bands.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        let mut poly: Vec<(f64, f64)> = b.points.iter().map(|p| (p.0, p.3)).collect();
+        poly.extend(b.points.iter().rev().map(|p| (p.0, p.2)));
+        chart
+            .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.15).filled())))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                b.points.iter().map(|p| (p.0, p.1)),
+                c.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(b.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// The robot at one moment, in the x-z plane: body outline and each leg (hip, knee, foot).
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Modules executed so far.
+    pub module: usize,
+    pub body: Vec<(f64, f64)>,
+    pub legs: Vec<[(f64, f64); 3]>,
+}
+
+/// A side view of a plan: terrain, the robot every few modules, where it stopped and why.
+#[derive(Clone, Debug)]
+pub struct SideView {
+    pub terrain: Vec<(f64, f64)>,
+    pub frames: Vec<Frame>,
+    pub goal_x: f64,
+    /// Where the plan stopped (x, z) and the constraint, when it failed.
+    pub stop: Option<(f64, f64, String)>,
+}
+
+/// Runs `plan` on `sim`, keeping the robot every `every` modules (and the first and last).
+pub fn side_view_of(sim: &Simulator, plan: &[ModuleId], every: usize) -> SideView {
+    let every = every.max(1);
+    let robot = sim.robot().clone();
+    let frame = |module: usize, st: &selfplan_sim::State| -> Frame {
+        let b = &robot.body;
+        let (hl, hh) = (b.length / 2.0, b.height / 2.0);
+        let body = [(-hl, -hh), (hl, -hh), (hl, hh), (-hl, hh), (-hl, -hh)]
+            .iter()
+            .map(|&(x, z)| {
+                let p = st.body_pos + st.body_rot * nalgebra::Vector3::new(x, 0.0, z);
+                (p.x, p.z)
+            })
+            .collect();
+        let legs = robot
+            .limbs
+            .iter()
+            .zip(&st.limbs)
+            .map(|(m, l)| {
+                let hip = st.body_pos
+                    + st.body_rot * nalgebra::Vector3::new(m.mount[0], m.mount[1], m.mount[2]);
+                let (h, t) = ((hip.x, hip.z), (l.tip.x, l.tip.z));
+                [
+                    h,
+                    knee(h, t, robot.limb_model.thigh, robot.limb_model.shank),
+                    t,
+                ]
+            })
+            .collect();
+        Frame { module, body, legs }
+    };
+    let mut frames = vec![frame(0, sim.start())];
+    let mut last: Option<(usize, selfplan_sim::State)> = None;
+    let outcome = sim.run(plan, |i, st| {
+        if (i + 1) % every == 0 {
+            frames.push(frame(i + 1, st));
+        }
+        last = Some((i + 1, st.clone()));
+    });
+    if let Some((i, st)) = last
+        && frames.last().is_none_or(|f| f.module != i)
+    {
+        frames.push(frame(i, &st));
+    }
+    let end = &outcome.state;
+    let stop = outcome.evaluation.stop.as_ref().map(|s| {
+        (
+            end.body_pos.x,
+            end.body_pos.z,
+            format!(
+                "module #{} ({}): {}",
+                s.module_index + 1,
+                s.module,
+                s.constraint
+            ),
+        )
+    });
+    let mut terrain = Vec::new();
+    for s in sim.terrain().segments() {
+        let x0 = s.x0.max(-0.5);
+        let x1 = s.x1.min(sim.config().goal_x + 0.5);
+        if x1 > x0 {
+            terrain.push((x0, s.z));
+            terrain.push((x1, s.z));
+        }
+    }
+    SideView {
+        terrain,
+        frames,
+        goal_x: sim.config().goal_x,
+        stop,
+    }
+}
+
+/// The knee of a two-link leg from hip `h` to foot `t` in the plane, bent upwards.
+fn knee(h: (f64, f64), t: (f64, f64), l1: f64, l2: f64) -> (f64, f64) {
+    let (dx, dz) = (t.0 - h.0, t.1 - h.1);
+    let d = (dx * dx + dz * dz).sqrt().max(1e-9);
+    let a = ((l1 * l1 - l2 * l2 + d * d) / (2.0 * d)).clamp(-l1, l1);
+    let k = (l1 * l1 - a * a).max(0.0).sqrt();
+    let (ux, uz) = (dx / d, dz / d);
+    // The perpendicular with a positive z component.
+    let (nx, nz) = if ux >= 0.0 { (-uz, ux) } else { (uz, -ux) };
+    (h.0 + a * ux + k * nx, h.1 + a * uz + k * nz)
+}
+
+/// Draws a [`SideView`] as `stem.svg` and `stem.png`.
+pub fn side_view(stem: &Path, title: &str, view: &SideView) -> Result<Vec<PathBuf>, PictureError> {
+    both(
+        stem,
+        &|backend| on_backend!(backend, root => draw_side_view(&root, title, view)),
+    )
+}
+
+fn draw_side_view<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    view: &SideView,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let xs = view
+        .terrain
+        .iter()
+        .map(|p| p.0)
+        .chain(view.frames.iter().flat_map(|f| f.body.iter().map(|p| p.0)));
+    let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
+    for x in xs {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+    }
+    x1 = x1.max(view.goal_x);
+    let zs = view
+        .terrain
+        .iter()
+        .map(|p| p.1)
+        .chain(view.frames.iter().flat_map(|f| f.body.iter().map(|p| p.1)));
+    let (mut z0, mut z1) = (0.0f64, 0.0f64);
+    for z in zs {
+        z0 = z0.min(z);
+        z1 = z1.max(z);
+    }
+    // Equal scales in x and z, so the robot keeps its shape.
+    let span = (x1 - x0 + 0.1).max((z1 - z0 + 0.1) * f64::from(SIZE.0) / f64::from(SIZE.1));
+    let zspan = span * f64::from(SIZE.1) / f64::from(SIZE.0);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(20)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(
+            (x0 - 0.05)..(x0 - 0.05 + span),
+            (z0 - 0.05)..(z0 - 0.05 + zspan),
+        )
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("z (m)")
+        .disable_mesh()
+        .draw()
+        .map_err(e)?;
+    let mut ground = view.terrain.clone();
+    if let (Some(first), Some(last)) = (ground.first().copied(), ground.last().copied()) {
+        ground.push((last.0, z0 - 0.05));
+        ground.push((first.0, z0 - 0.05));
+    }
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            ground,
+            RGBColor(190, 160, 120).filled(),
+        )))
+        .map_err(e)?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(view.goal_x, z0 - 0.05), (view.goal_x, z1 + 0.1)],
+            GREEN.stroke_width(2),
+        )))
+        .map_err(e)?;
+    let n = view.frames.len().max(1);
+    for (k, f) in view.frames.iter().enumerate() {
+        // Early frames pale, late ones dark.
+        let shade = 0.25 + 0.75 * (k as f64 + 1.0) / n as f64;
+        let c = BLUE.mix(shade);
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                f.body.clone(),
+                c.stroke_width(2),
+            )))
+            .map_err(e)?;
+        for leg in &f.legs {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    leg.to_vec(),
+                    c.stroke_width(1),
+                )))
+                .map_err(e)?;
+        }
+        if let Some(&(x, z)) = f.body.first() {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!("{}", f.module),
+                    (x, z - 0.02),
+                    ("sans-serif", 12).into_font().color(&BLACK),
+                )))
+                .map_err(e)?;
+        }
+    }
+    if let Some((x, z, why)) = &view.stop {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (*x, *z),
+                10,
+                RED.stroke_width(3),
+            )))
+            .map_err(e)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("stopped: {why}"),
+                (*x, *z + 0.06),
+                ("sans-serif", 16).into_font().color(&RED),
+            )))
+            .map_err(e)?;
+    }
+    Ok(())
+}
