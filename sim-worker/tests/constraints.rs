@@ -260,3 +260,68 @@ proptest! {
         }
     }
 }
+
+fn with_macro(modules: &[u16]) -> Simulator {
+    let mut inv = Inventory::paper();
+    inv.add_macro(selfplan_proto::Macro {
+        id: ModuleId(1001),
+        name: "test".into(),
+        modules: plan(modules),
+    })
+    .expect("a valid macro");
+    Simulator::new(RobotModel::paper(), SimConfig::with_goal(0.6), &[], &inv).expect("start")
+}
+
+#[test]
+fn a_macro_runs_as_its_constituents_and_counts_as_one_gene() {
+    let sim = with_macro(&[4, 4, 5]);
+    let m = sim.evaluate(&plan(&[1001, 1]));
+    let p = sim.evaluate(&plan(&[4, 4, 5, 1]));
+    assert_eq!(m.executed, 2, "the macro is one gene");
+    assert_eq!(p.executed, 4);
+    assert_eq!(m.fitness.to_bits(), p.fitness.to_bits());
+    assert_eq!(m.energy.to_bits(), p.energy.to_bits());
+    assert_eq!(m.stop, None);
+}
+
+#[test]
+fn a_macro_stops_at_its_first_violating_constituent_with_partial_credit() {
+    // Sway, body up (fine), then up again: out of reach at the third constituent.
+    let sim = with_macro(&[3, 5, 5, 5, 3]);
+    let m = sim.evaluate(&plan(&[1, 1001, 1]));
+    let p = sim.evaluate(&plan(&[1, 3, 5, 5]));
+    let stop = m.stop.expect("the macro stops");
+    assert_eq!(stop.constraint, Constraint::KinematicLimit);
+    assert_eq!(stop.module_index, 1, "the gene that stopped");
+    assert_eq!(stop.module, ModuleId(1001));
+    assert!(
+        stop.detail.contains("constituent 3 (005) of macro 1001"),
+        "{}",
+        stop.detail
+    );
+    assert_eq!(m.executed, 1);
+    // Credit for the constituents that ran: the same state as the primitive plan's.
+    assert_eq!(m.fitness.to_bits(), p.fitness.to_bits());
+    assert_eq!(m.distance.to_bits(), p.distance.to_bits());
+}
+
+#[test]
+fn macros_outside_their_range_or_of_unknown_modules_are_refused() {
+    let mut inv = Inventory::paper();
+    let m = |id: u16, modules: &[u16]| selfplan_proto::Macro {
+        id: ModuleId(id),
+        name: "x".into(),
+        modules: plan(modules),
+    };
+    assert!(inv.add_macro(m(999, &[1])).is_err());
+    assert!(inv.add_macro(m(1001, &[])).is_err());
+    assert!(inv.add_macro(m(1001, &[1, 777])).is_err());
+    assert!(inv.add_macro(m(1001, &[1, 2])).is_ok());
+    assert!(inv.add_macro(m(1001, &[1])).is_err(), "taken");
+    assert!(
+        inv.add_macro(m(1002, &[1001])).is_err(),
+        "macros of primitives only"
+    );
+    assert_eq!(inv.expand(&plan(&[3, 1001, 4])), plan(&[3, 1, 2, 4]));
+    assert!(inv.contains(ModuleId(1001)));
+}

@@ -417,7 +417,7 @@ fn search(
         search_in_process(
             flags,
             &spec,
-            &sim,
+            sim,
             flags.threads.unwrap_or(cores),
             interrupted,
             started,
@@ -463,7 +463,7 @@ fn search(
             quiet: flags.quiet,
             wall_seconds: sc.stop.max_wall_seconds,
         };
-        let o = cluster::run_cluster(&sc, &spec, &opts, interrupted)
+        let o = cluster::run_cluster(sc, &spec, &opts, interrupted)
             .map_err(|e| Failure { code: 3, error: e })?;
         Outcome {
             islands,

@@ -266,8 +266,7 @@ fn band(label: &str, outcomes: &[Outcome]) -> Band {
                 .filter_map(|o| o.history.get(g).or(o.history.last()).copied())
                 .filter(|x| x.is_finite())
                 .collect();
-            v.sort_by(f64::total_cmp);
-            let med = v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
+            let med = median(&mut v);
             let lo = v.first().copied().unwrap_or(f64::NAN);
             let hi = v.last().copied().unwrap_or(f64::NAN);
             ((g + 1) as f64, med, lo, hi)
@@ -280,30 +279,42 @@ fn band(label: &str, outcomes: &[Outcome]) -> Band {
     }
 }
 
+/// The median (the mean of the middle two for an even count); NaN for none.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => v[n / 2],
+        _ => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
 fn report(variant: &str, outcomes: &[Outcome]) -> String {
     let ok: Vec<&(u64, u64)> = outcomes
         .iter()
         .filter_map(|o| o.first_success.as_ref())
         .collect();
-    let mut gens: Vec<u64> = ok.iter().map(|x| x.0).collect();
-    let mut evals: Vec<u64> = ok.iter().map(|x| x.1).collect();
-    gens.sort_unstable();
-    evals.sort_unstable();
+    let mut gens: Vec<f64> = ok.iter().map(|x| x.0 as f64).collect();
+    let mut evals: Vec<f64> = ok.iter().map(|x| x.1 as f64).collect();
     let mut fit: Vec<f64> = outcomes
         .iter()
         .filter_map(|o| o.best.as_ref().map(|b| b.eval.fitness))
         .collect();
-    fit.sort_by(f64::total_cmp);
+    let show = |x: f64| {
+        if x.is_nan() {
+            "-".to_string()
+        } else {
+            format!("{x:.0}")
+        }
+    };
     format!(
         "{variant}: {}/{} seeds reached the goal; median to the first success {} generations, {} evaluations; median final fitness {:.3}",
         ok.len(),
         outcomes.len(),
-        gens.get(gens.len() / 2)
-            .map_or("-".into(), ToString::to_string),
-        evals
-            .get(evals.len() / 2)
-            .map_or("-".into(), ToString::to_string),
-        fit.get(fit.len() / 2).copied().unwrap_or(f64::NAN)
+        show(median(&mut gens)),
+        show(median(&mut evals)),
+        median(&mut fit)
     )
 }
 
