@@ -46,7 +46,14 @@ fn load_err(path: &Path) -> String {
 
 #[test]
 fn shipped_scenarios_load_and_start() {
-    for name in ["step-5in", "step-5in-paper-ga", "walk-24in", "stairs-4x4in"] {
+    for name in [
+        "step-5in",
+        "step-5in-paper-ga",
+        "walk-24in",
+        "stairs-4x4in",
+        "stairs-4x4in-paper",
+        "stairs-3x5in",
+    ] {
         let sc = Scenario::load(&root().join(format!("scenarios/{name}.toml"))).expect(name);
         assert_eq!(sc.name, name);
         assert_eq!(sc.sha256.len(), 64);
@@ -229,4 +236,62 @@ fn results_do_not_depend_on_the_number_of_threads_and_known_results_are_exact() 
             assert_eq!(m.eval, e);
         }
     }
+}
+
+#[test]
+fn an_augmented_inventory_is_loaded_checked_and_round_trips() {
+    let with = |inv: &'static str| {
+        move |s: String| {
+            s.replacen(
+                "robot = \"robot.toml\"",
+                &format!("robot = \"robot.toml\"\ninventory = \"{inv}\""),
+                1,
+            )
+        }
+    };
+    let good = variant("macros-good", with("aug.toml"), |r| r);
+    let dir = good.parent().expect("dir").to_path_buf();
+    let m = selfplan_proto::Macro {
+        id: selfplan_proto::ModuleId(1001),
+        name: "two-sways".into(),
+        modules: vec![selfplan_proto::ModuleId(3), selfplan_proto::ModuleId(4)],
+    };
+    selfplan_coordinator::write_macros(&dir.join("aug.toml"), std::slice::from_ref(&m))
+        .expect("write");
+    let sc = Scenario::load(&good).expect("loads");
+    assert_eq!(sc.macros, vec![m]);
+    assert!(sc.inventory().contains(selfplan_proto::ModuleId(1001)));
+    let report = selfplan_coordinator::apply_filters(&sc.inventory(), &sc.task, &sc.robot);
+    assert!(
+        report.reduced.contains(selfplan_proto::ModuleId(1001)),
+        "its modules all stay"
+    );
+    // Bad macros are refused with the file, the entry and why.
+    for (name, text, want) in [
+        (
+            "macros-range",
+            "[[macro]]\nid = 5\nname = \"x\"\nmodules = [1]\n",
+            "ids of macros start at 1000",
+        ),
+        (
+            "macros-unknown",
+            "[[macro]]\nid = 1001\nname = \"x\"\nmodules = [1, 777]\n",
+            "not a primitive module",
+        ),
+        (
+            "macros-key",
+            "[[macro]]\nid = 1001\nname = \"x\"\nmodules = [1]\nspeed = 2\n",
+            "unknown field",
+        ),
+    ] {
+        let path = variant(name, with("aug.toml"), |r| r);
+        std::fs::write(path.parent().expect("dir").join("aug.toml"), text).expect("write");
+        let err = load_err(&path);
+        assert!(
+            err.contains("aug.toml") && err.contains(want),
+            "{name}: {err}"
+        );
+    }
+    let missing = variant("macros-missing", with("nope.toml"), |r| r);
+    assert!(load_err(&missing).contains("nope.toml"));
 }
