@@ -89,12 +89,14 @@ pub struct Ranked {
     pub score: f64,
 }
 
-/// Ranks patterns by coverage (length x repeats), doubled when every occurrence sits at a
-/// different feature of the terrain: `feature(position)` names the feature at a plan position
-/// (for stairs, the step the robot is climbing), `None` for none. Best first; ties to the
-/// longer, then the earlier pattern.
+/// Ranks patterns by coverage (length x repeats) times the share of the terrain's `features`
+/// (for stairs, its steps) at which an occurrence sits: a pattern repeated once at each step
+/// scores its whole coverage, one at half the steps half of it. `feature(position)` names the
+/// feature at a plan position, `None` for none; with `features` 0 (flat terrain) the score is
+/// the coverage. Best first; ties to the longer, then the earlier pattern.
 pub fn rank_patterns(
     patterns: Vec<Pattern>,
+    features: usize,
     feature: impl Fn(usize) -> Option<usize>,
 ) -> Vec<Ranked> {
     let mut ranked: Vec<Ranked> = patterns
@@ -103,8 +105,12 @@ pub fn rank_patterns(
             let mut f: Vec<usize> = p.positions.iter().filter_map(|&i| feature(i)).collect();
             f.sort_unstable();
             f.dedup();
-            let share = f.len() as f64 / p.positions.len() as f64;
-            let score = p.coverage() as f64 * (1.0 + share);
+            let share = if features == 0 {
+                1.0
+            } else {
+                f.len().min(features) as f64 / features as f64
+            };
+            let score = p.coverage() as f64 * share;
             Ranked {
                 pattern: p,
                 features: f.len(),
@@ -169,7 +175,7 @@ mod tests {
         }
         let plan = ids(&plan);
         let found = repeated_patterns(&plan, 4, 20);
-        let top = rank_patterns(found, |i| Some(i / 14));
+        let top = rank_patterns(found, 4, |i| Some(i / 14));
         assert_eq!(top[0].pattern.genes, ids(&unit));
         assert_eq!(top[0].pattern.positions, vec![2, 16, 30, 44]);
         assert_eq!(top[0].features, 4);

@@ -220,21 +220,20 @@ pub(crate) fn show(args: &ShowArgs) -> Result<u8, Failure> {
     Ok(0)
 }
 
-/// The step of the terrain the robot is at after `i` modules: how many risers the front of its
-/// body has passed.
-fn step_features(sim: &Simulator, sc: &Scenario, plan: &[ModuleId]) -> Vec<usize> {
+/// The step of the terrain the robot is at after `i` modules: the last riser the front of its
+/// body has passed (`None` before the first).
+fn step_features(sim: &Simulator, sc: &Scenario, plan: &[ModuleId]) -> Vec<Option<usize>> {
     let front = sc.robot.body.length / 2.0;
+    let step = |x: f64| {
+        sc.steps
+            .iter()
+            .filter(|s| s.at <= x + front)
+            .count()
+            .checked_sub(1)
+    };
     let mut at = Vec::with_capacity(plan.len());
-    let start = sim.start().body_pos.x;
-    at.push(sc.steps.iter().filter(|s| s.at <= start + front).count());
-    sim.run(plan, |_, st| {
-        at.push(
-            sc.steps
-                .iter()
-                .filter(|s| s.at <= st.body_pos.x + front)
-                .count(),
-        );
-    });
+    at.push(step(sim.start().body_pos.x));
+    sim.run(plan, |_, st| at.push(step(st.body_pos.x)));
     at
 }
 
@@ -345,7 +344,9 @@ pub(crate) fn learn(args: &LearnArgs) -> Result<u8, Failure> {
         .expand(&best.plan[..(best.eval.executed as usize).min(best.plan.len())]);
     let features = step_features(&base.sim, &base.sc, &prefix);
     let found = repeated_patterns(&prefix, args.min_len, args.max_len);
-    let ranked = rank_patterns(found, |i| features.get(i).copied());
+    let ranked = rank_patterns(found, base.sc.steps.len(), |i| {
+        features.get(i).copied().flatten()
+    });
     println!(
         "best plan: {} modules executed (fitness {:.3}); {} repeated patterns of {}..={} modules",
         prefix.len(),
