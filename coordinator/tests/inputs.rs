@@ -53,6 +53,7 @@ fn shipped_scenarios_load_and_start() {
         "stairs-4x4in",
         "stairs-4x4in-paper",
         "stairs-3x5in",
+        "stairs-4x4in-macro",
     ] {
         let sc = Scenario::load(&root().join(format!("scenarios/{name}.toml"))).expect(name);
         assert_eq!(sc.name, name);
