@@ -261,6 +261,20 @@ pub fn create_node(name: &str) -> Result<Node<Ipc>, IpcError> {
         .map_err(|e| node_err(format!("{e:?}")))
 }
 
+/// The settings every publish-subscribe service of a run gets: no silent overflow, no history,
+/// room for the run's nodes, and the given ports and buffer.
+macro_rules! sized {
+    ($builder:expr, $layout:expr, $publishers:expr, $subscribers:expr, $buffer:expr) => {
+        $builder
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size($buffer)
+            .history_size(0)
+            .max_publishers($publishers)
+            .max_subscribers($subscribers)
+            .max_nodes($layout.nodes())
+    };
+}
+
 impl Layout {
     fn name(&self, what: &str) -> Result<(String, ServiceName), IpcError> {
         let full = format!("selfplan/{}/{what}", self.run);
@@ -287,16 +301,11 @@ impl Layout {
         buffer: usize,
     ) -> Result<PlanPorts, IpcError> {
         let (full, name) = self.name(what)?;
-        let factory = node
+        let builder = node
             .service_builder(&name)
             .publish_subscribe::<[u16]>()
-            .user_header::<PlanHeader>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(buffer)
-            .history_size(0)
-            .max_publishers(publishers)
-            .max_subscribers(subscribers)
-            .max_nodes(self.nodes())
+            .user_header::<PlanHeader>();
+        let factory = sized!(builder, self, publishers, subscribers, buffer)
             .open_or_create()
             .map_err(|e| fail(&full, "open", e))?;
         Ok(PlanPorts {
@@ -315,15 +324,8 @@ impl Layout {
         buffer: usize,
     ) -> Result<FixedPorts<T>, IpcError> {
         let (full, name) = self.name(what)?;
-        let factory = node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(buffer)
-            .history_size(0)
-            .max_publishers(publishers)
-            .max_subscribers(subscribers)
-            .max_nodes(self.nodes())
+        let builder = node.service_builder(&name).publish_subscribe::<T>();
+        let factory = sized!(builder, self, publishers, subscribers, buffer)
             .open_or_create()
             .map_err(|e| fail(&full, "open", e))?;
         Ok(FixedPorts { full, factory })
