@@ -51,7 +51,7 @@ impl BatchEvaluator for ThreadedEvaluator<'_> {
         };
         self.modules += results
             .iter()
-            .map(|e| u64::from(e.executed) + u64::from(e.stop.is_some()))
+            .map(Evaluation::modules_simulated)
             .sum::<u64>();
         results
     }

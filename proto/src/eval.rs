@@ -82,3 +82,11 @@ pub struct Evaluation {
     /// Why the simulation stopped; `None` when the goal was reached or the plan ran out.
     pub stop: Option<Stop>,
 }
+
+impl Evaluation {
+    /// Modules the simulation applied: the executed ones and the one that stopped the plan. The
+    /// measure of simulation work.
+    pub fn modules_simulated(&self) -> u64 {
+        u64::from(self.executed) + u64::from(self.stop.is_some())
+    }
+}

@@ -13,7 +13,7 @@
 //! Service names are `selfplan/<run>/...`; the run name is unique per run, so two runs on one
 //! machine never mix.
 
-use crate::wire::{PROTOCOL_VERSION, PlanHeader, decode_stop, encode_stop};
+use crate::wire::{PROTOCOL_VERSION, PlanHeader, encode_stop, wire_evaluation};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -579,14 +579,14 @@ impl EvalResult {
     /// The evaluation it carries. The stop's free-text detail does not travel (the GA does not
     /// read it; the coordinator re-simulates the final plan and reports it in full).
     pub fn evaluation(&self) -> crate::Evaluation {
-        crate::Evaluation {
-            fitness: self.fitness,
-            executed: self.executed,
-            reached: self.reached != 0,
-            energy: self.energy,
-            distance: self.distance,
-            stop: decode_stop(self.constraint, self.stop_index, self.stop_module),
-        }
+        wire_evaluation(
+            self.fitness,
+            self.executed,
+            self.reached,
+            self.energy,
+            self.distance,
+            (self.constraint, self.stop_index, self.stop_module),
+        )
     }
 }
 

@@ -84,14 +84,14 @@ impl PlanHeader {
 
     /// The evaluation the header carries (the stop's free-text detail does not travel).
     pub fn evaluation(&self) -> Evaluation {
-        Evaluation {
-            fitness: self.fitness,
-            executed: self.executed,
-            reached: self.reached != 0,
-            energy: self.energy,
-            distance: self.distance,
-            stop: decode_stop(self.constraint, self.stop_index, self.stop_module),
-        }
+        wire_evaluation(
+            self.fitness,
+            self.executed,
+            self.reached,
+            self.energy,
+            self.distance,
+            (self.constraint, self.stop_index, self.stop_module),
+        )
     }
 }
 
@@ -107,6 +107,26 @@ pub fn encode_stop(stop: Option<&Stop>) -> (u8, u32, u16) {
             (pos, s.module_index, s.module.get())
         }
         None => (0, 0, 0),
+    }
+}
+
+/// An evaluation from its fields as messages carry them (`reached` 0 or 1, the stop as
+/// [`encode_stop`] writes it).
+pub fn wire_evaluation(
+    fitness: f64,
+    executed: u32,
+    reached: u8,
+    energy: f64,
+    distance: f64,
+    (constraint, stop_index, stop_module): (u8, u32, u16),
+) -> Evaluation {
+    Evaluation {
+        fitness,
+        executed,
+        reached: reached != 0,
+        energy,
+        distance,
+        stop: decode_stop(constraint, stop_index, stop_module),
     }
 }
 

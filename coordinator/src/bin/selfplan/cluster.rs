@@ -3,6 +3,7 @@
 //! when the run stops and gathers the best plan. The decisions are the pure
 //! [`RunTracker`]'s; this module is the processes and the transport around it.
 
+use crate::Outcome;
 use anyhow::{Context as _, anyhow, bail};
 use iceoryx2::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -33,22 +34,6 @@ pub struct ClusterOptions {
     pub crash_modulo: Option<u64>,
     pub quiet: bool,
     pub wall_seconds: Option<f64>,
-}
-
-/// What the run found.
-#[derive(Debug)]
-pub struct ClusterOutcome {
-    pub best: Option<Member>,
-    pub best_island: Option<u32>,
-    pub reason: StopReason,
-    pub generations: u64,
-    pub evaluations: u64,
-    pub simulations: u64,
-    pub modules: u64,
-    pub history: Vec<f64>,
-    pub improvements: Vec<(u32, u64, Option<Member>, Member)>,
-    pub first_success: Option<(u64, u64)>,
-    pub faults: Faults,
 }
 
 /// How long workers get to start, and processes to exit when told.
@@ -214,7 +199,7 @@ pub fn run_cluster(
     search: &SearchSpec,
     opts: &ClusterOptions,
     interrupted: &Arc<AtomicBool>,
-) -> anyhow::Result<ClusterOutcome> {
+) -> anyhow::Result<Outcome> {
     let started = Instant::now();
     let islands = search.islands;
     let layout = Layout {
@@ -495,7 +480,16 @@ pub fn run_cluster(
                 .map(move |(k, (g, m))| (i, *g, Some(bests[k - 1].1.clone()), m.clone()))
         })
         .collect();
-    Ok(ClusterOutcome {
+    Ok(Outcome {
+        islands,
+        mode: if opts.deterministic {
+            "deterministic"
+        } else {
+            "async"
+        }
+        .to_string(),
+        workers: opts.workers,
+        run: Some(opts.run.clone()),
         history,
         improvements,
         first_success,
@@ -506,7 +500,7 @@ pub fn run_cluster(
         evaluations,
         simulations,
         modules: latest.iter().flatten().map(|r| r.modules).sum(),
-        faults,
+        faults: Some(faults),
     })
 }
 

@@ -275,6 +275,26 @@ fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, Failure> {
         .map_err(bad_input)
 }
 
+/// A scenario ready to search: its simulator and reduced inventory.
+pub(crate) struct Prepared {
+    pub(crate) sc: Scenario,
+    pub(crate) sim: Simulator,
+    pub(crate) genes: Vec<ModuleId>,
+    pub(crate) inv: Inventory,
+}
+
+pub(crate) fn prepare(sc: Scenario) -> Result<Prepared, Failure> {
+    let inv = sc.inventory();
+    let sim = build_sim(&sc, &inv)?;
+    let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
+    Ok(Prepared {
+        sc,
+        sim,
+        genes,
+        inv,
+    })
+}
+
 fn plan(args: &PlanArgs) -> Result<u8, Failure> {
     let started = Instant::now();
     let sc = match &args.scenario {
@@ -284,9 +304,7 @@ fn plan(args: &PlanArgs) -> Result<u8, Failure> {
     check_writable(&args.out)?;
     let interrupted = Arc::new(AtomicBool::new(false));
     install_interrupt(&interrupted);
-    let inv = sc.inventory();
-    let sim = build_sim(&sc, &inv)?;
-    let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
+    let Prepared { sc, sim, genes, .. } = prepare(sc)?;
     let outcome = search(
         &args.flags,
         &sc,
@@ -463,30 +481,8 @@ fn search(
             quiet: flags.quiet,
             wall_seconds: sc.stop.max_wall_seconds,
         };
-        let o = cluster::run_cluster(sc, &spec, &opts, interrupted)
-            .map_err(|e| Failure { code: 3, error: e })?;
-        Outcome {
-            islands,
-            history: o.history,
-            improvements: o.improvements,
-            first_success: o.first_success,
-            best: o.best,
-            best_island: o.best_island,
-            reason: o.reason,
-            generations: o.generations,
-            evaluations: o.evaluations,
-            simulations: o.simulations,
-            modules: o.modules,
-            mode: if opts.deterministic {
-                "deterministic"
-            } else {
-                "async"
-            }
-            .to_string(),
-            workers,
-            run: Some(opts.run.clone()),
-            faults: Some(o.faults),
-        }
+        cluster::run_cluster(sc, &spec, &opts, interrupted)
+            .map_err(|e| Failure { code: 3, error: e })?
     };
     Ok(outcome)
 }

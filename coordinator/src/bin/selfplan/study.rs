@@ -4,10 +4,13 @@
 //! plan). Each runs its searches on the island system with the flags of `plan` and writes its
 //! files under `--out DIR`.
 
-use crate::{Failure, Outcome, RunFlags, bad_input, build_sim, install_interrupt, load, search};
+use crate::{
+    Failure, Outcome, Prepared, RunFlags, bad_input, build_sim, install_interrupt, load, prepare,
+    search,
+};
 use anyhow::Context as _;
 use selfplan_coordinator::pictures::{self, Band};
-use selfplan_coordinator::{Scenario, apply_filters, read_plan_ids, write_macros};
+use selfplan_coordinator::{Scenario, read_plan_ids, write_macros};
 use selfplan_island::{improvement_size, rank_patterns, repeated_patterns};
 use selfplan_proto::{FIRST_MACRO_ID, Inventory, Macro, ModuleId};
 use selfplan_sim::Simulator;
@@ -82,26 +85,6 @@ fn picture_failure(e: pictures::PictureError) -> Failure {
         code: 3,
         error: e.into(),
     }
-}
-
-/// A scenario ready to search: its simulator and reduced inventory.
-struct Prepared {
-    sc: Scenario,
-    sim: Simulator,
-    genes: Vec<ModuleId>,
-    inv: Inventory,
-}
-
-fn prepare(sc: Scenario) -> Result<Prepared, Failure> {
-    let inv = sc.inventory();
-    let sim = build_sim(&sc, &inv)?;
-    let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
-    Ok(Prepared {
-        sc,
-        sim,
-        genes,
-        inv,
-    })
 }
 
 fn run_seeds(
