@@ -14,9 +14,11 @@ use std::time::Duration;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WorkerStatus {
     Ready,
-    /// Died (the coordinator said so) or took no delivery; back on [`Dispatch::worker_up`].
+    /// Died (the coordinator said so); back on [`Dispatch::worker_up`].
     Down,
-    /// Held plans past the deadline without answering; back when it answers anything.
+    /// Held plans past the deadline without answering, or took no delivery; back when it
+    /// answers anything, and tried again after another deadline (so an island never waits
+    /// forever on workers it gave up on too early).
     Hung,
 }
 
@@ -52,6 +54,8 @@ struct Slot {
 struct Worker {
     status: WorkerStatus,
     last_heard: Duration,
+    /// When it was last marked hung.
+    hung_since: Duration,
 }
 
 /// The dispatch state of one island.
@@ -90,6 +94,7 @@ impl Dispatch {
                 .map(|_| Worker {
                     status: WorkerStatus::Ready,
                     last_heard: Duration::ZERO,
+                    hung_since: Duration::ZERO,
                 })
                 .collect(),
             max_tries: max_tries.max(1),
@@ -175,14 +180,22 @@ impl Dispatch {
         })
     }
 
-    /// A send reached no subscriber: the plan waits for another worker and the slot is down.
-    pub fn undelivered(&mut self, a: Assignment) {
+    /// A send reached no subscriber (its buffer full, or it is gone): the plan waits for another
+    /// worker and the slot is treated as hung.
+    pub fn undelivered(&mut self, a: Assignment, now: Duration) {
         if let Some(s) = self.slots.get_mut(a.index as usize)
             && s.attempt == a.attempt
         {
             s.at = None;
         }
-        self.set_status(a.worker, WorkerStatus::Down);
+        self.mark_hung(a.worker, now);
+    }
+
+    fn mark_hung(&mut self, w: u32, now: Duration) {
+        if let Some(x) = self.workers.get_mut(w as usize) {
+            x.status = WorkerStatus::Hung;
+            x.hung_since = now;
+        }
     }
 
     fn set_status(&mut self, w: u32, status: WorkerStatus) {
@@ -258,8 +271,16 @@ impl Dispatch {
     }
 
     /// Workers that hold plans and have been silent past the deadline are marked hung and what
-    /// they hold is taken back. Returns those workers.
+    /// they hold is taken back; workers hung for a deadline are tried again. Returns the workers
+    /// newly marked hung.
     pub fn check_deadlines(&mut self, now: Duration) -> Vec<u32> {
+        let deadline = self.deadline;
+        for w in &mut self.workers {
+            if w.status == WorkerStatus::Hung && now.saturating_sub(w.hung_since) > deadline {
+                w.status = WorkerStatus::Ready;
+                w.last_heard = now;
+            }
+        }
         let mut hung = Vec::new();
         for w in 0..self.workers.len() {
             let holds = self
@@ -275,7 +296,7 @@ impl Dispatch {
             }
         }
         for &w in &hung {
-            self.set_status(w, WorkerStatus::Hung);
+            self.mark_hung(w, now);
             self.take_back(w);
         }
         hung
@@ -431,12 +452,28 @@ mod tests {
         d.start(1, &plans(&[2, 2]));
         let a = d.assign(S);
         for x in &a {
-            d.undelivered(*x);
+            d.undelivered(*x, S);
         }
         assert!(!d.any_ready());
         assert!(d.assign(S).is_empty());
         d.worker_up(0, 2 * S);
         assert_eq!(d.assign(2 * S).len(), 2);
+    }
+
+    #[test]
+    fn a_worker_given_up_on_is_tried_again_after_a_deadline() {
+        let mut d = Dispatch::new(1, 3, 10 * S);
+        d.start(1, &plans(&[2]));
+        let a = d.assign(S);
+        assert_eq!(d.check_deadlines(12 * S), vec![0]);
+        assert!(d.assign(12 * S).is_empty(), "hung: nothing sent");
+        assert!(d.check_deadlines(20 * S).is_empty());
+        assert!(!d.any_ready());
+        // Silent for another deadline: tried again rather than waited on for ever.
+        assert!(d.check_deadlines(23 * S).is_empty());
+        let b = d.assign(23 * S);
+        assert_eq!(b.len(), 1);
+        assert_eq!(b[0].attempt, a[0].attempt + 1);
     }
 
     proptest! {

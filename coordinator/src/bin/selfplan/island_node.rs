@@ -333,7 +333,7 @@ impl Proc {
             }
             let now = self.now();
             let eval = r.evaluation();
-            let cost = u64::from(eval.executed) + u64::from(eval.stop.is_some());
+            let cost = eval.modules_simulated();
             let verdict =
                 self.dispatch
                     .accept(r.generation, r.index, r.attempt, r.worker, eval, now);
@@ -437,7 +437,9 @@ impl Proc {
             worker = a.worker,
             "plan not delivered ({why}): waiting for a ready worker"
         );
-        self.dispatch.undelivered(a);
+        let now = self.now();
+        self.dispatch.undelivered(a, now);
+        self.log(serde_json::json!({"event": "worker", "island": self.id, "worker": a.worker, "status": "undelivered", "detail": why}));
     }
 
     fn emigrate(&mut self, g: u64) -> anyhow::Result<()> {
