@@ -58,6 +58,23 @@ pub struct Faults {
     pub migrants_sent: u64,
     pub migrants_accepted: u64,
     pub migrants_refused: u64,
+    /// Hosts given up after being unreachable past the run file's grace (multi-host runs).
+    pub hosts_lost: Vec<String>,
+    /// The coordinator's side of the network (multi-host runs).
+    pub network: Option<NetFaults>,
+}
+
+/// What the coordinator's host received from the network.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct NetFaults {
+    /// Messages received on its stream.
+    pub received: u64,
+    /// Refused: malformed, another protocol version or run, plans that fail their checks.
+    pub refused: u64,
+    /// Messages put again for hosts that came back.
+    pub resent: u64,
+    /// Repeats dropped after reconnections (each message is handed on once).
+    pub duplicates: u64,
 }
 
 /// The scenario a plan belongs to.

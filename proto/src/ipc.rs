@@ -123,7 +123,7 @@ pub struct EvalResult {
 }
 
 /// What an island or worker tells the coordinator. Fixed size.
-#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 #[type_name("selfplan.Report.v1")]
 pub struct Report {
@@ -169,7 +169,7 @@ pub enum ReportKind {
 }
 
 /// The coordinator's orders. Fixed size.
-#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 #[type_name("selfplan.Control.v1")]
 pub struct Control {

@@ -5,6 +5,7 @@ pub mod eval;
 pub mod inventory;
 pub mod ipc;
 pub mod module;
+pub mod net;
 pub mod wire;
 
 pub use eval::{Constraint, Evaluation, Stop};

@@ -29,7 +29,9 @@ pub enum MessageKind {
 
 /// The fixed header in front of a plan's module ids. One layout serves the three plan-carrying
 /// messages; which fields mean something depends on `kind` (see each field).
-#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("selfplan.PlanHeader.v1")]
 pub struct PlanHeader {

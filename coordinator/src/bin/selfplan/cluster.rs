@@ -1,23 +1,25 @@
-//! The island system on one host: starts the sim-worker and island processes, wires itself to
-//! them over iceoryx2, watches them (exits, restarts of dead workers, lost islands), decides
-//! when the run stops and gathers the best plan. The decisions are the pure
-//! [`RunTracker`]'s; this module is the processes and the transport around it.
+//! The coordinator of a run of island processes: starts its host's sim-workers and islands (and,
+//! with a run file, asks every other host's agent to start theirs), watches them (exits,
+//! restarts of dead workers, lost islands, unreachable and lost hosts), decides when the run
+//! stops and gathers the best plan. The decisions are the pure [`RunTracker`]'s; this module is
+//! the processes and the transport around it.
 
 use crate::Outcome;
-use anyhow::{Context as _, anyhow, bail};
-use iceoryx2::prelude::*;
+use crate::agent::StartRun;
+use crate::bridge::{self, Bridge, BridgeSpec, Local};
+use crate::host::{HostProcs, MAX_RESTARTS, Role, START_TIMEOUT};
+use crate::net::{self, HostMap, Net, NetEvent};
+use anyhow::{Context as _, anyhow};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
-use selfplan_coordinator::{Faults, Reported, RunTracker, Scenario};
+use selfplan_coordinator::{Faults, NetFaults, Reported, RunFile, RunTracker, Scenario};
 use selfplan_island::{IslandSpec, Member, SearchSpec, StopReason};
 use selfplan_proto::ipc::{
-    self, Control, ControlKind, ControlPublisher, Ipc, Layout, PlanSubscriber, ReportKind,
-    ReportSubscriber, Wake, WakeNotifier,
+    self, Control, ControlKind, Layout, PlanSubscriber, ReportKind, ReportSubscriber, Wake,
 };
-use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION};
+use selfplan_proto::net::Body;
+use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION, PlanRules};
 use selfplan_sim::WorkerSpec;
-use std::os::unix::process::{CommandExt as _, ExitStatusExt as _};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -34,166 +36,157 @@ pub struct ClusterOptions {
     pub crash_modulo: Option<u64>,
     pub quiet: bool,
     pub wall_seconds: Option<f64>,
+    /// Across the hosts of this run file (this host is its first).
+    pub cluster: Option<RunFile>,
 }
 
-/// How long workers get to start, and processes to exit when told.
-const START_TIMEOUT: Duration = Duration::from_secs(60);
-const EXIT_TIMEOUT: Duration = Duration::from_secs(5);
-/// Worker restarts over a run before a dead slot stays dead.
-const MAX_RESTARTS: u32 = 200;
 const TICK: Duration = Duration::from_millis(50);
 /// How long islands get to finish once the run is stopped.
 const STOP_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long agents get to acknowledge the final shutdown.
+const SHUTDOWN_ACK_TIMEOUT: Duration = Duration::from_secs(3);
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Role {
-    Island(u32),
-    Worker(u32),
-}
-
-struct Proc {
-    role: Role,
-    child: Child,
-}
-
-/// Run directories (spec files) live in the temporary directory under this prefix.
-const RUN_DIR_PREFIX: &str = "selfplan-run-";
-
-/// Removes the run directories of coordinators that died without cleaning up (SIGKILL).
-fn remove_stale_run_dirs() {
-    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let path = e.path();
-        let is_run = e
-            .file_name()
-            .to_str()
-            .is_some_and(|n| n.starts_with(RUN_DIR_PREFIX));
-        if !is_run {
-            continue;
-        }
-        let owner = std::fs::read_to_string(path.join("pid"))
-            .ok()
-            .and_then(|p| p.trim().parse::<u32>().ok());
-        let alive = owner.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
-        if owner.is_some() && !alive {
-            match std::fs::remove_dir_all(&path) {
-                Ok(()) => tracing::info!("removed {} of a dead run", path.display()),
-                Err(e) => tracing::warn!("cannot remove {}: {e}", path.display()),
-            }
-        }
-    }
-}
-
+/// The coordinator's own ports, beside its host's processes.
 struct Cluster {
-    layout: Layout,
-    dir: PathBuf,
-    /// This executable: it runs the island and worker processes under their names.
-    exe: PathBuf,
-    procs: Vec<Proc>,
-    node: Node<Ipc>,
-    control: ControlPublisher,
-    island_wakes: Vec<WakeNotifier>,
-    worker_wakes: Vec<WakeNotifier>,
+    host: HostProcs,
     reports: ReportSubscriber,
     bests: PlanSubscriber,
-    restarts: u32,
+    remote: Option<Remote>,
+}
+
+/// The other hosts of a `--cluster` run.
+struct Remote {
+    net: Arc<Net>,
+    events: std::sync::mpsc::Receiver<NetEvent>,
+    bridge: Bridge,
+    map: HostMap,
 }
 
 impl Cluster {
-    fn spawn(&mut self, role: Role) -> anyhow::Result<()> {
-        let (name, spec, flag, n) = match role {
-            Role::Island(i) => (crate::ISLAND_NAME, "island.spec", "--island", i),
-            Role::Worker(w) => (crate::WORKER_NAME, "worker.spec", "--slot", w),
-        };
-        let exe = &self.exe;
-        let child = Command::new(exe)
-            .arg0(name)
-            .arg("--spec")
-            .arg(self.dir.join(spec))
-            .arg(flag)
-            .arg(n.to_string())
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            // Its own process group: a terminal's Ctrl-C reaches the coordinator only, which
-            // then stops everyone in order.
-            .process_group(0)
-            .spawn()
-            .with_context(|| format!("cannot start {} as {name}", exe.display()))?;
-        self.procs.push(Proc { role, child });
-        Ok(())
-    }
-
+    /// Orders every process of the run; orders about workers stay on this host (each host
+    /// looks after its own workers).
     fn order(&self, kind: ControlKind, target: u32, value: u64) {
-        let c = Control::new(self.layout.run_id, kind, target, value);
-        match ipc::send_fixed(&self.control, c) {
-            Ok(_) => {}
-            Err(e) => tracing::error!("cannot send {kind:?}: {e}"),
-        }
-        for n in self.island_wakes.iter().chain(&self.worker_wakes) {
-            if let Err(e) = n.notify() {
-                tracing::warn!("cannot wake a process: {e:?}");
+        let c = Control::new(self.host.layout.run_id, kind, target, value);
+        self.host.order(c);
+        if let Some(r) = &self.remote
+            && !matches!(kind, ControlKind::WorkerLost | ControlKind::WorkerUp)
+        {
+            for h in 0..r.map.hosts() {
+                if h != r.map.coordinator {
+                    r.net.send(h, Body::Control(c));
+                }
             }
         }
     }
 
-    /// Reaps exited children; returns their roles and how they ended.
-    fn reap(&mut self) -> Vec<(Role, String)> {
-        let mut gone = Vec::new();
-        self.procs.retain_mut(|p| match p.child.try_wait() {
-            Ok(Some(status)) => {
-                let how = match (status.code(), status.signal()) {
-                    (Some(c), _) => format!("exit code {c}"),
-                    (_, Some(s)) => format!("signal {s}"),
-                    _ => "unknown status".to_string(),
-                };
-                gone.push((p.role, how));
-                false
-            }
-            Ok(None) => true,
-            Err(e) => {
-                tracing::error!("cannot wait for {:?}: {e}", p.role);
-                true
-            }
-        });
-        if !gone.is_empty() {
-            // Their iceoryx2 ports go, so nobody delivers into a dead process's buffers.
-            let n = ipc::cleanup_dead_nodes(&self.node);
-            tracing::debug!(cleaned = n, "dead nodes cleaned");
-        }
-        gone
-    }
-
+    /// Stops every process: this host's, and the agents' (which stop their own).
     fn stop_all(&mut self) {
-        self.order(ControlKind::Shutdown, 0, 0);
-        let until = Instant::now() + EXIT_TIMEOUT;
-        while !self.procs.is_empty() && Instant::now() < until {
-            self.reap();
-            std::thread::sleep(Duration::from_millis(20));
+        if let Some(r) = &self.remote {
+            self.order(ControlKind::Shutdown, 0, 0);
+            let until = Instant::now() + SHUTDOWN_ACK_TIMEOUT;
+            while Instant::now() < until
+                && (0..r.map.hosts()).any(|h| h != r.map.coordinator && r.net.pending(h) > 0)
+            {
+                std::thread::sleep(TICK);
+            }
         }
-        for p in &mut self.procs {
-            tracing::warn!("{:?} did not exit when told: killing it", p.role);
-            let _ = p.child.kill();
-            let _ = p.child.wait();
-        }
-        self.procs.clear();
-        ipc::cleanup_dead_nodes(&self.node);
+        self.host.stop_all();
     }
 }
 
-impl Drop for Cluster {
-    fn drop(&mut self) {
-        if !self.procs.is_empty() {
-            self.stop_all();
-        }
-        if let Err(e) = std::fs::remove_dir_all(&self.dir) {
-            tracing::warn!("cannot remove {}: {e}", self.dir.display());
-        }
+/// Starts the agents' part of the run: joins the network as the coordinator's host, starts the
+/// bridge, waits for every agent and asks each to start its islands and workers.
+fn start_remote(
+    rf: &RunFile,
+    layout: &Layout,
+    island_spec: &IslandSpec,
+    worker_spec: &WorkerSpec,
+    display: &Display,
+) -> anyhow::Result<Remote> {
+    let me = &rf.hosts[0];
+    let session = net::open(net::zenoh_config(rf, me)?)?;
+    let map = HostMap::new(&layout.run, layout.run_id, rf);
+    let (net, inbox) = Net::join(session.clone(), map.clone(), 0)?;
+    let topology = &island_spec.search.migration.topology;
+    let remote_destinations = remote_destinations(&map, 0, topology, layout.islands);
+    let bridge = Bridge::start(
+        BridgeSpec {
+            layout: layout.clone(),
+            map: map.clone(),
+            me: 0,
+            role: bridge::Role::Coordinator,
+            rules: PlanRules::new(
+                layout.run_id,
+                island_spec.search.genes.clone(),
+                island_spec.search.ga.min_length,
+                island_spec.search.ga.max_length,
+            ),
+            remote_destinations,
+        },
+        Arc::clone(&net),
+        inbox.envelopes,
+    )?;
+    let agents: Vec<String> = rf.hosts[1..].iter().map(|h| h.name.clone()).collect();
+    display.note(format!(
+        "coordinator on {} ({}); waiting for the agents of {}",
+        me.name,
+        me.endpoint,
+        agents.join(", ")
+    ));
+    net::wait_for_agents(&session, &agents, START_TIMEOUT)?;
+    for (k, h) in rf.hosts.iter().enumerate().skip(1) {
+        let host_layout = Layout {
+            workers: h.workers,
+            ..layout.clone()
+        };
+        let start = StartRun {
+            map: map.clone(),
+            host: k as u32,
+            island: IslandSpec {
+                layout: host_layout.clone(),
+                ..island_spec.clone()
+            },
+            worker: WorkerSpec {
+                layout: host_layout,
+                ..worker_spec.clone()
+            },
+        };
+        let bytes = postcard::to_stdvec(&start).context("cannot encode the start order")?;
+        let answer = net::ask_agent(&session, &h.name, bytes, START_TIMEOUT)?;
+        display.note(format!(
+            "host {}: {}",
+            h.name,
+            String::from_utf8_lossy(&answer)
+        ));
     }
+    Ok(Remote {
+        net,
+        events: inbox.events,
+        bridge,
+        map,
+    })
 }
 
-/// Runs the search on island and sim-worker processes.
+/// The islands of other hosts that host `me`'s islands send migrants to.
+pub(crate) fn remote_destinations(
+    map: &HostMap,
+    me: u32,
+    topology: &selfplan_island::Topology,
+    islands: u32,
+) -> Vec<u32> {
+    let mut out: Vec<u32> = map
+        .islands_of(me)
+        .into_iter()
+        .flat_map(|i| topology.neighbours(i, islands))
+        .filter(|&to| map.owner(to) != Some(me))
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// Runs the search on island and sim-worker processes: on this host, or across the hosts of a
+/// run file (`opts.cluster`).
 pub fn run_cluster(
     sc: &Scenario,
     search: &SearchSpec,
@@ -202,22 +195,19 @@ pub fn run_cluster(
 ) -> anyhow::Result<Outcome> {
     let started = Instant::now();
     let islands = search.islands;
+    let (local_islands, workers): (Vec<u32>, u32) = match &opts.cluster {
+        Some(rf) => (rf.hosts[0].island_ids().collect(), rf.hosts[0].workers),
+        None => ((0..islands).collect(), opts.workers),
+    };
     let layout = Layout {
         run: opts.run.clone(),
         run_id: ipc::run_id(&opts.run),
         islands,
-        workers: opts.workers,
+        workers,
         batch: u32::try_from(search.ga.population).unwrap_or(u32::MAX),
         max_len: u32::try_from(search.ga.max_length).unwrap_or(u32::MAX),
         migrants: u32::try_from(search.migration.count).unwrap_or(u32::MAX),
     };
-    let exe = std::env::current_exe().context("cannot find this executable")?;
-    remove_stale_run_dirs();
-    let dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{}", opts.run));
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let parent = std::process::id();
-    std::fs::write(dir.join("pid"), parent.to_string())
-        .with_context(|| format!("cannot write {}", dir.join("pid").display()))?;
     let island_spec = IslandSpec {
         layout: layout.clone(),
         search: search.clone(),
@@ -225,7 +215,7 @@ pub fn run_cluster(
         worker_deadline_ms: u64::try_from(opts.worker_deadline.as_millis()).unwrap_or(u64::MAX),
         max_tries: opts.max_tries,
         log_dir: opts.log_dir.clone(),
-        parent,
+        parent: 0,
     };
     let worker_spec = WorkerSpec {
         layout: layout.clone(),
@@ -234,80 +224,61 @@ pub fn run_cluster(
         steps: sc.steps.clone(),
         macros: sc.macros.clone(),
         crash_modulo: opts.crash_modulo,
-        parent,
+        parent: 0,
     };
-    for (name, bytes) in [
-        ("island.spec", postcard::to_stdvec(&island_spec)),
-        ("worker.spec", postcard::to_stdvec(&worker_spec)),
-    ] {
-        let bytes = bytes.with_context(|| format!("cannot encode {name}"))?;
-        let path = dir.join(name);
-        std::fs::write(&path, bytes).with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    let node = ipc::create_node("selfplan-coordinator")?;
-    let stale = ipc::cleanup_dead_nodes(&node);
-    if stale > 0 {
-        tracing::info!("cleaned the resources of {stale} dead iceoryx2 node(s) of earlier runs");
-    }
-    let mut island_wakes = Vec::new();
-    for i in 0..islands {
-        island_wakes.push(layout.wake(&node, Wake::Island(i))?.notifier()?);
-    }
-    let mut worker_wakes = Vec::new();
-    for w in 0..opts.workers {
-        worker_wakes.push(layout.wake(&node, Wake::Worker(w))?.notifier()?);
-    }
-    let listener = layout.wake(&node, Wake::Coordinator)?.listener()?;
+    let mut display = Display::new(islands, opts.quiet, search.stop.max_generations);
+    let host = HostProcs::new(
+        layout.clone(),
+        &opts.run,
+        local_islands,
+        island_spec.clone(),
+        worker_spec.clone(),
+    )?;
+    let listener = layout.wake(&host.node, Wake::Coordinator)?.listener()?;
     let mut c = Cluster {
-        control: layout.control(&node)?.publisher()?,
-        reports: layout.report(&node)?.subscriber()?,
-        bests: layout.best(&node)?.subscriber()?,
-        layout,
-        dir,
-        exe,
-        procs: Vec::new(),
-        node,
-        island_wakes,
-        worker_wakes,
-        restarts: 0,
+        reports: layout.report(&host.node)?.subscriber()?,
+        bests: layout.best(&host.node)?.subscriber()?,
+        host,
+        remote: None,
     };
-
-    // Workers first: islands start sending at once.
-    for w in 0..opts.workers {
-        c.spawn(Role::Worker(w))?;
+    if let Some(rf) = &opts.cluster {
+        c.remote = Some(start_remote(
+            rf,
+            &layout,
+            &island_spec,
+            &worker_spec,
+            &display,
+        )?);
     }
-    let mut ready = vec![false; opts.workers as usize];
-    let until = Instant::now() + START_TIMEOUT;
-    while ready.iter().any(|r| !r) {
-        if Instant::now() > until {
-            bail!("sim-workers not ready after {} s", START_TIMEOUT.as_secs());
-        }
-        if let Some((role, how)) = c.reap().into_iter().next() {
-            bail!("{role:?} ended during start-up ({how}); see its error above");
-        }
-        for (k, r) in drain_reports(&mut c)? {
-            if k == ReportKind::WorkerReady
-                && let Some(x) = ready.get_mut(r.from as usize)
-            {
-                *x = true;
-            }
-        }
-        ipc::wait_for_wake(&listener, TICK)?;
-    }
-    for i in 0..islands {
-        c.spawn(Role::Island(i))?;
+    {
+        let Cluster { host, reports, .. } = &mut c;
+        let run = layout.run_id;
+        host.start(
+            || {
+                Ok(drain_reports(reports, run)?
+                    .into_iter()
+                    .filter(|(k, _)| *k == ReportKind::WorkerReady)
+                    .map(|(_, r)| r.from)
+                    .collect())
+            },
+            || Ok(ipc::wait_for_wake(&listener, TICK)?),
+        )?;
     }
 
     let mut tracker = RunTracker::new(islands, search.stop, opts.deterministic);
     let mut faults = Faults::default();
     let mut latest: Vec<Option<ipc::Report>> = vec![None; islands as usize];
-    let mut display = Display::new(islands, opts.quiet, search.stop.max_generations);
     let mut stop: Option<(Option<u64>, StopReason)> = None;
-    let mut down: Vec<u32> = Vec::new();
     let mut stopped_at: Option<Instant> = None;
+    // Whether each island's process is (as far as we know) running.
+    let mut running = vec![true; islands as usize];
+    // Hosts whose liveliness went, and since when.
+    let mut unreachable: Vec<Option<Instant>> =
+        vec![None; c.remote.as_ref().map_or(0, |r| r.map.hosts() as usize)];
+    let grace = Duration::from_secs_f64(opts.cluster.as_ref().map_or(0.0, |rf| rf.grace_s));
     loop {
         // Reports and improvements.
-        for (k, r) in drain_reports(&mut c)? {
+        for (k, r) in drain_reports(&mut c.reports, c.host.layout.run_id)? {
             let res = match k {
                 ReportKind::Progress => {
                     if let Some(x) = latest.get_mut(r.from as usize) {
@@ -334,10 +305,7 @@ pub fn run_cluster(
                     tracker.finished(r.from)
                 }
                 ReportKind::WorkerReady => {
-                    if let Some(pos) = down.iter().position(|&w| w == r.from) {
-                        down.remove(pos);
-                        c.order(ControlKind::WorkerUp, r.from, 0);
-                    }
+                    c.host.worker_ready(r.from);
                     Ok(())
                 }
             };
@@ -345,43 +313,111 @@ pub fn run_cluster(
                 tracing::error!("bad report: {e}");
             }
         }
-        drain_bests(&mut c, &mut tracker)?;
-        // Exits.
-        for (role, how) in c.reap() {
+        drain_bests(&mut c.bests, c.host.layout.run_id, &mut tracker)?;
+        // Exits, here and on other hosts.
+        let mut ended: Vec<(u32, String, bool)> = Vec::new();
+        for (role, how) in c.host.reap() {
             match role {
                 Role::Worker(w) => {
-                    c.order(ControlKind::WorkerLost, w, 0);
-                    if c.restarts < MAX_RESTARTS {
-                        c.restarts += 1;
+                    let (restarted, msg) = c.host.worker_exited(w, &how)?;
+                    if restarted {
                         faults.workers_restarted += 1;
-                        display.note(format!("sim-worker {w} ended ({how}); its plans go to the others; restarting it"));
-                        down.push(w);
-                        c.spawn(Role::Worker(w))?;
-                    } else {
-                        display.note(format!("sim-worker {w} ended ({how}); {MAX_RESTARTS} restarts used, it stays down"));
                     }
+                    display.note(msg);
                 }
                 Role::Island(i) => {
-                    if tracker.is_lost(i) {
-                        continue;
-                    }
                     let clean = latest
                         .get(i as usize)
                         .copied()
                         .flatten()
                         .is_some_and(|r| r.kind == ReportKind::Finished as u16);
-                    if !clean {
-                        display.note(format!(
-                            "island {i} died ({how}); the others go on without it"
-                        ));
-                        faults.islands_lost.push(i);
-                        let _ = tracker.lost(i);
-                        c.order(ControlKind::IslandLost, i, 0);
-                    }
+                    ended.push((i, how, clean));
                 }
             }
         }
-        if c.procs.iter().all(|p| matches!(p.role, Role::Worker(_))) && !tracker.all_done() {
+        let mut lost_hosts: Vec<u32> = Vec::new();
+        if let Some(r) = &c.remote {
+            for l in r.bridge.local.try_iter() {
+                if let Local::Exited {
+                    host,
+                    island,
+                    clean,
+                    how,
+                } = l
+                {
+                    ended.push((island, format!("{how} on host {}", r.map.name(host)), clean));
+                }
+            }
+            for ev in r.events.try_iter() {
+                match ev {
+                    NetEvent::HostDown(h) if h != r.map.coordinator => {
+                        if unreachable[h as usize].is_none() {
+                            unreachable[h as usize] = Some(Instant::now());
+                            display.note(format!(
+                                "host {} is unreachable (its lease expired); {}",
+                                r.map.name(h),
+                                if opts.deterministic {
+                                    format!(
+                                        "the run waits for its migrants, and gives its islands up after {} s",
+                                        grace.as_secs_f64()
+                                    )
+                                } else {
+                                    format!(
+                                        "the others go on; its islands are given up after {} s",
+                                        grace.as_secs_f64()
+                                    )
+                                }
+                            ));
+                        }
+                    }
+                    NetEvent::HostUp(h) if h != r.map.coordinator => {
+                        if unreachable[h as usize].take().is_some() {
+                            display.note(format!(
+                                "host {} is reachable again; the run goes on",
+                                r.map.name(h)
+                            ));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            for (h, since) in unreachable.iter_mut().enumerate() {
+                if since.is_some_and(|t| t.elapsed() >= grace) {
+                    *since = None;
+                    lost_hosts.push(h as u32);
+                }
+            }
+        }
+        for h in lost_hosts {
+            let Some(r) = &c.remote else { break };
+            let name = r.map.name(h).to_string();
+            let its = r.map.islands_of(h);
+            display.note(format!(
+                "host {name} lost (unreachable for {} s): its islands {its:?} are given up; the run goes on",
+                grace.as_secs_f64()
+            ));
+            faults.hosts_lost.push(name.clone());
+            for i in its {
+                if running[i as usize] {
+                    ended.push((i, format!("host {name} lost"), false));
+                }
+            }
+        }
+        for (i, how, clean) in ended {
+            if !running.get(i as usize).copied().unwrap_or(false) {
+                continue;
+            }
+            running[i as usize] = false;
+            if !clean && !tracker.is_lost(i) {
+                display.note(format!(
+                    "island {i} died ({how}); the others go on without it"
+                ));
+                faults.islands_lost.push(i);
+                let _ = tracker.lost(i);
+                c.order(ControlKind::IslandLost, i, 0);
+            }
+        }
+        if !running.iter().any(|&r| r) && !tracker.all_done() {
             // Every island is gone without finishing.
             for i in 0..islands {
                 let _ = tracker.lost(i);
@@ -407,9 +443,10 @@ pub fn run_cluster(
                 stop = Some((None, reason));
                 c.order(ControlKind::StopNow, 0, 0);
             }
-            if c.procs.iter().all(|p| matches!(p.role, Role::Island(_)))
+            if !c.host.workers_running()
+                && !c.host.islands.is_empty()
                 && stop.is_none()
-                && c.restarts >= MAX_RESTARTS
+                && c.host.restarts >= MAX_RESTARTS
             {
                 display.note("no sim-worker left: stopping".to_string());
                 stop = Some((None, StopReason::Interrupted));
@@ -435,7 +472,7 @@ pub fn run_cluster(
     c.stop_all();
     display.finish();
     // Whatever arrived before the processes exited.
-    drain_bests(&mut c, &mut tracker)?;
+    drain_bests(&mut c.bests, c.host.layout.run_id, &mut tracker)?;
     for r in latest.iter().flatten() {
         faults.plans_retried += r.retried;
         faults.plans_quarantined += r.quarantined;
@@ -444,6 +481,14 @@ pub fn run_cluster(
         faults.migrants_sent += r.migrants_sent;
         faults.migrants_accepted += r.migrants_accepted;
         faults.migrants_refused += r.migrants_refused;
+    }
+    if let Some(r) = &c.remote {
+        faults.network = Some(NetFaults {
+            received: r.net.received(),
+            refused: r.net.refused(),
+            resent: r.net.stats.resent.load(Ordering::Relaxed),
+            duplicates: r.net.stats.duplicates.load(Ordering::Relaxed),
+        });
     }
     let (at, reason) = match stop {
         Some(s) => s,
@@ -504,11 +549,12 @@ pub fn run_cluster(
     })
 }
 
-fn drain_reports(c: &mut Cluster) -> anyhow::Result<Vec<(ReportKind, ipc::Report)>> {
-    let run = c.layout.run_id;
+fn drain_reports(
+    reports: &mut ReportSubscriber,
+    run: u64,
+) -> anyhow::Result<Vec<(ReportKind, ipc::Report)>> {
     let mut out = Vec::new();
-    while let Some(s) = c
-        .reports
+    while let Some(s) = reports
         .receive()
         .map_err(|e| anyhow!("report receive: {e:?}"))?
     {
@@ -522,10 +568,12 @@ fn drain_reports(c: &mut Cluster) -> anyhow::Result<Vec<(ReportKind, ipc::Report
     Ok(out)
 }
 
-fn drain_bests(c: &mut Cluster, tracker: &mut RunTracker) -> anyhow::Result<()> {
-    let run = c.layout.run_id;
-    while let Some(s) = c
-        .bests
+fn drain_bests(
+    bests: &mut PlanSubscriber,
+    run: u64,
+    tracker: &mut RunTracker,
+) -> anyhow::Result<()> {
+    while let Some(s) = bests
         .receive()
         .map_err(|e| anyhow!("best receive: {e:?}"))?
     {

@@ -24,9 +24,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+mod agent;
+mod bridge;
 mod cluster;
+mod host;
 mod island_node;
 mod logging;
+mod net;
+mod probe;
 mod process;
 mod study;
 mod worker_node;
@@ -63,6 +68,12 @@ enum Command {
     Learn(study::LearnArgs),
     /// Draw the robot going through a plan, side view (the paper's Figure 5).
     Show(study::ShowArgs),
+    /// Serve one host of a run across hosts: wait for the coordinator (`plan --cluster`), run
+    /// this host's islands and sim-workers, bridge them to the network.
+    Agent(agent::AgentArgs),
+    /// Network probe (tests and benchmarks): try to join as an outsider, or measure latency.
+    #[command(hide = true)]
+    Probe(probe::ProbeArgs),
     /// Re-simulate a plan file against a scenario.
     Verify {
         scenario: PathBuf,
@@ -138,15 +149,19 @@ pub(crate) struct RunFlags {
     /// No progress display.
     #[arg(long)]
     quiet: bool,
+    /// Run across the hosts of this run file (TOML); this host must be its first. Islands and
+    /// sim-workers per host come from the file.
+    #[arg(long, value_name = "RUN.toml")]
+    cluster: Option<PathBuf>,
 }
 
 /// An error with its exit code.
-struct Failure {
-    code: u8,
-    error: anyhow::Error,
+pub(crate) struct Failure {
+    pub(crate) code: u8,
+    pub(crate) error: anyhow::Error,
 }
 
-fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
+pub(crate) fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
     Failure {
         code: 2,
         error: e.into(),
@@ -180,6 +195,12 @@ fn main() -> ExitCode {
         Command::Horizon(a) => study::horizon(&a),
         Command::Learn(a) => study::learn(&a),
         Command::Show(a) => study::show(&a),
+        Command::Agent(a) => {
+            let interrupted = Arc::new(AtomicBool::new(false));
+            install_interrupt(&interrupted);
+            agent::agent(&a, &interrupted)
+        }
+        Command::Probe(a) => probe::probe(&a),
         Command::Verify {
             scenario,
             plan,
@@ -397,7 +418,38 @@ fn search(
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Outcome, Failure> {
     let started = Instant::now();
-    let islands = flags.islands.unwrap_or(sc.islands.count);
+    let cluster = match &flags.cluster {
+        Some(path) => {
+            let rf = selfplan_coordinator::RunFile::load(path).map_err(bad_input)?;
+            if flags.in_process {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--cluster and --in-process: a run across hosts uses processes"
+                )));
+            }
+            if flags.workers.is_some() {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--workers with --cluster: each host's workers are set in {}",
+                    path.display()
+                )));
+            }
+            if let Some(n) = flags.islands
+                && n != rf.islands()
+            {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--islands {n}: {} has {} islands over its hosts",
+                    path.display(),
+                    rf.islands()
+                )));
+            }
+            Some(rf)
+        }
+        None => None,
+    };
+    let islands = cluster
+        .as_ref()
+        .map(selfplan_coordinator::RunFile::islands)
+        .or(flags.islands)
+        .unwrap_or(sc.islands.count);
     if islands == 0 {
         return Err(bad_input(anyhow::anyhow!(
             "--islands 0: at least one island is needed"
@@ -480,6 +532,7 @@ fn search(
             crash_modulo: flags.fault_crash_modulo,
             quiet: flags.quiet,
             wall_seconds: sc.stop.max_wall_seconds,
+            cluster,
         };
         cluster::run_cluster(sc, &spec, &opts, interrupted)
             .map_err(|e| Failure { code: 3, error: e })?

@@ -1,0 +1,585 @@
+//! The bridge between one host's iceoryx2 world and the other hosts: two threads, one each way.
+//! The islands never know it is there: an island sends a migrant for a remote island to that
+//! island's `inbox/<i>` service and notifies `wake/island/<i>` as it would locally; on this host
+//! the bridge is that service's subscriber and that event's listener. What arrives from the
+//! network is checked like a local migrant ([`selfplan_proto::check_plan`]: version, run,
+//! length, ids in the reduced inventory, finite fitness) before it is published on this host,
+//! and refused with a logged, counted reason otherwise.
+//!
+//! What crosses: migrants, best plans and progress (agent → coordinator), control (coordinator →
+//! agents), island exits (agent → coordinator). Evaluation batches stay on their host.
+
+use crate::net::{HostMap, Net};
+use anyhow::anyhow;
+use iceoryx2::prelude::*;
+use selfplan_proto::ipc::{self, Control, ControlKind, Layout, Report, ReportKind, Wake};
+use selfplan_proto::net::{Body, Envelope, Inbound};
+use selfplan_proto::{MessageKind, PlanHeader, PlanRules, check_plan};
+use std::collections::{BTreeSet, VecDeque};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// How often the bridge's threads look at their stop flag, acks and retries.
+const TICK: Duration = Duration::from_millis(50);
+/// How long a migrant for a local island that has not subscribed yet (still starting) is kept.
+const DELIVERY_PATIENCE: Duration = Duration::from_secs(30);
+
+/// Which side of the run this host is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Coordinator,
+    Agent,
+}
+
+/// What the bridge hands the process that runs it.
+#[derive(Debug)]
+pub enum Local {
+    /// Agent: a report of this host's processes (worker readiness, islands finishing).
+    Report(Report),
+    /// Agent: the coordinator's order.
+    Control(Control),
+    /// Coordinator: an island of host `host` ended.
+    Exited {
+        host: u32,
+        island: u32,
+        clean: bool,
+        how: String,
+    },
+}
+
+/// What the bridge needs to know.
+#[derive(Debug, Clone)]
+pub struct BridgeSpec {
+    pub layout: Layout,
+    pub map: HostMap,
+    pub me: u32,
+    pub role: Role,
+    /// What a plan from the network must satisfy.
+    pub rules: PlanRules,
+    /// Remote islands that some island of this host sends migrants to.
+    pub remote_destinations: Vec<u32>,
+}
+
+/// The two running threads.
+pub struct Bridge {
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+    pub local: Receiver<Local>,
+}
+
+impl std::fmt::Debug for Bridge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bridge").finish_non_exhaustive()
+    }
+}
+
+impl Bridge {
+    /// Starts both threads. Each opens its own iceoryx2 node; an error opening a service is
+    /// returned here, before anything runs.
+    pub fn start(
+        spec: BridgeSpec,
+        net: Arc<Net>,
+        envelopes: Receiver<Envelope>,
+    ) -> anyhow::Result<Bridge> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (local_tx, local) = channel();
+        let (ready_tx, ready_rx) = channel::<Result<(), String>>();
+        let mut threads = Vec::new();
+        {
+            let (spec, net, stop, local_tx, ready_tx) = (
+                spec.clone(),
+                Arc::clone(&net),
+                Arc::clone(&stop),
+                local_tx.clone(),
+                ready_tx.clone(),
+            );
+            threads.push(
+                std::thread::Builder::new()
+                    .name("bridge-out".into())
+                    .spawn(move || outbound(&spec, &net, &stop, &local_tx, &ready_tx))
+                    .map_err(|e| anyhow!("cannot start the bridge: {e}"))?,
+            );
+        }
+        {
+            let stop = Arc::clone(&stop);
+            threads.push(
+                std::thread::Builder::new()
+                    .name("bridge-in".into())
+                    .spawn(move || inbound(&spec, &net, &stop, &envelopes, &local_tx, &ready_tx))
+                    .map_err(|e| anyhow!("cannot start the bridge: {e}"))?,
+            );
+        }
+        let bridge = Bridge {
+            stop,
+            threads,
+            local,
+        };
+        for _ in 0..2 {
+            match ready_rx.recv_timeout(Duration::from_secs(30)) {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(anyhow!("bridge: {e}")),
+                Err(_) => return Err(anyhow!("bridge: its threads did not start")),
+            }
+        }
+        Ok(bridge)
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// iceoryx2 → network.
+fn outbound(
+    spec: &BridgeSpec,
+    net: &Net,
+    stop: &AtomicBool,
+    local: &Sender<Local>,
+    ready: &Sender<Result<(), String>>,
+) {
+    let ports = match OutPorts::open(spec) {
+        Ok(p) => {
+            let _ = ready.send(Ok(()));
+            p
+        }
+        Err(e) => {
+            tracing::error!("bridge (outbound): {e:#}");
+            let _ = ready.send(Err(format!("{e:#}")));
+            return;
+        }
+    };
+    let waitset = match WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Ipc>()
+    {
+        Ok(w) => w,
+        Err(e) => {
+            tracing::error!("bridge (outbound): cannot make a wait set: {e:?}");
+            return;
+        }
+    };
+    let mut guards = Vec::new();
+    for l in ports.listeners() {
+        match waitset.attach_notification(l) {
+            Ok(g) => guards.push(g),
+            Err(e) => {
+                tracing::error!("bridge (outbound): cannot wait on an event: {e:?}");
+                return;
+            }
+        }
+    }
+    let coordinator = spec.map.coordinator;
+    while !stop.load(Ordering::SeqCst) {
+        if let Err(e) =
+            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
+        {
+            tracing::error!("bridge (outbound): wait failed: {e:?}");
+            std::thread::sleep(TICK);
+        }
+        for l in ports.listeners() {
+            let _ = l.try_wait(|_| {});
+        }
+        // Migrants for remote islands.
+        for (to, sub) in &ports.inboxes {
+            let Some(host) = spec.map.owner(*to) else {
+                continue;
+            };
+            loop {
+                match sub.receive() {
+                    Ok(Some(s)) => {
+                        let header = *s.user_header();
+                        let genes = s.payload().to_vec();
+                        drop(s);
+                        net.send(host, Body::Migrant { header, genes });
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::error!("bridge: inbox/{to} receive: {e:?}");
+                        break;
+                    }
+                }
+            }
+        }
+        // Agent: bests before reports (an island publishes its best before the report of the
+        // same generation, so the coordinator never sees an island finish before its best).
+        if let Some(best) = &ports.best {
+            loop {
+                match best.receive() {
+                    Ok(Some(s)) => {
+                        let header = *s.user_header();
+                        let genes = s.payload().to_vec();
+                        drop(s);
+                        net.send(coordinator, Body::Best { header, genes });
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::error!("bridge: best receive: {e:?}");
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some(report) = &ports.report {
+            loop {
+                match report.receive() {
+                    Ok(Some(s)) => {
+                        let r = *s.payload();
+                        drop(s);
+                        match r.kind_for(spec.layout.run_id) {
+                            Some(ReportKind::WorkerReady) => {
+                                let _ = local.send(Local::Report(r));
+                            }
+                            Some(ReportKind::Finished) => {
+                                let _ = local.send(Local::Report(r));
+                                net.send(coordinator, Body::Report(r));
+                            }
+                            Some(ReportKind::Progress) => net.send(coordinator, Body::Report(r)),
+                            None => tracing::warn!("bridge: ignored a report of another run"),
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::error!("bridge: report receive: {e:?}");
+                        break;
+                    }
+                }
+            }
+        }
+        net.tick();
+    }
+    drop(guards);
+}
+
+struct OutPorts {
+    _node: Node<ipc::Ipc>,
+    inboxes: Vec<(u32, ipc::PlanSubscriber)>,
+    wakes: Vec<ipc::WakeListener>,
+    report: Option<ipc::ReportSubscriber>,
+    best: Option<ipc::PlanSubscriber>,
+}
+
+impl OutPorts {
+    fn open(spec: &BridgeSpec) -> anyhow::Result<OutPorts> {
+        let l = &spec.layout;
+        let node = ipc::create_node(&format!("selfplan-bridge-out-{}", spec.me))?;
+        let mut inboxes = Vec::new();
+        let mut wakes = Vec::new();
+        for &to in &spec.remote_destinations {
+            inboxes.push((to, l.inbox(&node, to)?.subscriber()?));
+            wakes.push(l.wake(&node, Wake::Island(to))?.listener()?);
+        }
+        let (report, best) = if spec.role == Role::Agent {
+            wakes.push(l.wake(&node, Wake::Coordinator)?.listener()?);
+            (
+                Some(l.report(&node)?.subscriber()?),
+                Some(l.best(&node)?.subscriber()?),
+            )
+        } else {
+            (None, None)
+        };
+        Ok(OutPorts {
+            _node: node,
+            inboxes,
+            wakes,
+            report,
+            best,
+        })
+    }
+
+    fn listeners(&self) -> &[ipc::WakeListener] {
+        &self.wakes
+    }
+}
+
+struct InPorts {
+    _node: Node<ipc::Ipc>,
+    /// Local island → its inbox publisher and wake-up.
+    inboxes: Vec<(u32, ipc::PlanPublisher, ipc::WakeNotifier)>,
+    /// Coordinator: where remote reports and bests go.
+    report: Option<ipc::ReportPublisher>,
+    best: Option<ipc::PlanPublisher>,
+    coordinator: Option<ipc::WakeNotifier>,
+    /// Agent: where the coordinator's orders go, and everyone to wake for them.
+    control: Option<ipc::ControlPublisher>,
+    everyone: Vec<ipc::WakeNotifier>,
+}
+
+impl InPorts {
+    fn open(spec: &BridgeSpec) -> anyhow::Result<InPorts> {
+        let l = &spec.layout;
+        let node = ipc::create_node(&format!("selfplan-bridge-in-{}", spec.me))?;
+        let mut inboxes = Vec::new();
+        for i in spec.map.islands_of(spec.me) {
+            inboxes.push((
+                i,
+                l.inbox(&node, i)?.publisher()?,
+                l.wake(&node, Wake::Island(i))?.notifier()?,
+            ));
+        }
+        let mut p = InPorts {
+            _node: node,
+            inboxes,
+            report: None,
+            best: None,
+            coordinator: None,
+            control: None,
+            everyone: Vec::new(),
+        };
+        match spec.role {
+            Role::Coordinator => {
+                p.report = Some(l.report(&p._node)?.publisher()?);
+                p.best = Some(l.best(&p._node)?.publisher()?);
+                p.coordinator = Some(l.wake(&p._node, Wake::Coordinator)?.notifier()?);
+            }
+            Role::Agent => {
+                p.control = Some(l.control(&p._node)?.publisher()?);
+                for i in spec.map.islands_of(spec.me) {
+                    p.everyone
+                        .push(l.wake(&p._node, Wake::Island(i))?.notifier()?);
+                }
+                for w in 0..l.workers {
+                    p.everyone
+                        .push(l.wake(&p._node, Wake::Worker(w))?.notifier()?);
+                }
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// network → iceoryx2.
+fn inbound(
+    spec: &BridgeSpec,
+    net: &Net,
+    stop: &AtomicBool,
+    envelopes: &Receiver<Envelope>,
+    local: &Sender<Local>,
+    ready: &Sender<Result<(), String>>,
+) {
+    let ports = match InPorts::open(spec) {
+        Ok(p) => {
+            let _ = ready.send(Ok(()));
+            p
+        }
+        Err(e) => {
+            tracing::error!("bridge (inbound): {e:#}");
+            let _ = ready.send(Err(format!("{e:#}")));
+            return;
+        }
+    };
+    let hosts = spec.map.hosts() as usize;
+    let mut streams = vec![Inbound::new(); hosts];
+    let mut acked = vec![0u64; hosts];
+    let mut last_ack = Instant::now();
+    // Migrants for local islands not subscribed yet: (given up at, header, genes).
+    let mut waiting: VecDeque<(Instant, PlanHeader, Vec<u16>)> = VecDeque::new();
+    let mut lost: BTreeSet<u32> = BTreeSet::new();
+    while !stop.load(Ordering::SeqCst) {
+        let first = match envelopes.recv_timeout(TICK) {
+            Ok(e) => Some(e),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        let mut batch: Vec<Envelope> = first.into_iter().collect();
+        batch.extend(envelopes.try_iter());
+        let mut woke_coordinator = false;
+        for e in batch {
+            let from = e.from;
+            let Some(stream) = streams.get_mut(from as usize) else {
+                continue;
+            };
+            let before = stream.duplicates();
+            let bodies = stream.accept(e.seq, e.body);
+            let dups = stream.duplicates() - before;
+            if dups > 0 {
+                net.stats.duplicates.fetch_add(dups, Ordering::Relaxed);
+            }
+            for body in bodies {
+                match body {
+                    Body::Migrant { header, genes } => {
+                        if let Err(why) =
+                            check_plan(&header, &genes, MessageKind::Migrant, &spec.rules)
+                        {
+                            net.refuse_after_decoding(
+                                "migrant",
+                                from,
+                                why.name(),
+                                &why.to_string(),
+                            );
+                            continue;
+                        }
+                        if spec.map.owner(header.to) != Some(spec.me) {
+                            net.refuse_after_decoding(
+                                "migrant",
+                                from,
+                                "not_here",
+                                &format!("for island {}, which this host does not run", header.to),
+                            );
+                            continue;
+                        }
+                        if !deliver(&ports, &header, &genes) {
+                            waiting.push_back((Instant::now() + DELIVERY_PATIENCE, header, genes));
+                        }
+                    }
+                    Body::Best { header, genes } => {
+                        if let Err(why) =
+                            check_plan(&header, &genes, MessageKind::Best, &spec.rules)
+                        {
+                            net.refuse_after_decoding(
+                                "best plan",
+                                from,
+                                why.name(),
+                                &why.to_string(),
+                            );
+                            continue;
+                        }
+                        if spec.map.owner(header.island) != Some(from) {
+                            net.refuse_after_decoding(
+                                "best plan",
+                                from,
+                                "not_theirs",
+                                &format!(
+                                    "of island {}, which host {from} does not run",
+                                    header.island
+                                ),
+                            );
+                            continue;
+                        }
+                        if let Some(p) = &ports.best {
+                            match ipc::send_plan(p, header, &genes) {
+                                Ok(n) if n > 0 => woke_coordinator = true,
+                                other => tracing::error!(
+                                    "bridge: a remote best plan not delivered to the coordinator: {other:?}"
+                                ),
+                            }
+                        }
+                    }
+                    Body::Report(r) => {
+                        if spec.map.owner(r.from) != Some(from) {
+                            net.refuse_after_decoding(
+                                "report",
+                                from,
+                                "not_theirs",
+                                &format!("of island {}, which host {from} does not run", r.from),
+                            );
+                            continue;
+                        }
+                        if let Some(p) = &ports.report {
+                            match ipc::send_fixed(p, r) {
+                                Ok(n) if n > 0 => woke_coordinator = true,
+                                other => tracing::error!(
+                                    "bridge: a remote report not delivered to the coordinator: {other:?}"
+                                ),
+                            }
+                        }
+                    }
+                    Body::Control(c) => {
+                        if from != spec.map.coordinator {
+                            net.refuse_after_decoding(
+                                "control",
+                                from,
+                                "not_coordinator",
+                                "orders come from the coordinator's host only",
+                            );
+                            continue;
+                        }
+                        if let Some(ControlKind::IslandLost) = c.kind_for(spec.layout.run_id) {
+                            lost.insert(c.target);
+                        }
+                        if let Some(p) = &ports.control {
+                            if let Err(e) = ipc::send_fixed(p, c) {
+                                tracing::error!("bridge: an order not delivered: {e}");
+                            }
+                            for n in &ports.everyone {
+                                let _ = n.notify();
+                            }
+                        }
+                        let _ = local.send(Local::Control(c));
+                    }
+                    Body::Exited { island, clean, how } => {
+                        if spec.map.owner(island) != Some(from) {
+                            net.refuse_after_decoding(
+                                "exit report",
+                                from,
+                                "not_theirs",
+                                &format!("of island {island}, which host {from} does not run"),
+                            );
+                            continue;
+                        }
+                        let _ = local.send(Local::Exited {
+                            host: from,
+                            island,
+                            clean,
+                            how,
+                        });
+                    }
+                    Body::Ack { .. } => {}
+                }
+            }
+        }
+        if woke_coordinator && let Some(n) = &ports.coordinator {
+            let _ = n.notify();
+        }
+        // Migrants that found their island not yet listening.
+        let now = Instant::now();
+        for _ in 0..waiting.len() {
+            let Some((until, header, genes)) = waiting.pop_front() else {
+                break;
+            };
+            if lost.contains(&header.to) {
+                continue;
+            }
+            if deliver(&ports, &header, &genes) {
+                continue;
+            }
+            if now > until {
+                tracing::error!(
+                    to = header.to,
+                    from = header.island,
+                    generation = header.generation,
+                    "a migrant from the network found no island {} listening for {} s: dropped",
+                    header.to,
+                    DELIVERY_PATIENCE.as_secs()
+                );
+            } else {
+                waiting.push_back((until, header, genes));
+            }
+        }
+        // Acknowledge what was handed on (at most once a tick).
+        if last_ack.elapsed() >= TICK {
+            last_ack = Instant::now();
+            for (h, s) in streams.iter().enumerate() {
+                if s.next() > acked[h] {
+                    acked[h] = s.next();
+                    net.send(h as u32, Body::Ack { next: s.next() });
+                }
+            }
+        }
+    }
+}
+
+/// Publishes a migrant into its island's inbox; false if nobody subscribes there yet.
+fn deliver(ports: &InPorts, header: &PlanHeader, genes: &[u16]) -> bool {
+    let Some((_, p, wake)) = ports.inboxes.iter().find(|(i, _, _)| *i == header.to) else {
+        return true;
+    };
+    match ipc::send_plan(p, *header, genes) {
+        Ok(n) if n > 0 => {
+            let _ = wake.notify();
+            true
+        }
+        Ok(_) => false,
+        Err(e) => {
+            tracing::error!(to = header.to, "bridge: migrant not published: {e}");
+            true
+        }
+    }
+}

@@ -1,0 +1,515 @@
+//! The Zenoh side of a run across hosts: the session (peer mode, multicast scouting off, explicit
+//! endpoints, TLS with mutual certificates), the key expressions, liveliness, and the streams
+//! between hosts ([`selfplan_proto::net`]'s `Outbound` and `Inbound`: numbered, acknowledged,
+//! put again after a reconnection, handed on once).
+//!
+//! Keys: `selfplan/run/<run>/to/<host>` carries every message for a host; liveliness tokens
+//! `selfplan/run/<run>/alive/<host>` tell who is up (Zenoh withdraws a token when its session's
+//! lease expires); an agent waiting for work holds `selfplan/agent/<host>` and answers queries on
+//! `selfplan/agent/<host>/start`.
+
+use anyhow::{Context as _, anyhow};
+use selfplan_coordinator::{HostEntry, RunFile};
+use selfplan_proto::net::{self, Body, Envelope, NetRefusal, Outbound};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
+use zenoh::Wait as _;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+/// Unacknowledged messages a stream keeps for a receiver that is away.
+const KEEP: usize = 1 << 16;
+
+/// Who runs what: the hosts of the run, and which host runs each island.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct HostMap {
+    pub run: String,
+    pub run_id: u64,
+    pub names: Vec<String>,
+    /// `owners[i]`: the host of island `i`.
+    pub owners: Vec<u32>,
+    /// The coordinator's host.
+    pub coordinator: u32,
+    pub lease_ms: u64,
+    pub grace_s: f64,
+}
+
+impl HostMap {
+    pub fn new(run: &str, run_id: u64, rf: &RunFile) -> HostMap {
+        HostMap {
+            run: run.to_string(),
+            run_id,
+            names: rf.hosts.iter().map(|h| h.name.clone()).collect(),
+            owners: rf.owners(),
+            coordinator: 0,
+            lease_ms: rf.lease_ms,
+            grace_s: rf.grace_s,
+        }
+    }
+
+    pub fn hosts(&self) -> u32 {
+        u32::try_from(self.names.len()).unwrap_or(u32::MAX)
+    }
+
+    pub fn owner(&self, island: u32) -> Option<u32> {
+        self.owners.get(island as usize).copied()
+    }
+
+    pub fn islands_of(&self, host: u32) -> Vec<u32> {
+        (0..self.owners.len() as u32)
+            .filter(|&i| self.owners[i as usize] == host)
+            .collect()
+    }
+
+    pub fn name(&self, host: u32) -> &str {
+        self.names.get(host as usize).map_or("?", String::as_str)
+    }
+}
+
+pub fn data_key(run: &str, host: &str) -> String {
+    format!("selfplan/run/{run}/to/{host}")
+}
+
+pub fn alive_key(run: &str, host: &str) -> String {
+    format!("selfplan/run/{run}/alive/{host}")
+}
+
+pub fn agent_key(host: &str) -> String {
+    format!("selfplan/agent/{host}")
+}
+
+pub fn start_key(host: &str) -> String {
+    format!("selfplan/agent/{host}/start")
+}
+
+/// Zenoh's configuration for host `me` of the run file: peer mode, no scouting, listening on its
+/// endpoint, dialling the hosts before it in the file (one dialler per pair, which redials after a
+/// lost link), the run's lease, and TLS with mutual authentication.
+pub fn zenoh_config(rf: &RunFile, me: &HostEntry) -> anyhow::Result<zenoh::Config> {
+    let connect: Vec<&str> = rf
+        .hosts
+        .iter()
+        .take_while(|h| h.name != me.name)
+        .map(|h| h.endpoint.as_str())
+        .collect();
+    zenoh_config_for(&me.endpoint, &connect, me.tls.as_ref(), rf.lease_ms)
+}
+
+/// The same for any listening endpoint and dial list (the probe uses it too).
+pub fn zenoh_config_for(
+    listen: &str,
+    connect: &[&str],
+    tls: Option<&selfplan_coordinator::HostTls>,
+    lease_ms: u64,
+) -> anyhow::Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    let mut set = |key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| anyhow!("Zenoh configuration {key} = {value}: {e}"))
+    };
+    set("mode", json(&"peer"))?;
+    set("scouting/multicast/enabled", "false".into())?;
+    set("scouting/gossip/enabled", "false".into())?;
+    set(
+        "listen/endpoints",
+        json(&if listen.is_empty() {
+            Vec::new()
+        } else {
+            vec![listen]
+        }),
+    )?;
+    set("connect/endpoints", json(&connect))?;
+    set("connect/timeout_ms", "-1".into())?;
+    set("connect/exit_on_failure", "false".into())?;
+    set(
+        "connect/retry",
+        "{period_init_ms: 200, period_max_ms: 1000, period_increase_factor: 2}".into(),
+    )?;
+    set("transport/link/tx/lease", lease_ms.to_string())?;
+    set("transport/shared_memory/enabled", "false".into())?;
+    if let Some(t) = tls {
+        for (key, path) in [
+            ("root_ca_certificate", &t.ca),
+            ("listen_certificate", &t.cert),
+            ("listen_private_key", &t.key),
+            ("connect_certificate", &t.cert),
+            ("connect_private_key", &t.key),
+        ] {
+            if !path.is_file() {
+                anyhow::bail!("TLS {key}: {} is not a readable file", path.display());
+            }
+            set(
+                &format!("transport/link/tls/{key}"),
+                json(&path.display().to_string()),
+            )?;
+        }
+        set("transport/link/tls/enable_mtls", "true".into())?;
+        // Peers are known by their CA-signed certificate, not by DNS names.
+        set("transport/link/tls/verify_name_on_connect", "false".into())?;
+    }
+    Ok(c)
+}
+
+fn json<T: Serialize + ?Sized>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+pub fn open(config: zenoh::Config) -> anyhow::Result<zenoh::Session> {
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| anyhow!("cannot open the Zenoh session: {e}"))
+}
+
+/// What the network tells the process that owns the [`Net`].
+#[derive(Debug)]
+pub enum NetEvent {
+    /// Host `host`'s liveliness token appeared (again).
+    HostUp(u32),
+    /// Host `host`'s token went: its session's lease expired or it closed.
+    HostDown(u32),
+}
+
+/// Counters of the network side, shown at the end of a run.
+#[derive(Debug, Default)]
+pub struct NetStats {
+    pub duplicates: AtomicU64,
+    pub resent: AtomicU64,
+    pub sent: AtomicU64,
+}
+
+struct Link {
+    out: Outbound,
+    publisher: Option<zenoh::pubsub::Publisher<'static>>,
+}
+
+/// A host's place on the network during a run.
+pub struct Net {
+    /// Held so the session lives as long as the run (dropping the last handle closes it).
+    _session: zenoh::Session,
+    pub me: u32,
+    links: Mutex<Vec<Link>>,
+    pub stats: NetStats,
+    /// What the Zenoh callbacks hand over: acks and counters.
+    shared: Arc<Shared>,
+    /// Hosts whose tokens came back: what they have not acknowledged goes again.
+    resend: Arc<Mutex<Vec<u32>>>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _alive: zenoh::pubsub::Subscriber<()>,
+    _data: zenoh::pubsub::Subscriber<()>,
+}
+
+impl std::fmt::Debug for Net {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Net").field("me", &self.me).finish()
+    }
+}
+
+/// The receiving ends: envelopes for this host, and host events.
+pub struct NetInbox {
+    pub envelopes: Receiver<Envelope>,
+    pub events: Receiver<NetEvent>,
+}
+
+impl Net {
+    /// Joins the run as host `me`: declares its token, subscribes to its stream and to the
+    /// others' tokens, and declares a publisher towards every other host.
+    pub fn join(
+        session: zenoh::Session,
+        map: HostMap,
+        me: u32,
+    ) -> anyhow::Result<(Arc<Net>, NetInbox)> {
+        let map = Arc::new(map);
+        let hosts = map.hosts();
+        let mut links = Vec::new();
+        for h in 0..hosts {
+            let publisher = if h == me {
+                None
+            } else {
+                let key = data_key(&map.run, map.name(h));
+                Some(
+                    session
+                        .declare_publisher(key.clone())
+                        .congestion_control(CongestionControl::Block)
+                        .express(true)
+                        .wait()
+                        .map_err(|e| anyhow!("Zenoh publisher {key}: {e}"))?,
+                )
+            };
+            links.push(Link {
+                out: Outbound::new(map.run_id, me, h, KEEP),
+                publisher,
+            });
+        }
+        let (env_tx, envelopes) = channel::<Envelope>();
+        let (ev_tx, events) = channel::<NetEvent>();
+        let token_key = alive_key(&map.run, map.name(me));
+        let token = session
+            .liveliness()
+            .declare_token(token_key.clone())
+            .wait()
+            .map_err(|e| anyhow!("Zenoh liveliness token {token_key}: {e}"))?;
+        let resend: Arc<Mutex<Vec<u32>>> = Arc::new(Mutex::new(Vec::new()));
+        let shared = Arc::new(Shared {
+            acks: Mutex::new(Vec::new()),
+            received: AtomicU64::new(0),
+            refused: AtomicU64::new(0),
+        });
+        let alive = {
+            let m = Arc::clone(&map);
+            let ev_tx = ev_tx.clone();
+            let resend = Arc::clone(&resend);
+            let prefix = alive_key(&map.run, "");
+            session
+                .liveliness()
+                .declare_subscriber(alive_key(&map.run, "*"))
+                .history(true)
+                .callback(move |s| {
+                    let key = s.key_expr().as_str();
+                    let Some(name) = key.strip_prefix(&prefix) else {
+                        return;
+                    };
+                    let Some(h) = m.names.iter().position(|n| n == name) else {
+                        tracing::warn!("liveliness of an unknown host {name:?}");
+                        return;
+                    };
+                    let h = h as u32;
+                    let ev = match s.kind() {
+                        SampleKind::Put => {
+                            if let Ok(mut r) = resend.lock() {
+                                r.push(h);
+                            }
+                            NetEvent::HostUp(h)
+                        }
+                        SampleKind::Delete => NetEvent::HostDown(h),
+                    };
+                    let _ = ev_tx.send(ev);
+                })
+                .wait()
+                .map_err(|e| anyhow!("Zenoh liveliness subscriber: {e}"))?
+        };
+        let data = {
+            let m = Arc::clone(&map);
+            let shared = Arc::clone(&shared);
+            let key = data_key(&map.run, map.name(me));
+            session
+                .declare_subscriber(key.clone())
+                .callback(move |s| {
+                    let bytes = s.payload().to_bytes();
+                    shared.received.fetch_add(1, Ordering::Relaxed);
+                    match net::decode(&bytes, m.run_id, me, m.hosts()) {
+                        Ok(Envelope {
+                            from,
+                            body: Body::Ack { next },
+                            ..
+                        }) => {
+                            if let Ok(mut a) = shared.acks.lock() {
+                                a.push((from, next));
+                            }
+                        }
+                        Ok(e) => {
+                            let _ = env_tx.send(e);
+                        }
+                        Err(why) => refuse(&shared, &why, bytes.len()),
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow!("Zenoh subscriber {key}: {e}"))?
+        };
+        let net = Arc::new(Net {
+            _session: session,
+            me,
+            links: Mutex::new(links),
+            stats: NetStats::default(),
+            shared,
+            resend,
+            _token: token,
+            _alive: alive,
+            _data: data,
+        });
+        Ok((net, NetInbox { envelopes, events }))
+    }
+
+    /// Sends `body` to host `to` on its stream.
+    pub fn send(&self, to: u32, body: Body) {
+        let Ok(mut links) = self.links.lock() else {
+            tracing::error!("network state poisoned: message lost");
+            return;
+        };
+        let Some(link) = links.get_mut(to as usize) else {
+            tracing::error!("no host {to}: message lost");
+            return;
+        };
+        let what = body.name();
+        let bytes = link.out.send(body);
+        let dropped = link.out.dropped();
+        if let Some(p) = &link.publisher {
+            match p.put(bytes).wait() {
+                Ok(()) => {
+                    self.stats.sent.fetch_add(1, Ordering::Relaxed);
+                }
+                // Kept: it goes again when the host is back.
+                Err(e) => tracing::warn!(to, what, "Zenoh put failed: {e}"),
+            }
+        }
+        if dropped > 0 && dropped.is_power_of_two() {
+            tracing::error!(
+                to,
+                dropped,
+                "host {to} has been away too long: {dropped} unacknowledged messages given up"
+            );
+        }
+    }
+
+    /// Housekeeping, every tick: applies acks, and puts again what returning hosts have not
+    /// acknowledged.
+    pub fn tick(&self) {
+        let acks = self
+            .shared
+            .acks
+            .lock()
+            .map(|mut a| std::mem::take(&mut *a))
+            .unwrap_or_default();
+        let back = self
+            .resend
+            .lock()
+            .map(|mut r| std::mem::take(&mut *r))
+            .unwrap_or_default();
+        let Ok(mut links) = self.links.lock() else {
+            return;
+        };
+        for (from, next) in acks {
+            if let Some(l) = links.get_mut(from as usize) {
+                l.out.ack(next);
+            }
+        }
+        for h in back {
+            let Some(l) = links.get(h as usize) else {
+                continue;
+            };
+            let Some(p) = &l.publisher else { continue };
+            let mut n = 0u64;
+            for bytes in l.out.unacked() {
+                if p.put(bytes.to_vec()).wait().is_ok() {
+                    n += 1;
+                }
+            }
+            if n > 0 {
+                self.stats.resent.fetch_add(n, Ordering::Relaxed);
+                tracing::info!(
+                    host = h,
+                    resent = n,
+                    "host back: unacknowledged messages put again"
+                );
+            }
+        }
+    }
+
+    /// Messages waiting for host `to`'s acknowledgement.
+    pub fn pending(&self, to: u32) -> usize {
+        self.links
+            .lock()
+            .ok()
+            .and_then(|l| l.get(to as usize).map(|x| x.out.pending()))
+            .unwrap_or(0)
+    }
+
+    /// Messages from the network refused here (malformed, other version or run, ...).
+    pub fn refused(&self) -> u64 {
+        self.shared.refused.load(Ordering::Relaxed)
+    }
+
+    pub fn received(&self) -> u64 {
+        self.shared.received.load(Ordering::Relaxed)
+    }
+
+    /// Counts a refusal made after decoding (a plan that fails its checks), with its reason.
+    pub fn refuse_after_decoding(&self, what: &str, from: u32, reason: &str, detail: &str) {
+        self.shared.refused.fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(from, reason, "{what} from host {from} refused: {detail}");
+    }
+}
+
+/// What the callbacks of a [`Net`] share with it.
+struct Shared {
+    acks: Mutex<Vec<(u32, u64)>>,
+    received: AtomicU64,
+    refused: AtomicU64,
+}
+
+fn refuse(shared: &Shared, why: &NetRefusal, len: usize) {
+    shared.refused.fetch_add(1, Ordering::Relaxed);
+    tracing::warn!(
+        reason = why.name(),
+        bytes = len,
+        "message from the network refused: {why}"
+    );
+}
+
+/// Waits up to `timeout` for every host in `names` to hold its agent token.
+pub fn wait_for_agents(
+    session: &zenoh::Session,
+    names: &[String],
+    timeout: std::time::Duration,
+) -> anyhow::Result<()> {
+    let until = std::time::Instant::now() + timeout;
+    let mut missing: Vec<String> = names.to_vec();
+    while !missing.is_empty() {
+        let replies = session
+            .liveliness()
+            .get(agent_key("*"))
+            .timeout(std::time::Duration::from_millis(500))
+            .wait()
+            .map_err(|e| anyhow!("Zenoh liveliness query: {e}"))?;
+        while let Ok(r) = replies.recv() {
+            if let Ok(s) = r.result() {
+                let key = s.key_expr().as_str().to_string();
+                missing.retain(|n| agent_key(n) != key);
+            }
+        }
+        if missing.is_empty() {
+            break;
+        }
+        if std::time::Instant::now() > until {
+            anyhow::bail!(
+                "no agent answered for host(s) {} within {} s (is `selfplan agent` running there, with this run file and valid certificates?)",
+                missing.join(", "),
+                timeout.as_secs()
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    Ok(())
+}
+
+/// Asks host `name`'s agent to start its part of the run; returns its answer.
+pub fn ask_agent(
+    session: &zenoh::Session,
+    name: &str,
+    payload: Vec<u8>,
+    timeout: std::time::Duration,
+) -> anyhow::Result<Vec<u8>> {
+    let key = start_key(name);
+    let replies = session
+        .get(key.clone())
+        .payload(payload)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(timeout)
+        .wait()
+        .map_err(|e| anyhow!("Zenoh query {key}: {e}"))?;
+    match replies.recv() {
+        Ok(r) => match r.result() {
+            Ok(s) => Ok(s.payload().to_bytes().to_vec()),
+            Err(e) => Err(anyhow!(
+                "agent {name} refused: {}",
+                String::from_utf8_lossy(&e.payload().to_bytes())
+            )),
+        },
+        Err(_) => Err(anyhow!(
+            "agent {name} did not answer within {} s",
+            timeout.as_secs()
+        ))
+        .context("starting the run's hosts"),
+    }
+}

@@ -1,0 +1,235 @@
+//! `selfplan probe` (hidden): the network seen from outside a run, for tests and benchmarks.
+//!
+//! - `probe outsider --connect EP [--tls-dir DIR]`: joins as a peer with whatever credentials it
+//!   is given (none, or another CA's), tries for a while to reach the run, puts forged migrants
+//!   and orders on every key of the run it can name, and prints what it managed as one JSON line
+//!   (`{"peers": N, "heard": M, "put": K}`); a run that authenticates its hosts shows 0 peers.
+//! - `probe echo RUN.toml --host NAME` answers pings as host NAME (its endpoint and identity).
+//! - `probe ping RUN.toml --host NAME --to OTHER` measures round trips to OTHER's echo and prints
+//!   p50 and p99 of half the round trip, in microseconds, as one JSON line.
+
+use crate::net;
+use crate::{Failure, bad_input};
+use anyhow::anyhow;
+use selfplan_coordinator::{HostTls, RunFile};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use zenoh::Wait as _;
+
+#[derive(clap::Args, Debug)]
+pub struct ProbeArgs {
+    #[command(subcommand)]
+    what: ProbeKind,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum ProbeKind {
+    Outsider {
+        /// The endpoint to try (a host of the run).
+        #[arg(long)]
+        connect: String,
+        /// Directory with ca.pem, cert.pem, key.pem to present (another CA's); none: plain TLS
+        /// without a certificate is not possible, so the probe tries plain TCP.
+        #[arg(long)]
+        tls_dir: Option<PathBuf>,
+        /// The run's name, to forge messages on its keys.
+        #[arg(long, default_value = "x")]
+        run: String,
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    Echo {
+        run_file: PathBuf,
+        #[arg(long)]
+        host: String,
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+    },
+    Ping {
+        run_file: PathBuf,
+        #[arg(long)]
+        host: String,
+        #[arg(long)]
+        to: String,
+        #[arg(long, default_value_t = 2000)]
+        count: usize,
+        /// Payload bytes (a 200-gene migrant is about 420 B).
+        #[arg(long, default_value_t = 420)]
+        size: usize,
+    },
+}
+
+fn internal(e: anyhow::Error) -> Failure {
+    Failure { code: 3, error: e }
+}
+
+pub fn probe(args: &ProbeArgs) -> Result<u8, Failure> {
+    match &args.what {
+        ProbeKind::Outsider {
+            connect,
+            tls_dir,
+            run,
+            seconds,
+        } => outsider(connect, tls_dir.as_ref(), run, *seconds).map_err(internal),
+        ProbeKind::Echo {
+            run_file,
+            host,
+            seconds,
+        } => {
+            let (session, _) = join(run_file, host)?;
+            let s2 = session.clone();
+            let _sub = session
+                .declare_subscriber(format!("selfplan/probe/ping/{host}"))
+                .callback(move |sample| {
+                    let _ = s2
+                        .put(
+                            sample.key_expr().as_str().replace("/ping/", "/pong/"),
+                            sample.payload().clone(),
+                        )
+                        .congestion_control(zenoh::qos::CongestionControl::Block)
+                        .express(true)
+                        .wait();
+                })
+                .wait()
+                .map_err(|e| internal(anyhow!("{e}")))?;
+            std::thread::sleep(Duration::from_secs_f64(*seconds));
+            Ok(0)
+        }
+        ProbeKind::Ping {
+            run_file,
+            host,
+            to,
+            count,
+            size,
+        } => {
+            let (session, _) = join(run_file, host)?;
+            ping(&session, to, *count, *size).map_err(internal)
+        }
+    }
+}
+
+fn join(run_file: &PathBuf, host: &str) -> Result<(zenoh::Session, RunFile), Failure> {
+    let rf = RunFile::load(run_file).map_err(bad_input)?;
+    let Some(me) = rf.host(host) else {
+        return Err(bad_input(anyhow!(
+            "{}: no host {host:?}",
+            run_file.display()
+        )));
+    };
+    let entry = rf.hosts[me as usize].clone();
+    // Dial every other host: the probe is not part of the run's dialling order.
+    let others: Vec<&str> = rf
+        .hosts
+        .iter()
+        .filter(|h| h.name != host)
+        .map(|h| h.endpoint.as_str())
+        .collect();
+    let config = net::zenoh_config_for(&entry.endpoint, &others, entry.tls.as_ref(), rf.lease_ms)
+        .map_err(bad_input)?;
+    let session = net::open(config).map_err(internal)?;
+    Ok((session, rf))
+}
+
+fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> anyhow::Result<u8> {
+    let (tx, rx) = std::sync::mpsc::channel::<Instant>();
+    let _sub = session
+        .declare_subscriber(format!("selfplan/probe/pong/{to}"))
+        .callback(move |_| {
+            let _ = tx.send(Instant::now());
+        })
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let publisher = session
+        .declare_publisher(format!("selfplan/probe/ping/{to}"))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let payload = vec![7u8; size];
+    // Wait until the echo answers at all.
+    let until = Instant::now() + Duration::from_secs(30);
+    loop {
+        publisher
+            .put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        if rx.recv_timeout(Duration::from_millis(200)).is_ok() {
+            break;
+        }
+        if Instant::now() > until {
+            anyhow::bail!("no echo from {to} within 30 s");
+        }
+    }
+    while rx.try_recv().is_ok() {}
+    let mut half_us = Vec::with_capacity(count);
+    for _ in 0..count {
+        let t = Instant::now();
+        publisher
+            .put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        let back = rx
+            .recv_timeout(Duration::from_secs(5))
+            .map_err(|_| anyhow!("an echo from {to} did not come back within 5 s"))?;
+        half_us.push(back.duration_since(t).as_secs_f64() * 1e6 / 2.0);
+    }
+    half_us.sort_by(f64::total_cmp);
+    let q = |p: f64| half_us[((half_us.len() as f64 - 1.0) * p).round() as usize];
+    println!(
+        "{{\"count\": {count}, \"bytes\": {size}, \"p50_us\": {:.1}, \"p99_us\": {:.1}}}",
+        q(0.5),
+        q(0.99)
+    );
+    Ok(0)
+}
+
+fn outsider(
+    connect: &str,
+    tls_dir: Option<&PathBuf>,
+    run: &str,
+    seconds: f64,
+) -> anyhow::Result<u8> {
+    let tls = tls_dir.map(|d| HostTls {
+        ca: d.join("ca.pem"),
+        cert: d.join("cert.pem"),
+        key: d.join("key.pem"),
+    });
+    let endpoint = match (&tls, connect.split_once('/')) {
+        (None, Some((_, addr))) => format!("tcp/{addr}"),
+        _ => connect.to_string(),
+    };
+    let config = net::zenoh_config_for("", &[endpoint.as_str()], tls.as_ref(), 2000)?;
+    let session = net::open(config)?;
+    let heard = Arc::new(AtomicU64::new(0));
+    let h = Arc::clone(&heard);
+    let _sub = session
+        .declare_subscriber("selfplan/**")
+        .callback(move |_| {
+            h.fetch_add(1, Ordering::Relaxed);
+        })
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let until = Instant::now() + Duration::from_secs_f64(seconds);
+    let mut put = 0u64;
+    let mut peers = 0usize;
+    while Instant::now() < until {
+        peers = peers.max(session.info().peers_zid().wait().count());
+        for key in [
+            format!("selfplan/run/{run}/to/a"),
+            format!("selfplan/run/{run}/to/b"),
+            "selfplan/agent/b/start".to_string(),
+        ] {
+            if session.put(key, vec![1u8, 0, 0, 0, 9, 9]).wait().is_ok() {
+                put += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    println!(
+        "{{\"peers\": {peers}, \"heard\": {}, \"put\": {put}}}",
+        heard.load(Ordering::Relaxed)
+    );
+    Ok(0)
+}
