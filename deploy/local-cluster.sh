@@ -8,7 +8,7 @@
 # Each simulated host is its own network namespace, joined to the others by a veth link to a
 # switch namespace (one subnet, 10.231.X.0/24), and each of its processes gets private tmpfs
 # mounts on /dev/shm and /tmp/iceoryx2, so the hosts' iceoryx2 worlds are apart as on separate
-# machines. Host 0 runs the coordinator (`selfplan plan SCENARIO --cluster RUN.toml ...`), the
+# machines (deploy/sim-hosts.sh makes them). Host 0 runs the coordinator (`selfplan plan SCENARIO --cluster RUN.toml ...`), the
 # others `selfplan agent`. The run's TLS material (a CA and a certificate per host) is made
 # fresh with deploy/make-certs.sh. Everything the script made (namespaces, links, files) is
 # removed when it exits, however it exits.
@@ -46,11 +46,10 @@ if [ ! -x "$selfplan" ]; then
     (cd "$root" && cargo build --release --bin selfplan >&2)
 fi
 
-tag="sp$$"
-net="10.231.$(($$ % 250 + 1))"
+tag="lc$(($$ % 1000000))"
 work=$(mktemp -d "/tmp/selfplan-cluster-$tag-XXXX")
-made=()
 agents=()
+made=0
 
 cleanup() {
     local rc=$?
@@ -60,10 +59,7 @@ cleanup() {
     for pid in "${agents[@]}"; do
         wait "$pid" 2>/dev/null || true
     done
-    for ns in "${made[@]}"; do
-        ip netns pids "$ns" 2>/dev/null | xargs -r kill -9 2>/dev/null || true
-        ip netns delete "$ns" 2>/dev/null || true
-    done
+    [ "$made" = 1 ] && "$here/sim-hosts.sh" down "$tag"
     if [ "${KEEP_LOGS:-0}" = 1 ]; then
         echo "$0: logs kept in $work" >&2
     else
@@ -75,22 +71,8 @@ trap cleanup EXIT
 trap 'exit 130' INT
 trap 'exit 143' TERM
 
-# The switch, and one namespace per host linked to it.
-sw="$tag-sw"
-ip netns add "$sw"
-made+=("$sw")
-ip -n "$sw" link add br0 type bridge
-ip -n "$sw" link set br0 up
-for ((k = 0; k < hosts; k++)); do
-    ns="$tag-h$k"
-    ip netns add "$ns"
-    made+=("$ns")
-    ip -n "$ns" link set lo up
-    ip link add "$tag-v$k" netns "$sw" type veth peer name eth0 netns "$ns"
-    ip -n "$sw" link set "$tag-v$k" master br0 up
-    ip -n "$ns" addr add "$net.$((k + 1))/24" dev eth0
-    ip -n "$ns" link set eth0 up
-done
+made=1
+net=$("$here/sim-hosts.sh" up "$tag" "$hosts")
 
 # TLS material and the run file.
 names=()
@@ -114,13 +96,8 @@ run="$work/run.toml"
     done
 } >"$run"
 
-# Runs a command in host K's namespace with its own /dev/shm and /tmp/iceoryx2.
 on_host() {
-    local k=$1
-    shift
-    ip netns exec "$tag-h$k" unshare --mount --propagation private sh -c \
-        'mount -t tmpfs -o mode=1777 tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && mount -t tmpfs -o mode=1777 tmpfs /tmp/iceoryx2 && exec "$@"' \
-        sh "$@"
+    "$here/sim-hosts.sh" run "$tag" "$@"
 }
 
 for ((k = 1; k < hosts; k++)); do

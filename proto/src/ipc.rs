@@ -8,7 +8,8 @@
 //!   logged where it is made;
 //! - buffers are sized from the run's [`Layout`] so that a correct run cannot fill them: an
 //!   island has at most one batch of `batch` plans outstanding, spread over the workers, and a
-//!   worker answers each plan once; migrants may run `MIGRATION_LEAD` migrations ahead.
+//!   worker answers each plan once; migrants may run `MIGRATION_LEAD` migrations ahead (past
+//!   that, or before their island has subscribed, the sending island holds them and retries).
 //!
 //! Service names are `selfplan/<run>/...`; the run name is unique per run, so two runs on one
 //! machine never mix.

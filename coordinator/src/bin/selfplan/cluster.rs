@@ -533,7 +533,10 @@ pub fn run_cluster(
             "async"
         }
         .to_string(),
-        workers: opts.workers,
+        workers: opts
+            .cluster
+            .as_ref()
+            .map_or(opts.workers, |rf| rf.hosts.iter().map(|h| h.workers).sum()),
         run: Some(opts.run.clone()),
         history,
         improvements,

@@ -83,6 +83,9 @@ struct Proc {
     modules: u64,
     /// The plans of the batch being evaluated (index = position in the dispatch).
     batch: Vec<selfplan_proto::Plan>,
+    /// Migrants not yet delivered (their island not subscribed yet, or its buffer full).
+    outgoing: std::collections::VecDeque<(PlanHeader, Vec<u16>)>,
+    waiting_logged: bool,
 }
 
 fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
@@ -161,6 +164,8 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
         lost_islands: Vec::new(),
         batch: Vec::new(),
         modules: 0,
+        outgoing: std::collections::VecDeque::new(),
+        waiting_logged: false,
     };
     let parent = p.spec.parent;
     p.batch = p.island.batch();
@@ -216,6 +221,9 @@ impl Proc {
         }
         self.drain_results()?;
         self.drain_inbox()?;
+        if !self.outgoing.is_empty() {
+            self.send_outgoing();
+        }
         let now = self.now();
         for w in self.dispatch.check_deadlines(now) {
             tracing::warn!(
@@ -446,8 +454,8 @@ impl Proc {
         let migrants: Vec<Member> = self.island.emigrants(self.spec.search.migration.count);
         let of = u16::try_from(migrants.len()).unwrap_or(u16::MAX);
         let run = self.run_id();
-        let mut records = Vec::new();
-        for (&to, (publisher, wake)) in &self.ports.outbox {
+        let destinations: Vec<u32> = self.ports.outbox.keys().copied().collect();
+        for to in destinations {
             for (rank, m) in migrants.iter().enumerate() {
                 let genes: Vec<u16> = m.plan.iter().map(|x| x.get()).collect();
                 let mut header =
@@ -456,36 +464,69 @@ impl Proc {
                 header.to = to;
                 header.rank = rank as u16;
                 header.of = of;
-                let delivered = ipc::send_plan(publisher, header, &genes);
-                let ok = matches!(delivered, Ok(n) if n > 0);
-                if !ok {
-                    // The receiver's buffer is full (it is MIGRATION_LEAD migrations behind) or
-                    // it is gone: the migrant is lost, counted and logged here.
-                    tracing::warn!(
-                        island = self.id,
-                        to,
-                        generation = g,
-                        "migrant not delivered: {delivered:?}"
-                    );
-                }
-                records.push((to, rank, header.plan_hash, m.eval.fitness, genes.len(), ok));
+                self.outgoing.push_back((header, genes));
             }
-            if let Err(e) = wake.notify() {
+        }
+        self.send_outgoing();
+        Ok(())
+    }
+
+    /// Sends the migrants not yet delivered. One that finds no subscriber (its island is still
+    /// starting) or a full buffer (its island is far behind) waits here and goes again at the
+    /// next wake-up; only a destination reported lost makes it undelivered.
+    fn send_outgoing(&mut self) {
+        let mut woken: Vec<u32> = Vec::new();
+        let mut records = Vec::new();
+        for _ in 0..self.outgoing.len() {
+            let Some((header, genes)) = self.outgoing.pop_front() else {
+                break;
+            };
+            let to = header.to;
+            let Some((publisher, _)) = self.ports.outbox.get(&to) else {
+                // Its island was reported lost.
+                records.push((header, genes.len(), false));
+                continue;
+            };
+            match ipc::send_plan(publisher, header, &genes) {
+                Ok(n) if n > 0 => {
+                    records.push((header, genes.len(), true));
+                    if !woken.contains(&to) {
+                        woken.push(to);
+                    }
+                }
+                other => {
+                    if !self.waiting_logged {
+                        tracing::info!(
+                            island = self.id,
+                            to,
+                            generation = header.generation,
+                            "migrant waits for its island to take it: {other:?}"
+                        );
+                        self.waiting_logged = true;
+                    }
+                    self.outgoing.push_back((header, genes));
+                }
+            }
+        }
+        for to in woken {
+            if let Some((_, wake)) = self.ports.outbox.get(&to)
+                && let Err(e) = wake.notify()
+            {
                 tracing::warn!(island = self.id, to, "cannot wake island: {e:?}");
             }
         }
-        for (to, rank, hash, fitness, len, ok) in records {
+        for (h, len, ok) in records {
             if ok {
                 self.counters.sent += 1;
             } else {
                 self.counters.undelivered += 1;
             }
             self.log(serde_json::json!({
-                "event": if ok { "sent" } else { "undelivered" }, "from": self.id, "to": to,
-                "generation": g, "rank": rank, "of": of, "plan_hash": hash, "fitness": fitness, "len": len,
+                "event": if ok { "sent" } else { "undelivered" }, "from": self.id, "to": h.to,
+                "generation": h.generation, "rank": h.rank, "of": h.of, "plan_hash": h.plan_hash,
+                "fitness": h.fitness, "len": len,
             }));
         }
-        Ok(())
     }
 
     fn immigrate(&mut self, g: u64, migrants: Vec<(u32, Member)>) {
