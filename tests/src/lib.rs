@@ -249,3 +249,182 @@ pub fn scenario(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     .expect("write");
     path
 }
+
+/// Simulated hosts on this machine (network namespaces made by `deploy/sim-hosts.sh`), removed
+/// when dropped.
+#[derive(Debug)]
+pub struct SimHosts {
+    tag: String,
+    prefix: String,
+    n: usize,
+}
+
+fn sim_hosts_script() -> PathBuf {
+    root().join("deploy/sim-hosts.sh")
+}
+
+impl SimHosts {
+    /// Makes `n` hosts, or says why it cannot (not root, no namespaces) and returns `None`:
+    /// the caller skips with that reason printed.
+    pub fn new(test: &str, n: usize) -> Option<SimHosts> {
+        if !Command::new("id")
+            .arg("-u")
+            .output()
+            .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        {
+            eprintln!("SKIPPED {test}: simulated hosts need root (network namespaces, mounts)");
+            return None;
+        }
+        // A tag of at most 8 characters, unique to this process and test.
+        let h = test
+            .bytes()
+            .fold(0u32, |a, b| a.wrapping_mul(31).wrapping_add(u32::from(b)));
+        let tag = format!("t{:04x}{:03x}", std::process::id() & 0xffff, h & 0xfff);
+        let out = Command::new("bash")
+            .arg(sim_hosts_script())
+            .args(["up", &tag, &n.to_string()])
+            .output()
+            .expect("run sim-hosts.sh");
+        if !out.status.success() {
+            eprintln!(
+                "SKIPPED {test}: cannot make network namespaces here: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            );
+            let _ = Command::new("bash")
+                .arg(sim_hosts_script())
+                .args(["down", &tag])
+                .status();
+            return None;
+        }
+        let prefix = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        Some(SimHosts { tag, prefix, n })
+    }
+
+    /// Host `k`'s address.
+    pub fn addr(&self, k: usize) -> String {
+        assert!(k < self.n);
+        format!("{}.{}", self.prefix, k + 1)
+    }
+
+    /// `bin args` to run on host `k` (its namespace, its own iceoryx2 world), in `cwd`.
+    pub fn command(&self, k: usize, bin: &Path, args: &[&str], cwd: &Path) -> Command {
+        let mut c = Command::new("bash");
+        c.arg(sim_hosts_script())
+            .args(["run", &self.tag, &k.to_string()])
+            .arg(bin)
+            .args(args)
+            .current_dir(cwd);
+        c
+    }
+
+    /// Starts `bin args` on host `k`; output to `cwd/<log>.out` and `.err`.
+    pub fn start(&self, k: usize, bin: &Path, args: &[&str], cwd: &Path, log: &str) -> Child {
+        let out = std::fs::File::create(cwd.join(format!("{log}.out"))).expect("log file");
+        let err = std::fs::File::create(cwd.join(format!("{log}.err"))).expect("log file");
+        self.command(k, bin, args, cwd)
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .expect("spawn on a simulated host")
+    }
+
+    fn act(&self, what: &str, k: usize) {
+        let ok = Command::new("bash")
+            .arg(sim_hosts_script())
+            .args([what, &self.tag, &k.to_string()])
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "sim-hosts.sh {what} {} {k} failed", self.tag);
+    }
+
+    /// Takes host `k`'s link down (it keeps running, unreachable).
+    pub fn cut(&self, k: usize) {
+        self.act("cut", k);
+    }
+
+    /// Brings host `k`'s link back.
+    pub fn mend(&self, k: usize) {
+        self.act("mend", k);
+    }
+
+    /// Kills every process of host `k`.
+    pub fn kill(&self, k: usize) {
+        self.act("kill", k);
+    }
+
+    /// How many processes run on host `k`.
+    pub fn processes(&self, k: usize) -> usize {
+        Command::new("ip")
+            .args(["netns", "pids", &format!("{}-h{k}", self.tag)])
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).lines().count())
+            .unwrap_or(0)
+    }
+
+    /// The names of the network namespaces this set made that still exist.
+    pub fn namespaces(&self) -> Vec<String> {
+        namespaces_with(&self.tag)
+    }
+
+    pub fn tag(&self) -> &str {
+        &self.tag
+    }
+}
+
+/// Network namespaces whose name starts with `tag-`.
+pub fn namespaces_with(tag: &str) -> Vec<String> {
+    Command::new("ip")
+        .args(["netns", "list"])
+        .output()
+        .map(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .filter_map(|l| l.split_whitespace().next())
+                .filter(|n| n.starts_with(&format!("{tag}-")))
+                .map(str::to_string)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+impl Drop for SimHosts {
+    fn drop(&mut self) {
+        let _ = Command::new("bash")
+            .arg(sim_hosts_script())
+            .args(["down", &self.tag])
+            .status();
+    }
+}
+
+/// One host of a run file.
+#[derive(Debug, Clone)]
+pub struct HostLine {
+    pub name: String,
+    pub endpoint: String,
+    pub islands: u32,
+    pub workers: u32,
+}
+
+/// Makes the run's certificates in `dir/certs` (deploy/make-certs.sh) and writes `dir/run.toml`.
+pub fn run_file(dir: &Path, hosts: &[HostLine], lease_ms: u64, grace_s: f64) -> PathBuf {
+    let names: Vec<&str> = hosts.iter().map(|h| h.name.as_str()).collect();
+    let ok = Command::new("bash")
+        .arg(root().join("deploy/make-certs.sh"))
+        .arg(dir.join("certs"))
+        .args(&names)
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "make-certs.sh failed");
+    let mut text =
+        format!("lease_ms = {lease_ms}\ngrace_s = {grace_s}\n[tls]\nca = \"certs/ca.pem\"\n");
+    for h in hosts {
+        text.push_str(&format!(
+            "[[host]]\nname = \"{}\"\nendpoint = \"{}\"\nislands = {}\nworkers = {}\ncert = \"certs/{}.pem\"\nkey = \"certs/{}.key\"\n",
+            h.name, h.endpoint, h.islands, h.workers, h.name, h.name
+        ));
+    }
+    let path = dir.join("run.toml");
+    std::fs::write(&path, text).expect("write run file");
+    path
+}

@@ -202,12 +202,21 @@ fn outsider(
     };
     let config = net::zenoh_config_for("", &[endpoint.as_str()], tls.as_ref(), 2000)?;
     let session = net::open(config)?;
+    let keys = [
+        format!("selfplan/run/{run}/to/a"),
+        format!("selfplan/run/{run}/to/b"),
+        "selfplan/agent/b/start".to_string(),
+    ];
     let heard = Arc::new(AtomicU64::new(0));
     let h = Arc::clone(&heard);
+    let own = keys.clone();
     let _sub = session
         .declare_subscriber("selfplan/**")
-        .callback(move |_| {
-            h.fetch_add(1, Ordering::Relaxed);
+        .callback(move |s| {
+            // Zenoh also hands a session its own puts: only the others' count.
+            if !own.iter().any(|k| k == s.key_expr().as_str()) {
+                h.fetch_add(1, Ordering::Relaxed);
+            }
         })
         .wait()
         .map_err(|e| anyhow!("{e}"))?;
@@ -216,11 +225,7 @@ fn outsider(
     let mut peers = 0usize;
     while Instant::now() < until {
         peers = peers.max(session.info().peers_zid().wait().count());
-        for key in [
-            format!("selfplan/run/{run}/to/a"),
-            format!("selfplan/run/{run}/to/b"),
-            "selfplan/agent/b/start".to_string(),
-        ] {
+        for key in &keys {
             if session.put(key, vec![1u8, 0, 0, 0, 9, 9]).wait().is_ok() {
                 put += 1;
             }
