@@ -277,19 +277,15 @@ fn serve(
         }
         for ev in inbox.events.try_iter() {
             match ev {
-                NetEvent::HostDown(h) if h == coordinator => {
-                    if coordinator_down.is_none() {
-                        coordinator_down = Some(Instant::now());
-                        eprintln!(
-                            "selfplan agent: the coordinator's host is unreachable; the islands go on, and stop after {} s without it",
-                            grace.as_secs_f64()
-                        );
-                    }
+                NetEvent::HostDown(h) if h == coordinator && coordinator_down.is_none() => {
+                    coordinator_down = Some(Instant::now());
+                    eprintln!(
+                        "selfplan agent: the coordinator's host is unreachable; the islands go on, and stop after {} s without it",
+                        grace.as_secs_f64()
+                    );
                 }
-                NetEvent::HostUp(h) if h == coordinator => {
-                    if coordinator_down.take().is_some() {
-                        eprintln!("selfplan agent: the coordinator's host is reachable again");
-                    }
+                NetEvent::HostUp(h) if h == coordinator && coordinator_down.take().is_some() => {
+                    eprintln!("selfplan agent: the coordinator's host is reachable again");
                 }
                 _ => {}
             }

@@ -350,33 +350,28 @@ pub fn run_cluster(
             }
             for ev in r.events.try_iter() {
                 match ev {
-                    NetEvent::HostDown(h) if h != r.map.coordinator => {
-                        if unreachable[h as usize].is_none() {
-                            unreachable[h as usize] = Some(Instant::now());
-                            display.note(format!(
-                                "host {} is unreachable (its lease expired); {}",
-                                r.map.name(h),
-                                if opts.deterministic {
-                                    format!(
-                                        "the run waits for its migrants, and gives its islands up after {} s",
-                                        grace.as_secs_f64()
-                                    )
-                                } else {
-                                    format!(
-                                        "the others go on; its islands are given up after {} s",
-                                        grace.as_secs_f64()
-                                    )
-                                }
-                            ));
-                        }
+                    NetEvent::HostDown(h)
+                        if h != r.map.coordinator && unreachable[h as usize].is_none() =>
+                    {
+                        unreachable[h as usize] = Some(Instant::now());
+                        let then = if opts.deterministic {
+                            "the run waits for its migrants, and gives its islands up after"
+                        } else {
+                            "the others go on; its islands are given up after"
+                        };
+                        display.note(format!(
+                            "host {} is unreachable (its lease expired); {then} {} s",
+                            r.map.name(h),
+                            grace.as_secs_f64()
+                        ));
                     }
-                    NetEvent::HostUp(h) if h != r.map.coordinator => {
-                        if unreachable[h as usize].take().is_some() {
-                            display.note(format!(
-                                "host {} is reachable again; the run goes on",
-                                r.map.name(h)
-                            ));
-                        }
+                    NetEvent::HostUp(h)
+                        if h != r.map.coordinator && unreachable[h as usize].take().is_some() =>
+                    {
+                        display.note(format!(
+                            "host {} is reachable again; the run goes on",
+                            r.map.name(h)
+                        ));
                     }
                     _ => {}
                 }

@@ -12,7 +12,7 @@ use crate::net;
 use crate::{Failure, bad_input};
 use anyhow::anyhow;
 use selfplan_coordinator::{HostTls, RunFile};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -110,7 +110,7 @@ pub fn probe(args: &ProbeArgs) -> Result<u8, Failure> {
     }
 }
 
-fn join(run_file: &PathBuf, host: &str) -> Result<(zenoh::Session, RunFile), Failure> {
+fn join(run_file: &Path, host: &str) -> Result<(zenoh::Session, RunFile), Failure> {
     let rf = RunFile::load(run_file).map_err(bad_input)?;
     let Some(me) = rf.host(host) else {
         return Err(bad_input(anyhow!(
