@@ -377,6 +377,15 @@ key = "c.key"
     }
 
     #[test]
+    fn the_shipped_three_host_example_is_valid() {
+        let text = include_str!("../../deploy/example/run.toml");
+        let r = RunFile::parse(text, Path::new("/etc/selfplan/run.toml")).expect("valid");
+        assert_eq!(r.hosts.len(), 3);
+        assert_eq!(r.islands(), 40);
+        assert_eq!(r.hosts[2].island_ids(), 24..40);
+    }
+
+    #[test]
     fn plain_tcp_needs_insecure_and_no_certificates() {
         let text = r#"
 insecure = true

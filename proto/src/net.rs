@@ -36,6 +36,12 @@ pub enum Body {
         clean: bool,
         how: String,
     },
+    /// The sending host's sim-workers: restarts so far, slots down, and what happened.
+    Health {
+        workers_restarted: u32,
+        workers_down: u32,
+        note: String,
+    },
     /// The sender of this message has received the receiver's stream up to, not including,
     /// `next`. Not sequenced (its `seq` is ignored): a newer ack supersedes an older one.
     Ack { next: u64 },
@@ -50,6 +56,7 @@ impl Body {
             Body::Report(_) => "report",
             Body::Control(_) => "control",
             Body::Exited { .. } => "exited",
+            Body::Health { .. } => "health",
             Body::Ack { .. } => "ack",
         }
     }
@@ -168,7 +175,7 @@ pub fn decode(bytes: &[u8], run: u64, me: u32, hosts: u32) -> Result<Envelope, N
         }
         Body::Report(r) => inner("report", r.version, r.run)?,
         Body::Control(c) => inner("control", c.version, c.run)?,
-        Body::Exited { .. } | Body::Ack { .. } => {}
+        Body::Exited { .. } | Body::Health { .. } | Body::Ack { .. } => {}
     }
     Ok(e)
 }

@@ -216,8 +216,27 @@ fn two_hosts_give_the_plan_of_one_and_migrants_cross_hosts_exactly_once() {
         &runfile,
         &["--seed", "3", "--log", "log"],
     );
+    // A sim-worker of host b dies: b's agent restarts it and tells the coordinator; the plan is
+    // the same.
+    let log = dir.join("log");
+    assert!(
+        wait_until(LIMIT, || generation(&log, 2) >= 5),
+        "the run did not get going"
+    );
+    let worker = selfplan_e2e::children(agent.id())
+        .into_iter()
+        .find(|(_, cmd)| cmd.contains("worker.spec"))
+        .map(|(pid, _)| pid);
+    let worker = worker.expect("host b's sim-worker");
+    selfplan_e2e::signal(worker, "-KILL");
     finish(agent, coordinator, &dir);
     let p = json(&dir.join("p.json"));
+    assert!(
+        p["faults"]["workers_restarted"].as_u64().unwrap_or(0) >= 1,
+        "host b's worker restart was not reported: {}",
+        p["faults"]
+    );
+    assert!(text(&dir.join("coordinator.err")).contains("host b: sim-worker 0 ended"));
     assert_eq!(
         p["plan"], reference["plan"],
         "2 hosts and 1 gave different plans"
@@ -226,7 +245,6 @@ fn two_hosts_give_the_plan_of_one_and_migrants_cross_hosts_exactly_once() {
     assert_eq!(p["generations"], reference["generations"]);
     assert_eq!(p["islands"], 4);
     assert_eq!(p["verified"], true);
-    let log = dir.join("log");
     // Ring 0->1->2->3->0 with 0, 1 on a and 2, 3 on b: 1->2 and 3->0 cross hosts.
     let (sent, _, _) = migrations(&log, 4);
     for (from, to) in [(1, 2), (3, 0)] {

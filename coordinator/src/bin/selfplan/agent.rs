@@ -259,7 +259,18 @@ fn serve(
         for l in locals {
             match l {
                 Local::Report(r) if r.kind == ReportKind::WorkerReady as u16 => {
+                    let was_down = host.workers_down();
                     host.worker_ready(r.from);
+                    if host.workers_down() < was_down {
+                        net.send(
+                            coordinator,
+                            Body::Health {
+                                workers_restarted: host.restarts,
+                                workers_down: host.workers_down(),
+                                note: format!("sim-worker {} is ready again", r.from),
+                            },
+                        );
+                    }
                 }
                 Local::Report(r) => {
                     finished.insert(r.from);
@@ -269,7 +280,7 @@ fn serve(
                         shutdown = true;
                     }
                 }
-                Local::Exited { .. } => {}
+                Local::Exited { .. } | Local::Health { .. } => {}
             }
         }
         if shutdown {
@@ -301,6 +312,14 @@ fn serve(
                 Role::Worker(w) => {
                     let (_, msg) = host.worker_exited(w, &how)?;
                     eprintln!("selfplan agent: {msg}");
+                    net.send(
+                        coordinator,
+                        Body::Health {
+                            workers_restarted: host.restarts,
+                            workers_down: host.workers_down(),
+                            note: msg,
+                        },
+                    );
                 }
                 Role::Island(i) => {
                     running.remove(&i);

@@ -41,6 +41,13 @@ pub enum Local {
     Report(Report),
     /// Agent: the coordinator's order.
     Control(Control),
+    /// Coordinator: host `host`'s sim-workers.
+    Health {
+        host: u32,
+        workers_restarted: u32,
+        workers_down: u32,
+        note: String,
+    },
     /// Coordinator: an island of host `host` ended.
     Exited {
         host: u32,
@@ -519,6 +526,18 @@ fn inbound(
                             island,
                             clean,
                             how,
+                        });
+                    }
+                    Body::Health {
+                        workers_restarted,
+                        workers_down,
+                        note,
+                    } => {
+                        let _ = local.send(Local::Health {
+                            host: from,
+                            workers_restarted,
+                            workers_down,
+                            note,
                         });
                     }
                     Body::Ack { .. } => {}

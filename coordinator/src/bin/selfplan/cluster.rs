@@ -275,6 +275,8 @@ pub fn run_cluster(
     // Hosts whose liveliness went, and since when.
     let mut unreachable: Vec<Option<Instant>> =
         vec![None; c.remote.as_ref().map_or(0, |r| r.map.hosts() as usize)];
+    // Worker restarts on each other host, as its agent last said.
+    let mut remote_restarts = vec![0u32; unreachable.len()];
     let grace = Duration::from_secs_f64(opts.cluster.as_ref().map_or(0.0, |rf| rf.grace_s));
     loop {
         // Reports and improvements.
@@ -338,14 +340,30 @@ pub fn run_cluster(
         let mut lost_hosts: Vec<u32> = Vec::new();
         if let Some(r) = &c.remote {
             for l in r.bridge.local.try_iter() {
-                if let Local::Exited {
-                    host,
-                    island,
-                    clean,
-                    how,
-                } = l
-                {
-                    ended.push((island, format!("{how} on host {}", r.map.name(host)), clean));
+                match l {
+                    Local::Exited {
+                        host,
+                        island,
+                        clean,
+                        how,
+                    } => {
+                        ended.push((island, format!("{how} on host {}", r.map.name(host)), clean));
+                    }
+                    Local::Health {
+                        host,
+                        workers_restarted,
+                        workers_down,
+                        note,
+                    } => {
+                        if let Some(x) = remote_restarts.get_mut(host as usize) {
+                            *x = workers_restarted;
+                        }
+                        display.note(format!(
+                            "host {}: {note} ({workers_down} sim-worker(s) down)",
+                            r.map.name(host)
+                        ));
+                    }
+                    Local::Report(_) | Local::Control(_) => {}
                 }
             }
             for ev in r.events.try_iter() {
@@ -477,6 +495,7 @@ pub fn run_cluster(
         faults.migrants_accepted += r.migrants_accepted;
         faults.migrants_refused += r.migrants_refused;
     }
+    faults.workers_restarted += remote_restarts.iter().sum::<u32>();
     if let Some(r) = &c.remote {
         faults.network = Some(NetFaults {
             received: r.net.received(),

@@ -262,6 +262,11 @@ impl HostProcs {
         }
     }
 
+    /// Worker slots restarted and not ready yet.
+    pub fn workers_down(&self) -> u32 {
+        u32::try_from(self.down.len()).unwrap_or(u32::MAX)
+    }
+
     pub fn workers_running(&self) -> bool {
         self.procs.iter().any(|p| matches!(p.role, Role::Worker(_)))
     }
