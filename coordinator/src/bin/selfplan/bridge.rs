@@ -408,6 +408,8 @@ fn inbound(
             let dups = stream.duplicates() - before;
             if dups > 0 {
                 net.stats.duplicates.fetch_add(dups, Ordering::Relaxed);
+                // Its sender may have missed our ack: say it again.
+                acked[from as usize] = 0;
             }
             for body in bodies {
                 match body {

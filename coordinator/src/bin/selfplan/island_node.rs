@@ -190,6 +190,14 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Microseconds since the Unix epoch, for the migration log's timestamps (one clock for every
+/// process of a machine, so a sent and an arrived line give the migrant's latency).
+fn unix_micros() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
+}
+
 #[derive(PartialEq, Eq)]
 enum Flow {
     Continue,
@@ -369,8 +377,17 @@ impl Proc {
             let header = *sample.user_header();
             let genes: Vec<u16> = sample.payload().to_vec();
             drop(sample);
-            if let Err(why) = self.arrivals.offer(&header, &genes) {
-                self.refused(&header, &genes, &why);
+            match self.arrivals.offer(&header, &genes) {
+                Ok(()) => {
+                    if self.log.is_some() {
+                        self.log(serde_json::json!({
+                            "event": "arrived", "from": header.island, "to": self.id,
+                            "generation": header.generation, "rank": header.rank,
+                            "plan_hash": header.plan_hash, "t_us": unix_micros(),
+                        }));
+                    }
+                }
+                Err(why) => self.refused(&header, &genes, &why),
             }
         }
         Ok(())
@@ -484,12 +501,12 @@ impl Proc {
             let to = header.to;
             let Some((publisher, _)) = self.ports.outbox.get(&to) else {
                 // Its island was reported lost.
-                records.push((header, genes.len(), false));
+                records.push((header, genes.len(), 0));
                 continue;
             };
             match ipc::send_plan(publisher, header, &genes) {
                 Ok(n) if n > 0 => {
-                    records.push((header, genes.len(), true));
+                    records.push((header, genes.len(), unix_micros()));
                     if !woken.contains(&to) {
                         woken.push(to);
                     }
@@ -515,7 +532,8 @@ impl Proc {
                 tracing::warn!(island = self.id, to, "cannot wake island: {e:?}");
             }
         }
-        for (h, len, ok) in records {
+        for (h, len, t_us) in records {
+            let ok = t_us > 0;
             if ok {
                 self.counters.sent += 1;
             } else {
@@ -524,7 +542,7 @@ impl Proc {
             self.log(serde_json::json!({
                 "event": if ok { "sent" } else { "undelivered" }, "from": self.id, "to": h.to,
                 "generation": h.generation, "rank": h.rank, "of": h.of, "plan_hash": h.plan_hash,
-                "fitness": h.fitness, "len": len,
+                "fitness": h.fitness, "len": len, "t_us": t_us,
             }));
         }
     }

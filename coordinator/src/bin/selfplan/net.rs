@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, channel};
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 use zenoh::Wait as _;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -182,6 +183,30 @@ pub struct NetStats {
 struct Link {
     out: Outbound,
     publisher: Option<zenoh::pubsub::Publisher<'static>>,
+    /// Whether the host's liveliness token is there.
+    up: bool,
+    /// When the stream last made progress (an ack that released something, a put after an
+    /// empty queue, a resend): unacknowledged messages older than [`RESEND_AFTER`] go again.
+    since: Instant,
+}
+
+/// How long a message may wait for its acknowledgement, from a host that is up, before it is
+/// put again (it was lost: put before the receiver's subscription was known here, say).
+const RESEND_AFTER: Duration = Duration::from_secs(1);
+
+impl Link {
+    /// Puts every unacknowledged message again; returns how many.
+    fn resend(&mut self) -> u64 {
+        self.since = Instant::now();
+        let Some(p) = &self.publisher else { return 0 };
+        let mut n = 0u64;
+        for bytes in self.out.unacked() {
+            if p.put(bytes.to_vec()).wait().is_ok() {
+                n += 1;
+            }
+        }
+        n
+    }
 }
 
 /// A host's place on the network during a run.
@@ -193,8 +218,8 @@ pub struct Net {
     pub stats: NetStats,
     /// What the Zenoh callbacks hand over: acks and counters.
     shared: Arc<Shared>,
-    /// Hosts whose tokens came back: what they have not acknowledged goes again.
-    resend: Arc<Mutex<Vec<u32>>>,
+    /// Hosts whose tokens came (true) or went (false), for the next tick.
+    liveness: Arc<Mutex<Vec<(u32, bool)>>>,
     _token: zenoh::liveliness::LivelinessToken,
     _alive: zenoh::pubsub::Subscriber<()>,
     _data: zenoh::pubsub::Subscriber<()>,
@@ -240,6 +265,8 @@ impl Net {
             links.push(Link {
                 out: Outbound::new(map.run_id, me, h, KEEP),
                 publisher,
+                up: false,
+                since: Instant::now(),
             });
         }
         let (env_tx, envelopes) = channel::<Envelope>();
@@ -250,7 +277,7 @@ impl Net {
             .declare_token(token_key.clone())
             .wait()
             .map_err(|e| anyhow!("Zenoh liveliness token {token_key}: {e}"))?;
-        let resend: Arc<Mutex<Vec<u32>>> = Arc::new(Mutex::new(Vec::new()));
+        let liveness: Arc<Mutex<Vec<(u32, bool)>>> = Arc::new(Mutex::new(Vec::new()));
         let shared = Arc::new(Shared {
             acks: Mutex::new(Vec::new()),
             received: AtomicU64::new(0),
@@ -259,7 +286,7 @@ impl Net {
         let alive = {
             let m = Arc::clone(&map);
             let ev_tx = ev_tx.clone();
-            let resend = Arc::clone(&resend);
+            let liveness = Arc::clone(&liveness);
             let prefix = alive_key(&map.run, "");
             session
                 .liveliness()
@@ -275,14 +302,14 @@ impl Net {
                         return;
                     };
                     let h = h as u32;
-                    let ev = match s.kind() {
-                        SampleKind::Put => {
-                            if let Ok(mut r) = resend.lock() {
-                                r.push(h);
-                            }
-                            NetEvent::HostUp(h)
-                        }
-                        SampleKind::Delete => NetEvent::HostDown(h),
+                    let up = s.kind() == SampleKind::Put;
+                    if let Ok(mut l) = liveness.lock() {
+                        l.push((h, up));
+                    }
+                    let ev = if up {
+                        NetEvent::HostUp(h)
+                    } else {
+                        NetEvent::HostDown(h)
                     };
                     let _ = ev_tx.send(ev);
                 })
@@ -323,7 +350,7 @@ impl Net {
             links: Mutex::new(links),
             stats: NetStats::default(),
             shared,
-            resend,
+            liveness,
             _token: token,
             _alive: alive,
             _data: data,
@@ -342,6 +369,9 @@ impl Net {
             return;
         };
         let what = body.name();
+        if link.out.pending() == 0 {
+            link.since = Instant::now();
+        }
         let bytes = link.out.send(body);
         let dropped = link.out.dropped();
         if let Some(p) = &link.publisher {
@@ -362,8 +392,8 @@ impl Net {
         }
     }
 
-    /// Housekeeping, every tick: applies acks, and puts again what returning hosts have not
-    /// acknowledged.
+    /// Housekeeping, every tick: applies acks; puts again what a returning host has not
+    /// acknowledged, and what a host that is up has left unacknowledged for [`RESEND_AFTER`].
     pub fn tick(&self) {
         let acks = self
             .shared
@@ -371,8 +401,8 @@ impl Net {
             .lock()
             .map(|mut a| std::mem::take(&mut *a))
             .unwrap_or_default();
-        let back = self
-            .resend
+        let changes = self
+            .liveness
             .lock()
             .map(|mut r| std::mem::take(&mut *r))
             .unwrap_or_default();
@@ -381,26 +411,38 @@ impl Net {
         };
         for (from, next) in acks {
             if let Some(l) = links.get_mut(from as usize) {
+                let before = l.out.pending();
                 l.out.ack(next);
-            }
-        }
-        for h in back {
-            let Some(l) = links.get(h as usize) else {
-                continue;
-            };
-            let Some(p) = &l.publisher else { continue };
-            let mut n = 0u64;
-            for bytes in l.out.unacked() {
-                if p.put(bytes.to_vec()).wait().is_ok() {
-                    n += 1;
+                if l.out.pending() < before {
+                    l.since = Instant::now();
                 }
             }
-            if n > 0 {
+        }
+        for (h, up) in changes {
+            let Some(l) = links.get_mut(h as usize) else {
+                continue;
+            };
+            l.up = up;
+            if up {
+                let n = l.resend();
+                if n > 0 {
+                    self.stats.resent.fetch_add(n, Ordering::Relaxed);
+                    tracing::info!(
+                        host = h,
+                        resent = n,
+                        "host back: unacknowledged messages put again"
+                    );
+                }
+            }
+        }
+        for (h, l) in links.iter_mut().enumerate() {
+            if l.up && l.out.pending() > 0 && l.since.elapsed() >= RESEND_AFTER {
+                let n = l.resend();
                 self.stats.resent.fetch_add(n, Ordering::Relaxed);
-                tracing::info!(
+                tracing::debug!(
                     host = h,
                     resent = n,
-                    "host back: unacknowledged messages put again"
+                    "unacknowledged for {RESEND_AFTER:?}: put again"
                 );
             }
         }
