@@ -41,14 +41,14 @@ grace_s = 10
 ca = "certs/ca.pem"
 [[host]]
 name = "h0"
-endpoint = "tls/$net.1:7447"
+endpoint = "quic/$net.1:7447"
 islands = 2
 workers = 1
 cert = "certs/h0.pem"
 key = "certs/h0.key"
 [[host]]
 name = "h1"
-endpoint = "tls/$net.2:7447"
+endpoint = "quic/$net.2:7447"
 islands = 2
 workers = 1
 cert = "certs/h1.pem"

@@ -88,7 +88,7 @@ run="$work/run.toml"
     for ((k = 0; k < hosts; k++)); do
         echo "[[host]]"
         echo "name = \"h$k\""
-        echo "endpoint = \"tls/$net.$((k + 1)):7447\""
+        echo "endpoint = \"quic/$net.$((k + 1)):7447\""
         echo "islands = $islands"
         echo "workers = $workers"
         echo "cert = \"certs/h$k.pem\""

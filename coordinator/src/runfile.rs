@@ -11,7 +11,7 @@
 //! ca = "certs/ca.pem"
 //! [[host]]                 # the first host runs the coordinator
 //! name = "ground-0"
-//! endpoint = "tls/10.0.0.1:7447"
+//! endpoint = "quic/10.0.0.1:7447"
 //! islands = 2
 //! workers = 2
 //! cert = "certs/ground-0.pem"
@@ -87,7 +87,7 @@ struct RawHost {
 #[derive(Debug, Clone, PartialEq)]
 pub struct HostEntry {
     pub name: String,
-    /// Where its Zenoh peer listens and the others connect: `tls/ADDR:PORT` (or `tcp/...` when
+    /// Where its Zenoh peer listens and the others connect: `quic/ADDR:PORT` (or `tcp/...` when
     /// the run file says `insecure = true`).
     pub endpoint: String,
     /// Its islands: `first..first + islands`.
@@ -185,7 +185,7 @@ impl RunFile {
                 return Err(bad(&key("name"), &h.name, "a name no other host has"));
             }
             let scheme = h.endpoint.split_once('/').map(|(s, _)| s);
-            let tls_scheme = scheme == Some("tls");
+            let tls_scheme = scheme == Some("quic");
             let ok_scheme = tls_scheme || (raw.insecure && scheme == Some("tcp"));
             let addr_ok = h
                 .endpoint
@@ -197,9 +197,9 @@ impl RunFile {
                     &key("endpoint"),
                     &h.endpoint,
                     if raw.insecure {
-                        "tls/ADDRESS:PORT or tcp/ADDRESS:PORT"
+                        "quic/ADDRESS:PORT or tcp/ADDRESS:PORT"
                     } else {
-                        "tls/ADDRESS:PORT (tcp/ needs insecure = true)"
+                        "quic/ADDRESS:PORT (tcp/ needs insecure = true)"
                     },
                 ));
             }
@@ -233,7 +233,7 @@ impl RunFile {
                         return Err(bad(
                             &key("cert"),
                             &"(missing)",
-                            "cert and key (PEM) for every tls/ host",
+                            "cert and key (PEM) for every quic/ host",
                         ));
                     };
                     Some(HostTls {
@@ -244,7 +244,11 @@ impl RunFile {
                 }
                 Some(_) | None => {
                     if tls_scheme {
-                        return Err(bad("tls", &"(missing)", "a [tls] table for tls/ endpoints"));
+                        return Err(bad(
+                            "tls",
+                            &"(missing)",
+                            "a [tls] table for quic/ endpoints",
+                        ));
                     }
                     None
                 }
@@ -303,21 +307,21 @@ lease_ms = 1500
 ca = "certs/ca.pem"
 [[host]]
 name = "a"
-endpoint = "tls/10.0.0.1:7447"
+endpoint = "quic/10.0.0.1:7447"
 islands = 2
 workers = 2
 cert = "certs/a.pem"
 key = "certs/a.key"
 [[host]]
 name = "b"
-endpoint = "tls/10.0.0.2:7447"
+endpoint = "quic/10.0.0.2:7447"
 islands = 3
 workers = 1
 cert = "/etc/selfplan/b.pem"
 key = "/etc/selfplan/b.key"
 [[host]]
 name = "c"
-endpoint = "tls/10.0.0.3:7447"
+endpoint = "quic/10.0.0.3:7447"
 islands = 0
 workers = 0
 cert = "c.pem"
@@ -347,11 +351,11 @@ key = "c.key"
         let cases = [
             (THREE.replace("lease_ms = 1500", "lease_ms = 5"), "lease_ms"),
             (
-                THREE.replace("tls/10.0.0.2:7447", "tcp/10.0.0.2:7447"),
+                THREE.replace("quic/10.0.0.2:7447", "tcp/10.0.0.2:7447"),
                 "host[1].endpoint",
             ),
             (
-                THREE.replace("tls/10.0.0.2:7447", "tls/10.0.0.2"),
+                THREE.replace("quic/10.0.0.2:7447", "quic/10.0.0.2"),
                 "host[1].endpoint",
             ),
             (

@@ -44,7 +44,7 @@ fn long(max: u64) -> impl Fn(String) -> String {
 fn two_host_run(hosts: &SimHosts, dir: &Path, lease_ms: u64, grace_s: f64) -> PathBuf {
     let line = |k: usize, name: &str| HostLine {
         name: name.into(),
-        endpoint: format!("tls/{}:7447", hosts.addr(k)),
+        endpoint: format!("quic/{}:7447", hosts.addr(k)),
         islands: 2,
         workers: 1,
     };
@@ -313,7 +313,7 @@ fn a_peer_without_the_runs_credentials_cannot_connect() {
         "the agent did not start: {}",
         text(&dir.join("agent.err"))
     );
-    let target = format!("tls/{}:7447", hosts.addr(1));
+    let target = format!("quic/{}:7447", hosts.addr(1));
     // Another CA's certificate, with the right host name in it.
     let ok = std::process::Command::new("bash")
         .arg(root().join("deploy/make-certs.sh"))
@@ -322,46 +322,36 @@ fn a_peer_without_the_runs_credentials_cannot_connect() {
         .output()
         .is_ok_and(|o| o.status.success());
     assert!(ok, "make-certs.sh");
+    // An outsider trusts the run's CA (its certificate is no secret) and presents: nothing;
+    // another CA's certificate with the right host name in it; the run's own (the control).
+    let anonymous = dir.join("anonymous");
+    std::fs::create_dir_all(&anonymous).expect("dir");
+    std::fs::copy(dir.join("certs/ca.pem"), anonymous.join("ca.pem")).expect("copy");
     let forged = identity(&dir, "forged", &dir.join("other"), "b");
+    std::fs::copy(dir.join("certs/ca.pem"), forged.join("ca.pem")).expect("copy");
     let genuine = identity(&dir, "genuine", &dir.join("certs"), "b");
-    let plain = probe(
-        &hosts,
-        2,
-        &dir,
-        &["probe", "outsider", "--connect", &target, "--seconds", "3"],
-    );
-    let other_ca = probe(
-        &hosts,
-        2,
-        &dir,
-        &[
-            "probe",
-            "outsider",
-            "--connect",
-            &target,
-            "--tls-dir",
-            forged.to_str().expect("utf-8"),
-            "--seconds",
-            "3",
-        ],
-    );
+    let try_with = |d: &Path| {
+        probe(
+            &hosts,
+            2,
+            &dir,
+            &[
+                "probe",
+                "outsider",
+                "--connect",
+                &target,
+                "--tls-dir",
+                d.to_str().expect("utf-8"),
+                "--seconds",
+                "3",
+            ],
+        )
+    };
+    let plain = try_with(&anonymous);
+    let other_ca = try_with(&forged);
     // The same probe with the run's own credentials does connect: the refusals above are the
     // credentials', not the probe's.
-    let insider = probe(
-        &hosts,
-        2,
-        &dir,
-        &[
-            "probe",
-            "outsider",
-            "--connect",
-            &target,
-            "--tls-dir",
-            genuine.to_str().expect("utf-8"),
-            "--seconds",
-            "3",
-        ],
-    );
+    let insider = try_with(&genuine);
     assert_eq!(plain["peers"], 0, "a peer without TLS connected: {plain}");
     assert_eq!(plain["heard"], 0);
     assert_eq!(
@@ -441,7 +431,7 @@ fn a_cut_link_holds_a_deterministic_run_which_then_gives_the_uncut_plan() {
             "probe",
             "outsider",
             "--connect",
-            &format!("tls/{}:7447", hosts.addr(0)),
+            &format!("quic/{}:7447", hosts.addr(0)),
             "--tls-dir",
             c_identity.to_str().expect("utf-8"),
             "--run",

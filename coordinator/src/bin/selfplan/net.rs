@@ -87,7 +87,7 @@ pub fn start_key(host: &str) -> String {
 
 /// Zenoh's configuration for host `me` of the run file: peer mode, no scouting, listening on its
 /// endpoint, dialling the hosts before it in the file (one dialler per pair, which redials after a
-/// lost link), the run's lease, and TLS with mutual authentication.
+/// lost link), the run's lease, and QUIC's TLS with mutual authentication.
 pub fn zenoh_config(rf: &RunFile, me: &HostEntry) -> anyhow::Result<zenoh::Config> {
     let connect: Vec<&str> = rf
         .hosts
@@ -95,7 +95,7 @@ pub fn zenoh_config(rf: &RunFile, me: &HostEntry) -> anyhow::Result<zenoh::Confi
         .take_while(|h| h.name != me.name)
         .map(|h| h.endpoint.as_str())
         .collect();
-    zenoh_config_for(&me.endpoint, &connect, me.tls.as_ref(), rf.lease_ms)
+    zenoh_config_for(&me.endpoint, &connect, me.tls.as_ref(), rf.lease_ms, false)
 }
 
 /// The same for any listening endpoint and dial list (the probe uses it too).
@@ -104,6 +104,7 @@ pub fn zenoh_config_for(
     connect: &[&str],
     tls: Option<&selfplan_coordinator::HostTls>,
     lease_ms: u64,
+    identity_optional: bool,
 ) -> anyhow::Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let mut set = |key: &str, value: String| {
@@ -139,6 +140,10 @@ pub fn zenoh_config_for(
             ("connect_private_key", &t.key),
         ] {
             if !path.is_file() {
+                // Only the probe goes without an identity of its own (an outsider).
+                if identity_optional && key != "root_ca_certificate" {
+                    continue;
+                }
                 anyhow::bail!("TLS {key}: {} is not a readable file", path.display());
             }
             set(

@@ -1,7 +1,7 @@
 //! `selfplan probe` (hidden): the network seen from outside a run, for tests and benchmarks.
 //!
 //! - `probe outsider --connect EP [--tls-dir DIR]`: joins as a peer with whatever credentials it
-//!   is given (none, or another CA's), tries for a while to reach the run, puts forged migrants
+//!   is given (no certificate, or another CA's, while trusting the run's CA), tries for a while to reach the run, puts forged migrants
 //!   and orders on every key of the run it can name, and prints what it managed as one JSON line
 //!   (`{"peers": N, "heard": M, "put": K}`); a run that authenticates its hosts shows 0 peers.
 //! - `probe echo RUN.toml --host NAME` answers pings as host NAME (its endpoint and identity).
@@ -30,8 +30,8 @@ enum ProbeKind {
         /// The endpoint to try (a host of the run).
         #[arg(long)]
         connect: String,
-        /// Directory with ca.pem, cert.pem, key.pem to present (another CA's); none: plain TLS
-        /// without a certificate is not possible, so the probe tries plain TCP.
+        /// Directory with the CA to trust (ca.pem) and, optionally, the identity to present
+        /// (cert.pem, key.pem): none, another CA's, or the run's own (a control).
         #[arg(long)]
         tls_dir: Option<PathBuf>,
         /// The run's name, to forge messages on its keys.
@@ -126,8 +126,14 @@ fn join(run_file: &Path, host: &str) -> Result<(zenoh::Session, RunFile), Failur
         .filter(|h| h.name != host)
         .map(|h| h.endpoint.as_str())
         .collect();
-    let config = net::zenoh_config_for(&entry.endpoint, &others, entry.tls.as_ref(), rf.lease_ms)
-        .map_err(bad_input)?;
+    let config = net::zenoh_config_for(
+        &entry.endpoint,
+        &others,
+        entry.tls.as_ref(),
+        rf.lease_ms,
+        false,
+    )
+    .map_err(bad_input)?;
     let session = net::open(config).map_err(internal)?;
     Ok((session, rf))
 }
@@ -196,11 +202,7 @@ fn outsider(
         cert: d.join("cert.pem"),
         key: d.join("key.pem"),
     });
-    let endpoint = match (&tls, connect.split_once('/')) {
-        (None, Some((_, addr))) => format!("tcp/{addr}"),
-        _ => connect.to_string(),
-    };
-    let config = net::zenoh_config_for("", &[endpoint.as_str()], tls.as_ref(), 2000)?;
+    let config = net::zenoh_config_for("", &[connect], tls.as_ref(), 2000, true)?;
     let session = net::open(config)?;
     let keys = [
         format!("selfplan/run/{run}/to/a"),
