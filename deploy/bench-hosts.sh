@@ -20,6 +20,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/.." && pwd)
 repeats=${1:-3}
+modes=${MODES:-deterministic async}
 [ "$(id -u)" -eq 0 ] || { echo "$0: needs root" >&2; exit 2; }
 selfplan=${SELFPLAN:-$root/target/release/selfplan}
 [ -x "$selfplan" ] || (cd "$root" && cargo build --release --bin selfplan)
@@ -56,7 +57,7 @@ key = "certs/h1.key"
 EOF
 on() { "$here/sim-hosts.sh" run "$tag" "$@"; }
 
-echo "## Latency, one hop between hosts (Zenoh, TLS, veth), 420 B, half round trip"
+echo "## Latency, one hop between hosts (Zenoh, QUIC/TLS, veth), 420 B, half round trip"
 on 1 "$selfplan" probe echo "$work/run.toml" --host h1 --seconds 120 >/dev/null 2>&1 &
 pids+=("$!")
 on 0 "$selfplan" probe ping "$work/run.toml" --host h0 --to h1 --count 5000 --size 420
@@ -68,7 +69,7 @@ echo "## Throughput: 4 islands, 2 workers; 1 host against 2 hosts"
 sed 's/max_generations = 2000/max_generations = 1000000/; s/max_evaluations = 320000/max_evaluations = 1000000000/; s/stop_on_goal = true/stop_on_goal = false\nmax_wall_seconds = 30.0/' \
     "$root/scenarios/step-5in.toml" | sed "s#\"../robots/#\"$root/robots/#" >"$work/step.toml"
 rate() { python3 -c "import json,sys; p=json.load(open(sys.argv[1])); print(p['modules_simulated']/p['wall_seconds'])" "$1"; }
-for mode in deterministic async; do
+for mode in $modes; do
     flag=()
     [ "$mode" = async ] && flag=(--async)
     ratios=()
@@ -115,6 +116,6 @@ for d in glob.glob(f"{work}/log-deterministic-*") + glob.glob(f"{work}/log-async
 def q(xs, p):
     xs = sorted(xs)
     return xs[round((len(xs) - 1) * p)]
-for name, xs in (("within a host (iceoryx2)", local), ("between hosts (iceoryx2 + bridge + Zenoh/TLS/veth + bridge + iceoryx2)", remote)):
+for name, xs in (("within a host (iceoryx2)", local), ("between hosts (iceoryx2 + bridge + Zenoh/QUIC/veth + bridge + iceoryx2)", remote)):
     print(f"{name}: {len(xs)} migrants, p50 {q(xs, 0.5)} us, p99 {q(xs, 0.99)} us")
 PY

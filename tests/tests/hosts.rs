@@ -1,5 +1,5 @@
 //! Runs across simulated hosts (network namespaces with their own iceoryx2 worlds, joined by
-//! veth links; `deploy/sim-hosts.sh`), over Zenoh with mutual TLS: migrants cross hosts exactly
+//! veth links; `deploy/sim-hosts.sh`), over Zenoh (QUIC, mutual TLS): migrants cross hosts exactly
 //! once along the topology, one host and two give the same plan, an outsider is refused, a cut
 //! link and a lost host behave as the README says. Needs root; without it (or without network
 //! namespaces) each test says so and skips. Every wait is bounded.

@@ -1,5 +1,5 @@
 //! The Zenoh side of a run across hosts: the session (peer mode, multicast scouting off, explicit
-//! endpoints, TLS with mutual certificates), the key expressions, liveliness, and the streams
+//! endpoints, QUIC with mutual TLS certificates), the key expressions, liveliness, and the streams
 //! between hosts ([`selfplan_proto::net`]'s `Outbound` and `Inbound`: numbered, acknowledged,
 //! put again after a reconnection, handed on once).
 //!
