@@ -23,3 +23,16 @@ pub struct IslandSpec {
     /// The coordinator's process id: the island exits when its parent is no longer this.
     pub parent: u32,
 }
+
+impl IslandSpec {
+    /// What a plan received for this run must satisfy: its run, the reduced inventory, the GA's
+    /// length bounds.
+    pub fn plan_rules(&self) -> selfplan_proto::PlanRules {
+        selfplan_proto::PlanRules::new(
+            self.layout.run_id,
+            self.search.genes.clone(),
+            self.search.ga.min_length,
+            self.search.ga.max_length,
+        )
+    }
+}

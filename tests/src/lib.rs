@@ -238,7 +238,13 @@ pub fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 /// Writes the walk scenario with `edit` applied into `dir`, robot file alongside.
 pub fn scenario(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
-    let sc = std::fs::read_to_string(root().join("scenarios/walk-24in.toml")).expect("scenario");
+    scenario_from(dir, "scenarios/walk-24in.toml", edit)
+}
+
+/// Writes the shipped scenario `base` (relative to the workspace root) with `edit` applied into
+/// `dir/scenario.toml`, the paper robot's file alongside.
+pub fn scenario_from(dir: &Path, base: &str, edit: impl Fn(String) -> String) -> PathBuf {
+    let sc = std::fs::read_to_string(root().join(base)).expect("scenario");
     let robot = std::fs::read_to_string(root().join("robots/paper-robot.toml")).expect("robot");
     std::fs::write(dir.join("robot.toml"), robot).expect("write robot");
     let path = dir.join("scenario.toml");
@@ -405,17 +411,22 @@ pub struct HostLine {
     pub workers: u32,
 }
 
-/// Makes the run's certificates in `dir/certs` (deploy/make-certs.sh) and writes `dir/run.toml`.
-pub fn run_file(dir: &Path, hosts: &[HostLine], lease_ms: u64, grace_s: f64) -> PathBuf {
-    let names: Vec<&str> = hosts.iter().map(|h| h.name.as_str()).collect();
+/// Makes (or adds to) a CA and certificates for `names` in `out` (deploy/make-certs.sh).
+pub fn make_certs(out: &Path, names: &[&str]) {
     let ok = Command::new("bash")
         .arg(root().join("deploy/make-certs.sh"))
-        .arg(dir.join("certs"))
-        .args(&names)
+        .arg(out)
+        .args(names)
         .stdout(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
     assert!(ok, "make-certs.sh failed");
+}
+
+/// Makes the run's certificates in `dir/certs` and writes `dir/run.toml`.
+pub fn run_file(dir: &Path, hosts: &[HostLine], lease_ms: u64, grace_s: f64) -> PathBuf {
+    let names: Vec<&str> = hosts.iter().map(|h| h.name.as_str()).collect();
+    make_certs(&dir.join("certs"), &names);
     let mut text =
         format!("lease_ms = {lease_ms}\ngrace_s = {grace_s}\n[tls]\nca = \"certs/ca.pem\"\n");
     for h in hosts {

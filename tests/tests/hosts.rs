@@ -5,8 +5,8 @@
 //! namespaces) each test says so and skips. Every wait is bounded.
 
 use selfplan_e2e::{
-    HostLine, SimHosts, binary, read_jsonl, root, run, run_file, scratch, serial, wait_for,
-    wait_until,
+    HostLine, Scratch, SimHosts, binary, make_certs, read_jsonl, run, run_file, scenario_from,
+    scratch, serial, wait_for, wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::process::Child;
@@ -16,16 +16,7 @@ const LIMIT: Duration = Duration::from_secs(300);
 
 /// The 5 in step scenario in `dir`, with `edit` applied.
 fn step(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
-    let sc = std::fs::read_to_string(root().join("scenarios/step-5in.toml")).expect("scenario");
-    let robot = std::fs::read_to_string(root().join("robots/paper-robot.toml")).expect("robot");
-    std::fs::write(dir.join("robot.toml"), robot).expect("robot");
-    let path = dir.join("step.toml");
-    std::fs::write(
-        &path,
-        edit(sc.replace("../robots/paper-robot.toml", "robot.toml")),
-    )
-    .expect("write");
-    path
+    scenario_from(dir, "scenarios/step-5in.toml", edit)
 }
 
 /// A run of `max` generations, not stopping at the goal (so it lasts long enough for faults).
@@ -38,6 +29,31 @@ fn long(max: u64) -> impl Fn(String) -> String {
         .replace("max_evaluations = 320000", "max_evaluations = 100000000")
         .replace("stop_on_goal = true", "stop_on_goal = false")
     }
+}
+
+/// A test's simulated hosts with a run of hosts a and b on the first two, its scratch directory
+/// and the islands' log directory in it.
+struct Two {
+    dir: Scratch,
+    hosts: SimHosts,
+    runfile: PathBuf,
+    log: PathBuf,
+}
+
+/// `n` simulated hosts for test `name` (`None`: they cannot be made here, said why), with the
+/// run file of hosts a and b and a log directory.
+fn two_hosts(name: &str, n: usize, lease_ms: u64, grace_s: f64) -> Option<Two> {
+    let dir = scratch(&format!("hosts-{name}"));
+    let hosts = SimHosts::new(name, n)?;
+    let runfile = two_host_run(&hosts, &dir, lease_ms, grace_s);
+    let log = dir.join("log");
+    std::fs::create_dir_all(&log).expect("log dir");
+    Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    })
 }
 
 /// Hosts a and b (2 islands and 1 worker each) of `hosts`, in a run file in `dir`.
@@ -201,14 +217,17 @@ fn assert_each_arrived_once(log: &Path, islands: u32) -> usize {
 #[test]
 fn two_hosts_give_the_plan_of_one_and_migrants_cross_hosts_exactly_once() {
     let _g = serial();
-    let dir = scratch("hosts-same-plan");
-    let Some(hosts) = SimHosts::new("same-plan", 2) else {
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    }) = two_hosts("same-plan", 2, 1000, 30.0)
+    else {
         return;
     };
     let scenario = step(&dir, |s| s);
     let reference = reference(&dir, &scenario, "3", &[]);
-    let runfile = two_host_run(&hosts, &dir, 1000, 30.0);
-    std::fs::create_dir_all(dir.join("log")).expect("log dir");
     let (agent, coordinator) = start_run(
         &hosts,
         &dir,
@@ -218,7 +237,6 @@ fn two_hosts_give_the_plan_of_one_and_migrants_cross_hosts_exactly_once() {
     );
     // A sim-worker of host b dies: b's agent restarts it and tells the coordinator; the plan is
     // the same.
-    let log = dir.join("log");
     assert!(
         wait_until(LIMIT, || generation(&log, 2) >= 5),
         "the run did not get going"
@@ -293,11 +311,15 @@ fn probe(hosts: &SimHosts, k: usize, dir: &Path, args: &[&str]) -> serde_json::V
 #[test]
 fn a_peer_without_the_runs_credentials_cannot_connect() {
     let _g = serial();
-    let dir = scratch("hosts-outsider");
-    let Some(hosts) = SimHosts::new("outsider", 3) else {
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        ..
+    }) = two_hosts("outsider", 3, 1000, 30.0)
+    else {
         return;
     };
-    let runfile = two_host_run(&hosts, &dir, 1000, 30.0);
     let bin = binary("selfplan");
     let rf = runfile.to_str().expect("utf-8");
     let mut agent = hosts.start(
@@ -315,13 +337,7 @@ fn a_peer_without_the_runs_credentials_cannot_connect() {
     );
     let target = format!("quic/{}:7447", hosts.addr(1));
     // Another CA's certificate, with the right host name in it.
-    let ok = std::process::Command::new("bash")
-        .arg(root().join("deploy/make-certs.sh"))
-        .arg(dir.join("other"))
-        .arg("b")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(ok, "make-certs.sh");
+    make_certs(&dir.join("other"), &["b"]);
     // An outsider trusts the run's CA (its certificate is no secret) and presents: nothing;
     // another CA's certificate with the right host name in it; the run's own (the control).
     let anonymous = dir.join("anonymous");
@@ -374,24 +390,20 @@ fn a_peer_without_the_runs_credentials_cannot_connect() {
 #[test]
 fn a_cut_link_holds_a_deterministic_run_which_then_gives_the_uncut_plan() {
     let _g = serial();
-    let dir = scratch("hosts-cut");
-    let Some(hosts) = SimHosts::new("cut", 3) else {
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    }) = two_hosts("cut", 3, 500, 120.0)
+    else {
         return;
     };
     let scenario = step(&dir, long(200));
     let reference = reference(&dir, &scenario, "5", &[]);
-    let runfile = two_host_run(&hosts, &dir, 500, 120.0);
     // An authenticated peer outside the run (its CA signed it) will send garbage.
-    let ok = std::process::Command::new("bash")
-        .arg(root().join("deploy/make-certs.sh"))
-        .arg(dir.join("certs"))
-        .arg("c")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(ok);
+    make_certs(&dir.join("certs"), &["c"]);
     let c_identity = identity(&dir, "c", &dir.join("certs"), "c");
-    std::fs::create_dir_all(dir.join("log")).expect("log dir");
-    let log = dir.join("log");
     let (agent, coordinator) = start_run(
         &hosts,
         &dir,
@@ -465,14 +477,16 @@ fn a_cut_link_holds_a_deterministic_run_which_then_gives_the_uncut_plan() {
 #[test]
 fn a_cut_link_does_not_hold_an_asynchronous_run() {
     let _g = serial();
-    let dir = scratch("hosts-cut-async");
-    let Some(hosts) = SimHosts::new("cutasync", 2) else {
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    }) = two_hosts("cutasync", 2, 500, 120.0)
+    else {
         return;
     };
     let scenario = step(&dir, long(100_000));
-    let runfile = two_host_run(&hosts, &dir, 500, 120.0);
-    std::fs::create_dir_all(dir.join("log")).expect("log dir");
-    let log = dir.join("log");
     let (agent, mut coordinator) = start_run(
         &hosts,
         &dir,
@@ -532,14 +546,16 @@ fn a_cut_link_does_not_hold_an_asynchronous_run() {
 #[test]
 fn a_lost_host_is_reported_and_the_run_finishes_without_it() {
     let _g = serial();
-    let dir = scratch("hosts-lost");
-    let Some(hosts) = SimHosts::new("lost", 2) else {
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    }) = two_hosts("lost", 2, 500, 2.0)
+    else {
         return;
     };
     let scenario = step(&dir, long(150));
-    let runfile = two_host_run(&hosts, &dir, 500, 2.0);
-    std::fs::create_dir_all(dir.join("log")).expect("log dir");
-    let log = dir.join("log");
     let (mut agent, mut coordinator) = start_run(
         &hosts,
         &dir,
@@ -582,14 +598,16 @@ fn a_lost_host_is_reported_and_the_run_finishes_without_it() {
 #[test]
 fn agents_stop_their_processes_when_the_coordinators_host_is_lost() {
     let _g = serial();
-    let dir = scratch("hosts-coordinator-lost");
-    let Some(hosts) = SimHosts::new("coordlost", 2) else {
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    }) = two_hosts("coordlost", 2, 500, 2.0)
+    else {
         return;
     };
     let scenario = step(&dir, long(100_000));
-    let runfile = two_host_run(&hosts, &dir, 500, 2.0);
-    std::fs::create_dir_all(dir.join("log")).expect("log dir");
-    let log = dir.join("log");
     let (mut agent, mut coordinator) = start_run(
         &hosts,
         &dir,

@@ -1,27 +1,21 @@
 //! Ground-station scale on one machine: 64 islands and 32 sim-workers on this (2-core) machine,
 //! without hitting an iceoryx2 limit, giving the in-process plan bit for bit.
 
-use selfplan_e2e::{binary, root, run, scratch, serial};
+use selfplan_e2e::{binary, run, scenario_from, scratch, serial};
 use std::time::Duration;
 
 #[test]
 fn sixty_four_islands_and_thirty_two_workers_run_and_match_in_process() {
     let _g = serial();
     let dir = scratch("scale-64");
-    let sc = std::fs::read_to_string(root().join("scenarios/step-5in.toml")).expect("scenario");
-    let robot = std::fs::read_to_string(root().join("robots/paper-robot.toml")).expect("robot");
-    std::fs::write(dir.join("robot.toml"), robot).expect("robot");
-    std::fs::write(
-        dir.join("step.toml"),
-        sc.replace("../robots/paper-robot.toml", "robot.toml")
-            .replace("max_generations = 2000", "max_generations = 25")
-            .replace("population = 40", "population = 20"),
-    )
-    .expect("scenario");
+    let scenario = scenario_from(&dir, "scenarios/step-5in.toml", |s| {
+        s.replace("max_generations = 2000", "max_generations = 25")
+            .replace("population = 40", "population = 20")
+    });
     let bin = binary("selfplan");
     let common = [
         "plan",
-        "step.toml",
+        scenario.to_str().expect("utf-8"),
         "--islands",
         "64",
         "--seed",

@@ -16,7 +16,6 @@ use crate::{Failure, bad_input};
 use anyhow::anyhow;
 use selfplan_coordinator::RunFile;
 use selfplan_island::IslandSpec;
-use selfplan_proto::PlanRules;
 use selfplan_proto::ipc::{ControlKind, ReportKind};
 use selfplan_proto::net::Body;
 use selfplan_sim::WorkerSpec;
@@ -175,24 +174,7 @@ fn serve(
     let grace = Duration::from_secs_f64(map.grace_s);
     let (net, inbox) = Net::join(session.clone(), map.clone(), me)?;
     let bridge = Bridge::start(
-        BridgeSpec {
-            layout: layout.clone(),
-            map: map.clone(),
-            me,
-            role: bridge::Role::Agent,
-            rules: PlanRules::new(
-                layout.run_id,
-                island.search.genes.clone(),
-                island.search.ga.min_length,
-                island.search.ga.max_length,
-            ),
-            remote_destinations: crate::cluster::remote_destinations(
-                &map,
-                me,
-                &island.search.migration.topology,
-                layout.islands,
-            ),
-        },
+        BridgeSpec::for_host(&island, &map, me, bridge::Role::Agent),
         Arc::clone(&net),
         inbox.envelopes,
     )?;

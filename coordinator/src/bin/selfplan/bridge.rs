@@ -12,6 +12,7 @@
 use crate::net::{HostMap, Net};
 use anyhow::anyhow;
 use iceoryx2::prelude::*;
+use selfplan_island::IslandSpec;
 use selfplan_proto::ipc::{self, Control, ControlKind, Layout, Report, ReportKind, Wake};
 use selfplan_proto::net::{Body, Envelope, Inbound};
 use selfplan_proto::{MessageKind, PlanHeader, PlanRules, check_plan};
@@ -68,6 +69,31 @@ pub struct BridgeSpec {
     pub rules: PlanRules,
     /// Remote islands that some island of this host sends migrants to.
     pub remote_destinations: Vec<u32>,
+}
+
+impl BridgeSpec {
+    /// The bridge of host `me`, for islands of `island`'s spec (its layout is this host's).
+    pub fn for_host(island: &IslandSpec, map: &HostMap, me: u32, role: Role) -> BridgeSpec {
+        let layout = island.layout.clone();
+        let topology = &island.search.migration.topology;
+        // The islands of other hosts that this host's islands send migrants to.
+        let mut remote_destinations: Vec<u32> = map
+            .islands_of(me)
+            .into_iter()
+            .flat_map(|i| topology.neighbours(i, layout.islands))
+            .filter(|&to| map.owner(to) != Some(me))
+            .collect();
+        remote_destinations.sort_unstable();
+        remote_destinations.dedup();
+        BridgeSpec {
+            rules: island.plan_rules(),
+            layout,
+            map: map.clone(),
+            me,
+            role,
+            remote_destinations,
+        }
+    }
 }
 
 /// The two running threads.

@@ -17,7 +17,7 @@ use selfplan_proto::ipc::{
     self, Control, ControlKind, Layout, PlanSubscriber, ReportKind, ReportSubscriber, Wake,
 };
 use selfplan_proto::net::Body;
-use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION, PlanRules};
+use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION};
 use selfplan_sim::WorkerSpec;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -107,22 +107,8 @@ fn start_remote(
     let session = net::open(net::zenoh_config(rf, me)?)?;
     let map = HostMap::new(&layout.run, layout.run_id, rf);
     let (net, inbox) = Net::join(session.clone(), map.clone(), 0)?;
-    let topology = &island_spec.search.migration.topology;
-    let remote_destinations = remote_destinations(&map, 0, topology, layout.islands);
     let bridge = Bridge::start(
-        BridgeSpec {
-            layout: layout.clone(),
-            map: map.clone(),
-            me: 0,
-            role: bridge::Role::Coordinator,
-            rules: PlanRules::new(
-                layout.run_id,
-                island_spec.search.genes.clone(),
-                island_spec.search.ga.min_length,
-                island_spec.search.ga.max_length,
-            ),
-            remote_destinations,
-        },
+        BridgeSpec::for_host(island_spec, &map, 0, bridge::Role::Coordinator),
         Arc::clone(&net),
         inbox.envelopes,
     )?;
@@ -165,24 +151,6 @@ fn start_remote(
         bridge,
         map,
     })
-}
-
-/// The islands of other hosts that host `me`'s islands send migrants to.
-pub(crate) fn remote_destinations(
-    map: &HostMap,
-    me: u32,
-    topology: &selfplan_island::Topology,
-    islands: u32,
-) -> Vec<u32> {
-    let mut out: Vec<u32> = map
-        .islands_of(me)
-        .into_iter()
-        .flat_map(|i| topology.neighbours(i, islands))
-        .filter(|&to| map.owner(to) != Some(me))
-        .collect();
-    out.sort_unstable();
-    out.dedup();
-    out
 }
 
 /// Runs the search on island and sim-worker processes: on this host, or across the hosts of a

@@ -13,7 +13,7 @@ use selfplan_proto::ipc::{
     self, Control, ControlKind, ControlSubscriber, PlanPublisher, PlanSubscriber, Report,
     ReportKind, ReportPublisher, ResultSubscriber, Wake, WakeListener, WakeNotifier,
 };
-use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader, PlanRules};
+use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader};
 use std::collections::BTreeMap;
 use std::io::Write as _;
 use std::process::ExitCode;
@@ -128,12 +128,7 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
     let listener: WakeListener = layout.wake(&node, Wake::Island(id))?.listener()?;
     let ga = spec.search.ga;
     let island = Island::new(id, spec.search.seed, ga, spec.search.genes.clone())?;
-    let rules = PlanRules::new(
-        layout.run_id,
-        spec.search.genes.clone(),
-        ga.min_length,
-        ga.max_length,
-    );
+    let rules = spec.plan_rules();
     let log = match &spec.log_dir {
         Some(dir) => {
             let path = dir.join(format!("island-{id}.jsonl"));
