@@ -1,5 +1,6 @@
 //! selfplan's coordinator library: scenario and robot files (loading, validation), the filter
-//! hierarchy, in-process batch evaluation and the plan files the `selfplan` binary writes.
+//! hierarchy, in-process batch evaluation, the plan files the `selfplan` binary writes, and the
+//! trace of a plan's every checked pose.
 
 pub mod evaluate;
 pub mod filters;
@@ -7,6 +8,7 @@ pub mod pictures;
 pub mod planfile;
 pub mod runfile;
 pub mod scenario;
+pub mod trace;
 pub mod tracker;
 
 pub use evaluate::ThreadedEvaluator;

@@ -6,7 +6,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use selfplan_proto::ModuleId;
-use selfplan_sim::Simulator;
+use selfplan_sim::{Simulator, State};
 use std::path::{Path, PathBuf};
 
 /// A picture could not be drawn or written.
@@ -201,13 +201,18 @@ fn draw_convergence<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The robot at one moment, in the x-z plane: body outline and each leg (hip, knee, foot).
+/// The robot at one moment, in the x-z plane, as the simulator computed it: the body's outline
+/// and each limb's hip, knee and tip from its solved 3D pose.
 #[derive(Clone, Debug)]
 pub struct Frame {
     /// Modules executed so far.
     pub module: usize,
+    /// What the last module was and which limb it moved, for labels.
+    pub label: String,
     pub body: Vec<(f64, f64)>,
     pub legs: Vec<[(f64, f64); 3]>,
+    /// Whether each limb's tip stands on the terrain.
+    pub standing: Vec<bool>,
 }
 
 /// A side view of a plan: terrain, the robot every few modules, where it stopped and why.
@@ -218,51 +223,73 @@ pub struct SideView {
     pub goal_x: f64,
     /// Where the plan stopped (x, z) and the constraint, when it failed.
     pub stop: Option<(f64, f64, String)>,
+    /// The limbs' capsule radius (feet are drawn as circles of it).
+    pub radius: f64,
+}
+
+fn frame_of(sim: &Simulator, module: usize, id: Option<ModuleId>, st: &State) -> Frame {
+    let robot = sim.robot();
+    let b = &robot.body;
+    let (hl, hw, hh) = (b.length / 2.0, b.width / 2.0, b.height / 2.0);
+    let mut corners: Vec<selfplan_sim::geometry::V2> = Vec::with_capacity(8);
+    for sx in [-1.0, 1.0] {
+        for sy in [-1.0, 1.0] {
+            for sz in [-1.0, 1.0] {
+                let p = st.body_pos + st.body_rot * nalgebra::Vector3::new(sx * hl, sy * hw, sz * hh);
+                corners.push(selfplan_sim::geometry::V2::new(p.x, p.z));
+            }
+        }
+    }
+    let mut body: Vec<(f64, f64)> = selfplan_sim::geometry::convex_hull(&mut corners)
+        .iter()
+        .map(|p| (p.x, p.y))
+        .collect();
+    if let Some(&first) = body.first() {
+        body.push(first);
+    }
+    let legs = st
+        .limbs
+        .iter()
+        .map(|l| {
+            let p = &l.pose;
+            [(p.hip.x, p.hip.z), (p.knee.x, p.knee.z), (p.tip.x, p.tip.z)]
+        })
+        .collect();
+    let label = match id {
+        None => "start".to_string(),
+        Some(id) => {
+            let n = id.get();
+            if (100..700).contains(&n) {
+                format!("#{module} {id} limb {}", n / 100)
+            } else {
+                format!("#{module} {id}")
+            }
+        }
+    };
+    Frame {
+        module,
+        label,
+        body,
+        legs,
+        standing: st.limbs.iter().map(|l| l.contact).collect(),
+    }
 }
 
 /// Runs `plan` on `sim`, keeping the robot every `every` modules (and the first and last).
 pub fn side_view_of(sim: &Simulator, plan: &[ModuleId], every: usize) -> SideView {
     let every = every.max(1);
-    let robot = sim.robot().clone();
-    let frame = |module: usize, st: &selfplan_sim::State| -> Frame {
-        let b = &robot.body;
-        let (hl, hh) = (b.length / 2.0, b.height / 2.0);
-        let body = [(-hl, -hh), (hl, -hh), (hl, hh), (-hl, hh), (-hl, -hh)]
-            .iter()
-            .map(|&(x, z)| {
-                let p = st.body_pos + st.body_rot * nalgebra::Vector3::new(x, 0.0, z);
-                (p.x, p.z)
-            })
-            .collect();
-        let legs = robot
-            .limbs
-            .iter()
-            .zip(&st.limbs)
-            .map(|(m, l)| {
-                let hip = st.body_pos
-                    + st.body_rot * nalgebra::Vector3::new(m.mount[0], m.mount[1], m.mount[2]);
-                let (h, t) = ((hip.x, hip.z), (l.tip.x, l.tip.z));
-                [
-                    h,
-                    knee(h, t, robot.limb_model.thigh, robot.limb_model.shank),
-                    t,
-                ]
-            })
-            .collect();
-        Frame { module, body, legs }
-    };
-    let mut frames = vec![frame(0, sim.start())];
-    let mut last: Option<(usize, selfplan_sim::State)> = None;
+    let mut frames = vec![frame_of(sim, 0, None, sim.start())];
+    let mut last: Option<(usize, State)> = None;
     let outcome = sim.run(plan, |i, st| {
         if (i + 1) % every == 0 {
-            frames.push(frame(i + 1, st));
+            frames.push(frame_of(sim, i + 1, plan.get(i).copied(), st));
         }
         last = Some((i + 1, st.clone()));
     });
     if let Some((i, st)) = last
         && frames.last().is_none_or(|f| f.module != i)
     {
-        frames.push(frame(i, &st));
+        frames.push(frame_of(sim, i, plan.get(i - 1).copied(), &st));
     }
     let end = &outcome.state;
     let stop = outcome.evaluation.stop.as_ref().map(|s| {
@@ -291,19 +318,92 @@ pub fn side_view_of(sim: &Simulator, plan: &[ModuleId], every: usize) -> SideVie
         frames,
         goal_x: sim.config().goal_x,
         stop,
+        radius: sim.robot().limb_model.radius,
     }
 }
 
-/// The knee of a two-link leg from hip `h` to foot `t` in the plane, bent upwards.
-fn knee(h: (f64, f64), t: (f64, f64), l1: f64, l2: f64) -> (f64, f64) {
-    let (dx, dz) = (t.0 - h.0, t.1 - h.1);
-    let d = (dx * dx + dz * dz).sqrt().max(1e-9);
-    let a = ((l1 * l1 - l2 * l2 + d * d) / (2.0 * d)).clamp(-l1, l1);
-    let k = (l1 * l1 - a * a).max(0.0).sqrt();
-    let (ux, uz) = (dx / d, dz / d);
-    // The perpendicular with a positive z component.
-    let (nx, nz) = if ux >= 0.0 { (-uz, ux) } else { (uz, -ux) };
-    (h.0 + a * ux + k * nx, h.1 + a * uz + k * nz)
+/// Draws a frame sheet: small multiples of `view`'s frames (a grid, each panel zoomed on the
+/// robot, labelled with its module and the limb that moved), as `stem.svg` and `stem.png`.
+pub fn frame_sheet(stem: &Path, title: &str, view: &SideView) -> Result<Vec<PathBuf>, PictureError> {
+    both(
+        stem,
+        &|backend| on_backend!(backend, root => draw_frame_sheet(&root, title, view)),
+    )
+}
+
+fn draw_frame_sheet<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    view: &SideView,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root.titled(title, ("sans-serif", 20)).map_err(e)?;
+    let n = view.frames.len().max(1);
+    let cols = (n as f64 * 1.6).sqrt().ceil().max(1.0) as usize;
+    let rows = n.div_ceil(cols);
+    let panels = root.split_evenly((rows, cols));
+    for (f, panel) in view.frames.iter().zip(panels.iter()) {
+        let (mut x0, mut x1, mut z0, mut z1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for p in f.body.iter().chain(f.legs.iter().flatten()) {
+            x0 = x0.min(p.0);
+            x1 = x1.max(p.0);
+            z0 = z0.min(p.1);
+            z1 = z1.max(p.1);
+        }
+        let (w, h) = panel.dim_in_pixel();
+        let aspect = f64::from(w.max(1)) / f64::from(h.max(1));
+        let pad = 0.02;
+        let span_x = (x1 - x0 + 2.0 * pad).max((z1 - z0 + 2.0 * pad) * aspect);
+        let span_z = span_x / aspect;
+        let (cx, cz) = (0.5 * (x0 + x1), 0.5 * (z0 + z1));
+        let mut chart = ChartBuilder::on(panel)
+            .caption(&f.label, ("sans-serif", 13))
+            .margin(4)
+            .build_cartesian_2d(
+                (cx - span_x / 2.0)..(cx + span_x / 2.0),
+                (cz - span_z / 2.0)..(cz + span_z / 2.0),
+            )
+            .map_err(e)?;
+        let floor = cz - span_z;
+        let mut ground = view.terrain.clone();
+        if let (Some(first), Some(last)) = (ground.first().copied(), ground.last().copied()) {
+            ground.push((last.0, floor));
+            ground.push((first.0, floor));
+        }
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                ground,
+                RGBColor(190, 160, 120).filled(),
+            )))
+            .map_err(e)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                f.body.clone(),
+                BLUE.stroke_width(2),
+            )))
+            .map_err(e)?;
+        for (leg, &standing) in f.legs.iter().zip(&f.standing) {
+            let c = if standing { BLACK } else { RED };
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    leg.to_vec(),
+                    c.stroke_width(2),
+                )))
+                .map_err(e)?;
+            let px = f64::from(w.max(1)) / span_x;
+            let radius = ((view.radius * px).round() as i32).max(2);
+            chart
+                .draw_series(std::iter::once(Circle::new(leg[2], radius, c.stroke_width(1))))
+                .map_err(e)?;
+        }
+    }
+    Ok(())
 }
 
 /// Draws a [`SideView`] as `stem.svg` and `stem.png`.

@@ -4,7 +4,7 @@
 use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
 use selfplan_proto::{Inventory, Macro, ModuleId, TaskKind};
 use selfplan_sim::{
-    EnergyModel, FitnessWeights, Increments, JointModel, RobotModel, SimConfig, StartPose, Step,
+    EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig, StartPose, Step,
 };
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -34,8 +34,16 @@ pub enum ScenarioError {
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
-    /// Reached when the body's centre is at x >= goal_x, standing stably on its legs (metres).
+    /// Reached when the body's centre is at x >= goal_x, standing stably on its legs (metres),
+    /// with the feet where `feet_past_x` and `feet_on_top_tread` say.
     pub goal_x: f64,
+    /// A line every leg's foot must stand past (metres).
+    #[serde(default)]
+    pub feet_past_x: Option<f64>,
+    /// Whether every leg's foot must stand on the top tread (the last step's), at least its
+    /// radius from the edges; omitted, true when the terrain has steps.
+    #[serde(default)]
+    pub feet_on_top_tread: Option<bool>,
     /// The kinds of task this one needs (task filters keep the modules serving one of them).
     #[serde(default = "default_needs")]
     pub needs: Vec<TaskKind>,
@@ -64,6 +72,10 @@ pub struct SimSpec {
     pub stability_margin: f64,
     pub contact_tolerance: f64,
     pub gravity: f64,
+    /// Least distance between the body and the terrain, metres.
+    pub body_clearance: f64,
+    /// Coefficient of friction at the feet.
+    pub friction: f64,
 }
 
 impl Default for SimSpec {
@@ -73,6 +85,8 @@ impl Default for SimSpec {
             stability_margin: d.stability_margin,
             contact_tolerance: d.contact_tolerance,
             gravity: d.gravity,
+            body_clearance: d.body_clearance,
+            friction: d.friction,
         }
     }
 }
@@ -264,6 +278,12 @@ impl Scenario {
             fitness: file.fitness,
             start: file.start,
             goal_x: file.task.goal_x,
+            feet_goal: FeetGoal {
+                past_x: file.task.feet_past_x,
+                on_top_tread: file.task.feet_on_top_tread.unwrap_or(!steps.is_empty()),
+            },
+            body_clearance: file.sim.body_clearance,
+            friction: file.sim.friction,
             stability_margin: file.sim.stability_margin,
             contact_tolerance: file.sim.contact_tolerance,
             gravity: file.sim.gravity,
@@ -442,6 +462,16 @@ fn validate_scenario(
         return Err(v.err("name", "\"\"", "must not be empty"));
     }
     v.range("task.goal_x", f.task.goal_x, -100.0, 100.0, "m")?;
+    if let Some(x) = f.task.feet_past_x {
+        v.range("task.feet_past_x", x, -100.0, 100.0, "m")?;
+    }
+    if f.task.feet_on_top_tread == Some(true) && steps.is_empty() {
+        return Err(v.err(
+            "task.feet_on_top_tread",
+            true,
+            "needs a terrain with steps ([[terrain.step]])",
+        ));
+    }
     if let Some(y) = f.task.goal_y {
         v.range("task.goal_y", y, -100.0, 100.0, "m")?;
     }
@@ -549,6 +579,8 @@ fn validate_scenario(
         "m",
     )?;
     v.positive("sim.gravity", f.sim.gravity, 100.0, "m/s^2")?;
+    v.range("sim.body_clearance", f.sim.body_clearance, 0.0, 0.5, "m")?;
+    v.range("sim.friction", f.sim.friction, 0.0, 5.0, "")?;
     v.range("ga.tail_mean", f.ga.tail_mean, 0.0, 1.0e4, "modules")?;
     f.ga.validate().map_err(|e| match e {
         selfplan_island::GaError::Param { key, value, reason } => {

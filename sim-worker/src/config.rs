@@ -116,6 +116,17 @@ impl Default for StartPose {
     }
 }
 
+/// Where the feet must stand for the goal to hold (besides the body's line `goal_x`).
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeetGoal {
+    /// Every leg's contact point at x >= this line, metres.
+    pub past_x: Option<f64>,
+    /// Every leg's foot on the top tread (the tread of the last step), at least the foot's
+    /// radius from its edges.
+    pub on_top_tread: bool,
+}
+
 /// Everything the simulator needs besides the robot and the terrain.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimConfig {
@@ -123,8 +134,14 @@ pub struct SimConfig {
     pub energy: EnergyModel,
     pub fitness: FitnessWeights,
     pub start: StartPose,
-    /// The goal: the body's centre at x >= goal_x with every leg standing, stable.
+    /// The goal: the body's centre at x >= goal_x with every leg standing, stable, and the feet
+    /// where `feet_goal` says.
     pub goal_x: f64,
+    pub feet_goal: FeetGoal,
+    /// Least distance between the body and the terrain, metres.
+    pub body_clearance: f64,
+    /// Coefficient of friction at the feet (the cone that contact forces must stay inside).
+    pub friction: f64,
     /// Required distance of the centre of mass inside the support polygon, metres.
     pub stability_margin: f64,
     /// How far a shape may touch into the terrain without counting as interference, metres.
@@ -142,6 +159,9 @@ impl SimConfig {
             fitness: FitnessWeights::default(),
             start: StartPose::default(),
             goal_x,
+            feet_goal: FeetGoal::default(),
+            body_clearance: 0.005,
+            friction: 0.5,
             stability_margin: 0.005,
             contact_tolerance: 0.001,
             gravity: 9.81,

@@ -130,6 +130,19 @@ impl LimbPose {
         ]
     }
 
+    /// How the joint torques depend on a force at `at` (world): torque `j` is `w[j] . F + g[j]`,
+    /// where `g` holds the limb's own segments. Exact for the quasi-static limb (the torques are
+    /// linear in the force).
+    pub fn load_map(&self, model: &LimbModel, at: &V3, gravity: f64) -> ([V3; 3], [f64; 3]) {
+        let g = self.torques(model, &V3::zeros(), gravity);
+        let w = [
+            self.yaw_axis.cross(&(at - self.hip)),
+            self.pitch_axis.cross(&(at - self.hip)),
+            self.pitch_axis.cross(&(at - self.knee)),
+        ];
+        (w, g)
+    }
+
     /// The limb's centre of mass weighted sum (mass times position) and mass.
     pub fn mass_moment(&self, model: &LimbModel) -> (V3, f64) {
         let thigh_mid = (self.hip + self.knee) / 2.0;

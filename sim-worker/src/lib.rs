@@ -5,14 +5,17 @@
 //! [`WorkerSpec`] is what it is built from.
 
 pub mod config;
+pub mod geometry;
 pub mod kinematics;
+pub mod lp;
 pub mod robot;
 pub mod sim;
 pub mod spec;
+pub mod support;
 pub mod terrain;
 
-pub use config::{EnergyModel, FitnessWeights, Increments, SimConfig, StartPose};
+pub use config::{EnergyModel, FeetGoal, FitnessWeights, Increments, SimConfig, StartPose};
 pub use robot::{BodyModel, Equipment, JointModel, LimbModel, LimbMount, LimbRole, RobotModel};
-pub use sim::{Outcome, SimError, Simulator, State, Violation};
+pub use sim::{Figures, Outcome, Phase, Probe, SimError, Simulator, State, Violation};
 pub use spec::WorkerSpec;
-pub use terrain::{Step, Terrain};
+pub use terrain::{Step, Terrain, Tread};

@@ -1,59 +1,150 @@
 //! The quasi-static simulator: executes a plan module by module and stops at the first violated
 //! constraint. Evaluation is a pure function of (robot, terrain, settings, plan).
 //!
+//! Feet are spheres of the limbs' radius r: a standing foot's centre (the limb's tip) is r above
+//! its contact point on a tread, at least r from the tread's edges.
+//!
 //! Module semantics (each a fixed increment from [`Increments`]):
-//! - body translation (001-006): along the world axes turned by the body's yaw; supporting feet
-//!   stay put, raised limbs move with the body.
-//! - body rotation (011-016): about the body's own axes through its centre.
-//! - limb N +-x, +-y (N01-N04): a standing foot steps: it lifts to `swing_clearance` above the
-//!   highest terrain under its path, moves one increment and is lowered to the terrain (the rest
-//!   of the robot must hold it up meanwhile). A raised foot or a manipulator's tip moves at its
-//!   height and must clear the terrain on the way.
-//! - limb N +z (N05): lifts a standing foot off (the others must then support the robot) or
-//!   raises a raised tip. Limb N -z (N06): lowers a raised tip by one increment or until it
-//!   touches the terrain, where a leg's foot stands. On a standing foot it is inapplicable.
-//! - limb N to initial position (N10): the tip goes to its home under the hip (a leg's foot is
-//!   stepped there and placed on the terrain). Already there, it is inapplicable.
+//! - body translation (001-006): along the world axes turned by the body's yaw; body rotation
+//!   (011-016): about the body's own axes through its centre. Supporting feet stay put, raised
+//!   limbs move with the body. The motion is checked at sub-steps.
+//! - limb N +-x, +-y (N01-N04) and to initial position (N10) on a standing foot: a step, in four
+//!   phases, each checked with the same constraints as any pose: **lift** (the foot unloads: the
+//!   other legs alone hold the robot in the pose it had), **swing** (the foot rises to
+//!   `swing_clearance` above the highest terrain under its path, travels, and descends; checked at
+//!   sub-steps no longer than half the limb radius, against terrain, body and the other limbs,
+//!   with the three-legged stance at every sub-step), **place** (the foot touches its target,
+//!   still unloaded; the foothold must be r from the tread's edges) and **end** (all feet load).
+//!   A raised foot or a manipulator's tip moves straight at its height (a swing).
+//! - limb N +z (N05): lifts a standing foot off (lift, then swing up) or raises a raised tip.
+//!   Limb N -z (N06): lowers a raised tip by one increment or until it touches the terrain, where
+//!   a leg's foot is placed and stands. On a standing foot it is inapplicable.
 //! - drive and turn (051-056) move the whole robot on wheels; grasp/release toggle holding an
 //!   object; video on/off, laser scan, recharge, communicate and sleep only spend (or regain)
-//!   energy. Each is inapplicable when the robot lacks what it needs or the state forbids it
-//!   (grasping while holding, ending a video never started).
+//!   energy. Each is inapplicable when the robot lacks what it needs or the state forbids it.
 //!
-//! After each module the checks run in this order, stopping at the first violation:
-//! kinematic limits (the geometry of the rest depends on them), terrain interference, limb
-//! interference, static stability, actuator saturation, power.
+//! Every checked pose runs these checks in order, stopping at the first violation: kinematic
+//! limits, terrain interference (exact distances in f64: limb capsules at least r less the
+//! contact tolerance from the terrain, the body `body_clearance` from it, footholds r from tread
+//! edges), limb interference (limbs against the body and each other), static stability (the
+//! centre of mass `stability_margin` inside the support polygon), actuator saturation (no
+//! distribution of pushing contact forces in the friction cone holds the robot with every joint
+//! within its torque limit, see [`crate::support`]); power is checked at the end of each module.
+//!
+//! Energy: per module `energy.per_module` plus the module's own cost, plus, over each sub-step,
+//! the larger of the joint work (sum of |mean torque x joint travel|) and the work against gravity
+//! (weight times the rise of the centre of mass). Lowering returns nothing.
 
 use crate::config::SimConfig;
+use crate::geometry::{Obb, V2, convex_hull, segment_obb_distance, segment_segment_distance};
 use crate::kinematics::{LimbPose, V3, solve_limb};
 use crate::robot::{JOINT_NAMES, LimbRole, RobotModel};
-use crate::terrain::{Step, Terrain};
-use nalgebra::{Matrix3, UnitQuaternion};
-use parry3d::math::{Pose, Rot3, Vector};
-use parry3d::query::intersection_test;
-use parry3d::shape::{Capsule, Cuboid};
+use crate::support::{Foot, distribute, support_margin};
+use crate::terrain::{Step, Terrain, Tread};
+use nalgebra::UnitQuaternion;
 use selfplan_proto::{Axis, Constraint, Evaluation, Inventory, ModuleId, ModuleKind, Sign, Stop};
+use serde::Serialize;
 
 /// The state of the robot between modules.
 #[derive(Clone, Debug, PartialEq)]
 pub struct State {
     pub body_pos: V3,
     pub body_rot: UnitQuaternion<f64>,
-    /// Tip positions (world) and poses, in the robot's limb order.
+    /// Tips (world) and poses, in the robot's limb order.
     pub limbs: Vec<LimbState>,
     pub holding: bool,
     pub video_on: bool,
     /// Energy spent so far, joules.
     pub energy: f64,
+    /// The whole robot's centre of mass at the last checked pose.
+    pub com: V3,
+    /// The figures of the last checked pose.
+    pub figures: Figures,
 }
 
 /// One limb's tip and whether it stands on the terrain.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LimbState {
+    /// The tip: for a leg, the foot sphere's centre (r above its contact point when standing).
     pub tip: V3,
+    /// Whether the foot stands (and carries load).
     pub contact: bool,
-    /// Where the foot last stood (a leg's progress counts only where it stands).
+    /// Where the foot last stood: its contact point on the terrain.
     pub foothold: V3,
     pub pose: LimbPose,
+    /// Joint torques at the last checked pose, newton metres.
+    pub tau: [f64; 3],
+}
+
+/// The figures of a checked pose, for traces: how far it is from each limit.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Figures {
+    /// Signed distance of the centre of mass inside the support polygon, metres.
+    pub com_margin_m: f64,
+    /// The least vertical contact force of the accepted distribution, newtons.
+    pub min_contact_force_n: f64,
+    /// The largest |torque| / limit over all joints.
+    pub max_torque_ratio: f64,
+    /// Distance between the body and the terrain, metres.
+    pub body_clearance_m: f64,
+}
+
+impl Figures {
+    const UNKNOWN: Figures = Figures {
+        com_margin_m: f64::NAN,
+        min_contact_force_n: f64::NAN,
+        max_torque_ratio: f64::NAN,
+        body_clearance_m: f64::NAN,
+    };
+
+    /// The worse of two poses' figures, figure by figure.
+    fn worst(self, o: Figures) -> Figures {
+        Figures {
+            com_margin_m: self.com_margin_m.min(o.com_margin_m),
+            min_contact_force_n: self.min_contact_force_n.min(o.min_contact_force_n),
+            max_torque_ratio: self.max_torque_ratio.max(o.max_torque_ratio),
+            body_clearance_m: self.body_clearance_m.min(o.body_clearance_m),
+        }
+    }
+}
+
+/// The phase of a module a checked pose belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// A standing foot unloads: the other legs hold the robot.
+    Lift,
+    /// A foot or tip travels.
+    Swing,
+    /// A foot touches its target, still unloaded.
+    Place,
+    /// The module's final pose.
+    End,
+}
+
+impl Phase {
+    /// The name used in traces.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Phase::Lift => "lift",
+            Phase::Swing => "swing",
+            Phase::Place => "place",
+            Phase::End => "end",
+        }
+    }
+}
+
+/// A checked pose reported to an observer: the phase, the pose and its figures. For a swing the
+/// pose is where the travel ends and the figures are the worst over every sub-step.
+#[derive(Clone, Copy, Debug)]
+pub struct Probe<'a> {
+    pub phase: Phase,
+    pub state: &'a State,
+    pub figures: Figures,
+    /// The primitive module this pose belongs to (a macro's constituent).
+    pub module: ModuleId,
+    /// Whether this pose violated a constraint (the last probe of a stopped plan).
+    pub violated: bool,
 }
 
 /// A violated constraint while applying a module.
@@ -87,6 +178,8 @@ pub enum SimError {
     },
     #[error("robot has no legs")]
     NoLegs,
+    #[error("the goal asks for the feet on the top tread, but the terrain has no steps")]
+    NoTopTread,
     #[error(transparent)]
     Macro(selfplan_proto::MacroError),
 }
@@ -95,8 +188,21 @@ pub enum SimError {
 const DENSE_IDS: usize = 1024;
 /// Length of the thigh near the hip that is not tested against the body, in capsule radii.
 const HIP_CLEARANCE_RADII: f64 = 2.5;
-/// Length of a standing shank near the foot that is not tested against the terrain, in radii.
-const FOOT_CLEARANCE_RADII: f64 = 3.0;
+/// Positions closer than this are the same (sums of increments are not exact in binary).
+const POSITION_EPS: f64 = 1e-9;
+
+/// Which parts of the robot moved since the last checked pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Scope {
+    /// Nothing moved; only the support changed (a foot unloads or loads).
+    Support,
+    /// Only this limb moved.
+    Limb(usize),
+    /// The body moved (and with it every limb's posture).
+    All,
+}
+
+type Observer<'o> = dyn FnMut(&Probe) + 'o;
 
 /// A ready simulator for one robot, terrain and settings.
 #[derive(Debug)]
@@ -111,8 +217,11 @@ pub struct Simulator {
     /// Body and feet targets for the distance: the start posture moved to the goal.
     body_target: V3,
     tip_targets: Vec<Option<V3>>,
+    /// The tread every foot must stand on for the goal, when the goal asks for it.
+    goal_tread: Option<Tread>,
     d0: f64,
-    body_shape: Cuboid,
+    /// Largest distance a sub-step may move a tip or a body corner, metres.
+    substep: f64,
 }
 
 impl Simulator {
@@ -127,7 +236,12 @@ impl Simulator {
         if !robot.limbs.iter().any(|l| l.role == LimbRole::Leg) {
             return Err(SimError::NoLegs);
         }
-        let terrain = Terrain::new(steps, cfg.contact_tolerance);
+        let terrain = Terrain::new(steps);
+        let goal_tread = match (cfg.feet_goal.on_top_tread, steps.last()) {
+            (false, _) => None,
+            (true, None) => return Err(SimError::NoTopTread),
+            (true, Some(last)) => Some(terrain.tread_at(last.at)),
+        };
         let mut kinds = vec![None; DENSE_IDS];
         for m in inventory.iter() {
             if let Some(slot) = kinds.get_mut(usize::from(m.id.get())) {
@@ -138,12 +252,7 @@ impl Simulator {
             .macros()
             .map(|m| (m.id, m.modules.clone()))
             .collect();
-        let b = &robot.body;
-        let body_shape = Cuboid::new(Vector::new(
-            (b.length / 2.0) as f32,
-            (b.width / 2.0) as f32,
-            (b.height / 2.0) as f32,
-        ));
+        let substep = robot.limb_model.radius / 2.0;
         let mut sim = Simulator {
             macros,
             start: State {
@@ -153,6 +262,8 @@ impl Simulator {
                 holding: false,
                 video_on: false,
                 energy: 0.0,
+                com: V3::zeros(),
+                figures: Figures::UNKNOWN,
             },
             robot,
             cfg,
@@ -160,8 +271,9 @@ impl Simulator {
             kinds,
             body_target: V3::zeros(),
             tip_targets: Vec::new(),
+            goal_tread,
             d0: 0.0,
-            body_shape,
+            substep,
         };
         let start = sim.start_state()?;
         let dx = sim.cfg.goal_x - start.body_pos.x;
@@ -170,6 +282,13 @@ impl Simulator {
             start.body_pos.y,
             sim.terrain.height_at(sim.cfg.goal_x) + sim.cfg.start.height,
         );
+        let r = sim.robot.limb_model.radius;
+        let least_x = match (sim.goal_tread, sim.cfg.feet_goal.past_x) {
+            (Some(t), Some(x)) => (t.x0 + r).max(x),
+            (Some(t), None) => t.x0 + r,
+            (None, Some(x)) => x,
+            (None, None) => f64::NEG_INFINITY,
+        };
         sim.tip_targets = sim
             .robot
             .limbs
@@ -177,8 +296,8 @@ impl Simulator {
             .zip(&start.limbs)
             .map(|(m, l)| {
                 (m.role == LimbRole::Leg).then(|| {
-                    let x = l.tip.x + dx;
-                    V3::new(x, l.tip.y, sim.terrain.height_at(x))
+                    let x = (l.foothold.x + dx).max(least_x + r);
+                    V3::new(x, l.foothold.y, sim.terrain.height_at(x))
                 })
             })
             .collect();
@@ -189,6 +308,7 @@ impl Simulator {
 
     fn start_state(&self) -> Result<State, SimError> {
         let s = &self.cfg.start;
+        let r = self.robot.limb_model.radius;
         let body_pos = V3::new(s.x, 0.0, self.terrain.height_at(s.x) + s.height);
         let body_rot = UnitQuaternion::from_axis_angle(&V3::y_axis(), s.pitch);
         let limbs = self
@@ -200,13 +320,14 @@ impl Simulator {
                 let mut tip = body_pos + body_rot * hip_home;
                 let contact = m.role == LimbRole::Leg;
                 if contact {
-                    tip.z = self.terrain.height_at(tip.x);
+                    tip.z = self.terrain.height_at(tip.x) + r;
                 }
                 LimbState {
                     tip,
                     contact,
-                    foothold: tip,
+                    foothold: V3::new(tip.x, tip.y, tip.z - r),
                     pose: placeholder_pose(tip),
+                    tau: [0.0; 3],
                 }
             })
             .collect();
@@ -217,13 +338,20 @@ impl Simulator {
             holding: false,
             video_on: false,
             energy: 0.0,
+            com: body_pos,
+            figures: Figures::UNKNOWN,
         };
-        self.check(&mut state, None)
-            .map_err(|v| SimError::BadStart {
-                constraint: v.constraint,
-                detail: v.detail,
-            })?;
-        state.energy = 0.0;
+        let bad = |v: Violation| SimError::BadStart {
+            constraint: v.constraint,
+            detail: v.detail,
+        };
+        for i in 0..state.limbs.len() {
+            if state.limbs[i].contact {
+                self.check_foothold(&state, i).map_err(bad)?;
+            }
+        }
+        self.check(&mut state, Scope::All)
+            .map_err(|(v, _)| bad(v))?;
         Ok(state)
     }
 
@@ -242,6 +370,11 @@ impl Simulator {
         &self.terrain
     }
 
+    /// The tread the goal asks every foot to stand on, if it does.
+    pub fn goal_tread(&self) -> Option<Tread> {
+        self.goal_tread
+    }
+
     /// The state before the first module.
     pub fn start(&self) -> &State {
         &self.start
@@ -249,11 +382,26 @@ impl Simulator {
 
     /// Evaluates a plan: fitness, executed prefix, energy, distance and why it stopped.
     pub fn evaluate(&self, plan: &[ModuleId]) -> Evaluation {
-        self.run(plan, |_, _| {}).evaluation
+        self.run_traced(plan, &mut |_, _| {}).evaluation
     }
 
-    /// Runs a plan, calling `observe(i, state)` after each executed module `i` (0-based).
+    /// Runs a plan, calling `observe(i, state)` after each executed module `i` (0-based; a
+    /// macro's constituents each report with the macro's index).
     pub fn run(&self, plan: &[ModuleId], mut observe: impl FnMut(usize, &State)) -> Outcome {
+        self.run_traced(plan, &mut |i, p: &Probe| {
+            if p.phase == Phase::End && !p.violated {
+                observe(i, p.state);
+            }
+        })
+    }
+
+    /// Runs a plan, reporting every checked phase of every module (and the pose that violated a
+    /// constraint, last) as `observe(gene index, probe)`.
+    pub fn run_traced(
+        &self,
+        plan: &[ModuleId],
+        observe: &mut dyn FnMut(usize, &Probe),
+    ) -> Outcome {
         let mut state = self.start.clone();
         let mut executed = 0u32;
         let mut stop = None;
@@ -268,10 +416,9 @@ impl Simulator {
                     None => (&one[..], false),
                 };
                 for (k, &part) in parts.iter().enumerate() {
-                    match self.apply(&state, part) {
+                    match self.apply_observed(&state, part, &mut |p| observe(i, p)) {
                         Ok(next) => {
                             state = next;
-                            observe(i, &state);
                             if self.reached(&state) {
                                 executed += 1;
                                 reached = true;
@@ -318,16 +465,33 @@ impl Simulator {
         }
     }
 
-    /// Whether the goal holds: the body's centre at x >= goal_x with every leg standing (the
-    /// checks have established stability).
+    /// Whether the goal holds: every leg stands, the body's centre is at x >= goal_x, and every
+    /// foot is where the feet goal asks (past its line, on the top tread at least its radius
+    /// from the edges); positions compare within 1e-9 m. The checks have established stability.
     pub fn reached(&self, state: &State) -> bool {
-        state.body_pos.x >= self.cfg.goal_x
-            && self
-                .robot
-                .limbs
-                .iter()
-                .zip(&state.limbs)
-                .all(|(m, l)| m.role != LimbRole::Leg || l.contact)
+        let r = self.robot.limb_model.radius;
+        if state.body_pos.x < self.cfg.goal_x - POSITION_EPS {
+            return false;
+        }
+        self.robot
+            .limbs
+            .iter()
+            .zip(&state.limbs)
+            .filter(|(m, _)| m.role == LimbRole::Leg)
+            .all(|(_, l)| {
+                let p = l.foothold;
+                l.contact
+                    && self
+                        .cfg
+                        .feet_goal
+                        .past_x
+                        .is_none_or(|x| p.x >= x - POSITION_EPS)
+                    && self.goal_tread.is_none_or(|t| {
+                        (p.z - t.z).abs() <= POSITION_EPS
+                            && p.x >= t.x0 + r - POSITION_EPS
+                            && p.x <= t.x1 - r + POSITION_EPS
+                    })
+            })
     }
 
     /// The robot's distance to the goal: a blend (`feet_share`) of the body centre's distance to
@@ -360,23 +524,57 @@ impl Simulator {
 
     /// Applies one module to `state`, returning the checked next state.
     pub fn apply(&self, state: &State, id: ModuleId) -> Result<State, Violation> {
+        self.apply_observed(state, id, &mut |_| {})
+    }
+
+    /// Applies one module, reporting each checked phase (and a violating pose) to `observe`.
+    pub fn apply_observed(
+        &self,
+        state: &State,
+        id: ModuleId,
+        observe: &mut Observer<'_>,
+    ) -> Result<State, Violation> {
+        let mut ctx = Ctx { id, observe };
+        let result = self.apply_inner(state, &mut ctx);
+        if let Err((_, pose)) = &result {
+            let (st, figures) = match pose {
+                Some((st, f)) => (st, *f),
+                None => (state, state.figures),
+            };
+            (ctx.observe)(&Probe {
+                phase: Phase::End,
+                state: st,
+                figures,
+                module: id,
+                violated: true,
+            });
+        }
+        result.map_err(|(v, _)| v)
+    }
+
+    fn apply_inner(&self, state: &State, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
+        let id = ctx.id;
         let kind = self.kind_of(id).ok_or_else(|| {
-            violation(
-                Constraint::Inapplicable,
-                format!("module {id} is not in the inventory"),
+            (
+                violation(
+                    Constraint::Inapplicable,
+                    format!("module {id} is not in the inventory"),
+                ),
+                None,
             )
         })?;
         let inc = &self.cfg.increments;
         let en = &self.cfg.energy;
         let mut next = state.clone();
-        let mut extra = en.per_module;
+        next.energy += en.per_module;
+        let plain = |v: Violation| (v, None);
         match kind {
             ModuleKind::BodyTranslate { axis, sign } => {
                 let mut d = V3::zeros();
                 d[axis.index()] = sign.factor() * inc.body_translation;
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw) * d;
-                self.move_body(&mut next, delta, UnitQuaternion::identity());
+                next = self.move_body(next, delta, V3::z_axis(), 0.0)?;
             }
             ModuleKind::BodyRotate { axis, sign } => {
                 let ax = match axis {
@@ -384,93 +582,103 @@ impl Simulator {
                     Axis::Y => V3::y_axis(),
                     Axis::Z => V3::z_axis(),
                 };
-                let r = UnitQuaternion::from_axis_angle(&ax, sign.factor() * inc.body_rotation);
-                self.move_body(&mut next, V3::zeros(), r);
+                next = self.move_body(
+                    next,
+                    V3::zeros(),
+                    ax,
+                    sign.factor() * inc.body_rotation,
+                )?;
             }
             ModuleKind::LimbTranslate { limb, axis, sign } => {
-                let i = self.limb(limb)?;
+                let i = self.limb(limb).map_err(plain)?;
                 let mut d = V3::zeros();
                 d[axis.index()] = sign.factor() * inc.limb_translation;
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw) * d;
                 let leg = self.robot.limbs[i].role == LimbRole::Leg;
                 let tip = state.limbs[i].tip;
+                let r = self.robot.limb_model.radius;
                 match (axis, sign, state.limbs[i].contact) {
                     (Axis::Z, Sign::Neg, true) => {
-                        return Err(violation(
+                        return Err(plain(violation(
                             Constraint::Inapplicable,
                             format!("limb {limb} -z: the foot already stands on the terrain"),
-                        ));
+                        )));
                     }
                     (Axis::Z, _, true) => {
-                        next.limbs[i].tip = tip + delta;
-                        next.limbs[i].contact = false;
-                        extra += self.lift_work(delta.z);
+                        next = self.lift_off(next, i, ctx)?;
+                        next = self.travel(next, i, &[tip + delta], ctx)?;
                     }
                     (Axis::Z, Sign::Neg, false) => {
-                        let ground = self.terrain.height_at(tip.x);
+                        let ground = self.terrain.height_at(tip.x) + r;
                         let z = (tip.z + delta.z).max(ground);
-                        next.limbs[i].tip.z = z;
-                        next.limbs[i].contact = leg && z <= ground;
-                        if next.limbs[i].contact {
-                            next.limbs[i].foothold = next.limbs[i].tip;
+                        let to = V3::new(tip.x, tip.y, z);
+                        let touches = leg && z <= ground;
+                        next = self.travel(next, i, &[to], ctx)?;
+                        if touches {
+                            next = self.touch_down(next, i, ctx)?;
                         }
                     }
-                    (Axis::Z, Sign::Pos, false) => {
-                        next.limbs[i].tip = tip + delta;
-                        extra += self.lift_work(delta.z);
+                    (Axis::Z, Sign::Pos, false) | (_, _, false) => {
+                        next = self.travel(next, i, &[tip + delta], ctx)?;
                     }
                     (_, _, true) => {
-                        extra += self.step_foot(state, &mut next, i, tip + delta)?;
-                    }
-                    (_, _, false) => {
-                        let to = tip + delta;
-                        self.clear_path(limb, &tip, &to)?;
-                        next.limbs[i].tip = to;
+                        next = self.step_foot(next, i, tip + delta, ctx)?;
                     }
                 }
             }
             ModuleKind::LimbHome { limb } => {
-                let i = self.limb(limb)?;
+                let i = self.limb(limb).map_err(plain)?;
                 let m = &self.robot.limbs[i];
                 let mut home =
                     state.body_pos + state.body_rot * (V3::from(m.mount) + V3::from(m.home));
                 let tip = state.limbs[i].tip;
                 if m.role == LimbRole::Leg {
-                    home.z = self.terrain.height_at(home.x);
                     let planar = ((home.x - tip.x).powi(2) + (home.y - tip.y).powi(2)).sqrt();
                     if planar < 1e-3 && state.limbs[i].contact {
-                        return Err(violation(
+                        return Err(plain(violation(
                             Constraint::Inapplicable,
                             format!("limb {limb} is already at its initial position"),
-                        ));
+                        )));
                     }
-                    extra += self.step_foot(state, &mut next, i, home)?;
+                    if state.limbs[i].contact {
+                        next = self.step_foot(next, i, home, ctx)?;
+                    } else {
+                        // A raised foot goes over its home, then down to the terrain.
+                        home.z = self.terrain.height_at(home.x) + self.robot.limb_model.radius;
+                        let above = V3::new(home.x, home.y, tip.z.max(home.z));
+                        next = self.travel(next, i, &[above, home], ctx)?;
+                        next = self.touch_down(next, i, ctx)?;
+                    }
                 } else {
                     if (home - tip).norm() < 1e-3 {
-                        return Err(violation(
+                        return Err(plain(violation(
                             Constraint::Inapplicable,
                             format!("limb {limb} is already at its initial position"),
-                        ));
+                        )));
                     }
-                    self.clear_path(limb, &tip, &home)?;
-                    next.limbs[i].tip = home;
+                    next = self.travel(next, i, &[home], ctx)?;
                 }
             }
             ModuleKind::Drive { sign } => {
-                self.need(self.robot.equipment.wheels, "wheels")?;
+                self.need(self.robot.equipment.wheels, "wheels")
+                    .map_err(plain)?;
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
                     * V3::new(sign.factor() * inc.drive, 0.0, 0.0);
                 self.move_whole(&mut next, delta, UnitQuaternion::identity());
+                self.checked(&mut next, Scope::All, state)?;
             }
             ModuleKind::Turn { sign } => {
-                self.need(self.robot.equipment.wheels, "wheels")?;
+                self.need(self.robot.equipment.wheels, "wheels")
+                    .map_err(plain)?;
                 let r = UnitQuaternion::from_axis_angle(&V3::z_axis(), sign.factor() * inc.turn);
                 self.move_whole(&mut next, V3::zeros(), r);
+                self.checked(&mut next, Scope::All, state)?;
             }
             ModuleKind::Grasp | ModuleKind::Release => {
-                self.need(self.robot.equipment.gripper, "a gripper")?;
+                self.need(self.robot.equipment.gripper, "a gripper")
+                    .map_err(plain)?;
                 let grasp = kind == ModuleKind::Grasp;
                 if grasp == state.holding {
                     let what = if grasp {
@@ -478,10 +686,10 @@ impl Simulator {
                     } else {
                         "holds nothing"
                     };
-                    return Err(violation(
+                    return Err(plain(violation(
                         Constraint::Inapplicable,
                         format!("the gripper {what}"),
-                    ));
+                    )));
                 }
                 next.holding = grasp;
             }
@@ -489,7 +697,8 @@ impl Simulator {
                 self.need(
                     self.robot.equipment.camera && self.robot.equipment.radio,
                     "a camera and a radio",
-                )?;
+                )
+                .map_err(plain)?;
                 let start = kind == ModuleKind::TransmitVideo;
                 if start == state.video_on {
                     let what = if start {
@@ -497,30 +706,50 @@ impl Simulator {
                     } else {
                         "not transmitting"
                     };
-                    return Err(violation(
+                    return Err(plain(violation(
                         Constraint::Inapplicable,
                         format!("video is {what}"),
-                    ));
+                    )));
                 }
                 next.video_on = start;
-                extra += en.video;
+                next.energy += en.video;
             }
             ModuleKind::LaserScan => {
-                self.need(self.robot.equipment.laser, "a laser")?;
-                extra += en.laser_scan;
+                self.need(self.robot.equipment.laser, "a laser")
+                    .map_err(plain)?;
+                next.energy += en.laser_scan;
             }
             ModuleKind::Recharge => {
-                self.need(self.robot.equipment.solar_arrays, "solar arrays")?;
-                extra -= en.recharge.min(state.energy + extra);
+                self.need(self.robot.equipment.solar_arrays, "solar arrays")
+                    .map_err(plain)?;
+                next.energy -= en.recharge.min(next.energy);
             }
             ModuleKind::Communicate => {
-                self.need(self.robot.equipment.radio, "a radio")?;
-                extra += en.communicate;
+                self.need(self.robot.equipment.radio, "a radio")
+                    .map_err(plain)?;
+                next.energy += en.communicate;
             }
-            ModuleKind::Sleep => extra += en.sleep,
+            ModuleKind::Sleep => next.energy += en.sleep,
         }
-        next.energy += extra;
-        self.check(&mut next, Some(state))?;
+        // Power, at the end of the module.
+        if next.energy > self.cfg.energy.budget {
+            let v = violation(
+                Constraint::Power,
+                format!(
+                    "energy {:.2} J beyond the budget {:.2} J",
+                    next.energy, self.cfg.energy.budget
+                ),
+            );
+            let f = next.figures;
+            return Err((v, Some((next, f))));
+        }
+        (ctx.observe)(&Probe {
+            phase: Phase::End,
+            state: &next,
+            figures: next.figures,
+            module: id,
+            violated: false,
+        });
         Ok(next)
     }
 
@@ -544,24 +773,212 @@ impl Simulator {
         })
     }
 
-    fn lift_work(&self, dz: f64) -> f64 {
-        self.robot.limb_model.mass() * self.cfg.gravity * dz.max(0.0)
+    /// Checks `next` (which moved by `scope` from `prev`) and adds the work of the motion.
+    fn checked(&self, next: &mut State, scope: Scope, prev: &State) -> Result<(), Failed> {
+        match self.check(next, scope) {
+            Ok(()) => {
+                next.energy += self.work(prev, next);
+                Ok(())
+            }
+            Err((v, f)) => {
+                let st = next.clone();
+                Err((v, Some((st, f))))
+            }
+        }
     }
 
-    /// Moves the body; standing feet stay, other tips keep their place relative to the body.
-    fn move_body(&self, next: &mut State, delta: V3, rot: UnitQuaternion<f64>) {
-        let old_pos = next.body_pos;
-        let old_rot = next.body_rot;
-        next.body_pos = old_pos + delta;
-        next.body_rot = old_rot * rot;
-        for l in next.limbs.iter_mut().filter(|l| !l.contact) {
-            let local = old_rot.inverse() * (l.tip - old_pos);
-            l.tip = next.body_pos + next.body_rot * local;
+    /// Moves the body by `delta` and turns it by `angle` about its own `axis`, in sub-steps;
+    /// standing feet stay, other tips keep their place relative to the body.
+    fn move_body(
+        &self,
+        from: State,
+        delta: V3,
+        axis: nalgebra::Unit<V3>,
+        angle: f64,
+    ) -> Result<State, Failed> {
+        let b = &self.robot.body;
+        let reach = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
+        let far_tip = from
+            .limbs
+            .iter()
+            .filter(|l| !l.contact)
+            .map(|l| (l.tip - from.body_pos).norm())
+            .fold(reach, f64::max);
+        let travel = delta.norm() + angle.abs() * far_tip;
+        let n = self.substeps(travel);
+        let mut prev = from.clone();
+        for k in 1..=n {
+            let s = k as f64 / n as f64;
+            let rot = from.body_rot * UnitQuaternion::from_axis_angle(&axis, angle * s);
+            let pos = from.body_pos + delta * s;
+            let mut next = prev.clone();
+            next.body_pos = pos;
+            next.body_rot = rot;
+            for (l, l0) in next.limbs.iter_mut().zip(&from.limbs) {
+                if !l0.contact {
+                    let local = from.body_rot.inverse() * (l0.tip - from.body_pos);
+                    l.tip = pos + rot * local;
+                }
+            }
+            self.checked(&mut next, Scope::All, &prev).map_err(|(v, p)| {
+                let v = if n > 1 && k < n {
+                    Violation {
+                        detail: format!("{} (at {k}/{n} of the motion)", v.detail),
+                        ..v
+                    }
+                } else {
+                    v
+                };
+                (v, p)
+            })?;
+            prev = next;
         }
+        Ok(prev)
+    }
+
+    /// A standing foot unloads: the other legs hold the robot in the pose it had.
+    fn lift_off(&self, from: State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
+        let mut next = from;
+        next.limbs[i].contact = false;
+        let limb = self.robot.limbs[i].id;
+        self.check(&mut next, Scope::Support).map_err(|(v, f)| {
+            let v = Violation {
+                detail: format!("lifting limb {limb}: {}", v.detail),
+                ..v
+            };
+            (v, Some((next.clone(), f)))
+        })?;
+        (ctx.observe)(&Probe {
+            phase: Phase::Lift,
+            state: &next,
+            figures: next.figures,
+            module: ctx.id,
+            violated: false,
+        });
+        Ok(next)
+    }
+
+    /// Limb `i`'s tip travels through `waypoints` in straight lines, checked at sub-steps; reports
+    /// one swing probe with the worst figures.
+    fn travel(
+        &self,
+        from: State,
+        i: usize,
+        waypoints: &[V3],
+        ctx: &mut Ctx<'_, '_>,
+    ) -> Result<State, Failed> {
+        let limb = self.robot.limbs[i].id;
+        let mut prev = from;
+        let mut worst: Option<Figures> = None;
+        for &to in waypoints {
+            let a = prev.limbs[i].tip;
+            let n = self.substeps((to - a).norm());
+            for k in 1..=n {
+                let mut next = prev.clone();
+                next.limbs[i].tip = if k == n {
+                    to
+                } else {
+                    a + (to - a) * (k as f64 / n as f64)
+                };
+                self.checked(&mut next, Scope::Limb(i), &prev)
+                    .map_err(|(v, p)| {
+                        let v = Violation {
+                            detail: format!("while limb {limb} swings: {}", v.detail),
+                            ..v
+                        };
+                        (v, p)
+                    })?;
+                worst = Some(worst.map_or(next.figures, |w| w.worst(next.figures)));
+                prev = next;
+            }
+        }
+        if let Some(figures) = worst {
+            (ctx.observe)(&Probe {
+                phase: Phase::Swing,
+                state: &prev,
+                figures,
+                module: ctx.id,
+                violated: false,
+            });
+        }
+        Ok(prev)
+    }
+
+    /// A raised foot at the terrain (its sphere resting on a tread) is placed: the foothold must be
+    /// its radius from the tread's edges; then it loads.
+    fn touch_down(&self, from: State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
+        self.check_foothold(&from, i)
+            .map_err(|v| (v, Some((from.clone(), from.figures))))?;
+        (ctx.observe)(&Probe {
+            phase: Phase::Place,
+            state: &from,
+            figures: from.figures,
+            module: ctx.id,
+            violated: false,
+        });
+        let r = self.robot.limb_model.radius;
+        let mut next = from;
+        let tip = next.limbs[i].tip;
+        next.limbs[i].contact = true;
+        next.limbs[i].foothold = V3::new(tip.x, tip.y, tip.z - r);
+        self.check(&mut next, Scope::Support)
+            .map_err(|(v, f)| (v, Some((next.clone(), f))))?;
+        Ok(next)
+    }
+
+    /// Whether standing foot (or foot about to stand) `i` is at least its radius from every
+    /// change of level.
+    fn check_foothold(&self, st: &State, i: usize) -> Result<(), Violation> {
+        let r = self.robot.limb_model.radius;
+        let x = st.limbs[i].tip.x;
+        if let Some(edge) = self.terrain.nearest_edge(x)
+            && (x - edge).abs() < r - POSITION_EPS
+        {
+            return Err(violation(
+                Constraint::TerrainInterference,
+                format!(
+                    "limb {} foot {:.4} m from the tread's edge at x = {edge:.4} m, needs its radius {r:.4} m",
+                    self.robot.limbs[i].id,
+                    (x - edge).abs()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// A standing foot steps to `to` (x, y; z becomes the terrain's): lift, swing over the
+    /// highest terrain under its path, place, load.
+    fn step_foot(
+        &self,
+        from: State,
+        i: usize,
+        to: V3,
+        ctx: &mut Ctx<'_, '_>,
+    ) -> Result<State, Failed> {
+        let r = self.robot.limb_model.radius;
+        let a = from.limbs[i].tip;
+        let ground = self.terrain.height_at(to.x) + r;
+        let apex = (self.terrain.max_height(a.x.min(to.x) - r, a.x.max(to.x) + r)
+            + self.cfg.increments.swing_clearance
+            + r)
+            .max(a.z);
+        let next = self.lift_off(from, i, ctx)?;
+        let next = self.travel(
+            next,
+            i,
+            &[
+                V3::new(a.x, a.y, apex),
+                V3::new(to.x, to.y, apex),
+                V3::new(to.x, to.y, ground),
+            ],
+            ctx,
+        )?;
+        self.touch_down(next, i, ctx)
     }
 
     /// Moves the whole robot (wheels): every tip moves with the body, feet follow the terrain.
     fn move_whole(&self, next: &mut State, delta: V3, rot: UnitQuaternion<f64>) {
+        let r = self.robot.limb_model.radius;
         let old_pos = next.body_pos;
         let old_rot = next.body_rot;
         next.body_pos = old_pos + delta;
@@ -570,124 +987,105 @@ impl Simulator {
             let rel = l.tip - old_pos;
             l.tip = next.body_pos + rot * rel;
             if l.contact {
-                l.tip.z = self.terrain.height_at(l.tip.x);
-                l.foothold = l.tip;
+                l.tip.z = self.terrain.height_at(l.tip.x) + r;
+                l.foothold = V3::new(l.tip.x, l.tip.y, l.tip.z - r);
             }
         }
     }
 
-    /// A standing foot steps to `to` (its z is replaced by the terrain's height): it lifts to
-    /// clear the terrain under its path, moves, and is placed. Checks the swing phase with the
-    /// foot raised at the end of its path; returns the energy of the lift.
-    fn step_foot(
-        &self,
-        state: &State,
-        next: &mut State,
-        i: usize,
-        to: V3,
-    ) -> Result<f64, Violation> {
-        let from = state.limbs[i].tip;
-        let ground = self.terrain.height_at(to.x);
-        let apex = self.terrain.max_height(from.x, to.x) + self.cfg.increments.swing_clearance;
-        let limb = self.robot.limbs[i].id;
-        let lifted_from = V3::new(from.x, from.y, apex.max(from.z));
-        let lifted_to = V3::new(to.x, to.y, apex.max(from.z));
-        let m = &self.robot.limbs[i];
-        solve_limb(
-            &self.robot.limb_model,
-            m,
-            &state.body_pos,
-            &state.body_rot,
-            &lifted_from,
-        )
-        .map_err(|e| {
-            violation(
-                Constraint::KinematicLimit,
-                format!("limb {limb} lifting: {e}"),
-            )
-        })?;
-        let mut swing = next.clone();
-        swing.limbs[i].tip = lifted_to;
-        swing.limbs[i].contact = false;
-        self.check(&mut swing, None).map_err(|v| Violation {
-            constraint: v.constraint,
-            detail: format!("while limb {limb} swings: {}", v.detail),
-        })?;
-        next.limbs[i].tip = V3::new(to.x, to.y, ground);
-        next.limbs[i].contact = true;
-        next.limbs[i].foothold = next.limbs[i].tip;
-        Ok(self.lift_work(apex - from.z))
+    fn substeps(&self, travel: f64) -> usize {
+        ((travel / self.substep).ceil() as usize).clamp(1, 10_000)
     }
 
-    /// A raised tip moving from `a` to `b` must stay above the terrain under its path.
-    fn clear_path(&self, limb: u8, a: &V3, b: &V3) -> Result<(), Violation> {
-        let top = self.terrain.max_height(a.x, b.x);
-        let low = a.z.min(b.z);
-        if low < top - self.cfg.contact_tolerance {
-            return Err(violation(
-                Constraint::TerrainInterference,
-                format!("limb {limb} tip at z {low:.4} m would strike terrain {top:.4} m high"),
-            ));
+    /// The work of the motion from `a` to `b` (both checked): the larger of the joint work and
+    /// the work against gravity.
+    fn work(&self, a: &State, b: &State) -> f64 {
+        let mut joints = 0.0;
+        for (la, lb) in a.limbs.iter().zip(&b.limbs) {
+            for k in 0..3 {
+                joints += (0.5 * (la.tau[k] + lb.tau[k]) * (lb.pose.q[k] - la.pose.q[k])).abs();
+            }
         }
-        Ok(())
+        let rise = (b.com.z - a.com.z).max(0.0);
+        joints.max(self.robot.mass() * self.cfg.gravity * rise)
     }
 
-    /// Solves every limb and runs the checks; on success `next.limbs[..].pose` are current.
-    /// With `prev`, the joint work from `prev` is added to the energy.
-    fn check(&self, next: &mut State, prev: Option<&State>) -> Result<(), Violation> {
+    /// Solves the limbs in `scope` and runs the checks; on success the poses, torques, centre of
+    /// mass and figures of `next` are current. On a violation, the figures known so far.
+    fn check(&self, next: &mut State, scope: Scope) -> Result<(), (Violation, Figures)> {
         let model = &self.robot.limb_model;
+        let r = model.radius;
+        let mut fig = Figures {
+            body_clearance_m: next.figures.body_clearance_m,
+            ..Figures::UNKNOWN
+        };
+        let moved = |k: usize| match scope {
+            Scope::Support => false,
+            Scope::Limb(i) => i == k,
+            Scope::All => true,
+        };
         // Kinematic limits.
-        for (m, l) in self.robot.limbs.iter().zip(next.limbs.iter_mut()) {
+        for (k, (m, l)) in self.robot.limbs.iter().zip(next.limbs.iter_mut()).enumerate() {
+            if !moved(k) {
+                continue;
+            }
             l.pose = solve_limb(model, m, &next.body_pos, &next.body_rot, &l.tip).map_err(|e| {
-                violation(Constraint::KinematicLimit, format!("limb {}: {e}", m.id))
+                (
+                    violation(Constraint::KinematicLimit, format!("limb {}: {e}", m.id)),
+                    fig,
+                )
             })?;
         }
-        // Terrain interference.
-        let body_pose = to_pose(&next.body_pos, &next.body_rot);
-        let (lo, hi, zmin) = self.body_extent(next);
-        for (p, c) in self.terrain.boxes_near(lo, hi, zmin) {
-            if hit(&body_pose, &self.body_shape, p, c) {
-                return Err(violation(
-                    Constraint::TerrainInterference,
-                    "the body penetrates the terrain",
+        // Terrain interference: the body, then each moved limb's segments.
+        let b = &self.robot.body;
+        let body = Obb {
+            centre: next.body_pos,
+            rot: next.body_rot,
+            half: V3::new(b.length / 2.0, b.width / 2.0, b.height / 2.0),
+        };
+        if scope == Scope::All {
+            let mut pts: Vec<V2> = body.corners().iter().map(|c| V2::new(c.x, c.z)).collect();
+            let hull = convex_hull(&mut pts);
+            fig.body_clearance_m = self.terrain.polygon_distance(&hull);
+            if fig.body_clearance_m < self.cfg.body_clearance {
+                return Err((
+                    violation(
+                        Constraint::TerrainInterference,
+                        format!(
+                            "the body is {:.4} m from the terrain, needs {:.4} m",
+                            fig.body_clearance_m, self.cfg.body_clearance
+                        ),
+                    ),
+                    fig,
                 ));
             }
         }
-        let r = model.radius;
-        for (m, l) in self.robot.limbs.iter().zip(&next.limbs) {
-            let pose = &l.pose;
-            let shank_end = if l.contact {
-                let dir = pose.knee - pose.tip;
-                let n = dir.norm();
-                if n > FOOT_CLEARANCE_RADII * r {
-                    pose.tip + dir * (FOOT_CLEARANCE_RADII * r / n)
-                } else {
-                    pose.knee
-                }
-            } else {
-                pose.tip
-            };
-            for (name, a, b) in [
-                ("thigh", pose.hip, pose.knee),
-                ("shank", pose.knee, shank_end),
-            ] {
-                if self.segment_hits_terrain(&a, &b, r) {
-                    return Err(violation(
-                        Constraint::TerrainInterference,
-                        format!("limb {} {name} penetrates the terrain", m.id),
+        let least = r - self.cfg.contact_tolerance - POSITION_EPS;
+        for (k, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {
+            if !moved(k) {
+                continue;
+            }
+            let p = &l.pose;
+            for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
+                let d = self
+                    .terrain
+                    .segment_distance(V2::new(a.x, a.z), V2::new(c.x, c.z));
+                if d < least {
+                    return Err((
+                        violation(
+                            Constraint::TerrainInterference,
+                            format!(
+                                "limb {} {name} {:.4} m into the terrain",
+                                m.id,
+                                r - d
+                            ),
+                        ),
+                        fig,
                     ));
                 }
             }
-            if !l.contact
-                && pose.tip.z < self.terrain.height_at(pose.tip.x) - self.cfg.contact_tolerance
-            {
-                return Err(violation(
-                    Constraint::TerrainInterference,
-                    format!("limb {} tip is below the terrain", m.id),
-                ));
-            }
         }
-        // Limb interference: limbs against the body, and limbs on the same side against each other.
+        // Limb interference: moved limbs against the body and against every other limb.
         let segs: Vec<[(V3, V3); 2]> = next
             .limbs
             .iter()
@@ -699,115 +1097,118 @@ impl Simulator {
                 [(start, p.knee), (p.knee, p.tip)]
             })
             .collect();
-        for (m, s) in self.robot.limbs.iter().zip(&segs) {
-            for (name, (a, b)) in [("thigh", s[0]), ("shank", s[1])] {
-                let cap = Capsule::new(to_vec(&a), to_vec(&b), r as f32);
-                if hit(&body_pose, &self.body_shape, &Pose::IDENTITY, &cap) {
-                    return Err(violation(
-                        Constraint::LimbInterference,
-                        format!("limb {} {name} hits the body", m.id),
+        for (k, (m, s)) in self.robot.limbs.iter().zip(&segs).enumerate() {
+            if !moved(k) {
+                continue;
+            }
+            for (name, (a, c)) in [("thigh", s[0]), ("shank", s[1])] {
+                if segment_obb_distance(&a, &c, &body) < r {
+                    return Err((
+                        violation(
+                            Constraint::LimbInterference,
+                            format!("limb {} {name} hits the body", m.id),
+                        ),
+                        fig,
                     ));
                 }
             }
         }
         for i in 0..segs.len() {
             for j in (i + 1)..segs.len() {
+                if !(moved(i) || moved(j)) {
+                    continue;
+                }
                 if let Some(detail) = self.limbs_collide(i, j, &segs[i], &segs[j], r) {
-                    return Err(violation(Constraint::LimbInterference, detail));
+                    return Err((violation(Constraint::LimbInterference, detail), fig));
                 }
             }
         }
         // Static stability.
         let (com, mass) = self.centre_of_mass(next);
-        let support: Vec<(usize, V3)> = next
+        next.com = com;
+        let support: Vec<V3> = next
             .limbs
             .iter()
-            .enumerate()
-            .filter(|(_, l)| l.contact)
-            .map(|(i, l)| (i, l.tip))
+            .filter(|l| l.contact)
+            .map(|l| l.foothold)
             .collect();
-        let margin = support_margin(&support, &com);
-        if margin < self.cfg.stability_margin {
-            return Err(violation(
-                Constraint::StaticStability,
-                if support.len() < 3 {
-                    format!("{} feet support the robot", support.len())
-                } else {
-                    format!(
-                        "centre of mass {margin:.4} m inside the support polygon, margin {:.4} m",
-                        self.cfg.stability_margin
-                    )
-                },
-            ));
-        }
-        // Actuator saturation.
-        let forces = contact_forces(&support, &com, mass * self.cfg.gravity);
-        let mut work = 0.0;
-        for (i, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {
-            let f = forces
-                .iter()
-                .find(|(k, _)| *k == i)
-                .map_or(V3::zeros(), |(_, f)| V3::new(0.0, 0.0, *f));
-            let tau = l.pose.torques(model, &f, self.cfg.gravity);
-            for (k, joint) in model.joints().iter().enumerate() {
-                if tau[k].abs() > joint.torque {
-                    return Err(violation(
-                        Constraint::ActuatorSaturation,
+        fig.com_margin_m = support_margin(&support, &com);
+        if fig.com_margin_m < self.cfg.stability_margin {
+            return Err((
+                violation(
+                    Constraint::StaticStability,
+                    if support.len() < 3 {
+                        format!("{} feet support the robot", support.len())
+                    } else {
                         format!(
-                            "limb {} {} torque {:.3} N m beyond {:.3}",
-                            m.id,
-                            JOINT_NAMES[k],
-                            tau[k].abs(),
-                            joint.torque
-                        ),
-                    ));
-                }
-                if let Some(p) = prev {
-                    work += tau[k].abs() * (l.pose.q[k] - p.limbs[i].pose.q[k]).abs();
-                }
-            }
-        }
-        next.energy += work;
-        // Power.
-        if next.energy > self.cfg.energy.budget {
-            return Err(violation(
-                Constraint::Power,
-                format!(
-                    "energy {:.2} J beyond the budget {:.2} J",
-                    next.energy, self.cfg.energy.budget
+                            "centre of mass {:.4} m inside the support polygon, margin {:.4} m",
+                            fig.com_margin_m, self.cfg.stability_margin
+                        )
+                    },
                 ),
+                fig,
             ));
         }
-        Ok(())
-    }
-
-    fn body_extent(&self, s: &State) -> (f64, f64, f64) {
-        let b = &self.robot.body;
-        let (mut lo, mut hi, mut zmin) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
-        for sx in [-0.5, 0.5] {
-            for sy in [-0.5, 0.5] {
-                for sz in [-0.5, 0.5] {
-                    let c = s.body_pos
-                        + s.body_rot * V3::new(sx * b.length, sy * b.width, sz * b.height);
-                    lo = lo.min(c.x);
-                    hi = hi.max(c.x);
-                    zmin = zmin.min(c.z);
+        // Actuator saturation: some pushing distribution within the friction cone and the limits.
+        let g = self.cfg.gravity;
+        let mut feet: Vec<Foot> = Vec::with_capacity(support.len());
+        let mut owners: Vec<usize> = Vec::with_capacity(support.len());
+        let mut free_ratio = (0.0f64, 0usize, 0usize);
+        let limits = [model.hip_yaw.torque, model.hip_pitch.torque, model.knee.torque];
+        for (k, l) in next.limbs.iter_mut().enumerate() {
+            let (w, gt) = l.pose.load_map(model, &l.foothold, g);
+            if l.contact {
+                feet.push(Foot {
+                    at: l.foothold,
+                    w,
+                    g: gt,
+                });
+                owners.push(k);
+            } else {
+                l.tau = gt;
+                for j in 0..3 {
+                    let ratio = gt[j].abs() / limits[j];
+                    if ratio > free_ratio.0 {
+                        free_ratio = (ratio, k, j);
+                    }
                 }
             }
         }
-        (lo, hi, zmin)
-    }
-
-    fn segment_hits_terrain(&self, a: &V3, b: &V3, r: f64) -> bool {
-        let lo = a.x.min(b.x) - r;
-        let hi = a.x.max(b.x) + r;
-        let zmin = a.z.min(b.z) - r;
-        let mut boxes = self.terrain.boxes_near(lo, hi, zmin).peekable();
-        if boxes.peek().is_none() {
-            return false;
+        let loads = distribute(&feet, &com, mass * g, limits, self.cfg.friction);
+        let mut worst = free_ratio;
+        for (n, (&k, f)) in owners.iter().zip(&feet).enumerate() {
+            let force = loads.forces[n];
+            let mut tau = [0.0; 3];
+            for j in 0..3 {
+                tau[j] = f.w[j].dot(&force) + f.g[j];
+                let ratio = tau[j].abs() / limits[j];
+                if ratio > worst.0 {
+                    worst = (ratio, k, j);
+                }
+            }
+            next.limbs[k].tau = tau;
         }
-        let cap = Capsule::new(to_vec(a), to_vec(b), r as f32);
-        boxes.any(|(p, c)| hit(&Pose::IDENTITY, &cap, p, c))
+        fig.max_torque_ratio = worst.0.max(loads.max_torque_ratio);
+        fig.min_contact_force_n = loads.min_force;
+        if !loads.feasible || fig.max_torque_ratio > 1.0 {
+            let (ratio, k, j) = worst;
+            return Err((
+                violation(
+                    Constraint::ActuatorSaturation,
+                    format!(
+                        "no pushing contact forces hold the robot within the torque limits: \
+                         limb {} {} at {:.3} of its limit {:.3} N m",
+                        self.robot.limbs[k].id,
+                        JOINT_NAMES[j],
+                        ratio.max(loads.max_torque_ratio),
+                        limits[j]
+                    ),
+                ),
+                fig,
+            ));
+        }
+        next.figures = fig;
+        Ok(())
     }
 
     fn limbs_collide(
@@ -835,9 +1236,7 @@ impl Simulator {
         }
         for (sa, na) in a.iter().zip(["thigh", "shank"]) {
             for (sb, nb) in b.iter().zip(["thigh", "shank"]) {
-                let ca = Capsule::new(to_vec(&sa.0), to_vec(&sa.1), r as f32);
-                let cb = Capsule::new(to_vec(&sb.0), to_vec(&sb.1), r as f32);
-                if hit(&Pose::IDENTITY, &ca, &Pose::IDENTITY, &cb) {
+                if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
                     return Some(format!(
                         "limb {} {na} hits limb {} {nb}",
                         self.robot.limbs[i].id, self.robot.limbs[j].id
@@ -862,6 +1261,15 @@ impl Simulator {
     }
 }
 
+/// A violation with the pose that violated it (and its figures so far), when there was one.
+type Failed = (Violation, Option<(State, Figures)>);
+
+/// What a module's phases report to.
+struct Ctx<'a, 'o> {
+    id: ModuleId,
+    observe: &'a mut Observer<'o>,
+}
+
 fn placeholder_pose(tip: V3) -> LimbPose {
     LimbPose {
         hip: tip,
@@ -875,90 +1283,4 @@ fn placeholder_pose(tip: V3) -> LimbPose {
 
 fn yaw_of(q: &UnitQuaternion<f64>) -> f64 {
     q.euler_angles().2
-}
-
-fn to_vec(v: &V3) -> Vector {
-    Vector::new(v.x as f32, v.y as f32, v.z as f32)
-}
-
-fn to_pose(p: &V3, q: &UnitQuaternion<f64>) -> Pose {
-    let r = Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
-    Pose::from_parts(to_vec(p), r)
-}
-
-fn hit(
-    p1: &Pose,
-    s1: &dyn parry3d::shape::Shape,
-    p2: &Pose,
-    s2: &dyn parry3d::shape::Shape,
-) -> bool {
-    // Every pair we test (cuboid and capsule) is supported; an unsupported pair counts as a hit
-    // so that it can never let a plan through unchecked.
-    intersection_test(p1, s1, p2, s2).map_or(true, |r| r.intersecting)
-}
-
-/// Signed distance of `com` (projected on x-y) inside the convex hull of the support points;
-/// negative outside, `-inf` with fewer than three points or a degenerate hull.
-pub fn support_margin(support: &[(usize, V3)], com: &V3) -> f64 {
-    if support.len() < 3 {
-        return f64::NEG_INFINITY;
-    }
-    let mut pts: Vec<(f64, f64)> = support.iter().map(|(_, p)| (p.x, p.y)).collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
-        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
-    };
-    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(pts.len() * 2);
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
-            Box::new(pts.iter())
-        } else {
-            Box::new(pts.iter().rev())
-        };
-        for &p in iter {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(p);
-        }
-        hull.pop();
-    }
-    if hull.len() < 3 {
-        return f64::NEG_INFINITY;
-    }
-    let c = (com.x, com.y);
-    let mut margin = f64::INFINITY;
-    for k in 0..hull.len() {
-        let a = hull[k];
-        let b = hull[(k + 1) % hull.len()];
-        let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
-        if len < 1e-12 {
-            continue;
-        }
-        margin = margin.min(cross(a, b, c) / len);
-    }
-    margin
-}
-
-/// Minimum-norm vertical contact forces balancing `weight` at `com`: force and the two moments
-/// about horizontal axes. Returns (limb index, upward force in newtons).
-pub fn contact_forces(support: &[(usize, V3)], com: &V3, weight: f64) -> Vec<(usize, f64)> {
-    // A f = b with rows [1 ..], [x_i - cx ..], [y_i - cy ..]; f = A^T (A A^T)^-1 b.
-    let mut aat = Matrix3::zeros();
-    for (_, p) in support {
-        let row = V3::new(1.0, p.x - com.x, p.y - com.y);
-        aat += row * row.transpose();
-    }
-    let b = V3::new(weight, 0.0, 0.0);
-    let Some(inv) = aat.try_inverse() else {
-        return support.iter().map(|(i, _)| (*i, f64::INFINITY)).collect();
-    };
-    let lambda = inv * b;
-    support
-        .iter()
-        .map(|(i, p)| (*i, V3::new(1.0, p.x - com.x, p.y - com.y).dot(&lambda)))
-        .collect()
 }

@@ -1,8 +1,8 @@
 //! Terrain: flat ground at z = 0 with steps along +x. The profile is piecewise constant in x and
-//! uniform in y; parry3d cuboids, shrunk by the contact tolerance, stand for it in collision tests.
+//! uniform in y, so the terrain is a union of axis-aligned rectangles in the x-z plane and every
+//! distance to it is exact and closed form in f64 (see `geometry`).
 
-use parry3d::math::{Pose, Vector};
-use parry3d::shape::Cuboid;
+use crate::geometry::{Rect, V2, polygon_rect_signed_distance, segment_rect_distance};
 use serde::{Deserialize, Serialize};
 
 /// One step: a riser at `at` (x, metres) raising the level by `rise`; a tread of depth `run`, or
@@ -25,23 +25,31 @@ pub struct Segment {
     pub z: f64,
 }
 
-/// How far the terrain's boxes reach in x and y beyond anything of interest, metres.
+/// How far the profile reaches in x beyond anything of interest, metres.
 const FAR: f64 = 1.0e3;
-/// How deep the terrain's boxes go below their top, metres.
-const DEPTH: f64 = 1.0;
+/// How deep the terrain's rectangles go below its lowest level, metres.
+const DEPTH: f64 = 10.0;
 
-/// The terrain as a height profile and as collision boxes.
+/// The terrain as a height profile and as rectangles in the x-z plane.
 #[derive(Clone, Debug)]
 pub struct Terrain {
     segments: Vec<Segment>,
-    boxes: Vec<(Pose, Cuboid, Segment)>,
+    rects: Vec<Rect>,
+    /// x of every change of level (risers up and down), ascending.
+    edges: Vec<f64>,
+}
+
+/// A horizontal stretch a foot may stand on: `x0 <= x < x1` at height `z`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tread {
+    pub x0: f64,
+    pub x1: f64,
+    pub z: f64,
 }
 
 impl Terrain {
     /// Builds the profile from steps sorted by `at` (the caller validates ordering and values).
-    /// `tolerance` (metres) is how far a shape may touch into the terrain without counting as
-    /// interference: feet stand on it.
-    pub fn new(steps: &[Step], tolerance: f64) -> Terrain {
+    pub fn new(steps: &[Step]) -> Terrain {
         let mut segments = Vec::new();
         let mut x = -FAR;
         let mut level = 0.0;
@@ -74,22 +82,30 @@ impl Terrain {
             z: level,
         });
         segments.retain(|s| s.x1 > s.x0);
-        let boxes = segments
+        // Neighbours at the same level make one stretch.
+        let mut merged: Vec<Segment> = Vec::with_capacity(segments.len());
+        for s in segments {
+            match merged.last_mut() {
+                Some(m) if m.z == s.z => m.x1 = s.x1,
+                _ => merged.push(s),
+            }
+        }
+        let floor = merged.iter().map(|s| s.z).fold(0.0f64, f64::min) - DEPTH;
+        let rects = merged
             .iter()
-            .map(|s| {
-                let x0 = s.x0 + tolerance;
-                let x1 = s.x1 - tolerance;
-                let top = s.z - tolerance;
-                let half = Vector::new(
-                    ((x1 - x0) / 2.0).max(1e-6) as f32,
-                    FAR as f32,
-                    (DEPTH / 2.0) as f32,
-                );
-                let centre = Vector::new(((x0 + x1) / 2.0) as f32, 0.0, (top - DEPTH / 2.0) as f32);
-                (Pose::from_translation(centre), Cuboid::new(half), *s)
+            .map(|s| Rect {
+                x0: s.x0,
+                x1: s.x1,
+                z0: floor,
+                z1: s.z,
             })
             .collect();
-        Terrain { segments, boxes }
+        let edges = merged.iter().skip(1).map(|s| s.x0).collect();
+        Terrain {
+            segments: merged,
+            rects,
+            edges,
+        }
     }
 
     /// The profile, from x = -1 km to +1 km.
@@ -116,17 +132,70 @@ impl Terrain {
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
-    /// Collision boxes whose x range overlaps `[lo, hi]` and whose top reaches above `z_min`.
-    pub fn boxes_near(
-        &self,
-        lo: f64,
-        hi: f64,
-        z_min: f64,
-    ) -> impl Iterator<Item = (&Pose, &Cuboid)> + '_ {
-        self.boxes
+    /// The stretch of constant height under `x`.
+    pub fn tread_at(&self, x: f64) -> Tread {
+        let s = self
+            .segments
             .iter()
-            .filter(move |(_, _, s)| s.x1 > lo && s.x0 <= hi && s.z > z_min)
-            .map(|(p, c, _)| (p, c))
+            .find(|s| x >= s.x0 && x < s.x1)
+            .or(self.segments.last())
+            .copied()
+            .unwrap_or(Segment {
+                x0: -FAR,
+                x1: FAR,
+                z: 0.0,
+            });
+        Tread {
+            x0: s.x0,
+            x1: s.x1,
+            z: s.z,
+        }
+    }
+
+    /// The x of the nearest change of level to `x`, if any.
+    pub fn nearest_edge(&self, x: f64) -> Option<f64> {
+        self.edges
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - x).abs().total_cmp(&(b - x).abs()))
+    }
+
+    /// Exact distance in the x-z plane from the segment `a`-`b` (x, z) to the terrain.
+    pub fn segment_distance(&self, a: V2, b: V2) -> f64 {
+        let (lo, hi) = (a.x.min(b.x), a.x.max(b.x));
+        let zmin = a.y.min(b.y);
+        let mut d = f64::INFINITY;
+        for r in &self.rects {
+            // A rectangle can be nearer than `d` only if its x range or top comes within `d`.
+            let gap_x = (r.x0 - hi).max(lo - r.x1).max(0.0);
+            let gap_z = (zmin - r.z1).max(0.0);
+            if gap_x.hypot(gap_z) >= d {
+                continue;
+            }
+            d = d.min(segment_rect_distance(a, b, r));
+            if d == 0.0 {
+                break;
+            }
+        }
+        d
+    }
+
+    /// Signed distance in the x-z plane from a convex polygon (counter-clockwise) to the
+    /// terrain: negative by the least penetration depth when it reaches into the terrain.
+    pub fn polygon_distance(&self, poly: &[V2]) -> f64 {
+        let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
+        let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
+        let zmin = poly.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        let mut d = f64::INFINITY;
+        for r in &self.rects {
+            let gap_x = (r.x0 - hi).max(lo - r.x1).max(0.0);
+            let gap_z = (zmin - r.z1).max(0.0);
+            if d >= 0.0 && gap_x.hypot(gap_z) >= d {
+                continue;
+            }
+            d = d.min(polygon_rect_signed_distance(poly, r));
+        }
+        d
     }
 }
 
@@ -153,7 +222,6 @@ mod tests {
                 rise: 0.127,
                 run: None,
             }],
-            0.001,
         );
         assert_eq!(t.height_at(0.0), 0.0);
         assert_eq!(t.height_at(0.499), 0.0);
@@ -177,10 +245,31 @@ mod tests {
                 run: Some(0.2),
             },
         ];
-        let t = Terrain::new(&steps, 0.001);
+        let t = Terrain::new(&steps);
         assert_eq!(t.height_at(1.1), 0.1);
         assert!((t.height_at(1.3) - 0.2).abs() < 1e-12);
         // The second tread ends at 1.4 and returns to the level before it (0.1).
         assert!((t.height_at(1.5) - 0.1).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod distance_tests {
+    use super::*;
+
+    #[test]
+    fn a_thigh_clear_of_a_riser_is_as_far_as_it_is() {
+        // A 5 in riser at 0.508: a vertical segment 13 mm before it, reaching below its top.
+        let t = Terrain::new(&[Step {
+            at: 0.508,
+            rise: 0.127,
+            run: None,
+        }]);
+        let d = t.segment_distance(V2::new(0.495, 0.05), V2::new(0.495, 0.2));
+        assert!((d - 0.013).abs() < 1e-12, "{d}");
+        let d = t.segment_distance(V2::new(0.3, 0.05), V2::new(0.6, 0.05));
+        assert_eq!(d, 0.0);
+        assert_eq!(t.nearest_edge(0.4), Some(0.508));
+        assert_eq!(t.tread_at(0.6).x0, 0.508);
     }
 }

@@ -81,6 +81,10 @@ enum Command {
         /// Also print the executed plan expanded to primitive modules (macros replaced).
         #[arg(long)]
         expand: bool,
+        /// Write one JSON line per checked phase of every executed module (lift, swing, place,
+        /// end) with the figures that make it safe; the last line says why the run stopped.
+        #[arg(long, value_name = "FILE.jsonl")]
+        trace: Option<PathBuf>,
     },
 }
 
@@ -205,7 +209,8 @@ fn main() -> ExitCode {
             scenario,
             plan,
             expand,
-        } => verify(&scenario, &plan, expand),
+            trace,
+        } => verify(&scenario, &plan, expand, trace.as_deref()),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -667,7 +672,12 @@ fn default_run_name() -> String {
     format!("{}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
 }
 
-fn verify(scenario: &Path, plan_path: &Path, expand: bool) -> Result<u8, Failure> {
+fn verify(
+    scenario: &Path,
+    plan_path: &Path,
+    expand: bool,
+    trace: Option<&Path>,
+) -> Result<u8, Failure> {
     let sc = load(scenario)?;
     let inv = sc.inventory();
     let plan = read_plan_ids(plan_path, &inv).map_err(bad_input)?;
@@ -684,7 +694,30 @@ fn verify(scenario: &Path, plan_path: &Path, expand: bool) -> Result<u8, Failure
         );
     }
     let sim = build_sim(&sc, &inv)?;
+    if let Some(out) = trace {
+        check_writable(out)?;
+    }
     let e = sim.evaluate(&plan);
+    if let Some(out) = trace {
+        let (lines, traced) = selfplan_coordinator::trace::trace_plan(&sim, &plan);
+        if !same_bits(&traced, &e) {
+            return Err(Failure {
+                code: 3,
+                error: anyhow::anyhow!("the traced run differs from the evaluation"),
+            });
+        }
+        let mut text = String::new();
+        for l in &lines {
+            let json = serde_json::to_string(l).map_err(|e| Failure {
+                code: 3,
+                error: e.into(),
+            })?;
+            text.push_str(&json);
+            text.push('\n');
+        }
+        write_atomically(out, text.as_bytes())?;
+        eprintln!("selfplan: wrote {} trace lines to {}", lines.len(), out.display());
+    }
     print_table(&plan, e.executed);
     print_figures(&e);
     if expand {
@@ -779,9 +812,15 @@ fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
         code: 3,
         error: e.into(),
     })?;
-    // Write beside the target and rename, so a reader never sees half a file.
-    let tmp = out.with_extension("json.tmp");
-    std::fs::write(&tmp, text + "\n")
+    write_atomically(out, (text + "\n").as_bytes())
+}
+
+/// Writes beside the target and renames, so a reader never sees half a file.
+fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = out.with_file_name(name);
+    std::fs::write(&tmp, bytes)
         .and_then(|()| std::fs::rename(&tmp, out))
         .with_context(|| format!("cannot write {}", out.display()))
         .map_err(bad_input)

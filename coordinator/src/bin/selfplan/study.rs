@@ -60,12 +60,15 @@ pub(crate) struct LearnArgs {
 pub(crate) struct ShowArgs {
     scenario: PathBuf,
     plan: PathBuf,
-    /// Directory for side-view.svg and side-view.png.
+    /// Directory for side-view.svg/.png (the overview) and frames.svg/.png (the frame sheet).
     #[arg(long, default_value = "show")]
     out: PathBuf,
-    /// Draw the robot every N modules; default: about 12 poses over the executed plan.
+    /// Draw the robot every N modules in the overview; default: about 12 poses over the plan.
     #[arg(long)]
     every: Option<usize>,
+    /// One panel every N modules in the frame sheet; default: about 24 panels over the plan.
+    #[arg(long)]
+    frame_every: Option<usize>,
 }
 
 fn make_dir(dir: &Path) -> Result<(), Failure> {
@@ -195,8 +198,17 @@ pub(crate) fn show(args: &ShowArgs) -> Result<u8, Failure> {
         plan.len(),
         if e.reached { ", goal reached" } else { "" }
     );
-    let files =
+    let mut files =
         pictures::side_view(&args.out.join("side-view"), &title, &view).map_err(picture_failure)?;
+    let frame_every = args
+        .frame_every
+        .unwrap_or_else(|| (e.executed as usize).div_ceil(24).max(1));
+    let sheet = pictures::side_view_of(&sim, &plan, frame_every);
+    let sheet_title = format!("{}: one frame every {frame_every} modules", sc.name);
+    files.extend(
+        pictures::frame_sheet(&args.out.join("frames"), &sheet_title, &sheet)
+            .map_err(picture_failure)?,
+    );
     for f in files {
         println!("wrote {}", f.display());
     }

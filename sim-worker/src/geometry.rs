@@ -1,0 +1,398 @@
+//! Exact double-precision distances in closed form: 2D segments, convex polygons and axis-aligned
+//! rectangles (the terrain's profile in the x-z plane), 3D segments against each other and against
+//! an oriented box (the body). No iterations, no tolerances inside: callers compare the distances
+//! with their own margins, so acceptance is monotonic in every margin.
+
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+
+/// A point or vector in the x-z plane (`x`, `z`), metres.
+pub type V2 = Vector2<f64>;
+type V3 = Vector3<f64>;
+
+/// An axis-aligned rectangle in the x-z plane: `x0 <= x <= x1`, `z0 <= z <= z1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rect {
+    pub x0: f64,
+    pub x1: f64,
+    pub z0: f64,
+    pub z1: f64,
+}
+
+impl Rect {
+    fn corners(&self) -> [V2; 4] {
+        [
+            V2::new(self.x0, self.z0),
+            V2::new(self.x1, self.z0),
+            V2::new(self.x1, self.z1),
+            V2::new(self.x0, self.z1),
+        ]
+    }
+}
+
+/// Distance from point `p` to rectangle `r` (0 inside).
+pub fn point_rect_distance(p: V2, r: &Rect) -> f64 {
+    let dx = (r.x0 - p.x).max(p.x - r.x1).max(0.0);
+    let dz = (r.z0 - p.y).max(p.y - r.z1).max(0.0);
+    dx.hypot(dz)
+}
+
+/// Distance from point `p` to the segment `a`-`b`.
+pub fn point_segment_distance(p: V2, a: V2, b: V2) -> f64 {
+    let d = b - a;
+    let len2 = d.norm_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(&d) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + d * t - p).norm()
+}
+
+/// Whether the segment `a`-`b` meets the rectangle (Liang-Barsky clipping).
+fn segment_meets_rect(a: V2, b: V2, r: &Rect) -> bool {
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-d.x, a.x - r.x0),
+        (d.x, r.x1 - a.x),
+        (-d.y, a.y - r.z0),
+        (d.y, r.z1 - a.y),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return false;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Exact distance from the segment `a`-`b` to rectangle `r`: zero when they meet, otherwise the
+/// least of the endpoints' distances to the rectangle and the corners' distances to the segment.
+pub fn segment_rect_distance(a: V2, b: V2, r: &Rect) -> f64 {
+    if segment_meets_rect(a, b, r) {
+        return 0.0;
+    }
+    let mut d = point_rect_distance(a, r).min(point_rect_distance(b, r));
+    for c in r.corners() {
+        d = d.min(point_segment_distance(c, a, b));
+    }
+    d
+}
+
+/// The convex hull of `pts` in counter-clockwise order (Andrew's monotone chain); collinear and
+/// repeated points are dropped.
+pub fn convex_hull(pts: &mut [V2]) -> Vec<V2> {
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    let cross = |o: V2, a: V2, b: V2| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
+    let mut hull: Vec<V2> = Vec::with_capacity(pts.len() + 1);
+    for pass in 0..2 {
+        let start = hull.len();
+        let push = |p: V2, hull: &mut Vec<V2>| {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        };
+        if pass == 0 {
+            for &p in pts.iter() {
+                push(p, &mut hull);
+            }
+        } else {
+            for &p in pts.iter().rev() {
+                push(p, &mut hull);
+            }
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Signed distance between a convex polygon (counter-clockwise, as from [`convex_hull`]) and a
+/// rectangle: the gap when they are apart, minus the least penetration depth over the separating
+/// axes (the rectangle's two and the polygon's edge normals) when they overlap.
+pub fn polygon_rect_signed_distance(poly: &[V2], r: &Rect) -> f64 {
+    if poly.is_empty() {
+        return f64::INFINITY;
+    }
+    // Overlap along each candidate axis; a positive gap on any axis means they are apart.
+    let mut least_overlap = f64::INFINITY;
+    let mut apart = false;
+    let axis_overlap = |n: V2, least: &mut f64| {
+        let (mut plo, mut phi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for p in poly {
+            let s = p.dot(&n);
+            plo = plo.min(s);
+            phi = phi.max(s);
+        }
+        let (mut rlo, mut rhi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for c in r.corners() {
+            let s = c.dot(&n);
+            rlo = rlo.min(s);
+            rhi = rhi.max(s);
+        }
+        let overlap = phi.min(rhi) - plo.max(rlo);
+        if overlap < 0.0 {
+            true
+        } else {
+            *least = least.min(overlap);
+            false
+        }
+    };
+    for n in [V2::new(1.0, 0.0), V2::new(0.0, 1.0)] {
+        apart |= axis_overlap(n, &mut least_overlap);
+    }
+    for k in 0..poly.len() {
+        let e = poly[(k + 1) % poly.len()] - poly[k];
+        let len = e.norm();
+        if len > 0.0 {
+            apart |= axis_overlap(V2::new(e.y, -e.x) / len, &mut least_overlap);
+        }
+    }
+    if !apart {
+        return -least_overlap;
+    }
+    let mut d = f64::INFINITY;
+    for k in 0..poly.len() {
+        d = d.min(segment_rect_distance(
+            poly[k],
+            poly[(k + 1) % poly.len()],
+            r,
+        ));
+    }
+    if poly.len() == 1 {
+        d = point_rect_distance(poly[0], r);
+    }
+    d
+}
+
+/// Distance between the 3D segments `p1`-`q1` and `p2`-`q2` (Ericson, *Real-Time Collision
+/// Detection*, 5.1.9), closed form.
+pub fn segment_segment_distance(p1: &V3, q1: &V3, p2: &V3, q2: &V3) -> f64 {
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.norm_squared();
+    let e = d2.norm_squared();
+    let f = d2.dot(&r);
+    let (s, t);
+    if a <= f64::EPSILON * f64::EPSILON && e <= f64::EPSILON * f64::EPSILON {
+        return r.norm();
+    }
+    if a <= f64::EPSILON * f64::EPSILON {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(&r);
+        if e <= f64::EPSILON * f64::EPSILON {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > 0.0 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
+}
+
+/// An oriented box: centre, orientation and half extents.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obb {
+    pub centre: V3,
+    pub rot: UnitQuaternion<f64>,
+    pub half: V3,
+}
+
+impl Obb {
+    /// The eight corners, world frame.
+    pub fn corners(&self) -> [V3; 8] {
+        let mut out = [V3::zeros(); 8];
+        for (k, c) in out.iter_mut().enumerate() {
+            let s = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+            *c = self.centre
+                + self.rot * V3::new(s(1) * self.half.x, s(2) * self.half.y, s(4) * self.half.z);
+        }
+        out
+    }
+}
+
+/// Distance from the 3D segment `a`-`b` to the oriented box (0 when they meet). Exact: when apart,
+/// the closest pair involves an endpoint of the segment or an edge of the box (a segment parallel
+/// to a face is as close at an endpoint or where it crosses above an edge).
+pub fn segment_obb_distance(a: &V3, b: &V3, obb: &Obb) -> f64 {
+    let inv = obb.rot.inverse();
+    let pa = inv * (a - obb.centre);
+    let pb = inv * (b - obb.centre);
+    let h = obb.half;
+    // Slab clipping: does the segment enter the box?
+    let d = pb - pa;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    let mut meets = true;
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if pa[k] < -h[k] || pa[k] > h[k] {
+                meets = false;
+                break;
+            }
+        } else {
+            let (mut ta, mut tb) = ((-h[k] - pa[k]) / d[k], (h[k] - pa[k]) / d[k]);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+            if t0 > t1 {
+                meets = false;
+                break;
+            }
+        }
+    }
+    if meets {
+        return 0.0;
+    }
+    let point_box = |p: &V3| {
+        let mut s = 0.0;
+        for k in 0..3 {
+            let e = (p[k].abs() - h[k]).max(0.0);
+            s += e * e;
+        }
+        s.sqrt()
+    };
+    let mut best = point_box(&pa).min(point_box(&pb));
+    for axis in 0..3 {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        for su in [-1.0, 1.0] {
+            for sv in [-1.0, 1.0] {
+                let mut e0 = V3::zeros();
+                e0[axis] = -h[axis];
+                e0[u] = su * h[u];
+                e0[v] = sv * h[v];
+                let mut e1 = e0;
+                e1[axis] = h[axis];
+                best = best.min(segment_segment_distance(&pa, &pb, &e0, &e1));
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rect() -> Rect {
+        Rect {
+            x0: 0.0,
+            x1: 1.0,
+            z0: -1.0,
+            z1: 0.0,
+        }
+    }
+
+    #[test]
+    fn segment_above_a_rectangle_is_as_far_as_its_lowest_point() {
+        let d = segment_rect_distance(V2::new(0.2, 0.3), V2::new(0.8, 0.1), &rect());
+        assert!((d - 0.1).abs() < 1e-15, "{d}");
+    }
+
+    #[test]
+    fn segment_beside_a_corner_is_as_far_as_the_corner() {
+        // A vertical segment 13 mm to the left of a riser's top corner.
+        let d = segment_rect_distance(V2::new(-0.013, -0.05), V2::new(-0.013, 0.2), &rect());
+        assert!((d - 0.013).abs() < 1e-15, "{d}");
+        // A diagonal passing the corner at distance 0.2 / sqrt(2).
+        let d = segment_rect_distance(V2::new(-0.2, 0.0), V2::new(0.0, 0.2), &rect());
+        assert!((d - 0.2 * std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15, "{d}");
+    }
+
+    #[test]
+    fn crossing_segments_meet() {
+        assert_eq!(
+            segment_rect_distance(V2::new(-1.0, -0.5), V2::new(2.0, -0.5), &rect()),
+            0.0
+        );
+    }
+
+    #[test]
+    fn polygon_distance_and_penetration() {
+        let mut sq = [
+            V2::new(0.2, 0.1),
+            V2::new(0.4, 0.1),
+            V2::new(0.4, 0.3),
+            V2::new(0.2, 0.3),
+        ];
+        let hull = convex_hull(&mut sq);
+        assert_eq!(hull.len(), 4);
+        assert!((polygon_rect_signed_distance(&hull, &rect()) - 0.1).abs() < 1e-15);
+        let mut low = [
+            V2::new(0.2, -0.02),
+            V2::new(0.4, -0.02),
+            V2::new(0.4, 0.3),
+            V2::new(0.2, 0.3),
+        ];
+        let hull = convex_hull(&mut low);
+        assert!((polygon_rect_signed_distance(&hull, &rect()) + 0.02).abs() < 1e-15);
+    }
+
+    #[test]
+    fn segment_segment_closed_form() {
+        let d = segment_segment_distance(
+            &V3::new(0.0, 0.0, 0.0),
+            &V3::new(1.0, 0.0, 0.0),
+            &V3::new(0.5, 0.3, -1.0),
+            &V3::new(0.5, 0.3, 1.0),
+        );
+        assert!((d - 0.3).abs() < 1e-15);
+        let parallel = segment_segment_distance(
+            &V3::new(0.0, 0.0, 0.0),
+            &V3::new(1.0, 0.0, 0.0),
+            &V3::new(2.0, 0.1, 0.0),
+            &V3::new(3.0, 0.1, 0.0),
+        );
+        assert!((parallel - (1.0f64 + 0.01).sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn segment_against_a_turned_box() {
+        let obb = Obb {
+            centre: V3::zeros(),
+            rot: UnitQuaternion::from_axis_angle(&V3::z_axis(), std::f64::consts::FRAC_PI_4),
+            half: V3::new(1.0, 1.0, 1.0),
+        };
+        // A vertical segment off the box's turned corner along x.
+        let x = std::f64::consts::SQRT_2 + 0.5;
+        let d = segment_obb_distance(&V3::new(x, 0.0, -0.5), &V3::new(x, 0.0, 0.5), &obb);
+        assert!((d - 0.5).abs() < 1e-12, "{d}");
+        let inside = segment_obb_distance(&V3::new(0.0, 0.0, 0.0), &V3::new(5.0, 0.0, 0.0), &obb);
+        assert_eq!(inside, 0.0);
+        // Over a face, parallel to it.
+        let d = segment_obb_distance(&V3::new(-0.2, 0.0, 1.3), &V3::new(0.2, 0.0, 1.3), &obb);
+        assert!((d - 0.3).abs() < 1e-12, "{d}");
+    }
+}

@@ -1,0 +1,402 @@
+//! Support: static stability (the centre of mass inside the support polygon) and contact forces
+//! that only push. A stance is free of actuator saturation when *some* distribution of pushing
+//! contact forces, each inside the friction cone, balances the robot with every joint torque within
+//! its limit.
+//!
+//! The test is exact and cheap in the common case: vertical forces first (they lie inside any
+//! friction cone, so a vertical distribution within the limits settles it): with three feet the
+//! equations have one solution; with four, the solutions form a line f0 + t v and every constraint
+//! is an interval of t. Only when no vertical distribution works, or with more than four feet, a
+//! small linear program over forces in the friction pyramid (inscribed in the cone) and all six
+//! equilibrium equations decides. Either way the distribution reported is the one that minimises
+//! the largest torque ratio.
+
+use crate::kinematics::V3;
+use crate::lp::{Row, minimise};
+
+/// A standing foot: where it pushes, and how its leg's joint torques depend on the push.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Foot {
+    /// Contact point, world frame.
+    pub at: V3,
+    /// Joint `j`'s torque is `w[j] . F + g[j]` for a contact force `F` (newtons).
+    pub w: [V3; 3],
+    /// Torques holding the leg's own segments, newton metres.
+    pub g: [f64; 3],
+}
+
+/// The accepted (or, when none is feasible, the least saturated) distribution of contact forces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Loads {
+    /// Whether every joint of every supporting leg is within its limit.
+    pub feasible: bool,
+    /// Force at each foot, in the order given, newtons.
+    pub forces: Vec<V3>,
+    /// The largest |torque| / limit over the supporting legs' joints.
+    pub max_torque_ratio: f64,
+    /// The least vertical contact force, newtons.
+    pub min_force: f64,
+}
+
+/// Signed distance of `com` (projected on x-y) inside the convex hull of the support points;
+/// negative outside, `-inf` with fewer than three points or a degenerate hull.
+pub fn support_margin(support: &[V3], com: &V3) -> f64 {
+    if support.len() < 3 {
+        return f64::NEG_INFINITY;
+    }
+    let mut pts: Vec<crate::geometry::V2> = support
+        .iter()
+        .map(|p| crate::geometry::V2::new(p.x, p.y))
+        .collect();
+    let hull = crate::geometry::convex_hull(&mut pts);
+    if hull.len() < 3 {
+        return f64::NEG_INFINITY;
+    }
+    let mut margin = f64::INFINITY;
+    for k in 0..hull.len() {
+        let a = hull[k];
+        let b = hull[(k + 1) % hull.len()];
+        let e = b - a;
+        let len = e.norm();
+        if len < 1e-12 {
+            continue;
+        }
+        let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
+        margin = margin.min(cross / len);
+    }
+    margin
+}
+
+/// Distributes `weight` (newtons, acting at `com`) over `feet`. `limits` are the joint torque
+/// limits (hip yaw, hip pitch, knee); `mu` the friction coefficient.
+pub fn distribute(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64) -> Loads {
+    let vertical = match feet.len() {
+        3 => vertical_three(feet, com, weight, limits),
+        4 => vertical_four(feet, com, weight, limits),
+        _ => None,
+    };
+    match vertical {
+        Some(l) if l.feasible => l,
+        vertical => with_friction(feet, com, weight, limits, mu)
+            .or(vertical)
+            .unwrap_or_else(|| unreachable_loads(feet.len())),
+    }
+}
+
+/// What is reported when no distribution with pushing forces balances the robot at all.
+fn unreachable_loads(n: usize) -> Loads {
+    Loads {
+        feasible: false,
+        forces: vec![V3::zeros(); n],
+        max_torque_ratio: f64::INFINITY,
+        min_force: f64::NEG_INFINITY,
+    }
+}
+
+fn ratio_of(feet: &[Foot], fz: &[f64], limits: [f64; 3]) -> f64 {
+    let mut worst = 0.0f64;
+    for (f, &z) in feet.iter().zip(fz) {
+        for j in 0..3 {
+            worst = worst.max((f.w[j].z * z + f.g[j]).abs() / limits[j]);
+        }
+    }
+    worst
+}
+
+fn loads_of(fz: &[f64], ratio: f64) -> Loads {
+    Loads {
+        feasible: ratio <= 1.0 && fz.iter().all(|&f| f >= 0.0),
+        forces: fz.iter().map(|&f| V3::new(0.0, 0.0, f)).collect(),
+        max_torque_ratio: ratio,
+        min_force: fz.iter().copied().fold(f64::INFINITY, f64::min),
+    }
+}
+
+/// Three feet: the one vertical solution (Cramer's rule on the three equilibrium equations).
+fn vertical_three(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Option<Loads> {
+    let col = |f: &Foot| V3::new(1.0, f.at.x - com.x, f.at.y - com.y);
+    let (a, b, c) = (col(&feet[0]), col(&feet[1]), col(&feet[2]));
+    let det = a.dot(&b.cross(&c));
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let rhs = V3::new(weight, 0.0, 0.0);
+    let fz = [
+        rhs.dot(&b.cross(&c)) / det,
+        a.dot(&rhs.cross(&c)) / det,
+        a.dot(&b.cross(&rhs)) / det,
+    ];
+    Some(loads_of(&fz, ratio_of(feet, &fz, limits)))
+}
+
+/// Four feet: f = f0 + t v over the interval of t where every force pushes and every torque is
+/// within its limit; the t that minimises the largest torque ratio (a convex, piecewise linear
+/// function of t: bisection on its slope).
+fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Option<Loads> {
+    let cols: Vec<V3> = feet
+        .iter()
+        .map(|f| V3::new(1.0, f.at.x - com.x, f.at.y - com.y))
+        .collect();
+    // Null vector of the 3 x 4 matrix: signed 3 x 3 minors.
+    let minor = |i: usize, j: usize, k: usize| cols[i].dot(&cols[j].cross(&cols[k]));
+    let v = [
+        minor(1, 2, 3),
+        -minor(0, 2, 3),
+        minor(0, 1, 3),
+        -minor(0, 1, 2),
+    ];
+    // A particular solution: the minimum-norm one, f0 = A^T (A A^T)^-1 b.
+    let mut aat = nalgebra::Matrix3::<f64>::zeros();
+    for c in &cols {
+        aat += c * c.transpose();
+    }
+    let inv = aat.try_inverse()?;
+    let lambda = inv * V3::new(weight, 0.0, 0.0);
+    let f0: Vec<f64> = cols.iter().map(|c| c.dot(&lambda)).collect();
+    let vn = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if vn < 1e-15 {
+        let ratio = ratio_of(feet, &f0, limits);
+        return Some(loads_of(&f0, ratio));
+    }
+    let v: Vec<f64> = v.iter().map(|x| x / vn).collect();
+    // Each constraint lo <= alpha + beta t <= hi gives an interval of t.
+    fn clamp(span: &mut (f64, f64), alpha: f64, beta: f64, lo: f64, hi: f64) {
+        if beta.abs() < 1e-15 {
+            if alpha < lo || alpha > hi {
+                span.0 = f64::INFINITY;
+            }
+        } else {
+            let (a, b) = ((lo - alpha) / beta, (hi - alpha) / beta);
+            span.0 = span.0.max(a.min(b));
+            span.1 = span.1.min(a.max(b));
+        }
+    }
+    let mut span = (f64::NEG_INFINITY, f64::INFINITY);
+    for i in 0..4 {
+        clamp(&mut span, f0[i], v[i], 0.0, f64::INFINITY);
+    }
+    // The torque terms: alpha_k + beta_k t, scaled by the limit.
+    let mut terms = [(0.0, 0.0); 12];
+    for (i, f) in feet.iter().enumerate() {
+        for j in 0..3 {
+            let alpha = (f.w[j].z * f0[i] + f.g[j]) / limits[j];
+            let beta = f.w[j].z * v[i] / limits[j];
+            terms[i * 3 + j] = (alpha, beta);
+        }
+    }
+    let pushing = span;
+    for &(a, b) in &terms {
+        clamp(&mut span, a, b, -1.0, 1.0);
+    }
+    let (tlo, thi) = span;
+    let worst = |t: f64| {
+        terms
+            .iter()
+            .map(|&(a, b)| (a + b * t).abs())
+            .fold(0.0f64, f64::max)
+    };
+    let at = |t: f64| -> Vec<f64> { (0..4).map(|i| f0[i] + t * v[i]).collect() };
+    if tlo <= thi {
+        // Feasible: minimise the largest ratio on [tlo, thi].
+        let t = minimise_convex(&terms, tlo, thi);
+        let fz = at(t);
+        return Some(loads_of(&fz, worst(t)));
+    }
+    // No vertical distribution within the limits; report the least saturated pushing one.
+    if pushing.0 <= pushing.1 {
+        let (lo, hi) = (pushing.0.max(-1e3 * weight), pushing.1.min(1e3 * weight));
+        let t = minimise_convex(&terms, lo, hi);
+        let fz = at(t);
+        let mut l = loads_of(&fz, worst(t));
+        l.feasible = false;
+        return Some(l);
+    }
+    None
+}
+
+/// argmin over [lo, hi] of max_k |alpha_k + beta_k t| (convex): bisection on the slope of the
+/// active term.
+fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
+    let (mut lo, mut hi) = (lo, hi);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
+        for &(a, b) in terms {
+            let v = (a + b * mid).abs();
+            if v > best {
+                best = v;
+                slope = if a + b * mid >= 0.0 { b } else { -b };
+            }
+        }
+        if slope > 0.0 {
+            hi = mid;
+        } else if slope < 0.0 {
+            lo = mid;
+        } else {
+            return mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The general case: forces in the friction pyramid (|fx| + |fy| <= mu fz, inscribed in the cone),
+/// force and moment balance about the centre of mass, every torque within s times its limit;
+/// minimises s. `None` when no pushing distribution balances the robot.
+fn with_friction(
+    feet: &[Foot],
+    com: &V3,
+    weight: f64,
+    limits: [f64; 3],
+    mu: f64,
+) -> Option<Loads> {
+    let gens: Vec<V3> = if mu > 0.0 {
+        vec![
+            V3::new(mu, 0.0, 1.0),
+            V3::new(-mu, 0.0, 1.0),
+            V3::new(0.0, mu, 1.0),
+            V3::new(0.0, -mu, 1.0),
+        ]
+    } else {
+        vec![V3::new(0.0, 0.0, 1.0)]
+    };
+    let k = gens.len();
+    let n = feet.len() * k + 1; // lambdas (forces in units of the weight), then s
+    let s = n - 1;
+    let mut rows: Vec<(Vec<f64>, Row, f64)> = Vec::with_capacity(6 + feet.len() * 6);
+    // Force balance (in units of the weight) and moments about the centre of mass (in metres).
+    for axis in 0..3 {
+        let mut a = vec![0.0; n];
+        for (i, _) in feet.iter().enumerate() {
+            for (g, ray) in gens.iter().enumerate() {
+                a[i * k + g] = ray[axis];
+            }
+        }
+        rows.push((a, Row::Equal, if axis == 2 { 1.0 } else { 0.0 }));
+    }
+    for axis in 0..3 {
+        let mut a = vec![0.0; n];
+        for (i, f) in feet.iter().enumerate() {
+            let r = f.at - com;
+            for (g, ray) in gens.iter().enumerate() {
+                a[i * k + g] = r.cross(ray)[axis];
+            }
+        }
+        rows.push((a, Row::Equal, 0.0));
+    }
+    for (i, f) in feet.iter().enumerate() {
+        for j in 0..3 {
+            let mut a = vec![0.0; n];
+            for (g, ray) in gens.iter().enumerate() {
+                a[i * k + g] = weight * f.w[j].dot(ray) / limits[j];
+            }
+            let g0 = f.g[j] / limits[j];
+            let mut neg: Vec<f64> = a.iter().map(|x| -x).collect();
+            a[s] = -1.0;
+            neg[s] = -1.0;
+            rows.push((a, Row::AtMost, -g0));
+            rows.push((neg, Row::AtMost, g0));
+        }
+    }
+    let mut c = vec![0.0; n];
+    c[s] = 1.0;
+    let sol = minimise(&c, &rows).ok()?;
+    let forces: Vec<V3> = feet
+        .iter()
+        .enumerate()
+        .map(|(i, _)| {
+            gens.iter()
+                .enumerate()
+                .map(|(g, ray)| ray * (sol.x[i * k + g] * weight))
+                .sum()
+        })
+        .collect();
+    // The ratio of the distribution itself (the LP's s up to rounding).
+    let mut ratio = 0.0f64;
+    for (f, force) in feet.iter().zip(&forces) {
+        for j in 0..3 {
+            ratio = ratio.max((f.w[j].dot(force) + f.g[j]).abs() / limits[j]);
+        }
+    }
+    let min_force = forces.iter().map(|f| f.z).fold(f64::INFINITY, f64::min);
+    Some(Loads {
+        feasible: ratio <= 1.0 + 1e-12,
+        max_torque_ratio: ratio,
+        min_force: min_force.max(0.0),
+        forces,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn foot(x: f64, y: f64) -> Foot {
+        // A leg whose knee torque is 0.1 m times the vertical force.
+        Foot {
+            at: V3::new(x, y, 0.0),
+            w: [V3::zeros(), V3::new(0.0, 0.0, 0.05), V3::new(0.0, 0.0, 0.1)],
+            g: [0.0; 3],
+        }
+    }
+
+    #[test]
+    fn three_feet_share_by_lever_arms() {
+        let feet = [foot(0.0, 0.0), foot(1.0, 0.0), foot(0.0, 1.0)];
+        let l = distribute(&feet, &V3::new(0.25, 0.25, 0.5), 40.0, [10.0; 3], 0.5);
+        assert!(l.feasible);
+        let fz: Vec<f64> = l.forces.iter().map(|f| f.z).collect();
+        assert!((fz[0] - 20.0).abs() < 1e-9 && (fz[1] - 10.0).abs() < 1e-9);
+        assert!((l.max_torque_ratio - 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn four_feet_never_pull_although_the_minimum_norm_forces_do() {
+        // Centre of mass near one edge of a long rectangle: the minimum-norm solution pulls on
+        // the far feet; a pushing one exists (the near pair carries it).
+        let feet = [foot(0.0, 0.0), foot(0.0, 1.0), foot(3.0, 0.0), foot(3.0, 1.0)];
+        let l = distribute(&feet, &V3::new(0.05, 0.5, 0.2), 40.0, [100.0; 3], 0.0);
+        assert!(l.feasible, "{l:?}");
+        assert!(l.min_force >= -1e-12, "{l:?}");
+        let total: f64 = l.forces.iter().map(|f| f.z).sum();
+        assert!((total - 40.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn friction_can_relieve_a_joint_that_vertical_forces_saturate() {
+        // Knees loaded by the vertical force, relieved by a push along x that is forward on the
+        // rear feet and backward on the front ones (which balance each other).
+        let mk = |x: f64, y: f64| Foot {
+            at: V3::new(x, y, 0.0),
+            w: [
+                V3::zeros(),
+                V3::zeros(),
+                V3::new(if x < 0.5 { -0.1 } else { 0.1 }, 0.0, 0.1),
+            ],
+            g: [0.0; 3],
+        };
+        let feet = [mk(0.0, 0.0), mk(1.0, 0.0), mk(0.0, 1.0), mk(1.0, 1.0)];
+        let com = V3::new(0.5, 0.5, 0.3);
+        let none = distribute(&feet, &com, 100.0, [2.0; 3], 0.0);
+        assert!(!none.feasible, "{none:?}");
+        let some = distribute(&feet, &com, 100.0, [2.0; 3], 0.8);
+        assert!(some.feasible, "{some:?}");
+        assert!(some.max_torque_ratio <= 1.0 + 1e-9);
+        for f in &some.forces {
+            assert!(f.z >= -1e-9);
+            assert!(f.x.abs() + f.y.abs() <= 0.8 * f.z + 1e-9, "{f:?}");
+        }
+    }
+
+    #[test]
+    fn margin_is_the_distance_to_the_nearest_edge() {
+        let sq = [
+            V3::new(0.0, 0.0, 0.0),
+            V3::new(1.0, 0.0, 0.0),
+            V3::new(1.0, 1.0, 0.0),
+            V3::new(0.0, 1.0, 0.0),
+        ];
+        assert!((support_margin(&sq, &V3::new(0.2, 0.5, 0.0)) - 0.2).abs() < 1e-12);
+        assert!((support_margin(&sq, &V3::new(-0.1, 0.5, 0.0)) + 0.1).abs() < 1e-12);
+        assert_eq!(support_margin(&sq[..2], &V3::zeros()), f64::NEG_INFINITY);
+    }
+}
