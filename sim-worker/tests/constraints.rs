@@ -45,10 +45,10 @@ fn kinematic_limit_on_a_joint() {
 #[test]
 fn terrain_interference_body_lowered_into_the_ground() {
     let sim = flat();
-    assert_eq!(stopped_by(&sim, &[6, 6, 6, 6]), None);
+    assert_eq!(stopped_by(&sim, &[6, 6, 6]), None);
     assert_eq!(
-        stopped_by(&sim, &[6, 6, 6, 6, 6]),
-        Some((Constraint::TerrainInterference, 4))
+        stopped_by(&sim, &[6, 6, 6, 6]),
+        Some((Constraint::TerrainInterference, 3))
     );
 }
 
@@ -132,6 +132,7 @@ fn actuator_saturation_on_three_legs() {
 fn actuator_saturation_at_the_start_is_a_bad_start() {
     let mut weak = RobotModel::paper();
     weak.limb_model.knee.torque = 0.05;
+    weak.limb_model.hip_pitch.torque = 0.05;
     let err = Simulator::new(weak, SimConfig::with_goal(0.6), &[], &Inventory::paper());
     assert!(
         matches!(
@@ -185,7 +186,8 @@ fn a_lifted_foot_is_lowered_to_the_terrain_and_stands_again() {
     assert_eq!(out.evaluation.executed, 5, "{:?}", out.evaluation.stop);
     let foot = &out.state.limbs[0];
     assert!(foot.contact);
-    assert!(foot.tip.z.abs() < 1e-12);
+    assert!(foot.foothold.z.abs() < 1e-12, "contact point on the ground");
+    assert!((foot.tip.z - 0.008).abs() < 1e-12, "the foot sphere's centre a radius above");
     assert!((foot.tip.x - (0.1016 + 0.0254)).abs() < 1e-9);
 }
 
@@ -200,7 +202,7 @@ fn a_step_places_the_foot_on_a_higher_tread() {
     let sim = sim_with(RobotModel::paper(), SimConfig::with_goal(1.0), &riser);
     let out = sim.run(&plan(&[4, 4, 101]), |_, _| {});
     assert_eq!(out.evaluation.executed, 3, "{:?}", out.evaluation.stop);
-    assert!((out.state.limbs[0].tip.z - 0.0508).abs() < 1e-12);
+    assert!((out.state.limbs[0].foothold.z - 0.0508).abs() < 1e-12);
 }
 
 #[test]
@@ -286,16 +288,16 @@ fn a_macro_runs_as_its_constituents_and_counts_as_one_gene() {
 
 #[test]
 fn a_macro_stops_at_its_first_violating_constituent_with_partial_credit() {
-    // Sway, body up (fine), then up again: out of reach at the third constituent.
+    // Sway, body up (fine, twice), then up again: out of reach at the fourth constituent.
     let sim = with_macro(&[3, 5, 5, 5, 3]);
     let m = sim.evaluate(&plan(&[1, 1001, 1]));
-    let p = sim.evaluate(&plan(&[1, 3, 5, 5]));
+    let p = sim.evaluate(&plan(&[1, 3, 5, 5, 5]));
     let stop = m.stop.expect("the macro stops");
     assert_eq!(stop.constraint, Constraint::KinematicLimit);
     assert_eq!(stop.module_index, 1, "the gene that stopped");
     assert_eq!(stop.module, ModuleId(1001));
     assert!(
-        stop.detail.contains("constituent 3 (005) of macro 1001"),
+        stop.detail.contains("constituent 4 (005) of macro 1001"),
         "{}",
         stop.detail
     );
