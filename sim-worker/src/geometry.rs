@@ -242,6 +242,27 @@ impl Obb {
     }
 }
 
+/// Whether the 3D segment `a`-`b` comes closer than `r` to the oriented box: the same answer as
+/// `segment_obb_distance(a, b, obb) < r`, with cheap early answers (the segment's bounding box
+/// in the box's frame, then its endpoints) before the exact test.
+pub fn segment_obb_within(a: &V3, b: &V3, obb: &Obb, r: f64) -> bool {
+    let inv = obb.rot.inverse();
+    let pa = inv * (a - obb.centre);
+    let pb = inv * (b - obb.centre);
+    let h = obb.half;
+    let mut gap2 = 0.0;
+    for k in 0..3 {
+        let lo = pa[k].min(pb[k]);
+        let hi = pa[k].max(pb[k]);
+        let g = (lo - h[k]).max(-h[k] - hi).max(0.0);
+        gap2 += g * g;
+    }
+    if gap2 >= r * r {
+        return false;
+    }
+    segment_obb_distance(a, b, obb) < r
+}
+
 /// Distance from the 3D segment `a`-`b` to the oriented box (0 when they meet). Exact: when apart,
 /// the closest pair involves an endpoint of the segment or an edge of the box (a segment parallel
 /// to a face is as close at an endpoint or where it crosses above an edge).
@@ -394,5 +415,30 @@ mod tests {
         // Over a face, parallel to it.
         let d = segment_obb_distance(&V3::new(-0.2, 0.0, 1.3), &V3::new(0.2, 0.0, 1.3), &obb);
         assert!((d - 0.3).abs() < 1e-12, "{d}");
+    }
+}
+
+#[cfg(test)]
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The early answers of `segment_obb_within` never differ from the exact distance.
+        #[test]
+        fn within_agrees_with_the_distance(
+            a in proptest::array::uniform3(-2.0f64..2.0),
+            b in proptest::array::uniform3(-2.0f64..2.0),
+            angle in -3.2f64..3.2,
+            r in 0.0f64..0.5,
+        ) {
+            let obb = Obb {
+                centre: V3::new(0.1, -0.2, 0.3),
+                rot: UnitQuaternion::from_axis_angle(&V3::y_axis(), angle),
+                half: V3::new(0.5, 0.25, 0.3),
+            };
+            let (a, b) = (V3::from(a), V3::from(b));
+            prop_assert_eq!(segment_obb_within(&a, &b, &obb, r), segment_obb_distance(&a, &b, &obb) < r);
+        }
     }
 }

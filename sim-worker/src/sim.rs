@@ -36,7 +36,7 @@
 //! (weight times the rise of the centre of mass). Lowering returns nothing.
 
 use crate::config::SimConfig;
-use crate::geometry::{Obb, V2, convex_hull, segment_obb_distance, segment_segment_distance};
+use crate::geometry::{Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
 use crate::kinematics::{LimbPose, V3, solve_limb};
 use crate::robot::{JOINT_NAMES, LimbRole, RobotModel};
 use crate::support::{Foot, distribute, support_margin};
@@ -1102,7 +1102,7 @@ impl Simulator {
                 continue;
             }
             for (name, (a, c)) in [("thigh", s[0]), ("shank", s[1])] {
-                if segment_obb_distance(&a, &c, &body) < r {
+                if segment_obb_within(&a, &c, &body, r) {
                     return Err((
                         violation(
                             Constraint::LimbInterference,

@@ -218,7 +218,7 @@ fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opti
 /// active term.
 fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
     let (mut lo, mut hi) = (lo, hi);
-    for _ in 0..60 {
+    for _ in 0..48 {
         let mid = 0.5 * (lo + hi);
         let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
         for &(a, b) in terms {
