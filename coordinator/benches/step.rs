@@ -49,8 +49,10 @@ fn main() {
         }
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("| seed | reached | evaluations | generations | wall s | plan executed |");
-    println!("|---:|:---:|---:|---:|---:|---:|");
+    println!(
+        "| seed | reached | evaluations | generations | wall s | plan executed | approach | climb |"
+    );
+    println!("|---:|:---:|---:|---:|---:|---:|---:|---:|");
     let (mut evals, mut walls, mut ok) = (Vec::new(), Vec::new(), 0);
     let mut last_islands = Vec::new();
     for seed in 1..=seeds {
@@ -84,21 +86,33 @@ fn main() {
             evals.push(r.evaluations as f64);
             walls.push(wall);
         }
+        // The approach ends with the first module after which a foot stands above the ground.
+        let mut approach = None;
+        sim.run(&best.plan, |i, st| {
+            if approach.is_none() && st.limbs.iter().any(|l| l.contact && l.foothold.z > 1e-9) {
+                approach = Some(i);
+            }
+        });
+        let approach = approach.unwrap_or(best.eval.executed as usize);
         println!(
-            "| {seed} | {} | {} | {} | {wall:.1} | {} |",
+            "| {seed} | {} | {} | {} | {wall:.1} | {} | {approach} | {} |",
             if reached { "yes" } else { "no" },
             r.evaluations,
             r.generations,
-            best.eval.executed
+            best.eval.executed,
+            best.eval.executed as usize - approach
         );
         last_islands = r.islands;
     }
     println!();
+    let worst = |v: &[f64]| v.iter().copied().fold(f64::NAN, f64::max);
     println!(
-        "{}: {ok}/{seeds} seeds reached and verified; median to the first successful plan: {:.0} evaluations, {:.1} s wall on {threads} threads",
+        "{}: {ok}/{seeds} seeds reached and verified; to the first successful plan: median {:.0} evaluations, {:.1} s wall on {threads} threads; worst {:.0} evaluations, {:.1} s",
         sc.name,
         median(&mut evals),
-        median(&mut walls)
+        median(&mut walls),
+        worst(&evals),
+        worst(&walls)
     );
     // Throughput on one core: re-simulate the last run's final populations for about 3 s.
     let plans: Vec<_> = last_islands

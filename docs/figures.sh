@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Every figure of README.md and BENCHMARKS.md that the simulator's model decides, re-measured in
+# one run on the release build (the multi-host figures: deploy/bench-hosts.sh, as root).
+#
+#   docs/figures.sh [OUT]        # default OUT=/tmp/selfplan-figures; logs and files land there
+#
+# Each part prints the Markdown or the lines BENCHMARKS.md quotes; the plans it finds for seed 1
+# are the shipped ones in plans/ (copy them over when the model changes).
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+out=${1:-/tmp/selfplan-figures}
+mkdir -p "$out"
+cd "$root"
+cargo build --release --workspace --quiet
+sp=target/release/selfplan
+parts=${PARTS:-step stairs paper walk solar shows horizon learn islands}
+for part in $parts; do
+  case $part in
+  step) # the 5 in step over 10 seeds, in process (the bench) and as processes
+    cargo bench -q -p selfplan-coordinator --bench step 2>/dev/null | tee "$out/step-bench.md"
+    BENCH_SEEDS=10 BENCH_SCENARIO=scenarios/step-5in-paper-ga.toml \
+      cargo bench -q -p selfplan-coordinator --bench step 2>/dev/null | tee "$out/step-paper-ga.md"
+    ;;
+  stairs) # the 4 x 4 in stairs with the island defaults, 5 seeds
+    for s in 1 2 3 4 5; do
+      $sp plan scenarios/stairs-4x4in.toml --seed $s --out "$out/stairs-$s.json" --quiet | tail -n 4 | tee "$out/stairs-$s.log"
+    done ;;
+  paper) # the stairs with the paper's settings (1 population of 1000, 80 generations)
+    for s in 1 2 3 4 5; do
+      $sp plan scenarios/stairs-4x4in-paper.toml --seed $s --out "$out/paper-$s.json" --quiet | tail -n 4 | tee "$out/paper-$s.log" || true
+    done ;;
+  walk) $sp plan scenarios/walk-24in.toml --seed 1 --out "$out/walk-24in.json" --quiet | tail -n 4 ;;
+  solar) $sp plan scenarios/walk-48in-solar.toml --seed 1 --out "$out/walk-48in-solar.json" --quiet | tail -n 4 ;;
+  shows) # the pictures of docs/ for the step
+    $sp plan scenarios/step-5in.toml --seed 1 --out "$out/step-5in.json" --quiet | tail -n 4
+    $sp show scenarios/step-5in.toml "$out/step-5in.json" --out "$out/show" ;;
+  horizon) $sp horizon scenarios/walk-24in.toml --seeds 10 --out "$out/horizon" --quiet | tee "$out/horizon.log" ;;
+  learn) $sp learn scenarios/stairs-4x4in.toml --seeds 5 --out "$out/learn" --transfer scenarios/stairs-3x5in.toml --quiet | tee "$out/learn.log" ;;
+  islands) cargo bench -q -p selfplan-coordinator --bench islands 2>/dev/null | tee "$out/islands.md" ;;
+  esac
+done
