@@ -166,6 +166,8 @@ mod tests {
             goal_x: 1.0,
             needs: vec![TaskKind::Locomotion],
             goal_y: None,
+            feet_past_x: None,
+            feet_on_top_tread: None,
         }
     }
 
@@ -194,6 +196,8 @@ mod tests {
             goal_x: 1.0,
             needs: vec![TaskKind::Locomotion, TaskKind::Manipulation],
             goal_y: Some(0.2),
+            feet_past_x: None,
+            feet_on_top_tread: None,
         };
         let r = apply_filters(&Inventory::paper(), &task, &RobotModel::paper());
         assert!(r.reduced.contains(ModuleId(503)));

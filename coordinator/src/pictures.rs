@@ -235,7 +235,8 @@ fn frame_of(sim: &Simulator, module: usize, id: Option<ModuleId>, st: &State) ->
     for sx in [-1.0, 1.0] {
         for sy in [-1.0, 1.0] {
             for sz in [-1.0, 1.0] {
-                let p = st.body_pos + st.body_rot * nalgebra::Vector3::new(sx * hl, sy * hw, sz * hh);
+                let p =
+                    st.body_pos + st.body_rot * nalgebra::Vector3::new(sx * hl, sy * hw, sz * hh);
                 corners.push(selfplan_sim::geometry::V2::new(p.x, p.z));
             }
         }
@@ -324,7 +325,11 @@ pub fn side_view_of(sim: &Simulator, plan: &[ModuleId], every: usize) -> SideVie
 
 /// Draws a frame sheet: small multiples of `view`'s frames (a grid, each panel zoomed on the
 /// robot, labelled with its module and the limb that moved), as `stem.svg` and `stem.png`.
-pub fn frame_sheet(stem: &Path, title: &str, view: &SideView) -> Result<Vec<PathBuf>, PictureError> {
+pub fn frame_sheet(
+    stem: &Path,
+    title: &str,
+    view: &SideView,
+) -> Result<Vec<PathBuf>, PictureError> {
     both(
         stem,
         &|backend| on_backend!(backend, root => draw_frame_sheet(&root, title, view)),
@@ -399,7 +404,11 @@ fn draw_frame_sheet<DB: DrawingBackend>(
             let px = f64::from(w.max(1)) / span_x;
             let radius = ((view.radius * px).round() as i32).max(2);
             chart
-                .draw_series(std::iter::once(Circle::new(leg[2], radius, c.stroke_width(1))))
+                .draw_series(std::iter::once(Circle::new(
+                    leg[2],
+                    radius,
+                    c.stroke_width(1),
+                )))
                 .map_err(e)?;
         }
     }

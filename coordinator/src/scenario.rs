@@ -4,7 +4,8 @@
 use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
 use selfplan_proto::{Inventory, Macro, ModuleId, TaskKind};
 use selfplan_sim::{
-    EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig, StartPose, Step,
+    EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
+    StartPose, Step,
 };
 use serde::Deserialize;
 use sha2::{Digest, Sha256};

@@ -65,7 +65,15 @@ pub fn trace_plan(sim: &Simulator, plan: &[ModuleId]) -> (Vec<TraceLine>, Evalua
     let mut lines = Vec::new();
     let outcome = sim.run_traced(plan, &mut |i, p: &Probe| {
         let gene = plan.get(i).copied();
-        lines.push(line_of(sim, i + 1, p.module, gene, p.phase.name(), p.state, p));
+        lines.push(line_of(
+            sim,
+            i + 1,
+            p.module,
+            gene,
+            p.phase.name(),
+            p.state,
+            p,
+        ));
     });
     let e = outcome.evaluation;
     if lines.is_empty() {

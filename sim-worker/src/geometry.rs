@@ -99,7 +99,8 @@ pub fn convex_hull(pts: &mut [V2]) -> Vec<V2> {
     for pass in 0..2 {
         let start = hull.len();
         let push = |p: V2, hull: &mut Vec<V2>| {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
             {
                 hull.pop();
             }
@@ -349,7 +350,10 @@ mod tests {
         assert!((d - 0.013).abs() < 1e-15, "{d}");
         // A diagonal passing the corner at distance 0.2 / sqrt(2).
         let d = segment_rect_distance(V2::new(-0.2, 0.0), V2::new(0.0, 0.2), &rect());
-        assert!((d - 0.2 * std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15, "{d}");
+        assert!(
+            (d - 0.2 * std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15,
+            "{d}"
+        );
     }
 
     #[test]

@@ -397,11 +397,7 @@ impl Simulator {
 
     /// Runs a plan, reporting every checked phase of every module (and the pose that violated a
     /// constraint, last) as `observe(gene index, probe)`.
-    pub fn run_traced(
-        &self,
-        plan: &[ModuleId],
-        observe: &mut dyn FnMut(usize, &Probe),
-    ) -> Outcome {
+    pub fn run_traced(&self, plan: &[ModuleId], observe: &mut dyn FnMut(usize, &Probe)) -> Outcome {
         let mut state = self.start.clone();
         let mut executed = 0u32;
         let mut stop = None;
@@ -538,7 +534,7 @@ impl Simulator {
         let result = self.apply_inner(state, &mut ctx);
         if let Err((_, pose)) = &result {
             let (st, figures) = match pose {
-                Some((st, f)) => (st, *f),
+                Some(b) => (&b.0, b.1),
                 None => (state, state.figures),
             };
             (ctx.observe)(&Probe {
@@ -582,12 +578,7 @@ impl Simulator {
                     Axis::Y => V3::y_axis(),
                     Axis::Z => V3::z_axis(),
                 };
-                next = self.move_body(
-                    next,
-                    V3::zeros(),
-                    ax,
-                    sign.factor() * inc.body_rotation,
-                )?;
+                next = self.move_body(next, V3::zeros(), ax, sign.factor() * inc.body_rotation)?;
             }
             ModuleKind::LimbTranslate { limb, axis, sign } => {
                 let i = self.limb(limb).map_err(plain)?;
@@ -741,7 +732,7 @@ impl Simulator {
                 ),
             );
             let f = next.figures;
-            return Err((v, Some((next, f))));
+            return Err((v, Some(Box::new((next, f)))));
         }
         (ctx.observe)(&Probe {
             phase: Phase::End,
@@ -782,7 +773,7 @@ impl Simulator {
             }
             Err((v, f)) => {
                 let st = next.clone();
-                Err((v, Some((st, f))))
+                Err((v, Some(Box::new((st, f)))))
             }
         }
     }
@@ -820,17 +811,18 @@ impl Simulator {
                     l.tip = pos + rot * local;
                 }
             }
-            self.checked(&mut next, Scope::All, &prev).map_err(|(v, p)| {
-                let v = if n > 1 && k < n {
-                    Violation {
-                        detail: format!("{} (at {k}/{n} of the motion)", v.detail),
-                        ..v
-                    }
-                } else {
-                    v
-                };
-                (v, p)
-            })?;
+            self.checked(&mut next, Scope::All, &prev)
+                .map_err(|(v, p)| {
+                    let v = if n > 1 && k < n {
+                        Violation {
+                            detail: format!("{} (at {k}/{n} of the motion)", v.detail),
+                            ..v
+                        }
+                    } else {
+                        v
+                    };
+                    (v, p)
+                })?;
             prev = next;
         }
         Ok(prev)
@@ -846,7 +838,7 @@ impl Simulator {
                 detail: format!("lifting limb {limb}: {}", v.detail),
                 ..v
             };
-            (v, Some((next.clone(), f)))
+            (v, Some(Box::new((next.clone(), f))))
         })?;
         (ctx.observe)(&Probe {
             phase: Phase::Lift,
@@ -908,7 +900,7 @@ impl Simulator {
     /// its radius from the tread's edges; then it loads.
     fn touch_down(&self, from: State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
         self.check_foothold(&from, i)
-            .map_err(|v| (v, Some((from.clone(), from.figures))))?;
+            .map_err(|v| (v, Some(Box::new((from.clone(), from.figures)))))?;
         (ctx.observe)(&Probe {
             phase: Phase::Place,
             state: &from,
@@ -922,7 +914,7 @@ impl Simulator {
         next.limbs[i].contact = true;
         next.limbs[i].foothold = V3::new(tip.x, tip.y, tip.z - r);
         self.check(&mut next, Scope::Support)
-            .map_err(|(v, f)| (v, Some((next.clone(), f))))?;
+            .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))?;
         Ok(next)
     }
 
@@ -958,7 +950,9 @@ impl Simulator {
         let r = self.robot.limb_model.radius;
         let a = from.limbs[i].tip;
         let ground = self.terrain.height_at(to.x) + r;
-        let apex = (self.terrain.max_height(a.x.min(to.x) - r, a.x.max(to.x) + r)
+        let apex = (self
+            .terrain
+            .max_height(a.x.min(to.x) - r, a.x.max(to.x) + r)
             + self.cfg.increments.swing_clearance
             + r)
             .max(a.z);
@@ -1025,7 +1019,13 @@ impl Simulator {
             Scope::All => true,
         };
         // Kinematic limits.
-        for (k, (m, l)) in self.robot.limbs.iter().zip(next.limbs.iter_mut()).enumerate() {
+        for (k, (m, l)) in self
+            .robot
+            .limbs
+            .iter()
+            .zip(next.limbs.iter_mut())
+            .enumerate()
+        {
             if !moved(k) {
                 continue;
             }
@@ -1074,11 +1074,7 @@ impl Simulator {
                     return Err((
                         violation(
                             Constraint::TerrainInterference,
-                            format!(
-                                "limb {} {name} {:.4} m into the terrain",
-                                m.id,
-                                r - d
-                            ),
+                            format!("limb {} {name} {:.4} m into the terrain", m.id, r - d),
                         ),
                         fig,
                     ));
@@ -1154,7 +1150,11 @@ impl Simulator {
         let mut feet: Vec<Foot> = Vec::with_capacity(support.len());
         let mut owners: Vec<usize> = Vec::with_capacity(support.len());
         let mut free_ratio = (0.0f64, 0usize, 0usize);
-        let limits = [model.hip_yaw.torque, model.hip_pitch.torque, model.knee.torque];
+        let limits = [
+            model.hip_yaw.torque,
+            model.hip_pitch.torque,
+            model.knee.torque,
+        ];
         for (k, l) in next.limbs.iter_mut().enumerate() {
             let (w, gt) = l.pose.load_map(model, &l.foothold, g);
             if l.contact {
@@ -1262,7 +1262,7 @@ impl Simulator {
 }
 
 /// A violation with the pose that violated it (and its figures so far), when there was one.
-type Failed = (Violation, Option<(State, Figures)>);
+type Failed = (Violation, Option<Box<(State, Figures)>>);
 
 /// What a module's phases report to.
 struct Ctx<'a, 'o> {

@@ -93,6 +93,8 @@ fn unreachable_loads(n: usize) -> Loads {
     }
 }
 
+// `j` indexes three parallel arrays (axes of w, torques g, limits).
+#[allow(clippy::needless_range_loop)]
 fn ratio_of(feet: &[Foot], fz: &[f64], limits: [f64; 3]) -> f64 {
     let mut worst = 0.0f64;
     for (f, &z) in feet.iter().zip(fz) {
@@ -242,13 +244,9 @@ fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
 /// The general case: forces in the friction pyramid (|fx| + |fy| <= mu fz, inscribed in the cone),
 /// force and moment balance about the centre of mass, every torque within s times its limit;
 /// minimises s. `None` when no pushing distribution balances the robot.
-fn with_friction(
-    feet: &[Foot],
-    com: &V3,
-    weight: f64,
-    limits: [f64; 3],
-    mu: f64,
-) -> Option<Loads> {
+// `j` indexes three parallel arrays (axes of w, torques g, limits).
+#[allow(clippy::needless_range_loop)]
+fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64) -> Option<Loads> {
     let gens: Vec<V3> = if mu > 0.0 {
         vec![
             V3::new(mu, 0.0, 1.0),
@@ -353,7 +351,12 @@ mod tests {
     fn four_feet_never_pull_although_the_minimum_norm_forces_do() {
         // Centre of mass near one edge of a long rectangle: the minimum-norm solution pulls on
         // the far feet; a pushing one exists (the near pair carries it).
-        let feet = [foot(0.0, 0.0), foot(0.0, 1.0), foot(3.0, 0.0), foot(3.0, 1.0)];
+        let feet = [
+            foot(0.0, 0.0),
+            foot(0.0, 1.0),
+            foot(3.0, 0.0),
+            foot(3.0, 1.0),
+        ];
         let l = distribute(&feet, &V3::new(0.05, 0.5, 0.2), 40.0, [100.0; 3], 0.0);
         assert!(l.feasible, "{l:?}");
         assert!(l.min_force >= -1e-12, "{l:?}");

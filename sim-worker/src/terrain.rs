@@ -216,13 +216,11 @@ mod tests {
 
     #[test]
     fn one_step_without_run_is_flat_from_there_on() {
-        let t = Terrain::new(
-            &[Step {
-                at: 0.5,
-                rise: 0.127,
-                run: None,
-            }],
-        );
+        let t = Terrain::new(&[Step {
+            at: 0.5,
+            rise: 0.127,
+            run: None,
+        }]);
         assert_eq!(t.height_at(0.0), 0.0);
         assert_eq!(t.height_at(0.499), 0.0);
         assert_eq!(t.height_at(0.5), 0.127);

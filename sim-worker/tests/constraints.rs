@@ -187,7 +187,10 @@ fn a_lifted_foot_is_lowered_to_the_terrain_and_stands_again() {
     let foot = &out.state.limbs[0];
     assert!(foot.contact);
     assert!(foot.foothold.z.abs() < 1e-12, "contact point on the ground");
-    assert!((foot.tip.z - 0.008).abs() < 1e-12, "the foot sphere's centre a radius above");
+    assert!(
+        (foot.tip.z - 0.008).abs() < 1e-12,
+        "the foot sphere's centre a radius above"
+    );
     assert!((foot.tip.x - (0.1016 + 0.0254)).abs() < 1e-9);
 }
 

@@ -135,14 +135,20 @@ fn a_foothold_keeps_the_feet_radius_from_a_treads_edge() {
             rise,
             run: None,
         }];
-        assert_eq!(stop_of(&sim(SimConfig::with_goal(1.0), &steps), &[4, 4, 101]), None);
+        assert_eq!(
+            stop_of(&sim(SimConfig::with_goal(1.0), &steps), &[4, 4, 101]),
+            None
+        );
     }
     let steps = [Step {
         at: tip_x + 0.010,
         rise: 0.03,
         run: None,
     }];
-    assert_eq!(stop_of(&sim(SimConfig::with_goal(1.0), &steps), &[4, 4, 101]), None);
+    assert_eq!(
+        stop_of(&sim(SimConfig::with_goal(1.0), &steps), &[4, 4, 101]),
+        None
+    );
 }
 
 #[test]

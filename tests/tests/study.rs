@@ -98,11 +98,17 @@ fn show_draws_a_plan_and_marks_where_a_failing_one_stopped() {
     is_picture(&dir.join("bad/side-view.png"));
 }
 
+/// The walk cut to 12 in: long enough for a gait that repeats.
+fn walk_12in(s: String) -> String {
+    s.replace("goal_x = 0.6096            # 24 in", "goal_x = 0.3048")
+        .replace("count = 4", "count = 2")
+}
+
 #[test]
 fn learn_finds_a_macro_that_a_scenario_and_verify_can_use() {
     let _s = serial();
     let dir = scratch("learn");
-    let sc = scenario(&dir, short_walk);
+    let sc = scenario(&dir, walk_12in);
     let r = selfplan(
         &dir,
         &[

@@ -72,9 +72,18 @@ fn every_shipped_plan_is_traced_sound_to_its_goal() {
             for k in FIELDS {
                 assert!(l.get(k).is_some(), "{stem} line {n}: no {k}");
             }
-            assert!(l["min_contact_force_n"].as_f64().expect("force") >= 0.0, "{stem} {l}");
-            assert!(l["max_torque_ratio"].as_f64().expect("ratio") <= 1.0, "{stem} {l}");
-            assert!(l["com_margin_m"].as_f64().expect("margin") >= 0.0, "{stem} {l}");
+            assert!(
+                l["min_contact_force_n"].as_f64().expect("force") >= 0.0,
+                "{stem} {l}"
+            );
+            assert!(
+                l["max_torque_ratio"].as_f64().expect("ratio") <= 1.0,
+                "{stem} {l}"
+            );
+            assert!(
+                l["com_margin_m"].as_f64().expect("margin") >= 0.0,
+                "{stem} {l}"
+            );
             assert_eq!(l["body"].as_object().expect("body").len(), 6);
         }
         let last = lines.last().expect("lines");
@@ -89,8 +98,14 @@ fn every_shipped_plan_is_traced_sound_to_its_goal() {
         if let Some((top, at)) = top_of(&scenario) {
             for f in feet {
                 let (x, z) = (f["x"].as_f64().expect("x"), f["z"].as_f64().expect("z"));
-                assert!((z - top).abs() < 1e-9, "{stem}: {f} not on the top tread {top}");
-                assert!(x >= at + 0.008 - 1e-9, "{stem}: {f} not past the last riser {at}");
+                assert!(
+                    (z - top).abs() < 1e-9,
+                    "{stem}: {f} not on the top tread {top}"
+                );
+                assert!(
+                    x >= at + 0.008 - 1e-9,
+                    "{stem}: {f} not past the last riser {at}"
+                );
             }
         }
         checked += 1;
@@ -108,12 +123,19 @@ fn a_failed_lift_off_ends_the_trace_with_the_three_legged_stance() {
     let last = lines.last().expect("lines");
     assert_eq!(last["index"], 6);
     assert_eq!(last["stop"]["constraint"], "static_stability", "{last}");
-    assert!(last["com_margin_m"].as_f64().expect("margin") < 0.005, "{last}");
+    assert!(
+        last["com_margin_m"].as_f64().expect("margin") < 0.005,
+        "{last}"
+    );
     let phases: Vec<&str> = lines
         .iter()
         .map(|l| l["phase"].as_str().expect("phase"))
         .collect();
-    assert!(phases.iter().all(|p| ["lift", "swing", "place", "end"].contains(p)));
+    assert!(
+        phases
+            .iter()
+            .all(|p| ["lift", "swing", "place", "end"].contains(p))
+    );
 }
 
 #[test]
@@ -124,7 +146,10 @@ fn show_draws_the_overview_and_the_frame_sheet() {
         &binary("selfplan"),
         &[
             "show",
-            root().join("scenarios/step-5in.toml").to_str().expect("utf-8"),
+            root()
+                .join("scenarios/step-5in.toml")
+                .to_str()
+                .expect("utf-8"),
             plan.to_str().expect("utf-8"),
             "--out",
             "pics",
@@ -135,6 +160,34 @@ fn show_draws_the_overview_and_the_frame_sheet() {
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     for f in ["side-view.svg", "side-view.png", "frames.svg", "frames.png"] {
         let p = dir.join("pics").join(f);
-        assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
+        assert!(
+            std::fs::metadata(&p)
+                .map(|m| m.len() > 1000)
+                .unwrap_or(false),
+            "{}",
+            p.display()
+        );
     }
+}
+
+#[test]
+fn the_solar_walk_needs_its_recharges() {
+    let dir = scratch("trace-solar");
+    let shipped = root().join("plans/walk-48in-solar.json");
+    let text = std::fs::read_to_string(&shipped).expect("shipped plan");
+    let doc: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let plan: Vec<u64> = doc["plan"]
+        .as_array()
+        .expect("plan")
+        .iter()
+        .map(|v| v.as_u64().expect("id"))
+        .collect();
+    assert!(plan.contains(&921), "the plan recharges");
+    let without: Vec<u64> = plan.into_iter().filter(|&id| id != 921).collect();
+    let p = dir.join("without.json");
+    std::fs::write(&p, serde_json::json!({ "plan": without }).to_string()).expect("write");
+    let (code, lines) = trace(&dir, &root().join("scenarios/walk-48in-solar.toml"), &p);
+    assert_eq!(code, Some(1), "not reached without recharging");
+    let last = lines.last().expect("lines");
+    assert_eq!(last["stop"]["constraint"], "power", "{last}");
 }

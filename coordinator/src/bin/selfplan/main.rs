@@ -716,7 +716,11 @@ fn verify(
             text.push('\n');
         }
         write_atomically(out, text.as_bytes())?;
-        eprintln!("selfplan: wrote {} trace lines to {}", lines.len(), out.display());
+        eprintln!(
+            "selfplan: wrote {} trace lines to {}",
+            lines.len(),
+            out.display()
+        );
     }
     print_table(&plan, e.executed);
     print_figures(&e);
