@@ -13,7 +13,7 @@ mkdir -p "$out"
 cd "$root"
 cargo build --release --workspace --quiet
 sp=target/release/selfplan
-parts=${PARTS:-step stairs paper walk solar shows horizon learn islands}
+parts=${PARTS:-step stairs paper walk solar shows horizon learn islands}   # also: transfer
 for part in $parts; do
   case $part in
   step) # the 5 in step over 10 seeds, in process (the bench) and as processes
@@ -35,7 +35,9 @@ for part in $parts; do
     $sp plan scenarios/step-5in.toml --seed 1 --out "$out/step-5in.json" --quiet | tail -n 4
     $sp show scenarios/step-5in.toml "$out/step-5in.json" --out "$out/show" ;;
   horizon) $sp horizon scenarios/walk-24in.toml --seeds 10 --out "$out/horizon" --quiet | tee "$out/horizon.log" ;;
-  learn) $sp learn scenarios/stairs-4x4in.toml --seeds 5 --out "$out/learn" --transfer scenarios/stairs-3x5in.toml --quiet | tee "$out/learn.log" ;;
-  islands) cargo bench -q -p selfplan-coordinator --bench islands 2>/dev/null | tee "$out/islands.md" ;;
+  learn) $sp learn scenarios/stairs-4x4in.toml --seeds 3 --out "$out/learn" --quiet | tee "$out/learn.log" ;;
+  transfer) # about 80 min on 2 cores with the model of issue 10
+    $sp learn scenarios/stairs-4x4in.toml --seeds 5 --out "$out/transfer" --transfer scenarios/stairs-3x5in.toml --quiet | tee "$out/transfer.log" ;;
+  islands) BENCH_PARTS=1,2 cargo bench -q -p selfplan-coordinator --bench islands 2>/dev/null | tee "$out/islands.md" ;;
   esac
 done
