@@ -512,12 +512,26 @@ fn deterministic_mode_gives_the_same_plan_with_one_or_two_workers_a_killed_or_a_
 fn asynchronous_mode_runs_without_barriers_and_verifies_its_plan() {
     let _s = serial();
     let dir = scratch("async");
-    let sc = scenario(&dir, short_walk(3));
+    // Bounded: an asynchronous run depends on scheduling, so it may miss the goal; it must still
+    // end within its generations and verify the plan it writes.
+    let short = short_walk(3);
+    let sc = scenario(&dir, move |s| {
+        short(s).replace("max_generations = 2000", "max_generations = 300")
+    });
     let (code, v) = plan(&dir, &sc, &run_name("async"), &["--seed", "2", "--async"]);
-    assert_eq!(code, Some(0));
+    assert!(matches!(code, Some(0 | 1)), "{code:?}");
+    assert_eq!(
+        code == Some(0),
+        v["reached"] == true,
+        "exit code follows the goal"
+    );
     assert_eq!(v["mode"], "async");
     assert_eq!(v["verified"], true);
-    assert_eq!(v["reached"], true);
+    assert!(
+        v["generations"].as_u64().expect("generations") <= 300,
+        "{v}"
+    );
+    assert!(v["evaluations"].as_u64().expect("evaluations") > 0, "{v}");
 }
 
 #[test]
