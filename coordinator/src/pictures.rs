@@ -376,11 +376,7 @@ fn draw_frame_sheet<DB: DrawingBackend>(
             )
             .map_err(e)?;
         let floor = cz - span_z;
-        let mut ground = view.terrain.clone();
-        if let (Some(first), Some(last)) = (ground.first().copied(), ground.last().copied()) {
-            ground.push((last.0, floor));
-            ground.push((first.0, floor));
-        }
+        let ground = ground_polygon(&view.terrain, floor);
         chart
             .draw_series(std::iter::once(Polygon::new(
                 ground,
@@ -413,6 +409,16 @@ fn draw_frame_sheet<DB: DrawingBackend>(
         }
     }
     Ok(())
+}
+
+/// The terrain's profile closed down to `floor`, as a polygon to fill.
+fn ground_polygon(profile: &[(f64, f64)], floor: f64) -> Vec<(f64, f64)> {
+    let mut ground = profile.to_vec();
+    if let (Some(first), Some(last)) = (ground.first().copied(), ground.last().copied()) {
+        ground.push((last.0, floor));
+        ground.push((first.0, floor));
+    }
+    ground
 }
 
 /// Draws a [`SideView`] as `stem.svg` and `stem.png`.
@@ -471,11 +477,7 @@ fn draw_side_view<DB: DrawingBackend>(
         .disable_mesh()
         .draw()
         .map_err(e)?;
-    let mut ground = view.terrain.clone();
-    if let (Some(first), Some(last)) = (ground.first().copied(), ground.last().copied()) {
-        ground.push((last.0, z0 - 0.05));
-        ground.push((first.0, z0 - 0.05));
-    }
+    let ground = ground_polygon(&view.terrain, z0 - 0.05);
     chart
         .draw_series(std::iter::once(Polygon::new(
             ground,
