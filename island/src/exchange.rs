@@ -214,7 +214,7 @@ mod tests {
     use selfplan_proto::{ModuleId, PROTOCOL_VERSION};
 
     fn rules() -> PlanRules {
-        PlanRules::new(9, vec![ModuleId(1), ModuleId(2)], 1, 10)
+        PlanRules::new(9, 8, vec![ModuleId(1), ModuleId(2)], 1, 10)
     }
 
     fn header(from: u32, generation: u64, rank: u16, of: u16, fitness: f64) -> PlanHeader {

@@ -557,6 +557,7 @@ impl Island {
         );
         let rules = selfplan_proto::PlanRules::new(
             0,
+            1,
             self.genes.clone(),
             self.params.min_length,
             self.params.max_length,

@@ -2,6 +2,9 @@
 //! selection, single-point crossover with an independent cut in each parent, mutation to a
 //! module of the reduced inventory, elitism and the stopping rules. Pure: no I/O, no clock;
 //! whoever holds the simulator evaluates the batches.
+//!
+//! The island process (module `process`, feature `process`) wires an [`Island`], its
+//! [`Dispatch`] and [`Arrivals`] to iceoryx2.
 
 pub mod dispatch;
 pub mod exchange;
@@ -9,6 +12,8 @@ pub mod island;
 pub mod migration;
 pub mod ops;
 pub mod patterns;
+#[cfg(feature = "process")]
+pub mod process;
 pub mod rng;
 pub mod search;
 pub mod spec;

@@ -3,7 +3,7 @@
 //! bounds. Plain data, written by the coordinator as postcard and read once at start.
 
 use crate::search::SearchSpec;
-use selfplan_proto::ipc::Layout;
+use selfplan_proto::Layout;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -30,6 +30,7 @@ impl IslandSpec {
     pub fn plan_rules(&self) -> selfplan_proto::PlanRules {
         selfplan_proto::PlanRules::new(
             self.layout.run_id,
+            self.layout.islands,
             self.search.genes.clone(),
             self.search.ga.min_length,
             self.search.ga.max_length,

@@ -7,7 +7,8 @@
 //! Run: `cargo bench -p selfplan-proto --bench latency`. Prints Markdown for BENCHMARKS.md.
 
 use iceoryx2::prelude::*;
-use selfplan_proto::ipc::{self, Ipc, Layout, Wake};
+use selfplan_proto::services::{self as ipc, Ipc};
+use selfplan_proto::{Layout, Wake, run_id};
 use selfplan_proto::{MessageKind, PlanHeader};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -36,7 +37,7 @@ fn genes() -> Vec<u16> {
 fn layout(run: &str) -> Layout {
     Layout {
         run: run.to_string(),
-        run_id: ipc::run_id(run),
+        run_id: run_id(run),
         islands: 2,
         workers: 1,
         batch: 40,
@@ -190,7 +191,7 @@ fn main() {
     let run = format!("latency-{}", std::process::id());
     let h = PlanHeader::new(
         MessageKind::Migrant,
-        ipc::run_id(&run),
+        run_id(&run),
         0,
         20,
         12.5,

@@ -1,13 +1,15 @@
 //! selfplan's quasi-static simulator: the robot model, the terrain and the constraint checks that
 //! give a plan its fitness. Pure: no I/O, no clock; the same inputs give the same bits.
 //!
-//! The `selfplan-sim-worker` process (in the coordinator package) wraps [`Simulator::evaluate`];
-//! [`WorkerSpec`] is what it is built from.
+//! The sim-worker process (module `process`, feature `process`) wraps [`Simulator::evaluate`]
+//! in iceoryx2; [`WorkerSpec`] is what it is built from.
 
 pub mod config;
 pub mod geometry;
 pub mod kinematics;
 pub mod lp;
+#[cfg(feature = "process")]
+pub mod process;
 pub mod robot;
 pub mod sim;
 pub mod spec;

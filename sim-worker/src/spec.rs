@@ -4,14 +4,16 @@
 //! (this spec, plan), so a plan retried on another worker gets the same answer.
 
 use crate::{RobotModel, SimConfig, SimError, Simulator, Step};
-use selfplan_proto::Inventory;
-use selfplan_proto::ipc::Layout;
+use selfplan_proto::{Inventory, Layout, PlanRules};
 use serde::{Deserialize, Serialize};
 
 /// One sim-worker process's orders.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WorkerSpec {
     pub layout: Layout,
+    /// What a plan request must satisfy (run, islands, reduced inventory, length bounds): the
+    /// same check as every other received plan.
+    pub rules: PlanRules,
     pub robot: RobotModel,
     pub sim: SimConfig,
     pub steps: Vec<Step>,

@@ -1,19 +1,20 @@
-//! `selfplan-island`: one GA population as a process. Sends its batches to the sim-workers over
-//! iceoryx2, takes their results, evolves, exchanges migrants with its neighbours and reports
-//! progress and improvements to the coordinator. Started by `selfplan plan`, not by hand: the
-//! coordinator runs its own executable under this name (see `main.rs`), and the
-//! `selfplan-island` binary is the same code on its own.
-//! Exit codes: those of `process.rs`.
+//! The island process (feature `process`): one GA population as a process. Sends its batches to
+//! the sim-workers over iceoryx2, takes their results, evolves, exchanges migrants with its
+//! neighbours at generation barriers and reports progress and improvements to the coordinator.
+//! Started by `selfplan plan`, not by hand: the coordinator runs its own executable under the
+//! name [`ISLAND_NAME`], and the `selfplan-island` binary is this code on its own. Exit codes:
+//! those of [`selfplan_proto::child`].
 
-use anyhow::{Context as _, anyhow};
-use selfplan_island::{
-    Arrivals, Assignment, Dispatch, Island, IslandSpec, Member, MigrantRefusal, Verdict,
+use crate::{
+    Arrivals, Assignment, Dispatch, GaError, Island, IslandSpec, Member, MigrantRefusal, Verdict,
 };
-use selfplan_proto::ipc::{
-    self, Control, ControlKind, ControlSubscriber, PlanPublisher, PlanSubscriber, Report,
-    ReportKind, ReportPublisher, ResultSubscriber, Wake, WakeListener, WakeNotifier,
+use selfplan_proto::child::{self, SignalError};
+use selfplan_proto::services::{
+    self as ipc, ControlSubscriber, IpcError, PlanPublisher, PlanSubscriber, ReportPublisher,
+    ResultSubscriber, WakeListener, WakeNotifier,
 };
-use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader};
+use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
+use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader, Wake};
 use std::collections::BTreeMap;
 use std::io::Write as _;
 use std::process::ExitCode;
@@ -23,10 +24,40 @@ use std::time::{Duration, Instant};
 /// How often a waiting island looks at its deadlines and its parent.
 const TICK: Duration = Duration::from_millis(100);
 
+/// The name the process runs under (its `argv[0]`).
+pub const ISLAND_NAME: &str = "selfplan-island";
+
+/// Why an island process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum IslandError {
+    #[error("--island {id}: the run has {islands} islands")]
+    NoSuchIsland { id: u32, islands: u32 },
+    #[error(transparent)]
+    Signal(#[from] SignalError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("iceoryx2 {what}: {detail}")]
+    Port { what: &'static str, detail: String },
+    #[error(transparent)]
+    Ga(#[from] GaError),
+    #[error("cannot write the island log {path}: {source}")]
+    Log {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+}
+
+fn port(what: &'static str, e: impl std::fmt::Debug) -> IslandError {
+    IslandError::Port {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
 /// The process's entry, with its command line (`args[0]` is the program name).
 pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
-    crate::process::child_main(
-        crate::ISLAND_NAME,
+    child::child_main(
+        ISLAND_NAME,
         "One island of a selfplan run (started by `selfplan plan`)",
         "island",
         args,
@@ -88,15 +119,15 @@ struct Proc {
     waiting_logged: bool,
 }
 
-fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
+fn run(spec: IslandSpec, id: u32) -> Result<(), IslandError> {
     let layout = spec.layout.clone();
     if id >= layout.islands {
-        return Err(anyhow!(
-            "--island {id}: the run has {} islands",
-            layout.islands
-        ));
+        return Err(IslandError::NoSuchIsland {
+            id,
+            islands: layout.islands,
+        });
     }
-    let term = crate::process::termination_flag()?;
+    let term = child::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-island-{id}"))?;
     let mut work = Vec::new();
     let mut work_wake = Vec::new();
@@ -129,11 +160,16 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
     let ga = spec.search.ga;
     let island = Island::new(id, spec.search.seed, ga, spec.search.genes.clone())?;
     let rules = spec.plan_rules();
-    let log = match &spec.log_dir {
-        Some(dir) => {
-            let path = dir.join(format!("island-{id}.jsonl"));
-            let f = std::fs::File::create(&path)
-                .with_context(|| format!("cannot create {}", path.display()))?;
+    let log_path = spec
+        .log_dir
+        .as_ref()
+        .map(|dir| dir.join(format!("island-{id}.jsonl")));
+    let log = match &log_path {
+        Some(path) => {
+            let f = std::fs::File::create(path).map_err(|source| IslandError::Log {
+                path: path.clone(),
+                source,
+            })?;
             Some(std::io::BufWriter::new(f))
         }
         None => None,
@@ -170,7 +206,7 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
             tracing::info!(island = id, "terminated by signal");
             break;
         }
-        if crate::process::parent_gone(parent) {
+        if child::parent_gone(parent) {
             tracing::warn!(island = id, "the coordinator is gone; exiting");
             break;
         }
@@ -179,8 +215,9 @@ fn run(spec: IslandSpec, id: u32) -> anyhow::Result<()> {
         }
         ipc::wait_for_wake(&listener, TICK)?;
     }
-    if let Some(log) = &mut p.log {
-        log.flush().context("cannot write the island log")?;
+    if let (Some(log), Some(path)) = (&mut p.log, log_path) {
+        log.flush()
+            .map_err(|source| IslandError::Log { path, source })?;
     }
     Ok(())
 }
@@ -218,7 +255,7 @@ impl Proc {
     }
 
     /// Handles whatever arrived, then advances as far as it can.
-    fn step(&mut self) -> anyhow::Result<Flow> {
+    fn step(&mut self) -> Result<Flow, IslandError> {
         if self.drain_control()? == Flow::Exit {
             return Ok(Flow::Exit);
         }
@@ -283,13 +320,13 @@ impl Proc {
         }
     }
 
-    fn drain_control(&mut self) -> anyhow::Result<Flow> {
+    fn drain_control(&mut self) -> Result<Flow, IslandError> {
         let run = self.run_id();
         while let Some(sample) = self
             .ports
             .control
             .receive()
-            .map_err(|e| anyhow!("control receive: {e:?}"))?
+            .map_err(|e| port("control receive", e))?
         {
             let c: Control = *sample.payload();
             let now = self.now();
@@ -325,17 +362,17 @@ impl Proc {
         Ok(Flow::Continue)
     }
 
-    fn drain_results(&mut self) -> anyhow::Result<()> {
+    fn drain_results(&mut self) -> Result<(), IslandError> {
         let run = self.run_id();
         while let Some(sample) = self
             .ports
             .results
             .receive()
-            .map_err(|e| anyhow!("results receive: {e:?}"))?
+            .map_err(|e| port("results receive", e))?
         {
             let r = *sample.payload();
             drop(sample);
-            if !ipc::result_is_for(&r, run) || r.island != self.id {
+            if !selfplan_proto::wire::result_is_for(&r, run) || r.island != self.id {
                 tracing::warn!(
                     island = self.id,
                     "ignored a result of another run, protocol or island"
@@ -362,12 +399,12 @@ impl Proc {
         Ok(())
     }
 
-    fn drain_inbox(&mut self) -> anyhow::Result<()> {
+    fn drain_inbox(&mut self) -> Result<(), IslandError> {
         while let Some(sample) = self
             .ports
             .inbox
             .receive()
-            .map_err(|e| anyhow!("inbox receive: {e:?}"))?
+            .map_err(|e| port("inbox receive", e))?
         {
             let header = *sample.user_header();
             let genes: Vec<u16> = sample.payload().to_vec();
@@ -409,7 +446,7 @@ impl Proc {
         }));
     }
 
-    fn send_assignments(&mut self) -> anyhow::Result<()> {
+    fn send_assignments(&mut self) -> Result<(), IslandError> {
         let now = self.now();
         let assignments = self.dispatch.assign(now);
         if assignments.is_empty() {
@@ -462,7 +499,7 @@ impl Proc {
         self.log(serde_json::json!({"event": "worker", "island": self.id, "worker": a.worker, "status": "undelivered", "detail": why}));
     }
 
-    fn emigrate(&mut self, g: u64) -> anyhow::Result<()> {
+    fn emigrate(&mut self, g: u64) -> Result<(), IslandError> {
         let migrants: Vec<Member> = self.island.emigrants(self.spec.search.migration.count);
         let of = u16::try_from(migrants.len()).unwrap_or(u16::MAX);
         let run = self.run_id();
@@ -566,7 +603,7 @@ impl Proc {
         }
     }
 
-    fn after_generation(&mut self, g: u64) -> anyhow::Result<()> {
+    fn after_generation(&mut self, g: u64) -> Result<(), IslandError> {
         self.report_best(g);
         self.report(ReportKind::Progress, g);
         let best = self
@@ -597,7 +634,7 @@ impl Proc {
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> Result<(), IslandError> {
         let g = self.island.generation();
         self.report(ReportKind::Finished, g);
         self.phase = Phase::Finished;
@@ -655,6 +692,7 @@ impl Proc {
             retried: self.dispatch.retried(),
             quarantined: self.dispatch.quarantined(),
             restarts: self.island.restarts(),
+            reserved: [0; 7],
         };
         match ipc::send_fixed(&self.ports.report, r) {
             Ok(n) if n > 0 => {}

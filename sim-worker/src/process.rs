@@ -1,15 +1,14 @@
-//! `selfplan-sim-worker`: evaluates the plans islands send it with the simulator and answers
-//! each with one result, over iceoryx2. Started by `selfplan plan`, not by hand: the coordinator
-//! runs its own executable under this name (see `main.rs`), and the `selfplan-sim-worker` binary
-//! is the same code on its own.
-//! Exit codes: those of `process.rs`.
+//! The sim-worker process (feature `process`): evaluates the plans islands send it with the
+//! simulator and answers each with one result, over iceoryx2. Started by `selfplan plan`, not by
+//! hand: the coordinator runs its own executable under the name [`WORKER_NAME`], and the
+//! `selfplan-sim-worker` binary is this code on its own. Exit codes: those of
+//! [`selfplan_proto::child`].
 
-use anyhow::{Context as _, anyhow};
-use selfplan_proto::ipc::{
-    self, ControlKind, EvalResult, Report, ReportKind, ResultPublisher, Wake, WakeNotifier,
-};
-use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION};
-use selfplan_sim::WorkerSpec;
+use crate::{SimError, WorkerSpec};
+use selfplan_proto::child::{self, SignalError};
+use selfplan_proto::services::{self as ipc, IpcError, ResultPublisher, WakeNotifier};
+use selfplan_proto::wire::{ControlKind, EvalResult, Report, ReportKind};
+use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION, Wake, check_plan};
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -17,10 +16,30 @@ use std::time::Duration;
 /// How often an idle worker looks at its parent.
 const TICK: Duration = Duration::from_millis(200);
 
+/// The name the process runs under (its `argv[0]`).
+pub const WORKER_NAME: &str = "selfplan-sim-worker";
+
+/// Why a sim-worker process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    #[error("cannot build the simulator")]
+    Simulator(#[source] SimError),
+    #[error(transparent)]
+    Signal(#[from] SignalError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("iceoryx2 {what}: {detail}")]
+    Port { what: &'static str, detail: String },
+}
+
+fn port(what: &'static str) -> impl Fn(String) -> WorkerError {
+    move |detail| WorkerError::Port { what, detail }
+}
+
 /// The process's entry, with its command line (`args[0]` is the program name).
 pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
-    crate::process::child_main(
-        crate::WORKER_NAME,
+    child::child_main(
+        WORKER_NAME,
         "One sim-worker of a selfplan run (started by `selfplan plan`)",
         "slot",
         args,
@@ -28,11 +47,11 @@ pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
     )
 }
 
-fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
+fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
     let layout = &spec.layout;
     let run = layout.run_id;
-    let sim = spec.simulator().context("cannot build the simulator")?;
-    let term = crate::process::termination_flag()?;
+    let sim = spec.simulator().map_err(WorkerError::Simulator)?;
+    let term = child::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-sim-worker-{slot}"))?;
     let work = layout.work(&node, slot)?.subscriber()?;
     let mut results: Vec<ResultPublisher> = Vec::new();
@@ -52,23 +71,23 @@ fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
         run,
         ..Report::default()
     };
-    ipc::send_fixed(&report, ready).map_err(|e| anyhow!("cannot report ready: {e}"))?;
+    ipc::send_fixed(&report, ready).map_err(port("report ready"))?;
     coordinator
         .notify()
-        .map_err(|e| anyhow!("cannot wake the coordinator: {e:?}"))?;
+        .map_err(|e| port("wake the coordinator")(format!("{e:?}")))?;
     let mut dropped = 0u64;
     loop {
         if term.load(Ordering::SeqCst) {
             break;
         }
-        if crate::process::parent_gone(spec.parent) {
+        if child::parent_gone(spec.parent) {
             tracing::warn!(worker = slot, "the coordinator is gone; exiting");
             break;
         }
         let mut shutdown = false;
         while let Some(c) = control
             .receive()
-            .map_err(|e| anyhow!("control receive: {e:?}"))?
+            .map_err(|e| port("control receive")(format!("{e:?}")))?
         {
             if c.payload().kind_for(run) == Some(ControlKind::Shutdown) {
                 shutdown = true;
@@ -79,16 +98,20 @@ fn run(spec: &WorkerSpec, slot: u32) -> anyhow::Result<()> {
         }
         // Evaluate everything queued; wake an island when its run of plans in the queue ends.
         let mut pending_wake: Option<u32> = None;
-        while let Some(sample) = work.receive().map_err(|e| anyhow!("work receive: {e:?}"))? {
+        while let Some(sample) = work
+            .receive()
+            .map_err(|e| port("work receive")(format!("{e:?}")))?
+        {
             let h = *sample.user_header();
-            let ok = h.version == PROTOCOL_VERSION
-                && h.kind == MessageKind::Evaluate as u16
-                && h.run == run
-                && h.len as usize == sample.payload().len()
-                && (h.island as usize) < results.len();
-            if !ok {
+            if let Err(why) = check_plan(&h, sample.payload(), MessageKind::Evaluate, &spec.rules)
+            {
                 dropped += 1;
-                tracing::warn!(worker = slot, dropped, "dropped a malformed plan request");
+                tracing::warn!(
+                    worker = slot,
+                    dropped,
+                    reason = why.name(),
+                    "dropped a malformed plan request: {why}"
+                );
                 continue;
             }
             let plan: Vec<ModuleId> = sample.payload().iter().copied().map(ModuleId).collect();

@@ -8,11 +8,12 @@
 
 use crate::eval::{Constraint, Evaluation, Stop};
 use crate::module::ModuleId;
+#[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt;
 
 /// Bumped on any change of a message's layout or meaning.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// What a message carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -29,11 +30,9 @@ pub enum MessageKind {
 
 /// The fixed header in front of a plan's module ids. One layout serves the three plan-carrying
 /// messages; which fields mean something depends on `kind` (see each field).
-#[derive(
-    Clone, Copy, Debug, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("selfplan.PlanHeader.v2"))]
 #[repr(C)]
-#[type_name("selfplan.PlanHeader.v1")]
 pub struct PlanHeader {
     pub version: u16,
     pub kind: u16,
@@ -59,18 +58,22 @@ pub struct PlanHeader {
     /// how many it sends (so the receiver knows when it has them all).
     pub rank: u16,
     pub of: u16,
-    /// Best: whether the plan reaches the goal (0 or 1).
-    pub reached: u8,
     /// Best: energy (J) and distance to the goal (m) of the sender's evaluation.
     pub energy: f64,
     pub distance: f64,
     /// Best: the island's evaluations so far.
     pub evaluations: u64,
     /// Migrant and Best: the stop of the sender's evaluation (see [`encode_stop`]).
-    pub constraint: u8,
     pub stop_index: u32,
     pub stop_module: u16,
+    pub constraint: u8,
+    /// Best: whether the plan reaches the goal (0 or 1).
+    pub reached: u8,
 }
+
+// The header's size is the sum of its fields' (no implicit padding; the u8 fields come last).
+const _: () =
+    assert!(std::mem::size_of::<PlanHeader>() == 96 && std::mem::align_of::<PlanHeader>() == 8);
 
 impl PlanHeader {
     /// Copies an evaluation's figures into the header (fitness, executed, reached, energy,
@@ -182,9 +185,11 @@ pub fn plan_hash(genes: &[u16]) -> u64 {
 }
 
 /// What a receiver accepts.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct PlanRules {
     pub run: u64,
+    /// Islands of the run: a plan's `island` is below this.
+    pub islands: u32,
     /// The reduced inventory, sorted ascending.
     pub genes: Vec<ModuleId>,
     pub min_len: usize,
@@ -192,12 +197,19 @@ pub struct PlanRules {
 }
 
 impl PlanRules {
-    /// Rules for `run` with `genes` (sorted here) and length bounds.
-    pub fn new(run: u64, mut genes: Vec<ModuleId>, min_len: usize, max_len: usize) -> Self {
+    /// Rules for `run` of `islands` islands with `genes` (sorted here) and length bounds.
+    pub fn new(
+        run: u64,
+        islands: u32,
+        mut genes: Vec<ModuleId>,
+        min_len: usize,
+        max_len: usize,
+    ) -> Self {
         genes.sort_unstable();
         genes.dedup();
         PlanRules {
             run,
+            islands,
             genes,
             min_len,
             max_len,
@@ -211,6 +223,7 @@ pub enum Refusal {
     Version { got: u16, want: u16 },
     Kind { got: u16, want: u16 },
     Run { got: u64, want: u64 },
+    Island { island: u32, islands: u32 },
     DeclaredLength { declared: u32, actual: usize },
     Length { len: usize, min: usize, max: usize },
     UnknownModule { index: usize, id: u16 },
@@ -224,6 +237,9 @@ impl fmt::Display for Refusal {
             Refusal::Version { got, want } => write!(f, "protocol version {got}, expected {want}"),
             Refusal::Kind { got, want } => write!(f, "message kind {got}, expected {want}"),
             Refusal::Run { got, want } => write!(f, "run {got:#x}, expected {want:#x}"),
+            Refusal::Island { island, islands } => {
+                write!(f, "island {island} of a run of {islands} islands")
+            }
             Refusal::DeclaredLength { declared, actual } => {
                 write!(f, "header declares {declared} modules, {actual} arrived")
             }
@@ -249,6 +265,7 @@ impl Refusal {
             Refusal::Version { .. } => "version",
             Refusal::Kind { .. } => "kind",
             Refusal::Run { .. } => "run",
+            Refusal::Island { .. } => "island",
             Refusal::DeclaredLength { .. } => "declared_length",
             Refusal::Length { .. } => "length",
             Refusal::UnknownModule { .. } => "unknown_module",
@@ -281,6 +298,12 @@ pub fn check_plan(
         return Err(Refusal::Run {
             got: header.run,
             want: rules.run,
+        });
+    }
+    if header.island >= rules.islands {
+        return Err(Refusal::Island {
+            island: header.island,
+            islands: rules.islands,
         });
     }
     if header.len as usize != genes.len() {
@@ -323,7 +346,7 @@ mod tests {
     const GENES: [u16; 6] = [1, 2, 101, 201, 301, 410];
 
     fn rules() -> PlanRules {
-        PlanRules::new(0xfeed, GENES.iter().copied().map(ModuleId).collect(), 1, 50)
+        PlanRules::new(0xfeed, 8, GENES.iter().copied().map(ModuleId).collect(), 1, 50)
     }
 
     fn good(genes: &[u16]) -> PlanHeader {

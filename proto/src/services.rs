@@ -1,5 +1,5 @@
-//! The iceoryx2 services of one run: their names, their fixed-size message types and the one
-//! place where every service is sized. Every process opens the services through these functions,
+//! The iceoryx2 services of one run (feature `ipc`): their names and the one place where every
+//! service is sized and opened; the messages they carry are `crate::wire`. Every process opens the services through these functions,
 //! so all openers ask for the same settings and iceoryx2 never refuses a mismatch.
 //!
 //! Sizing (iceoryx2 defaults would silently drop the oldest sample of a full buffer):
@@ -14,13 +14,13 @@
 //! Service names are `selfplan/<run>/...`; the run name is unique per run, so two runs on one
 //! machine never mix.
 
-use crate::wire::{PROTOCOL_VERSION, PlanHeader, encode_stop, wire_evaluation};
+use crate::layout::{Layout, MIGRATION_LEAD, Wake};
+use crate::wire::{Control, EvalResult, PlanHeader, Report};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use serde::{Deserialize, Serialize};
 
 /// The iceoryx2 service variant used between processes.
 pub type Ipc = ipc::Service;
@@ -35,45 +35,6 @@ pub type ControlPublisher = Publisher<Ipc, Control, ()>;
 pub type ControlSubscriber = Subscriber<Ipc, Control, ()>;
 pub type WakeNotifier = Notifier<Ipc>;
 pub type WakeListener = Listener<Ipc>;
-
-/// Migrations a sender may run ahead of a receiver before its migrants are dropped (counted).
-pub const MIGRATION_LEAD: usize = 64;
-
-/// What every process of a run agrees on; the coordinator writes it into each spec.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Layout {
-    /// The run's name, part of every service name.
-    pub run: String,
-    /// [`run_id`] of `run`, carried in every message.
-    pub run_id: u64,
-    pub islands: u32,
-    /// Worker slots; a restarted worker takes its predecessor's slot.
-    pub workers: u32,
-    /// The most plans an island evaluates in one generation (its population).
-    pub batch: u32,
-    /// The longest plan (GA `max_length`).
-    pub max_len: u32,
-    /// Migrants an island sends each neighbour per migration.
-    pub migrants: u32,
-}
-
-/// The u64 that stands for a run name in messages (FNV-1a of its bytes).
-pub fn run_id(run: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in run.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
-/// Whose wake-up event.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Wake {
-    Island(u32),
-    Worker(u32),
-    Coordinator,
-}
 
 /// A service could not be named, opened or given a port.
 #[derive(Debug, thiserror::Error)]
@@ -95,152 +56,6 @@ fn fail(service: &str, what: &'static str, e: impl std::fmt::Debug) -> IpcError 
         service: service.to_string(),
         what,
         detail: format!("{e:?}"),
-    }
-}
-
-/// Evaluation of one plan, as a worker answers it. Fixed size.
-#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("selfplan.EvalResult.v1")]
-pub struct EvalResult {
-    pub version: u16,
-    /// The stop, as [`encode_stop`] writes it.
-    pub constraint: u8,
-    pub reached: u8,
-    pub worker: u32,
-    pub run: u64,
-    pub island: u32,
-    pub index: u32,
-    pub generation: u64,
-    pub attempt: u32,
-    pub executed: u32,
-    pub plan_hash: u64,
-    pub fitness: f64,
-    pub energy: f64,
-    pub distance: f64,
-    /// Index and id of the module that stopped the plan.
-    pub stop_index: u32,
-    pub stop_module: u16,
-}
-
-/// What an island or worker tells the coordinator. Fixed size.
-#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
-#[repr(C)]
-#[type_name("selfplan.Report.v1")]
-pub struct Report {
-    pub version: u16,
-    /// A [`ReportKind`].
-    pub kind: u16,
-    /// Island number, or worker slot for [`ReportKind::WorkerReady`].
-    pub from: u32,
-    pub run: u64,
-    /// Generations completed (after the generation's migration).
-    pub generation: u64,
-    pub evaluations: u64,
-    pub simulations: u64,
-    /// Modules the workers simulated for this island (executed, plus the one that stopped each
-    /// plan): the measure of simulation work.
-    pub modules: u64,
-    pub best_fitness: f64,
-    pub reached: u8,
-    pub stall: u64,
-    pub migrants_sent: u64,
-    pub migrants_accepted: u64,
-    pub migrants_refused: u64,
-    /// Messages this process could not deliver (a full buffer).
-    pub undelivered: u64,
-    /// Results dropped: late answers of hung workers, duplicates.
-    pub late_results: u64,
-    pub retried: u64,
-    pub quarantined: u64,
-    pub restarts: u64,
-}
-
-/// What a [`Report`] says.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u16)]
-pub enum ReportKind {
-    /// An island finished a generation.
-    Progress = 1,
-    /// An island stopped evolving (told to, or a stopping rule of its own) and waits to be
-    /// shut down; its last Progress and Best reports are final.
-    Finished = 2,
-    /// A worker is subscribed and ready for plans.
-    WorkerReady = 3,
-}
-
-/// The coordinator's orders. Fixed size.
-#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
-#[repr(C)]
-#[type_name("selfplan.Control.v1")]
-pub struct Control {
-    pub version: u16,
-    /// A [`ControlKind`].
-    pub kind: u16,
-    pub target: u32,
-    pub run: u64,
-    pub value: u64,
-}
-
-/// What a [`Control`] orders.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u16)]
-pub enum ControlKind {
-    /// Evolve up to generation `value`, then finish (deterministic stop).
-    StopAt = 1,
-    /// Finish now.
-    StopNow = 2,
-    /// Worker slot `target` died: resend what it held.
-    WorkerLost = 3,
-    /// Worker slot `target` is (again) ready.
-    WorkerUp = 4,
-    /// Island `target` died: do not wait for its migrants.
-    IslandLost = 5,
-    /// Exit.
-    Shutdown = 6,
-}
-
-impl Control {
-    /// An order of `kind` for the run.
-    pub fn new(run: u64, kind: ControlKind, target: u32, value: u64) -> Control {
-        Control {
-            version: PROTOCOL_VERSION,
-            kind: kind as u16,
-            target,
-            run,
-            value,
-        }
-    }
-
-    /// The order, if the message is of this protocol and run.
-    pub fn kind_for(&self, run: u64) -> Option<ControlKind> {
-        if self.version != PROTOCOL_VERSION || self.run != run {
-            return None;
-        }
-        Some(match self.kind {
-            1 => ControlKind::StopAt,
-            2 => ControlKind::StopNow,
-            3 => ControlKind::WorkerLost,
-            4 => ControlKind::WorkerUp,
-            5 => ControlKind::IslandLost,
-            6 => ControlKind::Shutdown,
-            _ => return None,
-        })
-    }
-}
-
-impl Report {
-    /// The report's kind, if the message is of this protocol and run.
-    pub fn kind_for(&self, run: u64) -> Option<ReportKind> {
-        if self.version != PROTOCOL_VERSION || self.run != run {
-            return None;
-        }
-        Some(match self.kind {
-            1 => ReportKind::Progress,
-            2 => ReportKind::Finished,
-            3 => ReportKind::WorkerReady,
-            _ => return None,
-        })
     }
 }
 
@@ -548,104 +363,3 @@ pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> u64 {
     state.cleanups
 }
 
-/// Whether a worker result is of this protocol and run.
-pub fn result_is_for(r: &EvalResult, run: u64) -> bool {
-    r.version == PROTOCOL_VERSION && r.run == run
-}
-
-impl EvalResult {
-    /// The result of `eval` for a plan `request` asked for, answered by `worker`.
-    pub fn answer(request: &PlanHeader, worker: u32, eval: &crate::Evaluation) -> EvalResult {
-        let (constraint, stop_index, stop_module) = encode_stop(eval.stop.as_ref());
-        EvalResult {
-            version: PROTOCOL_VERSION,
-            constraint,
-            reached: u8::from(eval.reached),
-            worker,
-            run: request.run,
-            island: request.island,
-            index: request.index,
-            generation: request.generation,
-            attempt: request.attempt,
-            executed: eval.executed,
-            plan_hash: request.plan_hash,
-            fitness: eval.fitness,
-            energy: eval.energy,
-            distance: eval.distance,
-            stop_index,
-            stop_module,
-        }
-    }
-
-    /// The evaluation it carries. The stop's free-text detail does not travel (the GA does not
-    /// read it; the coordinator re-simulates the final plan and reports it in full).
-    pub fn evaluation(&self) -> crate::Evaluation {
-        wire_evaluation(
-            self.fitness,
-            self.executed,
-            self.reached,
-            self.energy,
-            self.distance,
-            (self.constraint, self.stop_index, self.stop_module),
-        )
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::{Constraint, Evaluation, ModuleId, Stop};
-
-    #[test]
-    fn a_result_carries_every_field_the_ga_reads() {
-        let req = PlanHeader {
-            run: 7,
-            island: 2,
-            index: 5,
-            attempt: 1,
-            generation: 9,
-            ..PlanHeader::default()
-        };
-        for constraint in Constraint::ALL {
-            let e = Evaluation {
-                fitness: 12.25,
-                executed: 4,
-                reached: false,
-                energy: 3.5,
-                distance: 0.25,
-                stop: Some(Stop {
-                    constraint,
-                    module_index: 4,
-                    module: ModuleId(101),
-                    detail: "x".into(),
-                }),
-            };
-            let r = EvalResult::answer(&req, 3, &e);
-            assert!(result_is_for(&r, 7));
-            assert!(!result_is_for(&r, 8));
-            let back = r.evaluation();
-            assert_eq!(back.fitness.to_bits(), e.fitness.to_bits());
-            assert_eq!(back.stop.as_ref().map(|s| s.constraint), Some(constraint));
-            assert_eq!(back.stop.as_ref().map(|s| s.module_index), Some(4));
-            assert_eq!((r.island, r.index, r.attempt, r.worker), (2, 5, 1, 3));
-        }
-    }
-
-    #[test]
-    fn orders_and_reports_of_another_run_or_version_are_ignored() {
-        let c = Control::new(5, ControlKind::StopAt, 0, 40);
-        assert_eq!(c.kind_for(5), Some(ControlKind::StopAt));
-        assert_eq!(c.kind_for(6), None);
-        assert_eq!(Control { version: 9, ..c }.kind_for(5), None);
-        assert_eq!(Control { kind: 99, ..c }.kind_for(5), None);
-        let r = Report {
-            version: PROTOCOL_VERSION,
-            kind: ReportKind::Finished as u16,
-            run: 5,
-            ..Report::default()
-        };
-        assert_eq!(r.kind_for(5), Some(ReportKind::Finished));
-        assert_eq!(Report { kind: 0, ..r }.kind_for(5), None);
-        assert_ne!(run_id("a"), run_id("b"));
-    }
-}

@@ -14,8 +14,8 @@
 //! the sender; the body's own header is checked again by whoever uses it
 //! ([`crate::check_plan`] for plans).
 
-use crate::ipc::{Control, Report};
-use crate::wire::{PROTOCOL_VERSION, PlanHeader};
+use crate::wire::messages::{Control, Report};
+use crate::wire::plan::{PROTOCOL_VERSION, PlanHeader};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -301,7 +301,7 @@ impl Inbound {
 mod tests {
     use super::*;
     use crate::MessageKind;
-    use crate::ipc::ControlKind;
+    use crate::wire::messages::ControlKind;
     use proptest::prelude::*;
 
     fn migrant(run: u64, genes: Vec<u16>) -> Body {
