@@ -1,19 +1,33 @@
-//! selfplan's coordinator library: scenario and robot files (loading, validation), the filter
-//! hierarchy, in-process batch evaluation, the plan files the `selfplan` binary writes, and the
-//! trace of a plan's every checked pose.
+//! selfplan's coordinator: scenario and robot files (loading, validation), the filter
+//! hierarchy, in-process batch evaluation, plan and run files, the trace of a plan's every
+//! checked pose and the pictures; the search every command runs ([`search`]); and the processes
+//! of a run: the supervisor's pure state machines ([`supervise`]), one host's processes
+//! ([`host`]), the coordinator process ([`cluster`]), the agent of another host ([`agent`]), the
+//! bridge between hosts ([`bridge`]) and the Zenoh links it uses ([`hostlinks`]).
 
+pub mod agent;
+pub mod bridge;
+pub mod cluster;
 pub mod evaluate;
 pub mod filters;
+pub mod host;
+pub mod hostlinks;
 pub mod pictures;
 pub mod planfile;
+pub mod probe;
+pub mod run_error;
 pub mod runfile;
 pub mod scenario;
+pub mod search;
+pub mod supervise;
 pub mod trace;
 pub mod tracker;
 
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
 pub use planfile::{Faults, NetFaults, PlanFile, PlanFileError, read_plan_ids};
-pub use runfile::{HostEntry, HostTls, RunFile, RunFileError};
+pub use run_error::RunError;
+pub use runfile::{HostEntry, HostMap, HostTls, RunFile, RunFileError};
 pub use scenario::{Scenario, ScenarioError, TaskSpec, load_macros, load_robot, write_macros};
+pub use search::{Outcome, Prepared, RunView, SearchError, SearchFlags, prepare, search};
 pub use tracker::{Reported, RunTracker, TrackError};

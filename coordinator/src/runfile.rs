@@ -21,7 +21,7 @@
 //! Islands are numbered across hosts in file order: the first host's are 0, 1, ..., the next
 //! host's follow. The topology and migration settings are the scenario's (or the plan's flags).
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Why a run file cannot be used.
@@ -294,6 +294,52 @@ impl RunFile {
             owners.extend(h.island_ids().map(|_| k as u32));
         }
         owners
+    }
+}
+
+/// Who runs what: the hosts of the run, and which host runs each island.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct HostMap {
+    pub run: String,
+    pub run_id: u64,
+    pub names: Vec<String>,
+    /// `owners[i]`: the host of island `i`.
+    pub owners: Vec<u32>,
+    /// The coordinator's host.
+    pub coordinator: u32,
+    pub lease_ms: u64,
+    pub grace_s: f64,
+}
+
+impl HostMap {
+    pub fn new(run: &str, run_id: u64, rf: &RunFile) -> HostMap {
+        HostMap {
+            run: run.to_string(),
+            run_id,
+            names: rf.hosts.iter().map(|h| h.name.clone()).collect(),
+            owners: rf.owners(),
+            coordinator: 0,
+            lease_ms: rf.lease_ms,
+            grace_s: rf.grace_s,
+        }
+    }
+
+    pub fn hosts(&self) -> u32 {
+        u32::try_from(self.names.len()).unwrap_or(u32::MAX)
+    }
+
+    pub fn owner(&self, island: u32) -> Option<u32> {
+        self.owners.get(island as usize).copied()
+    }
+
+    pub fn islands_of(&self, host: u32) -> Vec<u32> {
+        (0..self.owners.len() as u32)
+            .filter(|&i| self.owners[i as usize] == host)
+            .collect()
+    }
+
+    pub fn name(&self, host: u32) -> &str {
+        self.names.get(host as usize).map_or("?", String::as_str)
     }
 }
 

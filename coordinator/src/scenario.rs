@@ -209,14 +209,8 @@ pub struct Scenario {
 impl Scenario {
     /// The paper's inventory with the scenario's macro modules (validated at load).
     pub fn inventory(&self) -> Inventory {
-        let mut inv = Inventory::paper();
-        for m in &self.macros {
-            // Checked when the scenario was loaded; a failure here cannot happen.
-            if let Err(e) = inv.add_macro(m.clone()) {
-                debug_assert!(false, "{e}");
-            }
-        }
-        inv
+        // The macros were checked the same way when the scenario was loaded.
+        Inventory::with_macros(&self.macros).unwrap_or_else(|_| Inventory::paper())
     }
 
     /// Reads and validates a scenario file and the robot file it names.

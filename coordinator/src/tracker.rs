@@ -8,7 +8,7 @@
 //! `g` are what counts, which makes the result independent of scheduling. Asynchronous mode
 //! decides on the latest reports.
 
-use selfplan_island::{Member, StopReason, StopRules};
+use selfplan_island::{Member, StopReason, StopRules, StopState, best_of};
 
 /// One island's report after a generation (and its migration).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -182,24 +182,15 @@ impl RunTracker {
     }
 
     fn rule_over(&self, states: &[Reported], g: u64) -> Option<StopReason> {
-        let rules = &self.rules;
-        if rules.stop_on_goal && states.iter().any(|s| s.reached) {
-            return Some(StopReason::Goal);
-        }
-        let evaluations: u64 = states.iter().map(|s| s.evaluations).sum();
-        if rules.max_evaluations.is_some_and(|e| evaluations >= e) {
-            return Some(StopReason::Evaluations);
-        }
-        if rules.max_generations.is_some_and(|m| g >= m) {
-            return Some(StopReason::Generations);
-        }
-        if rules
-            .stall_generations
-            .is_some_and(|s| !states.is_empty() && states.iter().all(|x| x.stall >= s))
-        {
-            return Some(StopReason::Stall);
-        }
-        None
+        let states: Vec<StopState> = states
+            .iter()
+            .map(|s| StopState {
+                evaluations: s.evaluations,
+                reached: s.reached,
+                stall: s.stall,
+            })
+            .collect();
+        self.rules.reason(g, &states)
     }
 
     /// Asynchronous mode: whether a rule holds on the latest reports.
@@ -221,15 +212,12 @@ impl RunTracker {
 
     /// The best plan as of generation `g` (`None`: the latest), ties to the lowest island.
     pub fn best_at(&self, g: Option<u64>) -> Option<(u32, &Member)> {
-        let mut best: Option<(u32, &Member)> = None;
-        for (i, t) in self.tracks.iter().enumerate() {
-            if let Some(m) = t.best_at(g)
-                && best.is_none_or(|(_, b)| m.eval.fitness > b.eval.fitness)
-            {
-                best = Some((i as u32, m));
-            }
-        }
-        best
+        best_of(
+            self.tracks
+                .iter()
+                .enumerate()
+                .filter_map(|(i, t)| t.best_at(g).map(|m| (i as u32, m))),
+        )
     }
 
     /// (evaluations, simulations) summed over islands as of generation `g` (`None`: latest).
@@ -380,7 +368,7 @@ mod tests {
         }
         let (g, reason) = decided.expect("a decision");
         assert_eq!((g, reason), (g_ref, StopReason::Goal));
-        let (_, want) = selfplan_island::best_of(&lock).unwrap();
+        let (_, want) = selfplan_island::best_island(&lock).unwrap();
         let (_, got) = t.best_at(Some(g)).unwrap();
         assert_eq!(got.plan, want.plan);
         assert_eq!(got.eval.fitness.to_bits(), want.eval.fitness.to_bits());

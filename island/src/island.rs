@@ -1,214 +1,13 @@
 //! One GA population (an island): breeding with elitism, batched evaluation by whoever holds the
-//! simulator, best-so-far and stall tracking, and the stopping rules.
+//! simulator, best-so-far and stall tracking; the best-of reduction ([`best_of`]).
 
-use crate::ops::{
-    LengthBounds, crossover, delete_gene, insert_gene, mutate, random_plan, tournament,
-};
+use crate::ops::{crossover, delete_gene, insert_gene, mutate, random_plan, tournament};
+use crate::params::{GaError, GaParams};
 use crate::rng::{Purpose, derive_rng};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use selfplan_proto::{Evaluation, ModuleId, Plan};
 use serde::{Deserialize, Serialize};
-
-/// GA settings (scenario `[ga]`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GaParams {
-    /// Plans per generation.
-    pub population: usize,
-    /// Members drawn per tournament.
-    pub tournament: usize,
-    /// Probability that a pair of parents is crossed (else copied).
-    pub crossover_rate: f64,
-    /// Probability that a child gets one mutation (a gene swapped for a module of the reduced
-    /// inventory, the paper's operator).
-    pub mutation_rate: f64,
-    /// Probability that a child gets a module inserted (beyond the paper; 0 turns it off).
-    pub insert_rate: f64,
-    /// Probability that a child loses a module (beyond the paper; 0 turns it off).
-    pub delete_rate: f64,
-    /// The best plans copied unchanged into the next generation.
-    pub elitism: usize,
-    pub min_length: usize,
-    pub max_length: usize,
-    /// Length range of the random initial plans.
-    pub init_min_length: usize,
-    pub init_max_length: usize,
-    /// Draw crossover cuts and mutation sites only where they can change the outcome: in the
-    /// executed prefix and at the module that stopped the simulation (genes after it are never
-    /// looked at). `false` draws them anywhere in the plan, as the paper does.
-    pub focus: bool,
-    /// Mean distance (modules) before the active end at which half of the cuts and mutations
-    /// fall (see [`crate::ops::draw_site`]); 0 draws every site uniformly, as the paper does.
-    pub tail_mean: f64,
-    /// Generations without improvement after which the island starts again from random plans
-    /// (its best so far is kept as the record); 0 never restarts.
-    pub restart_after: u64,
-    /// The gain in fitness that counts as progress for `restart_after` (smaller gains, such as
-    /// saving a little energy on the same moves, do not).
-    pub restart_min_gain: f64,
-}
-
-impl Default for GaParams {
-    fn default() -> Self {
-        GaParams {
-            population: 40,
-            tournament: 5,
-            crossover_rate: 0.9,
-            mutation_rate: 0.5,
-            insert_rate: 0.2,
-            delete_rate: 0.2,
-            elitism: 2,
-            min_length: 1,
-            max_length: 800,
-            init_min_length: 20,
-            init_max_length: 200,
-            focus: true,
-            tail_mean: 3.0,
-            restart_after: 150,
-            restart_min_gain: 0.1,
-        }
-    }
-}
-
-/// When a search stops (scenario `[ga]` too). Wall time is the caller's: the library reads no
-/// clock.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct StopRules {
-    pub max_generations: Option<u64>,
-    pub max_evaluations: Option<u64>,
-    pub stop_on_goal: bool,
-    /// Generations without improvement of the best fitness.
-    pub stall_generations: Option<u64>,
-    pub max_wall_seconds: Option<f64>,
-}
-
-impl Default for StopRules {
-    fn default() -> Self {
-        StopRules {
-            max_generations: Some(8000),
-            max_evaluations: Some(320_000),
-            stop_on_goal: true,
-            stall_generations: None,
-            max_wall_seconds: None,
-        }
-    }
-}
-
-/// Why a search stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopReason {
-    Goal,
-    Generations,
-    Evaluations,
-    Stall,
-    WallTime,
-    Interrupted,
-}
-
-/// Bad GA settings.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum GaError {
-    #[error("ga.{key} = {value}: {reason}")]
-    Param {
-        key: &'static str,
-        value: String,
-        reason: &'static str,
-    },
-    #[error("the reduced inventory is empty: no module to build plans from")]
-    NoGenes,
-    #[error("{got} evaluations for a batch of {expected} plans")]
-    BatchSize { expected: usize, got: usize },
-}
-
-impl GaParams {
-    /// Checks the settings' ranges.
-    pub fn validate(&self) -> Result<(), GaError> {
-        let bad = |key, value: String, reason| Err(GaError::Param { key, value, reason });
-        if self.population < 2 {
-            return bad(
-                "population",
-                self.population.to_string(),
-                "must be at least 2",
-            );
-        }
-        if self.tournament < 1 {
-            return bad(
-                "tournament",
-                self.tournament.to_string(),
-                "must be at least 1",
-            );
-        }
-        if !(self.restart_min_gain.is_finite() && self.restart_min_gain >= 0.0) {
-            return bad(
-                "restart_min_gain",
-                self.restart_min_gain.to_string(),
-                "must be a finite number >= 0",
-            );
-        }
-        if !(self.tail_mean.is_finite() && self.tail_mean >= 0.0) {
-            return bad(
-                "tail_mean",
-                self.tail_mean.to_string(),
-                "must be a finite number >= 0",
-            );
-        }
-        if !(0.0..=1.0).contains(&self.crossover_rate) {
-            return bad(
-                "crossover_rate",
-                self.crossover_rate.to_string(),
-                "must be within [0, 1]",
-            );
-        }
-        for (key, rate) in [
-            ("mutation_rate", self.mutation_rate),
-            ("insert_rate", self.insert_rate),
-            ("delete_rate", self.delete_rate),
-        ] {
-            if !(0.0..=1.0).contains(&rate) {
-                return bad(key, rate.to_string(), "must be within [0, 1]");
-            }
-        }
-        if self.elitism >= self.population {
-            return bad(
-                "elitism",
-                self.elitism.to_string(),
-                "must be below the population",
-            );
-        }
-        if self.min_length < 1 || self.min_length > self.max_length {
-            return bad(
-                "min_length",
-                self.min_length.to_string(),
-                "must be within [1, max_length]",
-            );
-        }
-        if self.init_min_length < self.min_length || self.init_min_length > self.init_max_length {
-            return bad(
-                "init_min_length",
-                self.init_min_length.to_string(),
-                "must be within [min_length, init_max_length]",
-            );
-        }
-        if self.init_max_length > self.max_length {
-            return bad(
-                "init_max_length",
-                self.init_max_length.to_string(),
-                "must not exceed max_length",
-            );
-        }
-        Ok(())
-    }
-
-    fn bounds(&self) -> LengthBounds {
-        LengthBounds {
-            min: self.min_length,
-            max: self.max_length,
-        }
-    }
-}
 
 /// An evaluated plan.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -617,13 +416,7 @@ impl Island {
 
     /// The fittest current member (ties go to the first).
     fn top(&self) -> Option<&Member> {
-        self.members.iter().reduce(|a, b| {
-            if b.eval.fitness > a.eval.fitness {
-                b
-            } else {
-                a
-            }
-        })
+        best_of(self.members.iter().enumerate()).map(|(_, m)| m)
     }
 
     /// Makes the current top member the best, recording the improvement.
@@ -656,23 +449,20 @@ impl Island {
             .map(|i| self.members[i].clone())
             .collect()
     }
+}
 
-    /// Which stopping rule holds now, if any (wall time excepted: see [`StopRules`]).
-    pub fn should_stop(&self, rules: &StopRules) -> Option<StopReason> {
-        if rules.stop_on_goal && self.best.as_ref().is_some_and(|b| b.eval.reached) {
-            return Some(StopReason::Goal);
+/// The fittest of `candidates`, with its key (island, seed, position); ties go to the first.
+/// The one best-of reduction: populations, islands, trackers and studies all use it.
+pub fn best_of<'a, K>(
+    candidates: impl IntoIterator<Item = (K, &'a Member)>,
+) -> Option<(K, &'a Member)> {
+    candidates.into_iter().reduce(|a, b| {
+        if b.1.eval.fitness > a.1.eval.fitness {
+            b
+        } else {
+            a
         }
-        if rules.max_generations.is_some_and(|g| self.generation >= g) {
-            return Some(StopReason::Generations);
-        }
-        if rules.max_evaluations.is_some_and(|e| self.evaluations >= e) {
-            return Some(StopReason::Evaluations);
-        }
-        if rules.stall_generations.is_some_and(|s| self.stall >= s) {
-            return Some(StopReason::Stall);
-        }
-        None
-    }
+    })
 }
 
 /// The size of an improvement of an island's best plan (the paper's look-ahead horizon): the

@@ -11,6 +11,7 @@ pub mod exchange;
 pub mod island;
 pub mod migration;
 pub mod ops;
+pub mod params;
 pub mod patterns;
 #[cfg(feature = "process")]
 pub mod process;
@@ -20,17 +21,16 @@ pub mod spec;
 
 pub use dispatch::{Assignment, Dispatch, Verdict, WorkerStatus, quarantine_evaluation};
 pub use exchange::{Arrivals, MigrantRefusal};
-pub use island::{
-    GaError, GaParams, Improvement, Island, Member, StopReason, StopRules, improvement_size,
-};
+pub use island::{Improvement, Island, Member, best_of, improvement_size};
 pub use migration::{Delivery, MigrationError, MigrationPolicy, Topology, migrate};
 pub use ops::{
     Crossed, LengthBounds, crossover, delete_gene, draw_site, insert_gene, mutate, random_plan,
     tournament,
 };
+pub use params::{GaError, GaParams, StopReason, StopRules, StopState};
 pub use patterns::{Pattern, Ranked, rank_patterns, repeated_patterns};
 pub use rng::{Purpose, derive_rng};
 pub use search::{
-    BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_of, run_search,
+    BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_island, run_search,
 };
 pub use spec::IslandSpec;

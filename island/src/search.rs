@@ -2,8 +2,9 @@
 //! together by a [`BatchEvaluator`], migrating at generation barriers. Deterministic for a seed
 //! whatever the evaluator's parallelism, since results are matched to plans by position.
 
-use crate::island::{GaError, GaParams, Island, Member, StopReason, StopRules};
+use crate::island::{Island, Member, best_of};
 use crate::migration::{Delivery, MigrationPolicy, migrate};
+use crate::params::{GaError, GaParams, StopReason, StopRules, StopState};
 use selfplan_proto::{Evaluation, ModuleId, Plan};
 
 /// Evaluates batches of plans; the i-th result belongs to the i-th plan.
@@ -88,7 +89,7 @@ pub fn run_search(
         };
         let evaluations: u64 = islands.iter().map(Island::evaluations).sum();
         let simulations: u64 = islands.iter().map(Island::simulations).sum();
-        let best = best_of(&islands);
+        let best = best_island(&islands);
         let progress = Progress {
             islands: &islands,
             generation,
@@ -101,14 +102,14 @@ pub fn run_search(
         if let Control::Stop(r) = control(&progress) {
             break r;
         }
-        if let Some(r) = stop_reason(&islands, &spec.stop, evaluations) {
+        if let Some(r) = stop_reason(&islands, &spec.stop) {
             break r;
         }
         for island in &mut islands {
             island.breed();
         }
     };
-    let (best_island, best) = match best_of(&islands) {
+    let (best_island, best) = match best_island(&islands) {
         Some((i, m)) => (Some(i), Some(m.clone())),
         None => (None, None),
     };
@@ -124,41 +125,18 @@ pub fn run_search(
 }
 
 /// The best member over all islands; ties go to the lowest island id.
-pub fn best_of(islands: &[Island]) -> Option<(u32, &Member)> {
-    islands
-        .iter()
-        .filter_map(|i| i.best().map(|m| (i.id(), m)))
-        .reduce(|a, b| {
-            if b.1.eval.fitness > a.1.eval.fitness {
-                b
-            } else {
-                a
-            }
-        })
+pub fn best_island(islands: &[Island]) -> Option<(u32, &Member)> {
+    best_of(islands.iter().filter_map(|i| i.best().map(|m| (i.id(), m))))
 }
 
-fn stop_reason(islands: &[Island], rules: &StopRules, evaluations: u64) -> Option<StopReason> {
-    if rules.stop_on_goal
-        && islands
-            .iter()
-            .any(|i| i.best().is_some_and(|b| b.eval.reached))
-    {
-        return Some(StopReason::Goal);
-    }
-    if rules.max_evaluations.is_some_and(|e| evaluations >= e) {
-        return Some(StopReason::Evaluations);
-    }
-    if rules
-        .max_generations
-        .is_some_and(|g| islands[0].generation() >= g)
-    {
-        return Some(StopReason::Generations);
-    }
-    if rules
-        .stall_generations
-        .is_some_and(|s| islands.iter().all(|i| i.stall() >= s))
-    {
-        return Some(StopReason::Stall);
-    }
-    None
+fn stop_reason(islands: &[Island], rules: &StopRules) -> Option<StopReason> {
+    let states: Vec<StopState> = islands
+        .iter()
+        .map(|i| StopState {
+            evaluations: i.evaluations(),
+            reached: i.best().is_some_and(|b| b.eval.reached),
+            stall: i.stall(),
+        })
+        .collect();
+    rules.reason(islands[0].generation(), &states)
 }

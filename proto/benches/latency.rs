@@ -189,15 +189,7 @@ fn main() {
     let genes = genes();
     let n = rounds();
     let run = format!("latency-{}", std::process::id());
-    let h = PlanHeader::new(
-        MessageKind::Migrant,
-        run_id(&run),
-        0,
-        20,
-        12.5,
-        3,
-        &genes,
-    );
+    let h = PlanHeader::new(MessageKind::Migrant, run_id(&run), 0, 20, 12.5, 3, &genes);
 
     // iceoryx2
     let side = iox_side(&run, 0, 1);

@@ -45,7 +45,12 @@ mod tests {
 
     #[test]
     fn codes_round_trip() {
-        for e in [Exit::Success, Exit::NotReached, Exit::BadInput, Exit::Internal] {
+        for e in [
+            Exit::Success,
+            Exit::NotReached,
+            Exit::BadInput,
+            Exit::Internal,
+        ] {
             assert_eq!(Exit::from_code(i32::from(e.code())), Some(e));
         }
         assert_eq!(Exit::from_code(101), None);

@@ -270,6 +270,16 @@ impl Inventory {
         });
     }
 
+    /// The paper's inventory augmented with `macros`, checked in order: the one builder of an
+    /// augmented inventory (scenarios and sim-workers both use it).
+    pub fn with_macros(macros: &[Macro]) -> Result<Inventory, MacroError> {
+        let mut inv = Inventory::paper();
+        for m in macros {
+            inv.add_macro(m.clone())?;
+        }
+        Ok(inv)
+    }
+
     /// Adds a macro module whose constituents are primitive modules of this inventory.
     pub fn add_macro(&mut self, m: Macro) -> Result<(), MacroError> {
         if m.id.get() < FIRST_MACRO_ID {

@@ -42,4 +42,3 @@ pub enum Wake {
     Worker(u32),
     Coordinator,
 }
-

@@ -362,4 +362,3 @@ pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> u64 {
     let state = node.try_cleanup_dead_nodes();
     state.cleanups
 }
-

@@ -103,8 +103,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
             .map_err(|e| port("work receive")(format!("{e:?}")))?
         {
             let h = *sample.user_header();
-            if let Err(why) = check_plan(&h, sample.payload(), MessageKind::Evaluate, &spec.rules)
-            {
+            if let Err(why) = check_plan(&h, sample.payload(), MessageKind::Evaluate, &spec.rules) {
                 dropped += 1;
                 tracing::warn!(
                     worker = slot,

@@ -29,10 +29,7 @@ pub struct WorkerSpec {
 impl WorkerSpec {
     /// The simulator this spec describes, on the paper's inventory and the run's macros.
     pub fn simulator(&self) -> Result<Simulator, SimError> {
-        let mut inv = Inventory::paper();
-        for m in &self.macros {
-            inv.add_macro(m.clone()).map_err(SimError::Macro)?;
-        }
+        let inv = Inventory::with_macros(&self.macros).map_err(SimError::Macro)?;
         Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)
     }
 }

@@ -298,7 +298,8 @@ fn reduced(dir: &Path, sc: &Path) -> Vec<u16> {
 
 #[test]
 fn malformed_migrants_are_refused_counted_and_the_island_keeps_running() {
-    use selfplan_proto::ipc::{self, Layout, Wake};
+    use selfplan_proto::services as ipc;
+    use selfplan_proto::{Layout, Wake};
     use selfplan_proto::{MessageKind, PROTOCOL_VERSION, PlanHeader};
 
     let _s = serial();
@@ -318,7 +319,7 @@ fn malformed_migrants_are_refused_counted_and_the_island_keeps_running() {
     // max_length 800, 2 migrants, 3 islands, 2 workers).
     let layout = Layout {
         run: name.clone(),
-        run_id: ipc::run_id(&name),
+        run_id: selfplan_proto::run_id(&name),
         islands: 3,
         workers: 2,
         batch: 40,

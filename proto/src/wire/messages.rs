@@ -10,7 +10,11 @@ use serde::{Deserialize, Serialize};
 
 /// Evaluation of one plan, as a worker answers it. Fixed size.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("selfplan.EvalResult.v2"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("selfplan.EvalResult.v2")
+)]
 #[repr(C)]
 pub struct EvalResult {
     pub version: u16,
@@ -86,7 +90,11 @@ pub enum ReportKind {
 
 /// The coordinator's orders. Fixed size.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("selfplan.Control.v2"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("selfplan.Control.v2")
+)]
 #[repr(C)]
 pub struct Control {
     pub version: u16,

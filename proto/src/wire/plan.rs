@@ -31,7 +31,11 @@ pub enum MessageKind {
 /// The fixed header in front of a plan's module ids. One layout serves the three plan-carrying
 /// messages; which fields mean something depends on `kind` (see each field).
 #[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("selfplan.PlanHeader.v2"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("selfplan.PlanHeader.v2")
+)]
 #[repr(C)]
 pub struct PlanHeader {
     pub version: u16,
@@ -346,7 +350,13 @@ mod tests {
     const GENES: [u16; 6] = [1, 2, 101, 201, 301, 410];
 
     fn rules() -> PlanRules {
-        PlanRules::new(0xfeed, 8, GENES.iter().copied().map(ModuleId).collect(), 1, 50)
+        PlanRules::new(
+            0xfeed,
+            8,
+            GENES.iter().copied().map(ModuleId).collect(),
+            1,
+            50,
+        )
     }
 
     fn good(genes: &[u16]) -> PlanHeader {

@@ -4,14 +4,16 @@
 //! plan). Each runs its searches on the island system with the flags of `plan` and writes its
 //! files under `--out DIR`.
 
-use crate::{
-    Failure, Outcome, Prepared, RunFlags, bad_input, build_sim, install_interrupt, load, prepare,
-    search,
+use crate::commands::{
+    Failure, bad_input, build_sim, install_interrupt, internal, load, prepare, search,
 };
 use anyhow::Context as _;
 use selfplan_coordinator::pictures::{self, Band};
+use selfplan_coordinator::{Outcome, Prepared, SearchFlags};
 use selfplan_coordinator::{Scenario, read_plan_ids, write_macros};
+use selfplan_island::best_of;
 use selfplan_island::{improvement_size, rank_patterns, repeated_patterns};
+use selfplan_proto::Exit;
 use selfplan_proto::{FIRST_MACRO_ID, Inventory, Macro, ModuleId};
 use selfplan_sim::Simulator;
 use std::fmt::Write as _;
@@ -20,7 +22,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 #[derive(clap::Args, Debug)]
-pub(crate) struct HorizonArgs {
+pub struct HorizonArgs {
     scenario: PathBuf,
     /// Seeds 1..=K.
     #[arg(long, default_value_t = 10)]
@@ -29,11 +31,11 @@ pub(crate) struct HorizonArgs {
     #[arg(long, default_value = "horizon")]
     out: PathBuf,
     #[command(flatten)]
-    flags: RunFlags,
+    flags: SearchFlags,
 }
 
 #[derive(clap::Args, Debug)]
-pub(crate) struct LearnArgs {
+pub struct LearnArgs {
     scenario: PathBuf,
     /// Seeds 1..=K of each search.
     #[arg(long, default_value_t = 5)]
@@ -53,11 +55,11 @@ pub(crate) struct LearnArgs {
     #[arg(long)]
     transfer: Vec<PathBuf>,
     #[command(flatten)]
-    flags: RunFlags,
+    flags: SearchFlags,
 }
 
 #[derive(clap::Args, Debug)]
-pub(crate) struct ShowArgs {
+pub struct ShowArgs {
     scenario: PathBuf,
     plan: PathBuf,
     /// Directory for side-view.svg/.png (the overview) and frames.svg/.png (the frame sheet).
@@ -84,22 +86,19 @@ fn write(path: &Path, text: &str) -> Result<(), Failure> {
 }
 
 fn picture_failure(e: pictures::PictureError) -> Failure {
-    Failure {
-        code: 3,
-        error: e.into(),
-    }
+    internal(e)
 }
 
 fn run_seeds(
     p: &Prepared,
-    flags: &RunFlags,
+    flags: &SearchFlags,
     seeds: u64,
     what: &str,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Vec<Outcome>, Failure> {
     let mut out = Vec::new();
     for seed in 1..=seeds {
-        let o = search(flags, &p.sc, &p.sim, p.genes.clone(), seed, interrupted)?;
+        let o = search(flags, p, seed, interrupted)?;
         let best = o.best.as_ref().map_or(f64::NAN, |b| b.eval.fitness);
         println!(
             "{what} seed {seed}: {:?} after {} generations, {} evaluations; best fitness {best:.3}{}",
@@ -120,7 +119,7 @@ fn run_seeds(
     Ok(out)
 }
 
-pub(crate) fn horizon(args: &HorizonArgs) -> Result<u8, Failure> {
+pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
     let p = prepare(load(&args.scenario)?)?;
     make_dir(&args.out)?;
     let interrupted = Arc::new(AtomicBool::new(false));
@@ -177,10 +176,10 @@ pub(crate) fn horizon(args: &HorizonArgs) -> Result<u8, Failure> {
     for f in files {
         println!("wrote {}", f.display());
     }
-    Ok(0)
+    Ok(Exit::Success)
 }
 
-pub(crate) fn show(args: &ShowArgs) -> Result<u8, Failure> {
+pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     let sc = load(&args.scenario)?;
     let inv = sc.inventory();
     let plan = read_plan_ids(&args.plan, &inv).map_err(bad_input)?;
@@ -212,7 +211,7 @@ pub(crate) fn show(args: &ShowArgs) -> Result<u8, Failure> {
     for f in files {
         println!("wrote {}", f.display());
     }
-    Ok(0)
+    Ok(Exit::Success)
 }
 
 /// The step of the terrain the robot is at after `i` modules: the last riser the front of its
@@ -312,7 +311,7 @@ fn report(variant: &str, outcomes: &[Outcome]) -> String {
     )
 }
 
-pub(crate) fn learn(args: &LearnArgs) -> Result<u8, Failure> {
+pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     let base = prepare(load(&args.scenario)?)?;
     make_dir(&args.out)?;
     let interrupted = Arc::new(AtomicBool::new(false));
@@ -320,20 +319,13 @@ pub(crate) fn learn(args: &LearnArgs) -> Result<u8, Failure> {
     // 1. Search with the scenario's inventory.
     let before = run_seeds(&base, &args.flags, args.seeds, "before", &interrupted)?;
     // 2. Mine the best plan of all seeds (ties to the lower seed).
-    let best = before
-        .iter()
-        .filter_map(|o| o.best.as_ref())
-        .reduce(|a, b| {
-            if b.eval.fitness > a.eval.fitness {
-                b
-            } else {
-                a
-            }
-        })
-        .ok_or_else(|| Failure {
-            code: 3,
-            error: anyhow::anyhow!("no search produced a plan"),
-        })?;
+    let (_, best) = best_of(
+        before
+            .iter()
+            .enumerate()
+            .filter_map(|(k, o)| o.best.as_ref().map(|b| (k, b))),
+    )
+    .ok_or_else(|| internal(anyhow::anyhow!("no search produced a plan")))?;
     let prefix = base
         .inv
         .expand(&best.plan[..(best.eval.executed as usize).min(best.plan.len())]);
@@ -382,7 +374,7 @@ pub(crate) fn learn(args: &LearnArgs) -> Result<u8, Failure> {
     }
     if learned.is_empty() {
         return Err(Failure {
-            code: 1,
+            exit: Exit::NotReached,
             error: anyhow::anyhow!(
                 "the best plan repeats no pattern of {}..={} modules",
                 args.min_len,
@@ -473,5 +465,5 @@ pub(crate) fn learn(args: &LearnArgs) -> Result<u8, Failure> {
     for f in files {
         println!("wrote {}", f.display());
     }
-    Ok(0)
+    Ok(Exit::Success)
 }

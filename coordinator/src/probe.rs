@@ -8,10 +8,9 @@
 //! - `probe ping RUN.toml --host NAME --to OTHER` measures round trips to OTHER's echo and prints
 //!   p50 and p99 of half the round trip, in microseconds, as one JSON line.
 
-use crate::net;
-use crate::{Failure, bad_input};
-use anyhow::anyhow;
-use selfplan_coordinator::{HostTls, RunFile};
+use crate::hostlinks as net;
+use crate::run_error::{RunError, zenoh};
+use crate::{HostTls, RunFile};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -25,7 +24,7 @@ pub struct ProbeArgs {
 }
 
 #[derive(clap::Subcommand, Debug)]
-enum ProbeKind {
+pub enum ProbeKind {
     Outsider {
         /// The endpoint to try (a host of the run).
         #[arg(long)]
@@ -61,18 +60,15 @@ enum ProbeKind {
     },
 }
 
-fn internal(e: anyhow::Error) -> Failure {
-    Failure { code: 3, error: e }
-}
-
-pub fn probe(args: &ProbeArgs) -> Result<u8, Failure> {
+/// Runs the probe the arguments name.
+pub fn probe(args: &ProbeArgs) -> Result<(), RunError> {
     match &args.what {
         ProbeKind::Outsider {
             connect,
             tls_dir,
             run,
             seconds,
-        } => outsider(connect, tls_dir.as_ref(), run, *seconds).map_err(internal),
+        } => outsider(connect, tls_dir.as_ref(), run, *seconds),
         ProbeKind::Echo {
             run_file,
             host,
@@ -93,9 +89,9 @@ pub fn probe(args: &ProbeArgs) -> Result<u8, Failure> {
                         .wait();
                 })
                 .wait()
-                .map_err(|e| internal(anyhow!("{e}")))?;
+                .map_err(zenoh("echo subscriber"))?;
             std::thread::sleep(Duration::from_secs_f64(*seconds));
-            Ok(0)
+            Ok(())
         }
         ProbeKind::Ping {
             run_file,
@@ -105,15 +101,15 @@ pub fn probe(args: &ProbeArgs) -> Result<u8, Failure> {
             size,
         } => {
             let (session, _) = join(run_file, host)?;
-            ping(&session, to, *count, *size).map_err(internal)
+            ping(&session, to, *count, *size)
         }
     }
 }
 
-fn join(run_file: &Path, host: &str) -> Result<(zenoh::Session, RunFile), Failure> {
-    let rf = RunFile::load(run_file).map_err(bad_input)?;
+fn join(run_file: &Path, host: &str) -> Result<(zenoh::Session, RunFile), RunError> {
+    let rf = RunFile::load(run_file).map_err(|e| RunError::BadInput(e.to_string()))?;
     let Some(me) = rf.host(host) else {
-        return Err(bad_input(anyhow!(
+        return Err(RunError::BadInput(format!(
             "{}: no host {host:?}",
             run_file.display()
         )));
@@ -132,13 +128,12 @@ fn join(run_file: &Path, host: &str) -> Result<(zenoh::Session, RunFile), Failur
         entry.tls.as_ref(),
         rf.lease_ms,
         false,
-    )
-    .map_err(bad_input)?;
-    let session = net::open(config).map_err(internal)?;
+    )?;
+    let session = net::open(config)?;
     Ok((session, rf))
 }
 
-fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> anyhow::Result<u8> {
+fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> Result<(), RunError> {
     let (tx, rx) = std::sync::mpsc::channel::<Instant>();
     let _sub = session
         .declare_subscriber(format!("selfplan/probe/pong/{to}"))
@@ -146,13 +141,13 @@ fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> anyhow
             let _ = tx.send(Instant::now());
         })
         .wait()
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(zenoh("pong subscriber"))?;
     let publisher = session
         .declare_publisher(format!("selfplan/probe/ping/{to}"))
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .express(true)
         .wait()
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(zenoh("ping publisher"))?;
     let payload = vec![7u8; size];
     // Wait until the echo answers at all.
     let until = Instant::now() + Duration::from_secs(30);
@@ -160,12 +155,12 @@ fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> anyhow
         publisher
             .put(payload.clone())
             .wait()
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(zenoh("ping"))?;
         if rx.recv_timeout(Duration::from_millis(200)).is_ok() {
             break;
         }
         if Instant::now() > until {
-            anyhow::bail!("no echo from {to} within 30 s");
+            return Err(RunError::StartUp(format!("no echo from {to} within 30 s")));
         }
     }
     while rx.try_recv().is_ok() {}
@@ -175,10 +170,10 @@ fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> anyhow
         publisher
             .put(payload.clone())
             .wait()
-            .map_err(|e| anyhow!("{e}"))?;
-        let back = rx
-            .recv_timeout(Duration::from_secs(5))
-            .map_err(|_| anyhow!("an echo from {to} did not come back within 5 s"))?;
+            .map_err(zenoh("ping"))?;
+        let back = rx.recv_timeout(Duration::from_secs(5)).map_err(|_| {
+            RunError::StartUp(format!("an echo from {to} did not come back within 5 s"))
+        })?;
         half_us.push(back.duration_since(t).as_secs_f64() * 1e6 / 2.0);
     }
     half_us.sort_by(f64::total_cmp);
@@ -188,7 +183,7 @@ fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> anyhow
         q(0.5),
         q(0.99)
     );
-    Ok(0)
+    Ok(())
 }
 
 fn outsider(
@@ -196,7 +191,7 @@ fn outsider(
     tls_dir: Option<&PathBuf>,
     run: &str,
     seconds: f64,
-) -> anyhow::Result<u8> {
+) -> Result<(), RunError> {
     let tls = tls_dir.map(|d| HostTls {
         ca: d.join("ca.pem"),
         cert: d.join("cert.pem"),
@@ -221,7 +216,7 @@ fn outsider(
             }
         })
         .wait()
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(zenoh("subscriber"))?;
     let until = Instant::now() + Duration::from_secs_f64(seconds);
     let mut put = 0u64;
     let mut peers = 0usize;
@@ -238,5 +233,5 @@ fn outsider(
         "{{\"peers\": {peers}, \"heard\": {}, \"put\": {put}}}",
         heard.load(Ordering::Relaxed)
     );
-    Ok(0)
+    Ok(())
 }

@@ -1,6 +1,6 @@
 //! The Zenoh side of a run across hosts: the session (peer mode, multicast scouting off, explicit
 //! endpoints, QUIC with mutual TLS certificates), the key expressions, liveliness, and the streams
-//! between hosts ([`selfplan_proto::net`]'s `Outbound` and `Inbound`: numbered, acknowledged,
+//! between hosts ([`selfplan_proto::wire::envelope`]'s `Outbound` and `Inbound`: numbered, acknowledged,
 //! put again after a reconnection, handed on once).
 //!
 //! Keys: `selfplan/run/<run>/to/<host>` carries every message for a host; liveliness tokens
@@ -8,10 +8,11 @@
 //! lease expires); an agent waiting for work holds `selfplan/agent/<host>` and answers queries on
 //! `selfplan/agent/<host>/start`.
 
-use anyhow::{Context as _, anyhow};
-use selfplan_coordinator::{HostEntry, RunFile};
-use selfplan_proto::net::{self, Body, Envelope, NetRefusal, Outbound};
-use serde::{Deserialize, Serialize};
+use crate::run_error::{RunError, zenoh};
+use crate::runfile::HostMap;
+use crate::{HostEntry, RunFile};
+use selfplan_proto::wire::envelope::{self as net, Body, Envelope, NetRefusal, Outbound};
+use serde::Serialize;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, channel};
 use std::sync::{Arc, Mutex};
@@ -20,54 +21,10 @@ use zenoh::Wait as _;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
+type Result<T> = std::result::Result<T, RunError>;
+
 /// Unacknowledged messages a stream keeps for a receiver that is away.
 const KEEP: usize = 1 << 16;
-
-/// Who runs what: the hosts of the run, and which host runs each island.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct HostMap {
-    pub run: String,
-    pub run_id: u64,
-    pub names: Vec<String>,
-    /// `owners[i]`: the host of island `i`.
-    pub owners: Vec<u32>,
-    /// The coordinator's host.
-    pub coordinator: u32,
-    pub lease_ms: u64,
-    pub grace_s: f64,
-}
-
-impl HostMap {
-    pub fn new(run: &str, run_id: u64, rf: &RunFile) -> HostMap {
-        HostMap {
-            run: run.to_string(),
-            run_id,
-            names: rf.hosts.iter().map(|h| h.name.clone()).collect(),
-            owners: rf.owners(),
-            coordinator: 0,
-            lease_ms: rf.lease_ms,
-            grace_s: rf.grace_s,
-        }
-    }
-
-    pub fn hosts(&self) -> u32 {
-        u32::try_from(self.names.len()).unwrap_or(u32::MAX)
-    }
-
-    pub fn owner(&self, island: u32) -> Option<u32> {
-        self.owners.get(island as usize).copied()
-    }
-
-    pub fn islands_of(&self, host: u32) -> Vec<u32> {
-        (0..self.owners.len() as u32)
-            .filter(|&i| self.owners[i as usize] == host)
-            .collect()
-    }
-
-    pub fn name(&self, host: u32) -> &str {
-        self.names.get(host as usize).map_or("?", String::as_str)
-    }
-}
 
 pub fn data_key(run: &str, host: &str) -> String {
     format!("selfplan/run/{run}/to/{host}")
@@ -88,7 +45,7 @@ pub fn start_key(host: &str) -> String {
 /// Zenoh's configuration for host `me` of the run file: peer mode, no scouting, listening on its
 /// endpoint, dialling the hosts before it in the file (one dialler per pair, which redials after a
 /// lost link), the run's lease, and QUIC's TLS with mutual authentication.
-pub fn zenoh_config(rf: &RunFile, me: &HostEntry) -> anyhow::Result<zenoh::Config> {
+pub fn zenoh_config(rf: &RunFile, me: &HostEntry) -> Result<zenoh::Config> {
     let connect: Vec<&str> = rf
         .hosts
         .iter()
@@ -102,14 +59,18 @@ pub fn zenoh_config(rf: &RunFile, me: &HostEntry) -> anyhow::Result<zenoh::Confi
 pub fn zenoh_config_for(
     listen: &str,
     connect: &[&str],
-    tls: Option<&selfplan_coordinator::HostTls>,
+    tls: Option<&crate::HostTls>,
     lease_ms: u64,
     identity_optional: bool,
-) -> anyhow::Result<zenoh::Config> {
+) -> Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
     let mut set = |key: &str, value: String| {
         c.insert_json5(key, &value)
-            .map_err(|e| anyhow!("Zenoh configuration {key} = {value}: {e}"))
+            .map_err(|e| RunError::ZenohConfig {
+                key: key.to_string(),
+                value: value.clone(),
+                detail: e.to_string(),
+            })
     };
     set("mode", json(&"peer"))?;
     set("scouting/multicast/enabled", "false".into())?;
@@ -144,7 +105,10 @@ pub fn zenoh_config_for(
                 if identity_optional && key != "root_ca_certificate" {
                     continue;
                 }
-                anyhow::bail!("TLS {key}: {} is not a readable file", path.display());
+                return Err(RunError::Tls {
+                    key,
+                    path: path.clone(),
+                });
             }
             set(
                 &format!("transport/link/tls/{key}"),
@@ -162,10 +126,10 @@ fn json<T: Serialize + ?Sized>(v: &T) -> String {
     serde_json::to_string(v).unwrap_or_default()
 }
 
-pub fn open(config: zenoh::Config) -> anyhow::Result<zenoh::Session> {
+pub fn open(config: zenoh::Config) -> Result<zenoh::Session> {
     zenoh::open(config)
         .wait()
-        .map_err(|e| anyhow!("cannot open the Zenoh session: {e}"))
+        .map_err(zenoh("cannot open the session"))
 }
 
 /// What the network tells the process that owns the [`Net`].
@@ -237,6 +201,7 @@ impl std::fmt::Debug for Net {
 }
 
 /// The receiving ends: envelopes for this host, and host events.
+#[derive(Debug)]
 pub struct NetInbox {
     pub envelopes: Receiver<Envelope>,
     pub events: Receiver<NetEvent>,
@@ -245,11 +210,7 @@ pub struct NetInbox {
 impl Net {
     /// Joins the run as host `me`: declares its token, subscribes to its stream and to the
     /// others' tokens, and declares a publisher towards every other host.
-    pub fn join(
-        session: zenoh::Session,
-        map: HostMap,
-        me: u32,
-    ) -> anyhow::Result<(Arc<Net>, NetInbox)> {
+    pub fn join(session: zenoh::Session, map: HostMap, me: u32) -> Result<(Arc<Net>, NetInbox)> {
         let map = Arc::new(map);
         let hosts = map.hosts();
         let mut links = Vec::new();
@@ -264,7 +225,7 @@ impl Net {
                         .congestion_control(CongestionControl::Block)
                         .express(true)
                         .wait()
-                        .map_err(|e| anyhow!("Zenoh publisher {key}: {e}"))?,
+                        .map_err(zenoh(format!("publisher {key}")))?,
                 )
             };
             links.push(Link {
@@ -281,7 +242,7 @@ impl Net {
             .liveliness()
             .declare_token(token_key.clone())
             .wait()
-            .map_err(|e| anyhow!("Zenoh liveliness token {token_key}: {e}"))?;
+            .map_err(zenoh(format!("liveliness token {token_key}")))?;
         let liveness: Arc<Mutex<Vec<(u32, bool)>>> = Arc::new(Mutex::new(Vec::new()));
         let shared = Arc::new(Shared {
             acks: Mutex::new(Vec::new()),
@@ -319,7 +280,7 @@ impl Net {
                     let _ = ev_tx.send(ev);
                 })
                 .wait()
-                .map_err(|e| anyhow!("Zenoh liveliness subscriber: {e}"))?
+                .map_err(zenoh("liveliness subscriber"))?
         };
         let data = {
             let m = Arc::clone(&map);
@@ -347,7 +308,7 @@ impl Net {
                     }
                 })
                 .wait()
-                .map_err(|e| anyhow!("Zenoh subscriber {key}: {e}"))?
+                .map_err(zenoh(format!("subscriber {key}")))?
         };
         let net = Arc::new(Net {
             _session: session,
@@ -499,7 +460,7 @@ pub fn wait_for_agents(
     session: &zenoh::Session,
     names: &[String],
     timeout: std::time::Duration,
-) -> anyhow::Result<()> {
+) -> Result<()> {
     let until = std::time::Instant::now() + timeout;
     let mut missing: Vec<String> = names.to_vec();
     while !missing.is_empty() {
@@ -508,7 +469,7 @@ pub fn wait_for_agents(
             .get(agent_key("*"))
             .timeout(std::time::Duration::from_millis(500))
             .wait()
-            .map_err(|e| anyhow!("Zenoh liveliness query: {e}"))?;
+            .map_err(zenoh("liveliness query"))?;
         while let Ok(r) = replies.recv() {
             if let Ok(s) = r.result() {
                 let key = s.key_expr().as_str().to_string();
@@ -519,11 +480,11 @@ pub fn wait_for_agents(
             break;
         }
         if std::time::Instant::now() > until {
-            anyhow::bail!(
+            return Err(RunError::StartUp(format!(
                 "no agent answered for host(s) {} within {} s (is `selfplan agent` running there, with this run file and valid certificates?)",
                 missing.join(", "),
                 timeout.as_secs()
-            );
+            )));
         }
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
@@ -536,7 +497,7 @@ pub fn ask_agent(
     name: &str,
     payload: Vec<u8>,
     timeout: std::time::Duration,
-) -> anyhow::Result<Vec<u8>> {
+) -> Result<Vec<u8>> {
     let key = start_key(name);
     let replies = session
         .get(key.clone())
@@ -544,19 +505,18 @@ pub fn ask_agent(
         .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(timeout)
         .wait()
-        .map_err(|e| anyhow!("Zenoh query {key}: {e}"))?;
+        .map_err(zenoh(format!("query {key}")))?;
     match replies.recv() {
         Ok(r) => match r.result() {
             Ok(s) => Ok(s.payload().to_bytes().to_vec()),
-            Err(e) => Err(anyhow!(
-                "agent {name} refused: {}",
+            Err(e) => Err(RunError::StartUp(format!(
+                "starting the run's hosts: agent {name} refused: {}",
                 String::from_utf8_lossy(&e.payload().to_bytes())
-            )),
+            ))),
         },
-        Err(_) => Err(anyhow!(
-            "agent {name} did not answer within {} s",
+        Err(_) => Err(RunError::StartUp(format!(
+            "starting the run's hosts: agent {name} did not answer within {} s",
             timeout.as_secs()
-        ))
-        .context("starting the run's hosts"),
+        ))),
     }
 }

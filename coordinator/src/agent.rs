@@ -9,19 +9,19 @@
 //! Exit codes: 0 the run ended (shut down by the coordinator, the coordinator lost, or SIGINT /
 //! SIGTERM); 2 bad input (run file, host name, certificates); 3 an internal or network error.
 
-use crate::bridge::{self, Bridge, BridgeSpec, Local};
+use crate::RunFile;
+use crate::bridge::{Bridge, BridgeSpec, Local};
 use crate::host::{HostProcs, Role};
-use crate::net::{self, HostMap, Net, NetEvent};
-use crate::{Failure, bad_input};
-use anyhow::anyhow;
-use selfplan_coordinator::RunFile;
+use crate::hostlinks::{self as net, Net, NetEvent};
+use crate::run_error::{RunError, zenoh};
+use crate::runfile::HostMap;
+use crate::supervise::{AgentEvent, AgentSupervisor, Order, Side};
 use selfplan_island::IslandSpec;
-use selfplan_proto::ipc::{ControlKind, ReportKind};
-use selfplan_proto::net::Body;
+use selfplan_proto::wire::ReportKind;
+use selfplan_proto::wire::envelope::Body;
 use selfplan_sim::WorkerSpec;
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
-use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -46,28 +46,25 @@ pub struct StartRun {
 #[derive(clap::Args, Debug)]
 pub struct AgentArgs {
     /// The run file (the same on every host).
-    run_file: PathBuf,
+    pub run_file: PathBuf,
     /// This host's name in the run file.
     #[arg(long)]
-    host: String,
+    pub host: String,
     /// Where this host's islands write their logs, if the coordinator's log directory does not
     /// exist here.
     #[arg(long)]
-    log: Option<PathBuf>,
+    pub log: Option<PathBuf>,
     /// Seconds to wait for a coordinator before exiting (0: for ever).
     #[arg(long, default_value_t = 0.0)]
-    wait: f64,
+    pub wait: f64,
 }
 
-fn internal(e: anyhow::Error) -> Failure {
-    Failure { code: 3, error: e }
-}
-
-pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<u8, Failure> {
-    let rf = RunFile::load(&args.run_file).map_err(bad_input)?;
+/// Runs `selfplan agent`: serves one run, then returns (see the module's exit codes).
+pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<(), RunError> {
+    let rf = RunFile::load(&args.run_file).map_err(|e| RunError::BadInput(e.to_string()))?;
     let Some(me) = rf.host(&args.host) else {
         let names: Vec<&str> = rf.hosts.iter().map(|h| h.name.as_str()).collect();
-        return Err(bad_input(anyhow!(
+        return Err(RunError::BadInput(format!(
             "{}: no host {:?} (hosts: {})",
             args.run_file.display(),
             args.host,
@@ -75,7 +72,7 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<u8, Fail
         )));
     };
     if me == 0 {
-        return Err(bad_input(anyhow!(
+        return Err(RunError::BadInput(format!(
             "{}: host {} is the first, the coordinator's: run `selfplan plan SCENARIO --cluster {}` there",
             args.run_file.display(),
             args.host,
@@ -83,23 +80,23 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<u8, Fail
         )));
     }
     if !(args.wait.is_finite() && args.wait >= 0.0) {
-        return Err(bad_input(anyhow!(
+        return Err(RunError::BadInput(format!(
             "--wait {}: seconds, 0 or more",
             args.wait
         )));
     }
     let entry = &rf.hosts[me as usize];
-    let config = net::zenoh_config(&rf, entry).map_err(bad_input)?;
-    let session = net::open(config).map_err(internal)?;
+    let config = net::zenoh_config(&rf, entry)?;
+    let session = net::open(config)?;
     let token = session
         .liveliness()
         .declare_token(net::agent_key(&entry.name))
         .wait()
-        .map_err(|e| internal(anyhow!("Zenoh liveliness token: {e}")))?;
+        .map_err(zenoh("liveliness token"))?;
     let queryable = session
         .declare_queryable(net::start_key(&entry.name))
         .wait()
-        .map_err(|e| internal(anyhow!("Zenoh queryable: {e}")))?;
+        .map_err(zenoh("queryable"))?;
     eprintln!(
         "selfplan agent: host {} listening on {}; waiting for the coordinator",
         entry.name, entry.endpoint
@@ -108,11 +105,11 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<u8, Fail
     let (query, start) = loop {
         if interrupted.load(Ordering::SeqCst) {
             eprintln!("selfplan agent: interrupted while waiting");
-            return Ok(0);
+            return Ok(());
         }
         if until.is_some_and(|u| Instant::now() > u) {
             eprintln!("selfplan agent: no coordinator within {} s", args.wait);
-            return Ok(0);
+            return Ok(());
         }
         let Ok(Some(q)) = queryable.recv_timeout(Duration::from_millis(200)) else {
             continue;
@@ -147,7 +144,7 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<u8, Fail
     if let Err(e) = session.close().wait() {
         tracing::warn!("closing the Zenoh session: {e}");
     }
-    result.map_err(internal)
+    result
 }
 
 /// Runs this host's part of the run, answering `query` once it has started.
@@ -158,7 +155,7 @@ fn serve(
     start: StartRun,
     query: zenoh::query::Query,
     interrupted: &Arc<AtomicBool>,
-) -> anyhow::Result<u8> {
+) -> Result<(), RunError> {
     let StartRun {
         map,
         mut island,
@@ -171,10 +168,9 @@ fn serve(
         island.log_dir.clone_from(&args.log);
     }
     let coordinator = map.coordinator;
-    let grace = Duration::from_secs_f64(map.grace_s);
     let (net, inbox) = Net::join(session.clone(), map.clone(), me)?;
     let bridge = Bridge::start(
-        BridgeSpec::for_host(&island, &map, me, bridge::Role::Agent),
+        BridgeSpec::for_host(&island, &map, me, Side::Agent),
         Arc::clone(&net),
         inbox.envelopes,
     )?;
@@ -204,7 +200,9 @@ fn serve(
         },
     );
     if let Err(e) = started {
-        let _ = query.reply_err(format!("host {name}: {e:#}")).wait();
+        let _ = query
+            .reply_err(format!("host {name}: {}", selfplan_proto::child::chain(&e)))
+            .wait();
         return Err(e);
     }
     query
@@ -218,117 +216,86 @@ fn serve(
             ),
         )
         .wait()
-        .map_err(|e| anyhow!("cannot answer the coordinator: {e}"))?;
+        .map_err(zenoh("answer to the coordinator"))?;
     // Dropping the query sends the final reply: the coordinator stops waiting.
     drop(query);
     eprintln!(
         "selfplan agent: run {} started: islands {islands:?}, {} sim-worker(s)",
         layout.run, layout.workers
     );
-    let mut finished: BTreeSet<u32> = BTreeSet::new();
-    let mut coordinator_down: Option<Instant> = None;
-    let mut running: BTreeSet<u32> = islands.iter().copied().collect();
+    let mut sup = AgentSupervisor::new(layout.run_id, coordinator, map.grace_s, layout.workers);
+    let started_at = Instant::now();
     let why = loop {
-        if interrupted.load(Ordering::SeqCst) {
-            break "interrupted".to_string();
-        }
-        let mut shutdown = false;
-        let locals: Vec<Local> = stash
-            .borrow_mut()
-            .drain(..)
-            .chain(bridge.local.try_iter())
-            .collect();
-        for l in locals {
+        let mut events: Vec<AgentEvent> = Vec::new();
+        for l in stash.borrow_mut().drain(..).chain(bridge.local.try_iter()) {
             match l {
-                Local::Report(r) if r.kind == ReportKind::WorkerReady as u16 => {
-                    let was_down = host.workers_down();
-                    host.worker_ready(r.from);
-                    if host.workers_down() < was_down {
-                        net.send(
-                            coordinator,
-                            Body::Health {
-                                workers_restarted: host.restarts,
-                                workers_down: host.workers_down(),
-                                note: format!("sim-worker {} is ready again", r.from),
-                            },
-                        );
-                    }
-                }
-                Local::Report(r) => {
-                    finished.insert(r.from);
-                }
-                Local::Control(c) => {
-                    if c.kind_for(layout.run_id) == Some(ControlKind::Shutdown) {
-                        shutdown = true;
-                    }
-                }
+                Local::Report(r) => events.push(AgentEvent::Report(r)),
+                Local::Control(c) => events.push(AgentEvent::Control(c)),
                 Local::Exited { .. } | Local::Health { .. } => {}
             }
         }
-        if shutdown {
-            break "shut down by the coordinator".to_string();
-        }
         for ev in inbox.events.try_iter() {
-            match ev {
-                NetEvent::HostDown(h) if h == coordinator && coordinator_down.is_none() => {
-                    coordinator_down = Some(Instant::now());
-                    eprintln!(
-                        "selfplan agent: the coordinator's host is unreachable; the islands go on, and stop after {} s without it",
-                        grace.as_secs_f64()
-                    );
-                }
-                NetEvent::HostUp(h) if h == coordinator && coordinator_down.take().is_some() => {
-                    eprintln!("selfplan agent: the coordinator's host is reachable again");
-                }
-                _ => {}
-            }
-        }
-        if coordinator_down.is_some_and(|t| t.elapsed() >= grace) {
-            break format!(
-                "the coordinator's host has been unreachable for {} s: stopping",
-                grace.as_secs_f64()
-            );
+            events.push(match ev {
+                NetEvent::HostDown(h) => AgentEvent::HostDown(h),
+                NetEvent::HostUp(h) => AgentEvent::HostUp(h),
+            });
         }
         for (role, how) in host.reap() {
-            match role {
-                Role::Worker(w) => {
-                    let (_, msg) = host.worker_exited(w, &how)?;
-                    eprintln!("selfplan agent: {msg}");
-                    net.send(
+            events.push(match role {
+                Role::Worker(worker) => AgentEvent::WorkerExited { worker, how },
+                Role::Island(island) => AgentEvent::IslandExited { island, how },
+            });
+        }
+        events.push(AgentEvent::Tick {
+            elapsed: started_at.elapsed().as_secs_f64(),
+            interrupted: interrupted.load(Ordering::SeqCst),
+        });
+        let mut why = None;
+        for ev in events {
+            for order in sup.on(ev) {
+                match order {
+                    Order::WorkerLost(w) => host.worker_lost(w),
+                    Order::WorkerUp(w) => host.worker_up(w),
+                    Order::RestartWorker(w) => host.restart_worker(w)?,
+                    Order::Health {
+                        workers_restarted,
+                        workers_down,
+                        note,
+                    } => net.send(
                         coordinator,
                         Body::Health {
-                            workers_restarted: host.restarts,
-                            workers_down: host.workers_down(),
-                            note: msg,
+                            workers_restarted,
+                            workers_down,
+                            note,
                         },
-                    );
-                }
-                Role::Island(i) => {
-                    running.remove(&i);
-                    let clean = finished.contains(&i);
-                    if !clean {
-                        eprintln!("selfplan agent: island {i} died ({how})");
+                    ),
+                    Order::Exited { island, clean, how } => {
+                        net.send(coordinator, Body::Exited { island, clean, how });
                     }
-                    net.send(
-                        coordinator,
-                        Body::Exited {
-                            island: i,
-                            clean,
-                            how,
-                        },
-                    );
+                    Order::Log(msg) => eprintln!("selfplan agent: {msg}"),
+                    Order::ShutDown(reason) => why = Some(reason),
+                    Order::StopAt(_)
+                    | Order::StopNow
+                    | Order::IslandLost(_)
+                    | Order::GiveUpHost(_) => {}
                 }
             }
         }
-        std::thread::sleep(TICK);
+        if let Some(w) = why {
+            break w;
+        }
+        // Block until the bridge hands something on, or a tick passes (for exits and time).
+        if let Ok(l) = bridge.local.recv_timeout(TICK) {
+            stash.borrow_mut().push(l);
+        }
     };
     eprintln!("selfplan agent: {why}");
     host.stop_all();
     let until = Instant::now() + FLUSH_TIMEOUT;
-    while net.pending(coordinator) > 0 && Instant::now() < until && coordinator_down.is_none() {
+    while net.pending(coordinator) > 0 && Instant::now() < until && !sup.coordinator_down() {
         std::thread::sleep(TICK);
     }
     drop(bridge);
     drop(host);
-    Ok(0)
+    Ok(())
 }

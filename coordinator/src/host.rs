@@ -3,11 +3,15 @@
 //! `control` service, reaps exits, and shuts everything down. The coordinator runs one for its own
 //! host; `selfplan agent` runs one on every other host.
 
-use anyhow::{Context as _, bail};
+use crate::run_error::RunError;
 use iceoryx2::prelude::*;
 use selfplan_island::IslandSpec;
-use selfplan_proto::ipc::{self, Control, ControlKind, ControlPublisher, Ipc, Layout, Wake};
+use selfplan_island::process::ISLAND_NAME;
+use selfplan_proto::services::{self as ipc, ControlPublisher, Ipc};
+use selfplan_proto::wire::{Control, ControlKind};
+use selfplan_proto::{Layout, Wake};
 use selfplan_sim::WorkerSpec;
+use selfplan_sim::process::WORKER_NAME;
 use std::os::unix::process::{CommandExt as _, ExitStatusExt as _};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -16,8 +20,6 @@ use std::time::{Duration, Instant};
 /// How long workers get to start, and processes to exit when told.
 pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 const EXIT_TIMEOUT: Duration = Duration::from_secs(5);
-/// Worker restarts over a run before a dead slot stays dead.
-pub const MAX_RESTARTS: u32 = 200;
 
 /// Run directories (spec files) live in the temporary directory under this prefix.
 const RUN_DIR_PREFIX: &str = "selfplan-run-";
@@ -72,9 +74,16 @@ pub struct HostProcs {
     wakes: Vec<ipc::WakeNotifier>,
     /// This host's islands.
     pub islands: Vec<u32>,
-    pub restarts: u32,
-    /// Worker slots restarted and not yet ready again.
-    down: Vec<u32>,
+}
+
+impl std::fmt::Debug for HostProcs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HostProcs")
+            .field("layout", &self.layout)
+            .field("dir", &self.dir)
+            .field("islands", &self.islands)
+            .finish_non_exhaustive()
+    }
 }
 
 impl HostProcs {
@@ -86,25 +95,29 @@ impl HostProcs {
         islands: Vec<u32>,
         mut island_spec: IslandSpec,
         mut worker_spec: WorkerSpec,
-    ) -> anyhow::Result<HostProcs> {
-        let exe = std::env::current_exe().context("cannot find this executable")?;
+    ) -> Result<HostProcs, RunError> {
+        let exe = std::env::current_exe().map_err(|source| RunError::Io {
+            what: "cannot find this executable",
+            path: PathBuf::from("/proc/self/exe"),
+            source,
+        })?;
         remove_stale_run_dirs();
         let dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{run_dir}"));
-        std::fs::create_dir_all(&dir)
-            .with_context(|| format!("cannot create {}", dir.display()))?;
+        let io =
+            |what: &'static str, path: PathBuf| move |source| RunError::Io { what, path, source };
+        std::fs::create_dir_all(&dir).map_err(io("cannot create", dir.clone()))?;
         let parent = std::process::id();
         std::fs::write(dir.join("pid"), parent.to_string())
-            .with_context(|| format!("cannot write {}", dir.join("pid").display()))?;
+            .map_err(io("cannot write", dir.join("pid")))?;
         island_spec.parent = parent;
         worker_spec.parent = parent;
         for (name, bytes) in [
             ("island.spec", postcard::to_stdvec(&island_spec)),
             ("worker.spec", postcard::to_stdvec(&worker_spec)),
         ] {
-            let bytes = bytes.with_context(|| format!("cannot encode {name}"))?;
+            let bytes = bytes.map_err(|source| RunError::Encode { what: name, source })?;
             let path = dir.join(name);
-            std::fs::write(&path, bytes)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            std::fs::write(&path, bytes).map_err(io("cannot write", path.clone()))?;
         }
         let node = ipc::create_node("selfplan-coordinator")?;
         let stale = ipc::cleanup_dead_nodes(&node);
@@ -129,15 +142,13 @@ impl HostProcs {
             node,
             wakes,
             islands,
-            restarts: 0,
-            down: Vec::new(),
         })
     }
 
-    pub fn spawn(&mut self, role: Role) -> anyhow::Result<()> {
+    pub fn spawn(&mut self, role: Role) -> Result<(), RunError> {
         let (name, spec, flag, n) = match role {
-            Role::Island(i) => (crate::ISLAND_NAME, "island.spec", "--island", i),
-            Role::Worker(w) => (crate::WORKER_NAME, "worker.spec", "--slot", w),
+            Role::Island(i) => (ISLAND_NAME, "island.spec", "--island", i),
+            Role::Worker(w) => (WORKER_NAME, "worker.spec", "--slot", w),
         };
         let exe = &self.exe;
         let child = Command::new(exe)
@@ -152,7 +163,15 @@ impl HostProcs {
             // only, which then stops everyone in order.
             .process_group(0)
             .spawn()
-            .with_context(|| format!("cannot start {} as {name}", exe.display()))?;
+            .map_err(|source| RunError::Io {
+                what: if matches!(role, Role::Island(_)) {
+                    "cannot start an island process from"
+                } else {
+                    "cannot start a sim-worker process from"
+                },
+                path: exe.clone(),
+                source,
+            })?;
         self.procs.push(Proc { role, child });
         Ok(())
     }
@@ -161,9 +180,9 @@ impl HostProcs {
     /// returns the slots; `wait` blocks briefly), then starts the islands.
     pub fn start(
         &mut self,
-        mut ready: impl FnMut() -> anyhow::Result<Vec<u32>>,
-        wait: impl Fn() -> anyhow::Result<()>,
-    ) -> anyhow::Result<()> {
+        mut ready: impl FnMut() -> Result<Vec<u32>, RunError>,
+        wait: impl Fn() -> Result<(), RunError>,
+    ) -> Result<(), RunError> {
         for w in 0..self.layout.workers {
             self.spawn(Role::Worker(w))?;
         }
@@ -171,10 +190,15 @@ impl HostProcs {
         let until = Instant::now() + START_TIMEOUT;
         while up.iter().any(|r| !r) {
             if Instant::now() > until {
-                bail!("sim-workers not ready after {} s", START_TIMEOUT.as_secs());
+                return Err(RunError::StartUp(format!(
+                    "sim-workers not ready after {} s",
+                    START_TIMEOUT.as_secs()
+                )));
             }
             if let Some((role, how)) = self.reap().into_iter().next() {
-                bail!("{role:?} ended during start-up ({how}); see its error above");
+                return Err(RunError::StartUp(format!(
+                    "{role:?} ended during start-up ({how}); see its error above"
+                )));
             }
             for w in ready()? {
                 if let Some(x) = up.get_mut(w as usize) {
@@ -232,43 +256,19 @@ impl HostProcs {
         gone
     }
 
-    /// A worker died: its plans go to the others, and it is restarted while restarts last.
-    /// Returns what to tell the operator.
-    pub fn worker_exited(&mut self, w: u32, how: &str) -> anyhow::Result<(bool, String)> {
+    /// A worker died: its plans go to the others (its islands are told).
+    pub fn worker_lost(&self, w: u32) {
         self.order_kind(ControlKind::WorkerLost, w);
-        if self.restarts < MAX_RESTARTS {
-            self.restarts += 1;
-            self.down.push(w);
-            self.spawn(Role::Worker(w))?;
-            Ok((
-                true,
-                format!("sim-worker {w} ended ({how}); its plans go to the others; restarting it"),
-            ))
-        } else {
-            Ok((
-                false,
-                format!(
-                    "sim-worker {w} ended ({how}); {MAX_RESTARTS} restarts used, it stays down"
-                ),
-            ))
-        }
     }
 
-    /// A worker reported ready: if it was restarted, the islands may use it again.
-    pub fn worker_ready(&mut self, w: u32) {
-        if let Some(pos) = self.down.iter().position(|&d| d == w) {
-            self.down.remove(pos);
-            self.order_kind(ControlKind::WorkerUp, w);
-        }
+    /// Starts worker slot `w` again; the islands may use it once it reports ready.
+    pub fn restart_worker(&mut self, w: u32) -> Result<(), RunError> {
+        self.spawn(Role::Worker(w))
     }
 
-    /// Worker slots restarted and not ready yet.
-    pub fn workers_down(&self) -> u32 {
-        u32::try_from(self.down.len()).unwrap_or(u32::MAX)
-    }
-
-    pub fn workers_running(&self) -> bool {
-        self.procs.iter().any(|p| matches!(p.role, Role::Worker(_)))
+    /// A restarted worker is ready: the islands may use it again.
+    pub fn worker_up(&self, w: u32) {
+        self.order_kind(ControlKind::WorkerUp, w);
     }
 
     /// Tells everyone to exit, waits, kills what is left.

@@ -2,20 +2,23 @@
 //! The islands never know it is there: an island sends a migrant for a remote island to that
 //! island's `inbox/<i>` service and notifies `wake/island/<i>` as it would locally; on this host
 //! the bridge is that service's subscriber and that event's listener. What arrives from the
-//! network is checked like a local migrant ([`selfplan_proto::check_plan`]: version, run,
-//! length, ids in the reduced inventory, finite fitness) before it is published on this host,
-//! and refused with a logged, counted reason otherwise.
+//! network is admitted by [`Admission::admit`] (the pure rules: [`selfplan_proto::check_plan`]
+//! for plans, the one host-ownership check, orders from the coordinator only) before it is
+//! published on this host, and refused with a logged, counted reason otherwise.
 //!
 //! What crosses: migrants, best plans and progress (agent → coordinator), control (coordinator →
 //! agents), island exits (agent → coordinator). Evaluation batches stay on their host.
 
-use crate::net::{HostMap, Net};
-use anyhow::anyhow;
+use crate::hostlinks::Net;
+use crate::run_error::RunError;
+use crate::runfile::HostMap;
+use crate::supervise::{Admission, Admitted, Side};
 use iceoryx2::prelude::*;
 use selfplan_island::IslandSpec;
-use selfplan_proto::ipc::{self, Control, ControlKind, Layout, Report, ReportKind, Wake};
-use selfplan_proto::net::{Body, Envelope, Inbound};
-use selfplan_proto::{MessageKind, PlanHeader, PlanRules, check_plan};
+use selfplan_proto::services as ipc;
+use selfplan_proto::wire::envelope::{Body, Envelope, Inbound};
+use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
+use selfplan_proto::{Layout, PlanHeader, PlanRules, Wake};
 use std::collections::{BTreeSet, VecDeque};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -27,13 +30,6 @@ use std::time::{Duration, Instant};
 const TICK: Duration = Duration::from_millis(50);
 /// How long a migrant for a local island that has not subscribed yet (still starting) is kept.
 const DELIVERY_PATIENCE: Duration = Duration::from_secs(30);
-
-/// Which side of the run this host is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    Coordinator,
-    Agent,
-}
 
 /// What the bridge hands the process that runs it.
 #[derive(Debug)]
@@ -64,7 +60,7 @@ pub struct BridgeSpec {
     pub layout: Layout,
     pub map: HostMap,
     pub me: u32,
-    pub role: Role,
+    pub role: Side,
     /// What a plan from the network must satisfy.
     pub rules: PlanRules,
     /// Remote islands that some island of this host sends migrants to.
@@ -73,7 +69,7 @@ pub struct BridgeSpec {
 
 impl BridgeSpec {
     /// The bridge of host `me`, for islands of `island`'s spec (its layout is this host's).
-    pub fn for_host(island: &IslandSpec, map: &HostMap, me: u32, role: Role) -> BridgeSpec {
+    pub fn for_host(island: &IslandSpec, map: &HostMap, me: u32, role: Side) -> BridgeSpec {
         let layout = island.layout.clone();
         let topology = &island.search.migration.topology;
         // The islands of other hosts that this host's islands send migrants to.
@@ -116,7 +112,7 @@ impl Bridge {
         spec: BridgeSpec,
         net: Arc<Net>,
         envelopes: Receiver<Envelope>,
-    ) -> anyhow::Result<Bridge> {
+    ) -> Result<Bridge, RunError> {
         let stop = Arc::new(AtomicBool::new(false));
         let (local_tx, local) = channel();
         let (ready_tx, ready_rx) = channel::<Result<(), String>>();
@@ -133,7 +129,10 @@ impl Bridge {
                 std::thread::Builder::new()
                     .name("bridge-out".into())
                     .spawn(move || outbound(&spec, &net, &stop, &local_tx, &ready_tx))
-                    .map_err(|e| anyhow!("cannot start the bridge: {e}"))?,
+                    .map_err(|source| RunError::Thread {
+                        what: "the bridge",
+                        source,
+                    })?,
             );
         }
         {
@@ -142,7 +141,10 @@ impl Bridge {
                 std::thread::Builder::new()
                     .name("bridge-in".into())
                     .spawn(move || inbound(&spec, &net, &stop, &envelopes, &local_tx, &ready_tx))
-                    .map_err(|e| anyhow!("cannot start the bridge: {e}"))?,
+                    .map_err(|source| RunError::Thread {
+                        what: "the bridge",
+                        source,
+                    })?,
             );
         }
         let bridge = Bridge {
@@ -153,8 +155,12 @@ impl Bridge {
         for _ in 0..2 {
             match ready_rx.recv_timeout(Duration::from_secs(30)) {
                 Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(anyhow!("bridge: {e}")),
-                Err(_) => return Err(anyhow!("bridge: its threads did not start")),
+                Ok(Err(e)) => return Err(RunError::StartUp(format!("bridge: {e}"))),
+                Err(_) => {
+                    return Err(RunError::StartUp(
+                        "bridge: its threads did not start".to_string(),
+                    ));
+                }
             }
         }
         Ok(bridge)
@@ -300,7 +306,7 @@ struct OutPorts {
 }
 
 impl OutPorts {
-    fn open(spec: &BridgeSpec) -> anyhow::Result<OutPorts> {
+    fn open(spec: &BridgeSpec) -> Result<OutPorts, RunError> {
         let l = &spec.layout;
         let node = ipc::create_node(&format!("selfplan-bridge-out-{}", spec.me))?;
         let mut inboxes = Vec::new();
@@ -309,7 +315,7 @@ impl OutPorts {
             inboxes.push((to, l.inbox(&node, to)?.subscriber()?));
             wakes.push(l.wake(&node, Wake::Island(to))?.listener()?);
         }
-        let (report, best) = if spec.role == Role::Agent {
+        let (report, best) = if spec.role == Side::Agent {
             wakes.push(l.wake(&node, Wake::Coordinator)?.listener()?);
             (
                 Some(l.report(&node)?.subscriber()?),
@@ -346,7 +352,7 @@ struct InPorts {
 }
 
 impl InPorts {
-    fn open(spec: &BridgeSpec) -> anyhow::Result<InPorts> {
+    fn open(spec: &BridgeSpec) -> Result<InPorts, RunError> {
         let l = &spec.layout;
         let node = ipc::create_node(&format!("selfplan-bridge-in-{}", spec.me))?;
         let mut inboxes = Vec::new();
@@ -367,12 +373,12 @@ impl InPorts {
             everyone: Vec::new(),
         };
         match spec.role {
-            Role::Coordinator => {
+            Side::Coordinator => {
                 p.report = Some(l.report(&p._node)?.publisher()?);
                 p.best = Some(l.best(&p._node)?.publisher()?);
                 p.coordinator = Some(l.wake(&p._node, Wake::Coordinator)?.notifier()?);
             }
-            Role::Agent => {
+            Side::Agent => {
                 p.control = Some(l.control(&p._node)?.publisher()?);
                 for i in spec.map.islands_of(spec.me) {
                     p.everyone
@@ -408,6 +414,12 @@ fn inbound(
             return;
         }
     };
+    let admission = Admission {
+        map: spec.map.clone(),
+        me: spec.me,
+        side: spec.role,
+        rules: spec.rules.clone(),
+    };
     let hosts = spec.map.hosts() as usize;
     let mut streams = vec![Inbound::new(); hosts];
     let mut acked = vec![0u64; hosts];
@@ -438,56 +450,16 @@ fn inbound(
                 acked[from as usize] = 0;
             }
             for body in bodies {
-                match body {
-                    Body::Migrant { header, genes } => {
-                        if let Err(why) =
-                            check_plan(&header, &genes, MessageKind::Migrant, &spec.rules)
-                        {
-                            net.refuse_after_decoding(
-                                "migrant",
-                                from,
-                                why.name(),
-                                &why.to_string(),
-                            );
-                            continue;
-                        }
-                        if spec.map.owner(header.to) != Some(spec.me) {
-                            net.refuse_after_decoding(
-                                "migrant",
-                                from,
-                                "not_here",
-                                &format!("for island {}, which this host does not run", header.to),
-                            );
-                            continue;
-                        }
+                match admission.admit(from, body) {
+                    Admitted::Refused(r) => {
+                        net.refuse_after_decoding(r.what, from, r.reason, &r.detail);
+                    }
+                    Admitted::Migrant { header, genes } => {
                         if !deliver(&ports, &header, &genes) {
                             waiting.push_back((Instant::now() + DELIVERY_PATIENCE, header, genes));
                         }
                     }
-                    Body::Best { header, genes } => {
-                        if let Err(why) =
-                            check_plan(&header, &genes, MessageKind::Best, &spec.rules)
-                        {
-                            net.refuse_after_decoding(
-                                "best plan",
-                                from,
-                                why.name(),
-                                &why.to_string(),
-                            );
-                            continue;
-                        }
-                        if spec.map.owner(header.island) != Some(from) {
-                            net.refuse_after_decoding(
-                                "best plan",
-                                from,
-                                "not_theirs",
-                                &format!(
-                                    "of island {}, which host {from} does not run",
-                                    header.island
-                                ),
-                            );
-                            continue;
-                        }
+                    Admitted::Best { header, genes } => {
                         if let Some(p) = &ports.best {
                             match ipc::send_plan(p, header, &genes) {
                                 Ok(n) if n > 0 => woke_coordinator = true,
@@ -497,16 +469,7 @@ fn inbound(
                             }
                         }
                     }
-                    Body::Report(r) => {
-                        if spec.map.owner(r.from) != Some(from) {
-                            net.refuse_after_decoding(
-                                "report",
-                                from,
-                                "not_theirs",
-                                &format!("of island {}, which host {from} does not run", r.from),
-                            );
-                            continue;
-                        }
+                    Admitted::Report(r) => {
                         if let Some(p) = &ports.report {
                             match ipc::send_fixed(p, r) {
                                 Ok(n) if n > 0 => woke_coordinator = true,
@@ -516,16 +479,7 @@ fn inbound(
                             }
                         }
                     }
-                    Body::Control(c) => {
-                        if from != spec.map.coordinator {
-                            net.refuse_after_decoding(
-                                "control",
-                                from,
-                                "not_coordinator",
-                                "orders come from the coordinator's host only",
-                            );
-                            continue;
-                        }
+                    Admitted::Control(c) => {
                         if let Some(ControlKind::IslandLost) = c.kind_for(spec.layout.run_id) {
                             lost.insert(c.target);
                         }
@@ -539,36 +493,33 @@ fn inbound(
                         }
                         let _ = local.send(Local::Control(c));
                     }
-                    Body::Exited { island, clean, how } => {
-                        if spec.map.owner(island) != Some(from) {
-                            net.refuse_after_decoding(
-                                "exit report",
-                                from,
-                                "not_theirs",
-                                &format!("of island {island}, which host {from} does not run"),
-                            );
-                            continue;
-                        }
+                    Admitted::Exited {
+                        host,
+                        island,
+                        clean,
+                        how,
+                    } => {
                         let _ = local.send(Local::Exited {
-                            host: from,
+                            host,
                             island,
                             clean,
                             how,
                         });
                     }
-                    Body::Health {
+                    Admitted::Health {
+                        host,
                         workers_restarted,
                         workers_down,
                         note,
                     } => {
                         let _ = local.send(Local::Health {
-                            host: from,
+                            host,
                             workers_restarted,
                             workers_down,
                             note,
                         });
                     }
-                    Body::Ack { .. } => {}
+                    Admitted::Nothing => {}
                 }
             }
         }

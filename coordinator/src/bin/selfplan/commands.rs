@@ -1,0 +1,401 @@
+//! The commands of `selfplan` that are not studies: `inventory`, `filters`, `plan`, `verify`;
+//! the printing of a plan in the form of the paper's Table 2; the search as the commands run it
+//! (with the terminal view); files written atomically; errors with their exit code.
+
+use crate::view::TerminalView;
+use anyhow::Context as _;
+use selfplan_coordinator::planfile::ScenarioRef;
+use selfplan_coordinator::search::{self as lib, RunView as _};
+use selfplan_coordinator::{
+    Outcome, PlanFile, Prepared, Scenario, SearchError, SearchFlags, apply_filters, read_plan_ids,
+};
+use selfplan_island::StopReason;
+use selfplan_proto::{Evaluation, Exit, Inventory, ModuleId};
+use selfplan_sim::Simulator;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// `selfplan plan`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct PlanArgs {
+    /// Scenario file; omitted, the built-in 5 in step (scenarios/step-5in.toml).
+    scenario: Option<PathBuf>,
+    /// Master seed; every random stream derives from it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where to write the plan.
+    #[arg(long, default_value = "plan.json")]
+    out: PathBuf,
+    #[command(flatten)]
+    flags: SearchFlags,
+}
+
+/// An error with its exit code.
+pub struct Failure {
+    pub exit: Exit,
+    pub error: anyhow::Error,
+}
+
+pub fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
+    Failure {
+        exit: Exit::BadInput,
+        error: e.into(),
+    }
+}
+
+pub fn internal(e: impl Into<anyhow::Error>) -> Failure {
+    Failure {
+        exit: Exit::Internal,
+        error: e.into(),
+    }
+}
+
+impl From<SearchError> for Failure {
+    fn from(e: SearchError) -> Self {
+        Failure {
+            exit: e.exit(),
+            error: e.into(),
+        }
+    }
+}
+
+impl From<selfplan_coordinator::RunError> for Failure {
+    fn from(e: selfplan_coordinator::RunError) -> Self {
+        Failure {
+            exit: e.exit(),
+            error: e.into(),
+        }
+    }
+}
+
+/// Exit 0 if a verified plan reached the goal, else 1.
+pub fn reached(yes: bool) -> Exit {
+    if yes { Exit::Success } else { Exit::NotReached }
+}
+
+pub fn inventory() -> Result<Exit, Failure> {
+    let inv = Inventory::paper();
+    println!("{:<6} {:<38} {:<28} used by", "id", "description", "needs");
+    for m in inv.iter() {
+        let needs: Vec<String> = m.needs.iter().map(ToString::to_string).collect();
+        let uses = match &m.uses {
+            selfplan_proto::Uses::Tasks(k) => {
+                k.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+            }
+            selfplan_proto::Uses::LimbRole(n) => {
+                format!("locomotion if limb {n} is a leg, manipulation if a manipulator")
+            }
+        };
+        let needs = if needs.is_empty() {
+            "-".to_string()
+        } else {
+            needs.join(", ")
+        };
+        println!(
+            "{:<6} {:<38} {:<28} {}",
+            m.id.to_string(),
+            m.description,
+            needs,
+            uses
+        );
+    }
+    println!("{} modules", inv.len());
+    Ok(Exit::Success)
+}
+
+pub fn load(path: &Path) -> Result<Scenario, Failure> {
+    Scenario::load(path).map_err(bad_input)
+}
+
+pub fn prepare(sc: Scenario) -> Result<Prepared, Failure> {
+    Ok(lib::prepare(sc)?)
+}
+
+pub fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, Failure> {
+    Ok(lib::build_sim(sc, inv)?)
+}
+
+/// One search as the commands run it: the library's, drawn on the terminal.
+pub fn search(
+    flags: &SearchFlags,
+    p: &Prepared,
+    seed: u64,
+    interrupted: &Arc<AtomicBool>,
+) -> Result<Outcome, Failure> {
+    let mut view = TerminalView::new(flags.quiet);
+    let out = lib::search(flags, p, seed, interrupted, &mut view);
+    view.finish();
+    Ok(out?)
+}
+
+pub fn filters(path: &Path) -> Result<Exit, Failure> {
+    let sc = load(path)?;
+    let inv = sc.inventory();
+    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    println!(
+        "scenario {} ({}), robot {}",
+        sc.name,
+        path.display(),
+        sc.robot.name
+    );
+    println!("{} modules in the inventory; removed:", inv.len());
+    println!(
+        "{:<6} {:<38} {:<8} {:<16} reason",
+        "id", "description", "level", "filter"
+    );
+    for r in &report.removed {
+        println!(
+            "{:<6} {:<38} {:<8} {:<16} {}",
+            r.id.to_string(),
+            r.description,
+            r.level.name(),
+            r.filter,
+            r.reason
+        );
+    }
+    println!("{} removed", report.removed.len());
+    let ids: Vec<String> = report
+        .reduced
+        .ids()
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    println!(
+        "reduced inventory ({} modules): {}",
+        report.reduced.len(),
+        ids.join(" ")
+    );
+    Ok(Exit::Success)
+}
+
+pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
+    let started = Instant::now();
+    let sc = match &args.scenario {
+        Some(path) => load(path)?,
+        None => Scenario::builtin().map_err(bad_input)?,
+    };
+    check_writable(&args.out)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    install_interrupt(&interrupted);
+    let p = prepare(sc)?;
+    let outcome = search(&args.flags, &p, args.seed, &interrupted)?;
+    let Prepared { sc, sim, genes, .. } = p;
+    let islands = outcome.islands;
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let Some(best) = outcome.best else {
+        return Err(internal(anyhow::anyhow!("the search produced no plan")));
+    };
+    // Never trust a fitness we did not just compute: re-simulate the best plan.
+    let check = sim.evaluate(&best.plan);
+    let verified = same_bits(&check, &best.eval);
+    print_table(&best.plan, check.executed);
+    print_figures(&check);
+    println!(
+        "search: {:?} after {} generations, {} evaluations ({} simulated) on {} island(s), {} ({} sim-workers), {:.1} s; re-simulation {}",
+        outcome.reason,
+        outcome.generations,
+        outcome.evaluations,
+        outcome.simulations,
+        islands,
+        outcome.mode,
+        outcome.workers,
+        wall_seconds,
+        if verified { "matches" } else { "DIFFERS" }
+    );
+    if let Some(f) = &outcome.faults {
+        println!(
+            "migrants: {} sent, {} accepted, {} refused; faults: {} worker restart(s), {} plan(s) resent, {} quarantined, {} late result(s) dropped, {} undelivered, islands lost {:?}",
+            f.migrants_sent,
+            f.migrants_accepted,
+            f.migrants_refused,
+            f.workers_restarted,
+            f.plans_retried,
+            f.plans_quarantined,
+            f.late_results,
+            f.undelivered,
+            f.islands_lost
+        );
+    }
+    let file = PlanFile {
+        scenario: ScenarioRef {
+            name: sc.name.clone(),
+            path: sc.path.display().to_string(),
+            sha256: sc.sha256.clone(),
+        },
+        seed: args.seed,
+        finished: outcome.reason != StopReason::Interrupted,
+        stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
+        islands,
+        reduced_inventory: genes.iter().map(|g| g.get()).collect(),
+        plan: best.plan.iter().map(|g| g.get()).collect(),
+        executed: check.executed,
+        fitness: check.fitness,
+        reached: check.reached,
+        energy: check.energy,
+        distance: check.distance,
+        stop: check.stop.clone(),
+        evaluations: outcome.evaluations,
+        simulations: outcome.simulations,
+        modules_simulated: outcome.modules,
+        generations: outcome.generations,
+        wall_seconds,
+        verified,
+        mode: outcome.mode,
+        workers: outcome.workers,
+        run: outcome.run,
+        best_island: outcome.best_island,
+        faults: outcome.faults,
+    };
+    write_json(&args.out, &file)?;
+    println!("wrote {}", args.out.display());
+    Ok(reached(check.reached && verified))
+}
+
+pub fn verify(
+    scenario: &Path,
+    plan_path: &Path,
+    expand: bool,
+    trace: Option<&Path>,
+) -> Result<Exit, Failure> {
+    let sc = load(scenario)?;
+    let inv = sc.inventory();
+    let plan = read_plan_ids(plan_path, &inv).map_err(bad_input)?;
+    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    let outside: Vec<String> = plan
+        .iter()
+        .filter(|id| !report.reduced.contains(**id))
+        .map(ToString::to_string)
+        .collect();
+    if !outside.is_empty() {
+        eprintln!(
+            "selfplan: note: the plan uses modules outside the reduced inventory: {}",
+            outside.join(" ")
+        );
+    }
+    let sim = build_sim(&sc, &inv)?;
+    if let Some(out) = trace {
+        check_writable(out)?;
+    }
+    let e = sim.evaluate(&plan);
+    if let Some(out) = trace {
+        let (lines, traced) = selfplan_coordinator::trace::trace_plan(&sim, &plan);
+        if !same_bits(&traced, &e) {
+            return Err(internal(anyhow::anyhow!(
+                "the traced run differs from the evaluation"
+            )));
+        }
+        let mut text = String::new();
+        for l in &lines {
+            let json = serde_json::to_string(l).map_err(internal)?;
+            text.push_str(&json);
+            text.push('\n');
+        }
+        write_atomically(out, text.as_bytes())?;
+        eprintln!(
+            "selfplan: wrote {} trace lines to {}",
+            lines.len(),
+            out.display()
+        );
+    }
+    print_table(&plan, e.executed);
+    print_figures(&e);
+    if expand {
+        let shown = &plan[..(e.executed as usize).min(plan.len())];
+        let primitive = inv.expand(shown);
+        let ids: Vec<String> = primitive.iter().map(ToString::to_string).collect();
+        println!(
+            "executed prefix expanded to {} primitive modules: {}",
+            primitive.len(),
+            ids.join(" ")
+        );
+        for m in inv.macros() {
+            let parts: Vec<String> = m.modules.iter().map(ToString::to_string).collect();
+            println!("macro {} ({}): {}", m.id, m.name, parts.join(" "));
+        }
+    }
+    Ok(reached(e.reached))
+}
+
+pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
+    a.fitness.to_bits() == b.fitness.to_bits()
+        && a.executed == b.executed
+        && a.reached == b.reached
+        && a.energy.to_bits() == b.energy.to_bits()
+}
+
+pub fn print_figures(e: &Evaluation) {
+    println!(
+        "executed {} modules; reached {}; fitness {:.4}; energy {:.2} J; distance to goal {:.4} m",
+        e.executed, e.reached, e.fitness, e.energy, e.distance
+    );
+    if let Some(s) = &e.stop {
+        println!(
+            "stopped at module #{} ({}): {}: {}",
+            s.module_index + 1,
+            s.module,
+            s.constraint,
+            s.detail
+        );
+    }
+}
+
+/// The executed prefix in the form of the paper's Table 2: (script #, action #) pairs, four
+/// pairs a row.
+pub fn print_table(plan: &[ModuleId], executed: u32) {
+    let shown = &plan[..(executed as usize).min(plan.len())];
+    let rows = shown.len().div_ceil(4);
+    println!(
+        "{}",
+        "script #  action #   ".repeat(4.min(shown.len().max(1)))
+    );
+    for r in 0..rows {
+        let mut line = String::new();
+        for c in 0..4 {
+            let i = c * rows + r;
+            if let Some(id) = shown.get(i) {
+                line.push_str(&format!("{:>8}  {:>8}   ", i + 1, id.get()));
+            }
+        }
+        println!("{}", line.trim_end());
+    }
+}
+
+pub fn check_writable(out: &Path) -> Result<(), Failure> {
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--out {}: directory {} does not exist",
+            out.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+pub fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(file).map_err(internal)?;
+    write_atomically(out, (text + "\n").as_bytes())
+}
+
+/// Writes beside the target and renames, so a reader never sees half a file.
+pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = out.with_file_name(name);
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, out))
+        .with_context(|| format!("cannot write {}", out.display()))
+        .map_err(bad_input)
+}
+
+pub fn install_interrupt(flag: &Arc<AtomicBool>) {
+    let f = Arc::clone(flag);
+    if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
+        eprintln!("selfplan: warning: cannot handle SIGINT/SIGTERM: {e}");
+    }
+}

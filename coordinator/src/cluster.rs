@@ -1,0 +1,416 @@
+//! The coordinator of a run of island processes: starts its host's sim-workers and islands (and,
+//! with a run file, asks every other host's agent to start theirs), watches them (exits,
+//! restarts of dead workers, lost islands, unreachable and lost hosts) and gathers the best
+//! plan. The decisions are the pure [`RunSupervisor`]'s; this module is the processes and the
+//! transport around it: it turns what it sees into [`RunEvent`]s and carries out the orders.
+
+use crate::agent::StartRun;
+use crate::bridge::{Bridge, BridgeSpec, Local};
+use crate::host::{HostProcs, Role, START_TIMEOUT};
+use crate::hostlinks::{self as net, Net, NetEvent};
+use crate::run_error::{RunError, port};
+use crate::runfile::HostMap;
+use crate::search::{Outcome, RunView};
+use crate::supervise::{Hosts, Order, RunEvent, RunSupervisor, Side};
+use crate::{NetFaults, RunFile, Scenario};
+use selfplan_island::{IslandSpec, Member, SearchSpec};
+use selfplan_proto::services::{self as ipc, PlanSubscriber, ReportSubscriber};
+use selfplan_proto::wire::envelope::Body;
+use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
+use selfplan_proto::{Layout, MessageKind, ModuleId, PROTOCOL_VERSION, Wake};
+use selfplan_sim::WorkerSpec;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How the processes are run.
+#[derive(Debug, Clone)]
+pub struct ClusterOptions {
+    pub run: String,
+    pub workers: u32,
+    pub deterministic: bool,
+    pub log_dir: Option<PathBuf>,
+    pub worker_deadline: Duration,
+    pub max_tries: u32,
+    pub crash_modulo: Option<u64>,
+    /// Across the hosts of this run file (this host is its first).
+    pub cluster: Option<RunFile>,
+}
+
+const TICK: Duration = Duration::from_millis(50);
+/// How long agents get to acknowledge the final shutdown.
+const SHUTDOWN_ACK_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// The coordinator's own ports, beside its host's processes.
+struct Cluster {
+    host: HostProcs,
+    reports: ReportSubscriber,
+    bests: PlanSubscriber,
+    remote: Option<Remote>,
+}
+
+/// The other hosts of a `--cluster` run.
+struct Remote {
+    net: Arc<Net>,
+    events: std::sync::mpsc::Receiver<NetEvent>,
+    bridge: Bridge,
+    map: HostMap,
+}
+
+impl Cluster {
+    /// Orders every process of the run; orders about workers stay on this host (each host
+    /// looks after its own workers).
+    fn order(&self, c: Control) {
+        let kind = c.kind_for(self.host.layout.run_id);
+        self.host.order(c);
+        if let Some(r) = &self.remote
+            && !matches!(kind, Some(ControlKind::WorkerLost | ControlKind::WorkerUp))
+        {
+            for h in 0..r.map.hosts() {
+                if h != r.map.coordinator {
+                    r.net.send(h, Body::Control(c));
+                }
+            }
+        }
+    }
+
+    /// Stops every process: this host's, and the agents' (which stop their own).
+    fn stop_all(&mut self) {
+        if let Some(r) = &self.remote {
+            self.order(Control::new(
+                self.host.layout.run_id,
+                ControlKind::Shutdown,
+                0,
+                0,
+            ));
+            let until = Instant::now() + SHUTDOWN_ACK_TIMEOUT;
+            while Instant::now() < until
+                && (0..r.map.hosts()).any(|h| h != r.map.coordinator && r.net.pending(h) > 0)
+            {
+                std::thread::sleep(TICK);
+            }
+        }
+        self.host.stop_all();
+    }
+}
+
+/// Starts the agents' part of the run: joins the network as the coordinator's host, starts the
+/// bridge, waits for every agent and asks each to start its islands and workers.
+fn start_remote(
+    rf: &RunFile,
+    layout: &Layout,
+    island_spec: &IslandSpec,
+    worker_spec: &WorkerSpec,
+    view: &mut dyn RunView,
+) -> Result<Remote, RunError> {
+    let me = &rf.hosts[0];
+    let session = net::open(net::zenoh_config(rf, me)?)?;
+    let map = HostMap::new(&layout.run, layout.run_id, rf);
+    let (net, inbox) = Net::join(session.clone(), map.clone(), 0)?;
+    let bridge = Bridge::start(
+        BridgeSpec::for_host(island_spec, &map, 0, Side::Coordinator),
+        Arc::clone(&net),
+        inbox.envelopes,
+    )?;
+    let agents: Vec<String> = rf.hosts[1..].iter().map(|h| h.name.clone()).collect();
+    view.note(&format!(
+        "coordinator on {} ({}); waiting for the agents of {}",
+        me.name,
+        me.endpoint,
+        agents.join(", ")
+    ));
+    net::wait_for_agents(&session, &agents, START_TIMEOUT)?;
+    for (k, h) in rf.hosts.iter().enumerate().skip(1) {
+        let host_layout = Layout {
+            workers: h.workers,
+            ..layout.clone()
+        };
+        let start = StartRun {
+            map: map.clone(),
+            host: k as u32,
+            island: IslandSpec {
+                layout: host_layout.clone(),
+                ..island_spec.clone()
+            },
+            worker: WorkerSpec {
+                layout: host_layout,
+                ..worker_spec.clone()
+            },
+        };
+        let bytes = postcard::to_stdvec(&start).map_err(|source| RunError::Encode {
+            what: "the start order",
+            source,
+        })?;
+        let answer = net::ask_agent(&session, &h.name, bytes, START_TIMEOUT)?;
+        view.note(&format!(
+            "host {}: {}",
+            h.name,
+            String::from_utf8_lossy(&answer)
+        ));
+    }
+    Ok(Remote {
+        net,
+        events: inbox.events,
+        bridge,
+        map,
+    })
+}
+
+/// Runs the search on island and sim-worker processes: on this host, or across the hosts of a
+/// run file (`opts.cluster`).
+pub fn run_cluster(
+    sc: &Scenario,
+    search: &SearchSpec,
+    opts: &ClusterOptions,
+    interrupted: &Arc<AtomicBool>,
+    view: &mut dyn RunView,
+) -> Result<Outcome, RunError> {
+    let started = Instant::now();
+    let islands = search.islands;
+    let (local_islands, workers): (Vec<u32>, u32) = match &opts.cluster {
+        Some(rf) => (rf.hosts[0].island_ids().collect(), rf.hosts[0].workers),
+        None => ((0..islands).collect(), opts.workers),
+    };
+    let layout = Layout {
+        run: opts.run.clone(),
+        run_id: selfplan_proto::run_id(&opts.run),
+        islands,
+        workers,
+        batch: u32::try_from(search.ga.population).unwrap_or(u32::MAX),
+        max_len: u32::try_from(search.ga.max_length).unwrap_or(u32::MAX),
+        migrants: u32::try_from(search.migration.count).unwrap_or(u32::MAX),
+    };
+    let island_spec = IslandSpec {
+        layout: layout.clone(),
+        search: search.clone(),
+        deterministic: opts.deterministic,
+        worker_deadline_ms: u64::try_from(opts.worker_deadline.as_millis()).unwrap_or(u64::MAX),
+        max_tries: opts.max_tries,
+        log_dir: opts.log_dir.clone(),
+        parent: 0,
+    };
+    let worker_spec = WorkerSpec {
+        layout: layout.clone(),
+        rules: island_spec.plan_rules(),
+        robot: sc.robot.clone(),
+        sim: sc.sim,
+        steps: sc.steps.clone(),
+        macros: sc.macros.clone(),
+        crash_modulo: opts.crash_modulo,
+        parent: 0,
+    };
+    let host = HostProcs::new(
+        layout.clone(),
+        &opts.run,
+        local_islands.clone(),
+        island_spec.clone(),
+        worker_spec.clone(),
+    )?;
+    let listener = layout.wake(&host.node, Wake::Coordinator)?.listener()?;
+    let mut c = Cluster {
+        reports: layout.report(&host.node)?.subscriber()?,
+        bests: layout.best(&host.node)?.subscriber()?,
+        host,
+        remote: None,
+    };
+    if let Some(rf) = &opts.cluster {
+        c.remote = Some(start_remote(rf, &layout, &island_spec, &worker_spec, view)?);
+    }
+    {
+        let Cluster { host, reports, .. } = &mut c;
+        let run = layout.run_id;
+        host.start(
+            || {
+                Ok(drain_reports(reports, run)?
+                    .into_iter()
+                    .filter(|(k, _)| *k == ReportKind::WorkerReady)
+                    .map(|(_, r)| r.from)
+                    .collect())
+            },
+            || Ok(ipc::wait_for_wake(&listener, TICK)?),
+        )?;
+    }
+    let hosts = c.remote.as_ref().map(|r| Hosts {
+        names: r.map.names.clone(),
+        islands: (0..r.map.hosts()).map(|h| r.map.islands_of(h)).collect(),
+        coordinator: r.map.coordinator,
+        grace_s: r.map.grace_s,
+    });
+    let mut sup = RunSupervisor::new(
+        islands,
+        !local_islands.is_empty(),
+        workers,
+        search.stop,
+        opts.deterministic,
+        hosts,
+    );
+    let run = layout.run_id;
+    while !sup.is_done() {
+        let mut events: Vec<RunEvent> = drain_reports(&mut c.reports, run)?
+            .into_iter()
+            .map(|(_, r)| RunEvent::Report(r))
+            .collect();
+        events.extend(drain_bests(&mut c.bests, run)?);
+        for (role, how) in c.host.reap() {
+            events.push(match role {
+                Role::Worker(worker) => RunEvent::WorkerExited { worker, how },
+                Role::Island(island) => RunEvent::IslandExited { island, how },
+            });
+        }
+        if let Some(r) = &c.remote {
+            for l in r.bridge.local.try_iter() {
+                match l {
+                    Local::Exited {
+                        host,
+                        island,
+                        clean,
+                        how,
+                    } => events.push(RunEvent::RemoteIslandExited {
+                        host,
+                        island,
+                        clean,
+                        how,
+                    }),
+                    Local::Health {
+                        host,
+                        workers_restarted,
+                        workers_down,
+                        note,
+                    } => events.push(RunEvent::RemoteHealth {
+                        host,
+                        workers_restarted,
+                        workers_down,
+                        note,
+                    }),
+                    Local::Report(_) | Local::Control(_) => {}
+                }
+            }
+            for ev in r.events.try_iter() {
+                events.push(match ev {
+                    NetEvent::HostDown(h) => RunEvent::HostDown(h),
+                    NetEvent::HostUp(h) => RunEvent::HostUp(h),
+                });
+            }
+        }
+        events.push(RunEvent::Tick {
+            elapsed: started.elapsed().as_secs_f64(),
+            interrupted: interrupted.load(Ordering::SeqCst),
+        });
+        for ev in events {
+            for order in sup.on(ev) {
+                carry_out(&mut c, &order, view)?;
+            }
+        }
+        view.islands(sup.latest());
+        if !sup.is_done() {
+            ipc::wait_for_wake(&listener, TICK)?;
+        }
+    }
+    c.stop_all();
+    view.finish();
+    // Whatever arrived before the processes exited.
+    for ev in drain_bests(&mut c.bests, run)? {
+        sup.on(ev);
+    }
+    let mut summary = sup.summary();
+    if let Some(r) = &c.remote {
+        summary.faults.network = Some(NetFaults {
+            received: r.net.received(),
+            refused: r.net.refused(),
+            resent: r.net.stats.resent.load(Ordering::Relaxed),
+            duplicates: r.net.stats.duplicates.load(Ordering::Relaxed),
+        });
+    }
+    Ok(Outcome {
+        islands,
+        mode: if opts.deterministic {
+            "deterministic"
+        } else {
+            "async"
+        }
+        .to_string(),
+        workers: opts
+            .cluster
+            .as_ref()
+            .map_or(opts.workers, |rf| rf.hosts.iter().map(|h| h.workers).sum()),
+        run: Some(opts.run.clone()),
+        history: summary.history,
+        improvements: summary.improvements,
+        first_success: summary.first_success,
+        best: summary.best,
+        best_island: summary.best_island,
+        reason: summary.reason,
+        generations: summary.generations,
+        evaluations: summary.evaluations,
+        simulations: summary.simulations,
+        modules: summary.modules,
+        faults: Some(summary.faults),
+    })
+}
+
+/// Carries out one of the supervisor's orders.
+fn carry_out(c: &mut Cluster, order: &Order, view: &mut dyn RunView) -> Result<(), RunError> {
+    let run = c.host.layout.run_id;
+    if let Some(control) = order.control(run) {
+        c.order(control);
+        return Ok(());
+    }
+    match order {
+        Order::RestartWorker(w) => c.host.restart_worker(*w)?,
+        Order::Log(msg) => view.note(msg),
+        // The supervisor has given the host's islands up; its link stays, in case it returns.
+        Order::GiveUpHost(_) | Order::ShutDown(_) => {}
+        Order::Health { .. } | Order::Exited { .. } => {}
+        Order::StopAt(_)
+        | Order::StopNow
+        | Order::IslandLost(_)
+        | Order::WorkerLost(_)
+        | Order::WorkerUp(_) => {}
+    }
+    Ok(())
+}
+
+fn drain_reports(
+    reports: &mut ReportSubscriber,
+    run: u64,
+) -> Result<Vec<(ReportKind, Report)>, RunError> {
+    let mut out = Vec::new();
+    while let Some(s) = reports.receive().map_err(port("report receive"))? {
+        let r = *s.payload();
+        drop(s);
+        match r.kind_for(run) {
+            Some(k) => out.push((k, r)),
+            None => tracing::warn!("ignored a report of another run or protocol"),
+        }
+    }
+    Ok(out)
+}
+
+/// The best plans that arrived, as events.
+fn drain_bests(bests: &mut PlanSubscriber, run: u64) -> Result<Vec<RunEvent>, RunError> {
+    let mut out = Vec::new();
+    while let Some(s) = bests.receive().map_err(port("best receive"))? {
+        let h = *s.user_header();
+        let genes = s.payload().to_vec();
+        drop(s);
+        if h.version != PROTOCOL_VERSION
+            || h.kind != MessageKind::Best as u16
+            || h.run != run
+            || h.len as usize != genes.len()
+        {
+            tracing::warn!("ignored a malformed best-plan report");
+            continue;
+        }
+        let m = Member {
+            plan: genes.into_iter().map(ModuleId).collect(),
+            eval: h.evaluation(),
+        };
+        out.push(RunEvent::Best {
+            island: h.island,
+            generation: h.generation,
+            member: m,
+        });
+    }
+    Ok(out)
+}

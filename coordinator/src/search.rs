@@ -1,0 +1,395 @@
+//! The search every command runs (`plan`, `horizon`, `learn`): a scenario prepared for search
+//! (its simulator and reduced inventory), the flags that say how the search runs (islands,
+//! migration, processes or in process, across hosts), and [`search`], which runs it and gives
+//! an [`Outcome`]. What the user sees while it runs goes through a [`RunView`].
+
+use crate::cluster::{ClusterOptions, run_cluster};
+use crate::run_error::RunError;
+use crate::{RunFile, Scenario, ThreadedEvaluator, apply_filters};
+use selfplan_island::{Control, GaError, Member, Progress, SearchSpec, StopReason, run_search};
+use selfplan_proto::wire::Report;
+use selfplan_proto::{Exit, Inventory, ModuleId};
+use selfplan_sim::{SimError, Simulator};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How a search runs: islands, migration, processes. Shared by `plan`, `horizon` and `learn`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SearchFlags {
+    /// Number of islands (populations, one process each); default from the scenario's
+    /// [islands] count.
+    #[arg(long)]
+    pub islands: Option<u32>,
+    /// Migration topology: ring, full, or edges (with --edges); default from the scenario.
+    #[arg(long)]
+    pub topology: Option<String>,
+    /// Directed migration edges for --topology edges, as FROM-TO pairs: 0-1,1-2,2-0.
+    #[arg(long)]
+    pub edges: Option<String>,
+    /// Generations between migrations; default from the scenario.
+    #[arg(long)]
+    pub migration_interval: Option<u64>,
+    /// Migrants each island sends each neighbour; default from the scenario.
+    #[arg(long)]
+    pub migrants: Option<usize>,
+    /// Sim-worker processes; default: the machine's cores.
+    #[arg(long)]
+    pub workers: Option<u32>,
+    /// Asynchronous migration (no generation barriers): more throughput, results depend on
+    /// scheduling. Default: deterministic.
+    #[arg(long = "async")]
+    pub asynchronous: bool,
+    /// Run every island in this process, evaluating on --threads threads (no iceoryx2).
+    #[arg(long)]
+    pub in_process: bool,
+    /// Evaluation threads of --in-process; default: the machine's cores.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Name of the run (its iceoryx2 services are selfplan/<run>/...); default: unique.
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Directory where each island writes island-<n>.jsonl: migrants sent and received,
+    /// progress, worker faults.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Seconds a sim-worker may hold plans without answering before they go to the others.
+    #[arg(long, default_value_t = 10.0)]
+    pub worker_deadline: f64,
+    /// Lost attempts after which a plan is quarantined with the worst fitness.
+    #[arg(long, default_value_t = 3)]
+    pub max_tries: u32,
+    /// Fault injection for tests: sim-workers abort on plans whose hash is a multiple of N.
+    #[arg(long, hide = true)]
+    pub fault_crash_modulo: Option<u64>,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Run across the hosts of this run file (TOML); this host must be its first. Islands and
+    /// sim-workers per host come from the file.
+    #[arg(long, value_name = "RUN.toml")]
+    pub cluster: Option<PathBuf>,
+}
+
+/// Why a search could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SearchError {
+    /// A flag or file that does not fit (exit 2).
+    #[error("{0}")]
+    BadInput(String),
+    #[error("{}: cannot start the simulation", path.display())]
+    Simulator {
+        path: PathBuf,
+        #[source]
+        source: SimError,
+    },
+    #[error(transparent)]
+    RunFile(#[from] crate::RunFileError),
+    #[error(transparent)]
+    Ga(#[from] GaError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+impl SearchError {
+    /// The exit code this error means.
+    pub fn exit(&self) -> Exit {
+        match self {
+            SearchError::BadInput(_) | SearchError::Simulator { .. } | SearchError::RunFile(_) => {
+                Exit::BadInput
+            }
+            SearchError::Ga(_) => Exit::Internal,
+            SearchError::Run(e) => e.exit(),
+        }
+    }
+}
+
+fn bad(msg: String) -> SearchError {
+    SearchError::BadInput(msg)
+}
+
+/// What the user sees while a search runs; the binary draws it on the terminal.
+pub trait RunView {
+    /// A line for the operator (a fault, a host lost, a start-up step).
+    fn note(&mut self, msg: &str);
+    /// Island processes: each island's latest report.
+    fn islands(&mut self, latest: &[Option<Report>]);
+    /// In process: the lockstep search finished a generation.
+    fn lockstep(&mut self, progress: &Progress);
+    /// The search is over: clear what was drawn.
+    fn finish(&mut self);
+}
+
+/// A view that shows nothing but notes, on stderr.
+#[derive(Debug, Default)]
+pub struct QuietView;
+
+impl RunView for QuietView {
+    fn note(&mut self, msg: &str) {
+        eprintln!("selfplan: {msg}");
+    }
+    fn islands(&mut self, _: &[Option<Report>]) {}
+    fn lockstep(&mut self, _: &Progress) {}
+    fn finish(&mut self) {}
+}
+
+/// A scenario ready to search: its simulator and reduced inventory.
+#[derive(Debug)]
+pub struct Prepared {
+    pub sc: Scenario,
+    pub sim: Simulator,
+    pub genes: Vec<ModuleId>,
+    pub inv: Inventory,
+}
+
+/// The simulator of a scenario on `inv`.
+pub fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, SearchError> {
+    Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, inv).map_err(|source| {
+        SearchError::Simulator {
+            path: sc.path.clone(),
+            source,
+        }
+    })
+}
+
+/// Builds the simulator and applies the filter hierarchy.
+pub fn prepare(sc: Scenario) -> Result<Prepared, SearchError> {
+    let inv = sc.inventory();
+    let sim = build_sim(&sc, &inv)?;
+    let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
+    Ok(Prepared {
+        sc,
+        sim,
+        genes,
+        inv,
+    })
+}
+
+/// What either kind of search found.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub islands: u32,
+    /// Best fitness over all islands after each generation (index 0: generation 1).
+    pub history: Vec<f64>,
+    /// Every improvement of an island's best plan: (island, generation, old, new).
+    pub improvements: Vec<(u32, u64, Option<Member>, Member)>,
+    /// (generation, evaluations) when a plan first reached the goal.
+    pub first_success: Option<(u64, u64)>,
+    pub best: Option<Member>,
+    pub best_island: Option<u32>,
+    pub reason: StopReason,
+    pub generations: u64,
+    pub evaluations: u64,
+    pub simulations: u64,
+    pub modules: u64,
+    pub mode: String,
+    pub workers: u32,
+    pub run: Option<String>,
+    pub faults: Option<crate::Faults>,
+}
+
+/// Runs one search on `p` with `seed` as `flags` say: island processes, or in process.
+pub fn search(
+    flags: &SearchFlags,
+    p: &Prepared,
+    seed: u64,
+    interrupted: &Arc<AtomicBool>,
+    view: &mut dyn RunView,
+) -> Result<Outcome, SearchError> {
+    let started = Instant::now();
+    let sc = &p.sc;
+    let cluster = match &flags.cluster {
+        Some(path) => {
+            let rf = RunFile::load(path)?;
+            if flags.in_process {
+                return Err(bad(
+                    "--cluster and --in-process: a run across hosts uses processes".into(),
+                ));
+            }
+            if flags.workers.is_some() {
+                return Err(bad(format!(
+                    "--workers with --cluster: each host's workers are set in {}",
+                    path.display()
+                )));
+            }
+            if let Some(n) = flags.islands
+                && n != rf.islands()
+            {
+                return Err(bad(format!(
+                    "--islands {n}: {} has {} islands over its hosts",
+                    path.display(),
+                    rf.islands()
+                )));
+            }
+            Some(rf)
+        }
+        None => None,
+    };
+    let islands = cluster
+        .as_ref()
+        .map(RunFile::islands)
+        .or(flags.islands)
+        .unwrap_or(sc.islands.count);
+    if islands == 0 {
+        return Err(bad("--islands 0: at least one island is needed".into()));
+    }
+    let mut layout = sc.islands.clone();
+    if let Some(t) = &flags.topology {
+        layout.topology.clone_from(t);
+    }
+    if let Some(e) = &flags.edges {
+        layout.edges = parse_edges(e)?;
+        if flags.topology.is_none() {
+            layout.topology = "edges".into();
+        }
+    }
+    if let Some(i) = flags.migration_interval {
+        layout.interval = i;
+    }
+    if let Some(m) = flags.migrants {
+        layout.migrants = m;
+    }
+    let migration = layout
+        .policy(islands)
+        .map_err(|(k, v, why)| bad(format!("{}: {k} = {v}: {why}", sc.path.display())))?;
+    let spec = SearchSpec {
+        seed,
+        islands,
+        ga: sc.ga,
+        stop: sc.stop,
+        migration,
+        genes: p.genes.clone(),
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if flags.in_process {
+        let threads = flags.threads.unwrap_or(cores);
+        return search_in_process(&spec, &p.sim, threads, interrupted, started, view);
+    }
+    let workers = flags.workers.unwrap_or(u32::try_from(cores).unwrap_or(1));
+    if workers == 0 {
+        return Err(bad(
+            "--workers 0: at least one sim-worker is needed (or --in-process)".into(),
+        ));
+    }
+    if !(flags.worker_deadline.is_finite() && flags.worker_deadline > 0.0) {
+        return Err(bad(format!(
+            "--worker-deadline {}: must be a positive number of seconds",
+            flags.worker_deadline
+        )));
+    }
+    if let Some(dir) = &flags.log
+        && !dir.is_dir()
+    {
+        return Err(bad(format!("--log {}: not a directory", dir.display())));
+    }
+    let run = match &flags.run {
+        Some(r) if valid_run_name(r) => r.clone(),
+        Some(r) => {
+            return Err(bad(format!(
+                "--run {r:?}: use 1 to 64 letters, digits, '-' or '_'"
+            )));
+        }
+        None => default_run_name(),
+    };
+    let opts = ClusterOptions {
+        run,
+        workers,
+        deterministic: !flags.asynchronous,
+        log_dir: flags.log.clone(),
+        worker_deadline: Duration::from_secs_f64(flags.worker_deadline),
+        max_tries: flags.max_tries.max(1),
+        crash_modulo: flags.fault_crash_modulo,
+        cluster,
+    };
+    Ok(run_cluster(sc, &spec, &opts, interrupted, view)?)
+}
+
+/// Every island in this process, batches evaluated on `threads` threads.
+fn search_in_process(
+    spec: &SearchSpec,
+    sim: &Simulator,
+    threads: usize,
+    interrupted: &Arc<AtomicBool>,
+    started: Instant,
+    view: &mut dyn RunView,
+) -> Result<Outcome, SearchError> {
+    let mut evaluator = ThreadedEvaluator::new(sim, threads);
+    let wall = spec.stop.max_wall_seconds;
+    let mut history = Vec::new();
+    let mut first_success = None;
+    let result = run_search(spec, &mut evaluator, &mut |p| {
+        history.push(p.best_fitness);
+        if p.reached && first_success.is_none() {
+            first_success = Some((p.generation, p.evaluations));
+        }
+        view.lockstep(p);
+        if interrupted.load(Ordering::SeqCst) {
+            return Control::Stop(StopReason::Interrupted);
+        }
+        if wall.is_some_and(|w| started.elapsed().as_secs_f64() >= w) {
+            return Control::Stop(StopReason::WallTime);
+        }
+        Control::Continue
+    })?;
+    view.finish();
+    let improvements = result
+        .islands
+        .iter()
+        .flat_map(|i| {
+            i.improvements()
+                .iter()
+                .map(move |m| (i.id(), m.generation, m.old.clone(), m.new.clone()))
+        })
+        .collect();
+    Ok(Outcome {
+        islands: spec.islands,
+        history,
+        improvements,
+        first_success,
+        best: result.best,
+        best_island: result.best_island,
+        reason: result.reason,
+        generations: result.generations,
+        evaluations: result.evaluations,
+        simulations: result.simulations,
+        modules: evaluator.modules,
+        mode: "in-process".to_string(),
+        workers: 0,
+        run: None,
+        faults: None,
+    })
+}
+
+/// `0-1,1-2` as edges.
+fn parse_edges(text: &str) -> Result<Vec<[u32; 2]>, SearchError> {
+    text.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let (a, b) = p
+                .trim()
+                .split_once('-')
+                .ok_or_else(|| bad(format!("--edges {text}: {p:?} is not FROM-TO")))?;
+            let n = |x: &str| {
+                x.trim()
+                    .parse::<u32>()
+                    .map_err(|e| bad(format!("--edges {text}: {x:?}: {e}")))
+            };
+            Ok([n(a)?, n(b)?])
+        })
+        .collect()
+}
+
+fn valid_run_name(r: &str) -> bool {
+    (1..=64).contains(&r.len())
+        && r.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+}
+
+/// A name no other run on this machine has: the process id and the start time.
+fn default_run_name() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!("{}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
+}

@@ -1,0 +1,891 @@
+//! Supervision as pure state machines: what the coordinator's run loop and an agent decide, as
+//! functions of (state, event) -> orders. The processes feed them what they see (a report, a
+//! best plan, a process exit, a host lost or back, a tick with the time elapsed) and carry out
+//! the orders they return (stop at a generation, stop now, restart a worker, give up a host,
+//! shut down, a log line). No clock, no I/O: time arrives in the events, so every sequence of
+//! events can be replayed in a unit test.
+
+use crate::planfile::Faults;
+use crate::runfile::HostMap;
+use crate::tracker::{Reported, RunTracker};
+use selfplan_island::{Member, StopReason, StopRules};
+use selfplan_proto::wire::envelope::Body;
+use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
+use selfplan_proto::{MessageKind, PlanHeader, PlanRules, check_plan};
+use std::collections::BTreeSet;
+
+/// Worker restarts over a run (per host) before a dead slot stays dead.
+pub const MAX_RESTARTS: u32 = 200;
+/// Seconds islands get to finish once the run is stopped.
+pub const STOP_TIMEOUT_S: f64 = 30.0;
+
+/// One host's sim-worker slots: which are down, how many restarts are left.
+#[derive(Debug, Clone)]
+pub struct WorkerWatch {
+    max_restarts: u32,
+    restarts: u32,
+    alive: u32,
+    /// Restarted and not ready again.
+    down: BTreeSet<u32>,
+}
+
+impl WorkerWatch {
+    /// `workers` slots, all running.
+    pub fn new(workers: u32, max_restarts: u32) -> WorkerWatch {
+        WorkerWatch {
+            max_restarts,
+            restarts: 0,
+            alive: workers,
+            down: BTreeSet::new(),
+        }
+    }
+
+    /// Worker `w` ended: its plans go to the others ([`Order::WorkerLost`]) and it is restarted
+    /// while restarts last ([`Order::RestartWorker`]). Returns the orders and what to log.
+    fn exited(&mut self, w: u32, how: &str) -> (Vec<Order>, String) {
+        self.alive = self.alive.saturating_sub(1);
+        let mut orders = vec![Order::WorkerLost(w)];
+        let msg = if self.restarts < self.max_restarts {
+            self.restarts += 1;
+            self.alive += 1;
+            self.down.insert(w);
+            orders.push(Order::RestartWorker(w));
+            format!("sim-worker {w} ended ({how}); its plans go to the others; restarting it")
+        } else {
+            format!(
+                "sim-worker {w} ended ({how}); {} restarts used, it stays down",
+                self.max_restarts
+            )
+        };
+        (orders, msg)
+    }
+
+    /// Worker `w` reported ready: true if it was restarted (the islands may use it again).
+    fn ready(&mut self, w: u32) -> bool {
+        self.down.remove(&w)
+    }
+
+    pub fn restarts(&self) -> u32 {
+        self.restarts
+    }
+
+    /// Slots restarted and not ready yet.
+    pub fn down(&self) -> u32 {
+        u32::try_from(self.down.len()).unwrap_or(u32::MAX)
+    }
+
+    /// Whether no worker runs and none will be restarted.
+    fn exhausted(&self) -> bool {
+        self.alive == 0 && self.restarts >= self.max_restarts
+    }
+}
+
+/// What a supervisor orders; the loop that feeds it carries them out in order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Order {
+    /// Every island: evolve up to this generation, then finish (deterministic stop).
+    StopAt(u64),
+    /// Every island: finish now.
+    StopNow,
+    /// Every island: island `i` is gone, do not wait for its migrants.
+    IslandLost(u32),
+    /// This host's islands: worker slot `w` died, resend what it held.
+    WorkerLost(u32),
+    /// This host's islands: worker slot `w` is ready again.
+    WorkerUp(u32),
+    /// Start worker slot `w` again.
+    RestartWorker(u32),
+    /// Host `h` is given up (its islands are lost).
+    GiveUpHost(u32),
+    /// Tell the coordinator about this host's workers (agents).
+    Health {
+        workers_restarted: u32,
+        workers_down: u32,
+        note: String,
+    },
+    /// Tell the coordinator an island of this host ended (agents).
+    Exited {
+        island: u32,
+        clean: bool,
+        how: String,
+    },
+    /// Stop every process and leave the loop, for this reason.
+    ShutDown(String),
+    /// A line for the operator.
+    Log(String),
+}
+
+impl Order {
+    /// The control message this order sends to the run's processes, if it is one.
+    pub fn control(&self, run: u64) -> Option<Control> {
+        let (kind, target, value) = match *self {
+            Order::StopAt(g) => (ControlKind::StopAt, 0, g),
+            Order::StopNow => (ControlKind::StopNow, 0, 0),
+            Order::IslandLost(i) => (ControlKind::IslandLost, i, 0),
+            Order::WorkerLost(w) => (ControlKind::WorkerLost, w, 0),
+            Order::WorkerUp(w) => (ControlKind::WorkerUp, w, 0),
+            _ => return None,
+        };
+        Some(Control::new(run, kind, target, value))
+    }
+}
+
+/// What the coordinator's run loop sees.
+#[derive(Debug, Clone)]
+pub enum RunEvent {
+    /// A report of an island or worker (of this run; others are dropped before).
+    Report(Report),
+    /// An island's improved best plan as of `generation`.
+    Best {
+        island: u32,
+        generation: u64,
+        member: Member,
+    },
+    /// A process of this host ended (island or worker).
+    IslandExited {
+        island: u32,
+        how: String,
+    },
+    WorkerExited {
+        worker: u32,
+        how: String,
+    },
+    /// An island of host `host` ended, as its agent says.
+    RemoteIslandExited {
+        host: u32,
+        island: u32,
+        clean: bool,
+        how: String,
+    },
+    /// Host `host`'s agent about its workers.
+    RemoteHealth {
+        host: u32,
+        workers_restarted: u32,
+        workers_down: u32,
+        note: String,
+    },
+    /// Host `host`'s liveliness went, or came back.
+    HostDown(u32),
+    HostUp(u32),
+    /// Time passed (seconds since the run started); whether SIGINT/SIGTERM arrived.
+    Tick {
+        elapsed: f64,
+        interrupted: bool,
+    },
+}
+
+/// The other hosts of a run, as the coordinator's supervisor needs them.
+#[derive(Debug, Clone)]
+pub struct Hosts {
+    pub names: Vec<String>,
+    /// The islands of each host.
+    pub islands: Vec<Vec<u32>>,
+    /// The coordinator's host.
+    pub coordinator: u32,
+    /// Seconds a host may stay unreachable before it is given up.
+    pub grace_s: f64,
+}
+
+/// The coordinator's decisions over a run: reports into the [`RunTracker`], exits of islands,
+/// workers and hosts, and when the run stops.
+#[derive(Debug)]
+pub struct RunSupervisor {
+    tracker: RunTracker,
+    islands: u32,
+    deterministic: bool,
+    wall_seconds: Option<f64>,
+    /// Whether this host runs islands (a coordinator without workers' islands never stalls on
+    /// them).
+    local_islands: bool,
+    hosts: Option<Hosts>,
+    latest: Vec<Option<Report>>,
+    stop: Option<(Option<u64>, StopReason)>,
+    stopped_at: Option<f64>,
+    /// Whether each island's process is (as far as we know) running.
+    running: Vec<bool>,
+    /// Hosts whose liveliness went, and since when.
+    unreachable: Vec<Option<f64>>,
+    /// Worker restarts on each other host, as its agent last said.
+    remote_restarts: Vec<u32>,
+    workers: WorkerWatch,
+    faults: Faults,
+    /// Seconds since the start, as of the latest tick.
+    now: f64,
+    done: bool,
+}
+
+impl RunSupervisor {
+    /// A run of `islands` islands (`local_islands` of them on this host) with this host's
+    /// `workers`, stopping by `rules` (and `wall_seconds`), across `hosts` if given.
+    pub fn new(
+        islands: u32,
+        local_islands: bool,
+        workers: u32,
+        rules: StopRules,
+        deterministic: bool,
+        hosts: Option<Hosts>,
+    ) -> RunSupervisor {
+        let n_hosts = hosts.as_ref().map_or(0, |h| h.names.len());
+        RunSupervisor {
+            tracker: RunTracker::new(islands, rules, deterministic),
+            islands,
+            deterministic,
+            wall_seconds: rules.max_wall_seconds,
+            local_islands,
+            hosts,
+            latest: vec![None; islands as usize],
+            stop: None,
+            stopped_at: None,
+            running: vec![true; islands as usize],
+            unreachable: vec![None; n_hosts],
+            remote_restarts: vec![0; n_hosts],
+            workers: WorkerWatch::new(workers, MAX_RESTARTS),
+            faults: Faults::default(),
+            now: 0.0,
+            done: false,
+        }
+    }
+
+    /// Each island's latest report (for the live view).
+    pub fn latest(&self) -> &[Option<Report>] {
+        &self.latest
+    }
+
+    /// Whether a [`Order::ShutDown`] was given.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The tracker (the stop decision, the best plans).
+    pub fn tracker(&self) -> &RunTracker {
+        &self.tracker
+    }
+
+    fn host_name(&self, h: u32) -> String {
+        self.hosts
+            .as_ref()
+            .and_then(|x| x.names.get(h as usize))
+            .cloned()
+            .unwrap_or_else(|| format!("#{h}"))
+    }
+
+    /// Takes one event; returns what to do.
+    pub fn on(&mut self, event: RunEvent) -> Vec<Order> {
+        let mut orders = Vec::new();
+        match event {
+            RunEvent::Report(r) => self.report(r, &mut orders),
+            RunEvent::Best {
+                island,
+                generation,
+                member,
+            } => {
+                if let Err(e) = self.tracker.best(island, generation, member) {
+                    orders.push(Order::Log(format!("bad best-plan report: {e}")));
+                }
+            }
+            RunEvent::IslandExited { island, how } => {
+                let clean = self
+                    .latest
+                    .get(island as usize)
+                    .copied()
+                    .flatten()
+                    .is_some_and(|r| r.kind == ReportKind::Finished as u16);
+                self.island_ended(island, &how, clean, &mut orders);
+            }
+            RunEvent::WorkerExited { worker, how } => {
+                let (o, msg) = self.workers.exited(worker, &how);
+                if o.contains(&Order::RestartWorker(worker)) {
+                    self.faults.workers_restarted += 1;
+                }
+                orders.extend(o);
+                orders.push(Order::Log(msg));
+            }
+            RunEvent::RemoteIslandExited {
+                host,
+                island,
+                clean,
+                how,
+            } => {
+                let how = format!("{how} on host {}", self.host_name(host));
+                self.island_ended(island, &how, clean, &mut orders);
+            }
+            RunEvent::RemoteHealth {
+                host,
+                workers_restarted,
+                workers_down,
+                note,
+            } => {
+                if let Some(x) = self.remote_restarts.get_mut(host as usize) {
+                    *x = workers_restarted;
+                }
+                orders.push(Order::Log(format!(
+                    "host {}: {note} ({workers_down} sim-worker(s) down)",
+                    self.host_name(host)
+                )));
+            }
+            RunEvent::HostDown(h) => self.host_down(h, &mut orders),
+            RunEvent::HostUp(h) => {
+                if self.is_other_host(h)
+                    && self
+                        .unreachable
+                        .get_mut(h as usize)
+                        .and_then(Option::take)
+                        .is_some()
+                {
+                    orders.push(Order::Log(format!(
+                        "host {} is reachable again; the run goes on",
+                        self.host_name(h)
+                    )));
+                }
+            }
+            RunEvent::Tick {
+                elapsed,
+                interrupted,
+            } => self.tick(elapsed, interrupted, &mut orders),
+        }
+        orders
+    }
+
+    fn is_other_host(&self, h: u32) -> bool {
+        self.hosts
+            .as_ref()
+            .is_some_and(|x| h != x.coordinator && (h as usize) < x.names.len())
+    }
+
+    fn report(&mut self, r: Report, orders: &mut Vec<Order>) {
+        let res = match r.kind {
+            k if k == ReportKind::Progress as u16 => {
+                if let Some(x) = self.latest.get_mut(r.from as usize) {
+                    *x = Some(r);
+                }
+                self.tracker.progress(
+                    r.from,
+                    Reported {
+                        generation: r.generation,
+                        evaluations: r.evaluations,
+                        simulations: r.simulations,
+                        best_fitness: r.best_fitness,
+                        reached: r.reached != 0,
+                        stall: r.stall,
+                    },
+                )
+            }
+            k if k == ReportKind::Finished as u16 => {
+                if let Some(x) = self.latest.get_mut(r.from as usize)
+                    && x.is_none_or(|l| l.generation <= r.generation)
+                {
+                    *x = Some(r);
+                }
+                self.tracker.finished(r.from)
+            }
+            k if k == ReportKind::WorkerReady as u16 => {
+                if self.workers.ready(r.from) {
+                    orders.push(Order::WorkerUp(r.from));
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        };
+        if let Err(e) = res {
+            orders.push(Order::Log(format!("bad report: {e}")));
+        }
+    }
+
+    fn island_ended(&mut self, i: u32, how: &str, clean: bool, orders: &mut Vec<Order>) {
+        if !self.running.get(i as usize).copied().unwrap_or(false) {
+            return;
+        }
+        self.running[i as usize] = false;
+        if !clean && !self.tracker.is_lost(i) {
+            orders.push(Order::Log(format!(
+                "island {i} died ({how}); the others go on without it"
+            )));
+            self.faults.islands_lost.push(i);
+            let _ = self.tracker.lost(i);
+            orders.push(Order::IslandLost(i));
+        }
+    }
+
+    fn host_down(&mut self, h: u32, orders: &mut Vec<Order>) {
+        if !self.is_other_host(h) || self.unreachable[h as usize].is_some() {
+            return;
+        }
+        // The time is that of the next tick: the host is down from the latest tick on.
+        self.unreachable[h as usize] = Some(self.now);
+        let grace = self.hosts.as_ref().map_or(0.0, |x| x.grace_s);
+        let then = if self.deterministic {
+            "the run waits for its migrants, and gives its islands up after"
+        } else {
+            "the others go on; its islands are given up after"
+        };
+        orders.push(Order::Log(format!(
+            "host {} is unreachable (its lease expired); {then} {grace} s",
+            self.host_name(h)
+        )));
+    }
+
+    fn tick(&mut self, elapsed: f64, interrupted: bool, orders: &mut Vec<Order>) {
+        self.now = elapsed;
+        if self.done {
+            return;
+        }
+        // Hosts unreachable past the grace are given up, with their islands.
+        if let Some(hosts) = self.hosts.clone() {
+            for h in 0..self.unreachable.len() {
+                if self.unreachable[h].is_some_and(|t| elapsed - t >= hosts.grace_s) {
+                    self.unreachable[h] = None;
+                    let name = self.host_name(h as u32);
+                    let its = hosts.islands.get(h).cloned().unwrap_or_default();
+                    orders.push(Order::Log(format!(
+                        "host {name} lost (unreachable for {} s): its islands {its:?} are given up; the run goes on",
+                        hosts.grace_s
+                    )));
+                    orders.push(Order::GiveUpHost(h as u32));
+                    self.faults.hosts_lost.push(name.clone());
+                    for i in its {
+                        self.island_ended(i, &format!("host {name} lost"), false, orders);
+                    }
+                }
+            }
+        }
+        if !self.running.iter().any(|&r| r) && !self.tracker.all_done() {
+            // Every island is gone without finishing.
+            for i in 0..self.islands {
+                let _ = self.tracker.lost(i);
+            }
+        }
+        if self.stop.is_none() {
+            if interrupted {
+                self.stop_now(StopReason::Interrupted, orders);
+            } else if self.wall_seconds.is_some_and(|w| elapsed >= w) {
+                self.stop_now(StopReason::WallTime, orders);
+            } else if self.deterministic {
+                if let Some((g, reason)) = self.tracker.stop_generation() {
+                    self.stop = Some((Some(g), reason));
+                    orders.push(Order::StopAt(g));
+                }
+            } else if let Some(reason) = self.tracker.stop_now() {
+                self.stop_now(reason, orders);
+            }
+            if self.stop.is_none() && self.local_islands && self.workers.exhausted() {
+                orders.push(Order::Log("no sim-worker left: stopping".to_string()));
+                self.stop_now(StopReason::Interrupted, orders);
+            }
+        }
+        if self.tracker.all_done() {
+            self.done = true;
+            orders.push(Order::ShutDown("every island finished".to_string()));
+            return;
+        }
+        if self.stop.is_some() {
+            let t = *self.stopped_at.get_or_insert(elapsed);
+            if elapsed - t > STOP_TIMEOUT_S {
+                self.done = true;
+                let msg = format!(
+                    "islands did not finish within {STOP_TIMEOUT_S} s of the stop: shutting them down"
+                );
+                orders.push(Order::Log(msg.clone()));
+                orders.push(Order::ShutDown(msg));
+            }
+        }
+    }
+
+    fn stop_now(&mut self, reason: StopReason, orders: &mut Vec<Order>) {
+        self.stop = Some((None, reason));
+        orders.push(Order::StopNow);
+    }
+
+    /// The run's result once it is over: the best plan as of the stop, totals, history,
+    /// improvements, and the faults (with this host's islands' and the other hosts' counts).
+    pub fn summary(&mut self) -> RunSummary {
+        let (at, reason) = match self.stop {
+            Some(s) => s,
+            None => match self.tracker.stop_generation() {
+                Some((g, r)) => (Some(g), r),
+                None => (None, StopReason::Interrupted),
+            },
+        };
+        let mut faults = self.faults.clone();
+        for r in self.latest.iter().flatten() {
+            faults.plans_retried += r.retried;
+            faults.plans_quarantined += r.quarantined;
+            faults.late_results += r.late_results;
+            faults.undelivered += r.undelivered;
+            faults.migrants_sent += r.migrants_sent;
+            faults.migrants_accepted += r.migrants_accepted;
+            faults.migrants_refused += r.migrants_refused;
+        }
+        faults.workers_restarted += self.remote_restarts.iter().sum::<u32>();
+        let t = &self.tracker;
+        let (best_island, best) = match t.best_at(at) {
+            Some((i, m)) => (Some(i), Some(m.clone())),
+            None => (None, None),
+        };
+        let (evaluations, simulations) = t.totals_at(at);
+        let generations = at.unwrap_or_else(|| {
+            self.latest
+                .iter()
+                .flatten()
+                .map(|r| r.generation)
+                .max()
+                .unwrap_or(0)
+        });
+        let improvements = (0..self.islands)
+            .flat_map(|i| {
+                let bests = t.bests(i);
+                bests
+                    .iter()
+                    .enumerate()
+                    .skip(1)
+                    .filter(|(_, (g, _))| *g <= generations)
+                    .map(move |(k, (g, m))| (i, *g, Some(bests[k - 1].1.clone()), m.clone()))
+            })
+            .collect();
+        RunSummary {
+            history: t.best_history(generations),
+            first_success: t.first_reached().map(|g| (g, t.totals_at(Some(g)).0)),
+            improvements,
+            best,
+            best_island,
+            reason,
+            generations,
+            evaluations,
+            simulations,
+            modules: self.latest.iter().flatten().map(|r| r.modules).sum(),
+            faults,
+        }
+    }
+}
+
+/// A run's result, as [`RunSupervisor::summary`] gives it.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    pub history: Vec<f64>,
+    pub improvements: Vec<(u32, u64, Option<Member>, Member)>,
+    pub first_success: Option<(u64, u64)>,
+    pub best: Option<Member>,
+    pub best_island: Option<u32>,
+    pub reason: StopReason,
+    pub generations: u64,
+    pub evaluations: u64,
+    pub simulations: u64,
+    pub modules: u64,
+    pub faults: Faults,
+}
+
+/// What an agent's loop sees.
+#[derive(Debug, Clone)]
+pub enum AgentEvent {
+    /// A report of this host's processes (worker readiness, islands finishing).
+    Report(Report),
+    /// The coordinator's order.
+    Control(Control),
+    HostDown(u32),
+    HostUp(u32),
+    WorkerExited {
+        worker: u32,
+        how: String,
+    },
+    IslandExited {
+        island: u32,
+        how: String,
+    },
+    Tick {
+        elapsed: f64,
+        interrupted: bool,
+    },
+}
+
+/// An agent's decisions over its host's part of a run.
+#[derive(Debug)]
+pub struct AgentSupervisor {
+    run: u64,
+    coordinator: u32,
+    grace_s: f64,
+    finished: BTreeSet<u32>,
+    coordinator_down: Option<f64>,
+    now: f64,
+    workers: WorkerWatch,
+    done: bool,
+}
+
+impl AgentSupervisor {
+    /// Host part of run `run` with `workers` slots; the coordinator is host `coordinator`.
+    pub fn new(run: u64, coordinator: u32, grace_s: f64, workers: u32) -> AgentSupervisor {
+        AgentSupervisor {
+            run,
+            coordinator,
+            grace_s,
+            finished: BTreeSet::new(),
+            coordinator_down: None,
+            now: 0.0,
+            workers: WorkerWatch::new(workers, MAX_RESTARTS),
+            done: false,
+        }
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Whether the coordinator's host is unreachable now.
+    pub fn coordinator_down(&self) -> bool {
+        self.coordinator_down.is_some()
+    }
+
+    fn health(&self, note: String) -> Order {
+        Order::Health {
+            workers_restarted: self.workers.restarts(),
+            workers_down: self.workers.down(),
+            note,
+        }
+    }
+
+    fn shut_down(&mut self, why: String) -> Vec<Order> {
+        self.done = true;
+        vec![Order::ShutDown(why)]
+    }
+
+    /// Takes one event; returns what to do.
+    pub fn on(&mut self, event: AgentEvent) -> Vec<Order> {
+        if self.done {
+            return Vec::new();
+        }
+        match event {
+            AgentEvent::Report(r) if r.kind == ReportKind::WorkerReady as u16 => {
+                if self.workers.ready(r.from) {
+                    vec![
+                        Order::WorkerUp(r.from),
+                        self.health(format!("sim-worker {} is ready again", r.from)),
+                    ]
+                } else {
+                    Vec::new()
+                }
+            }
+            AgentEvent::Report(r) => {
+                if r.kind == ReportKind::Finished as u16 {
+                    self.finished.insert(r.from);
+                }
+                Vec::new()
+            }
+            AgentEvent::Control(c) => {
+                if c.kind_for(self.run) == Some(ControlKind::Shutdown) {
+                    self.shut_down("shut down by the coordinator".to_string())
+                } else {
+                    Vec::new()
+                }
+            }
+            AgentEvent::HostDown(h) if h == self.coordinator && self.coordinator_down.is_none() => {
+                self.coordinator_down = Some(self.now);
+                vec![Order::Log(format!(
+                    "the coordinator's host is unreachable; the islands go on, and stop after {} s without it",
+                    self.grace_s
+                ))]
+            }
+            AgentEvent::HostUp(h) if h == self.coordinator && self.coordinator_down.is_some() => {
+                self.coordinator_down = None;
+                vec![Order::Log(
+                    "the coordinator's host is reachable again".to_string(),
+                )]
+            }
+            AgentEvent::HostDown(_) | AgentEvent::HostUp(_) => Vec::new(),
+            AgentEvent::WorkerExited { worker, how } => {
+                let (mut orders, msg) = self.workers.exited(worker, &how);
+                orders.push(Order::Log(msg.clone()));
+                orders.push(self.health(msg));
+                orders
+            }
+            AgentEvent::IslandExited { island, how } => {
+                let clean = self.finished.contains(&island);
+                let mut orders = Vec::new();
+                if !clean {
+                    orders.push(Order::Log(format!("island {island} died ({how})")));
+                }
+                orders.push(Order::Exited { island, clean, how });
+                orders
+            }
+            AgentEvent::Tick {
+                elapsed,
+                interrupted,
+            } => {
+                self.now = elapsed;
+                if interrupted {
+                    return self.shut_down("interrupted".to_string());
+                }
+                if self
+                    .coordinator_down
+                    .is_some_and(|t| elapsed - t >= self.grace_s)
+                {
+                    let why = format!(
+                        "the coordinator's host has been unreachable for {} s: stopping",
+                        self.grace_s
+                    );
+                    return self.shut_down(why);
+                }
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// Which side of a run a host's bridge is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    Coordinator,
+    Agent,
+}
+
+/// What a bridge does with a message from another host.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Admitted {
+    /// Publish a migrant into the inbox of its island (on this host).
+    Migrant { header: PlanHeader, genes: Vec<u16> },
+    /// Coordinator: publish a remote island's best plan on this host.
+    Best { header: PlanHeader, genes: Vec<u16> },
+    /// Coordinator: publish a remote island's report on this host.
+    Report(Report),
+    /// Agent: publish the coordinator's order to this host's processes.
+    Control(Control),
+    /// Coordinator: an island of host `host` ended.
+    Exited {
+        host: u32,
+        island: u32,
+        clean: bool,
+        how: String,
+    },
+    /// Coordinator: host `host`'s workers.
+    Health {
+        host: u32,
+        workers_restarted: u32,
+        workers_down: u32,
+        note: String,
+    },
+    /// Nothing to hand on (an acknowledgement: the stream has used it).
+    Nothing,
+    /// Refused (logged and counted).
+    Refused(Refused),
+}
+
+/// Why a message from another host was refused: what it was, a short reason, the detail.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refused {
+    pub what: &'static str,
+    pub reason: &'static str,
+    pub detail: String,
+}
+
+/// The rules a bridge admits messages from other hosts by.
+#[derive(Debug, Clone)]
+pub struct Admission {
+    pub map: HostMap,
+    /// This host.
+    pub me: u32,
+    pub side: Side,
+    /// What a plan from the network must satisfy.
+    pub rules: PlanRules,
+}
+
+impl Admission {
+    /// Island `island` must be run by host `host`: the one host-ownership check.
+    fn owned(&self, island: u32, host: u32, what: &'static str) -> Result<(), Refused> {
+        if self.map.owner(island) == Some(host) {
+            return Ok(());
+        }
+        let (reason, detail) = if host == self.me {
+            (
+                "not_here",
+                format!("for island {island}, which this host does not run"),
+            )
+        } else {
+            (
+                "not_theirs",
+                format!("of island {island}, which host {host} does not run"),
+            )
+        };
+        Err(Refused {
+            what,
+            reason,
+            detail,
+        })
+    }
+
+    fn plan(
+        &self,
+        header: &PlanHeader,
+        genes: &[u16],
+        kind: MessageKind,
+        what: &'static str,
+    ) -> Result<(), Refused> {
+        check_plan(header, genes, kind, &self.rules).map_err(|why| Refused {
+            what,
+            reason: why.name(),
+            detail: why.to_string(),
+        })
+    }
+
+    /// What to do with `body`, which host `from` sent (the envelope's own checks passed).
+    pub fn admit(&self, from: u32, body: Body) -> Admitted {
+        let checked = match body {
+            Body::Migrant { header, genes } => self
+                .plan(&header, &genes, MessageKind::Migrant, "migrant")
+                .and_then(|()| self.owned(header.island, from, "migrant"))
+                .and_then(|()| self.owned(header.to, self.me, "migrant"))
+                .map(|()| Admitted::Migrant { header, genes }),
+            Body::Best { header, genes } => self
+                .plan(&header, &genes, MessageKind::Best, "best plan")
+                .and_then(|()| self.owned(header.island, from, "best plan"))
+                .map(|()| Admitted::Best { header, genes }),
+            Body::Report(r) => self
+                .owned(r.from, from, "report")
+                .map(|()| Admitted::Report(r)),
+            Body::Control(c) => {
+                if from == self.map.coordinator {
+                    Ok(Admitted::Control(c))
+                } else {
+                    Err(Refused {
+                        what: "control",
+                        reason: "not_coordinator",
+                        detail: "orders come from the coordinator's host only".to_string(),
+                    })
+                }
+            }
+            Body::Exited { island, clean, how } => {
+                self.owned(island, from, "exit report")
+                    .map(|()| Admitted::Exited {
+                        host: from,
+                        island,
+                        clean,
+                        how,
+                    })
+            }
+            Body::Health {
+                workers_restarted,
+                workers_down,
+                note,
+            } => Ok(Admitted::Health {
+                host: from,
+                workers_restarted,
+                workers_down,
+                note,
+            }),
+            Body::Ack { .. } => Ok(Admitted::Nothing),
+        };
+        let admitted = checked.unwrap_or_else(Admitted::Refused);
+        // What each side takes: a coordinator takes no orders, an agent no bests or reports.
+        match (&admitted, self.side) {
+            (Admitted::Control(_), Side::Coordinator)
+            | (
+                Admitted::Best { .. }
+                | Admitted::Report(_)
+                | Admitted::Exited { .. }
+                | Admitted::Health { .. },
+                Side::Agent,
+            ) => Admitted::Refused(Refused {
+                what: "message",
+                reason: "wrong_side",
+                detail: format!("not for the {:?} side of the run", self.side).to_lowercase(),
+            }),
+            _ => admitted,
+        }
+    }
+}
