@@ -889,3 +889,438 @@ impl Admission {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use selfplan_proto::PROTOCOL_VERSION;
+    use selfplan_proto::wire::PlanHeader;
+    use selfplan_proto::{Evaluation, ModuleId};
+
+    const RUN: u64 = 7;
+
+    fn rules() -> StopRules {
+        StopRules {
+            max_generations: Some(100),
+            max_evaluations: None,
+            stop_on_goal: true,
+            stall_generations: None,
+            max_wall_seconds: None,
+        }
+    }
+
+    fn report(kind: ReportKind, from: u32, generation: u64, reached: bool) -> RunEvent {
+        RunEvent::Report(Report {
+            version: PROTOCOL_VERSION,
+            kind: kind as u16,
+            from,
+            run: RUN,
+            generation,
+            evaluations: 10 * generation,
+            best_fitness: generation as f64,
+            reached: u8::from(reached),
+            ..Report::default()
+        })
+    }
+
+    fn tick(sup: &mut RunSupervisor, elapsed: f64) -> Vec<Order> {
+        sup.on(RunEvent::Tick {
+            elapsed,
+            interrupted: false,
+        })
+    }
+
+    fn two_hosts() -> Hosts {
+        Hosts {
+            names: vec!["a".into(), "b".into()],
+            islands: vec![vec![0], vec![1]],
+            coordinator: 0,
+            grace_s: 10.0,
+        }
+    }
+
+    #[test]
+    fn a_stop_rule_holding_on_one_island_first_stops_everyone_at_that_generation() {
+        let mut sup = RunSupervisor::new(2, true, 2, rules(), true, None);
+        for g in 1..=3 {
+            sup.on(report(ReportKind::Progress, 0, g, g == 3));
+        }
+        // Island 1 is behind: the stop waits until its state at generation 3 is known.
+        sup.on(report(ReportKind::Progress, 1, 1, false));
+        assert!(!tick(&mut sup, 1.0).contains(&Order::StopAt(3)));
+        sup.on(report(ReportKind::Progress, 1, 2, false));
+        sup.on(report(ReportKind::Progress, 1, 3, false));
+        let orders = tick(&mut sup, 2.0);
+        assert!(orders.contains(&Order::StopAt(3)), "{orders:?}");
+        // Given once.
+        assert!(!tick(&mut sup, 3.0).contains(&Order::StopAt(3)));
+        sup.on(report(ReportKind::Finished, 0, 3, true));
+        sup.on(report(ReportKind::Finished, 1, 3, false));
+        let orders = tick(&mut sup, 4.0);
+        assert!(
+            matches!(orders.last(), Some(Order::ShutDown(_))),
+            "{orders:?}"
+        );
+        let s = sup.summary();
+        assert_eq!((s.generations, s.reason), (3, StopReason::Goal));
+        assert_eq!(s.evaluations, 60);
+    }
+
+    #[test]
+    fn a_worker_dying_three_times_is_restarted_each_time_then_stays_down_past_the_limit() {
+        let mut w = WorkerWatch::new(1, 3);
+        for k in 1..=3 {
+            let (orders, msg) = w.exited(0, "signal 9");
+            assert_eq!(orders, vec![Order::WorkerLost(0), Order::RestartWorker(0)]);
+            assert!(msg.contains("restarting"), "{msg}");
+            assert_eq!(w.restarts(), k);
+            assert_eq!(w.down(), 1);
+            assert!(w.ready(0), "a restarted worker comes back");
+            assert!(!w.ready(0), "only once");
+        }
+        let (orders, msg) = w.exited(0, "signal 9");
+        assert_eq!(orders, vec![Order::WorkerLost(0)]);
+        assert!(msg.contains("stays down"), "{msg}");
+        assert!(w.exhausted());
+    }
+
+    #[test]
+    fn the_run_stops_when_no_worker_is_left() {
+        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None);
+        sup.workers = WorkerWatch::new(1, 0);
+        let orders = sup.on(RunEvent::WorkerExited {
+            worker: 0,
+            how: "signal 9".into(),
+        });
+        assert_eq!(orders[0], Order::WorkerLost(0));
+        assert!(tick(&mut sup, 1.0).contains(&Order::StopNow));
+    }
+
+    #[test]
+    fn a_restarted_worker_that_reports_ready_is_announced_once() {
+        let mut sup = RunSupervisor::new(1, true, 2, rules(), true, None);
+        let orders = sup.on(RunEvent::WorkerExited {
+            worker: 1,
+            how: "exit code 3".into(),
+        });
+        assert!(orders.contains(&Order::RestartWorker(1)));
+        assert_eq!(
+            sup.on(report(ReportKind::WorkerReady, 1, 0, false)),
+            vec![Order::WorkerUp(1)]
+        );
+        assert!(
+            sup.on(report(ReportKind::WorkerReady, 1, 0, false))
+                .is_empty()
+        );
+        assert_eq!(sup.summary().faults.workers_restarted, 1);
+    }
+
+    #[test]
+    fn a_host_lost_then_back_within_grace_keeps_its_islands() {
+        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, Some(two_hosts()));
+        tick(&mut sup, 1.0);
+        let orders = sup.on(RunEvent::HostDown(1));
+        assert!(matches!(&orders[..], [Order::Log(m)] if m.contains("unreachable")));
+        tick(&mut sup, 5.0);
+        let orders = sup.on(RunEvent::HostUp(1));
+        assert!(matches!(&orders[..], [Order::Log(m)] if m.contains("reachable again")));
+        let orders = tick(&mut sup, 30.0);
+        assert!(!orders.iter().any(|o| matches!(o, Order::GiveUpHost(_))));
+        assert!(sup.summary().faults.islands_lost.is_empty());
+    }
+
+    #[test]
+    fn a_host_lost_past_grace_is_given_up_with_its_islands() {
+        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, Some(two_hosts()));
+        tick(&mut sup, 1.0);
+        sup.on(RunEvent::HostDown(1));
+        assert!(
+            !tick(&mut sup, 10.5)
+                .iter()
+                .any(|o| matches!(o, Order::GiveUpHost(_)))
+        );
+        let orders = tick(&mut sup, 11.0);
+        assert!(orders.contains(&Order::GiveUpHost(1)), "{orders:?}");
+        assert!(orders.contains(&Order::IslandLost(1)), "{orders:?}");
+        let s = sup.summary();
+        assert_eq!(s.faults.hosts_lost, vec!["b".to_string()]);
+        assert_eq!(s.faults.islands_lost, vec![1]);
+        // The coordinator's own host and unknown hosts are never given up.
+        assert!(sup.on(RunEvent::HostDown(0)).is_empty());
+        assert!(sup.on(RunEvent::HostDown(9)).is_empty());
+    }
+
+    #[test]
+    fn an_island_that_exits_after_finishing_is_not_lost_and_one_that_dies_is() {
+        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, None);
+        sup.on(report(ReportKind::Progress, 0, 1, false));
+        sup.on(report(ReportKind::Finished, 0, 1, false));
+        let orders = sup.on(RunEvent::IslandExited {
+            island: 0,
+            how: "exit code 0".into(),
+        });
+        assert!(orders.is_empty(), "{orders:?}");
+        let orders = sup.on(RunEvent::IslandExited {
+            island: 1,
+            how: "signal 9".into(),
+        });
+        assert!(orders.contains(&Order::IslandLost(1)), "{orders:?}");
+        // A second exit of the same island is ignored.
+        assert!(
+            sup.on(RunEvent::IslandExited {
+                island: 1,
+                how: "signal 9".into(),
+            })
+            .is_empty()
+        );
+    }
+
+    #[test]
+    fn interrupt_and_wall_time_stop_now_and_the_stop_times_out() {
+        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None);
+        let orders = sup.on(RunEvent::Tick {
+            elapsed: 0.5,
+            interrupted: true,
+        });
+        assert_eq!(orders, vec![Order::StopNow]);
+        assert!(tick(&mut sup, 1.0).is_empty());
+        let orders = tick(&mut sup, 1.0 + STOP_TIMEOUT_S + 0.5);
+        assert!(
+            matches!(orders.last(), Some(Order::ShutDown(_))),
+            "{orders:?}"
+        );
+        assert!(sup.is_done());
+        assert_eq!(sup.summary().reason, StopReason::Interrupted);
+
+        let mut wall = RunSupervisor::new(
+            1,
+            true,
+            1,
+            StopRules {
+                max_wall_seconds: Some(2.0),
+                ..rules()
+            },
+            false,
+            None,
+        );
+        assert!(tick(&mut wall, 1.9).is_empty());
+        assert_eq!(tick(&mut wall, 2.0), vec![Order::StopNow]);
+        assert_eq!(wall.summary().reason, StopReason::WallTime);
+    }
+
+    #[test]
+    fn orders_become_the_control_messages_of_the_run() {
+        let c = Order::StopAt(40).control(RUN).expect("a control");
+        assert_eq!((c.kind_for(RUN), c.value), (Some(ControlKind::StopAt), 40));
+        assert_eq!(Order::IslandLost(3).control(RUN).map(|c| c.target), Some(3));
+        assert!(Order::RestartWorker(1).control(RUN).is_none());
+        assert!(Order::Log("x".into()).control(RUN).is_none());
+    }
+
+    #[test]
+    fn an_agent_stops_after_its_coordinator_is_gone_past_grace_not_before() {
+        let mut a = AgentSupervisor::new(RUN, 0, 5.0, 2);
+        a.on(AgentEvent::Tick {
+            elapsed: 1.0,
+            interrupted: false,
+        });
+        assert_eq!(a.on(AgentEvent::HostDown(0)).len(), 1);
+        assert!(a.on(AgentEvent::HostDown(1)).is_empty(), "another host");
+        let t = |a: &mut AgentSupervisor, e| {
+            a.on(AgentEvent::Tick {
+                elapsed: e,
+                interrupted: false,
+            })
+        };
+        assert!(t(&mut a, 5.5).is_empty());
+        a.on(AgentEvent::HostUp(0));
+        assert!(t(&mut a, 7.0).is_empty(), "back within grace");
+        a.on(AgentEvent::HostDown(0));
+        assert!(t(&mut a, 11.0).is_empty());
+        assert!(matches!(&t(&mut a, 12.0)[..], [Order::ShutDown(_)]));
+        assert!(a.is_done());
+    }
+
+    #[test]
+    fn an_agent_reports_its_islands_and_workers_and_obeys_shutdown() {
+        let mut a = AgentSupervisor::new(RUN, 0, 5.0, 1);
+        let fin = |island| {
+            AgentEvent::Report(Report {
+                version: PROTOCOL_VERSION,
+                kind: ReportKind::Finished as u16,
+                from: island,
+                run: RUN,
+                ..Report::default()
+            })
+        };
+        a.on(fin(2));
+        let o = a.on(AgentEvent::IslandExited {
+            island: 2,
+            how: "exit code 0".into(),
+        });
+        assert_eq!(
+            o,
+            vec![Order::Exited {
+                island: 2,
+                clean: true,
+                how: "exit code 0".into()
+            }]
+        );
+        let o = a.on(AgentEvent::IslandExited {
+            island: 3,
+            how: "signal 9".into(),
+        });
+        assert!(o.contains(&Order::Exited {
+            island: 3,
+            clean: false,
+            how: "signal 9".into()
+        }));
+        let o = a.on(AgentEvent::WorkerExited {
+            worker: 0,
+            how: "signal 6".into(),
+        });
+        assert!(o.contains(&Order::RestartWorker(0)));
+        assert!(o.iter().any(|x| matches!(
+            x,
+            Order::Health {
+                workers_down: 1,
+                ..
+            }
+        )));
+        let ready = AgentEvent::Report(Report {
+            version: PROTOCOL_VERSION,
+            kind: ReportKind::WorkerReady as u16,
+            from: 0,
+            run: RUN,
+            ..Report::default()
+        });
+        let o = a.on(ready);
+        assert_eq!(o[0], Order::WorkerUp(0));
+        assert!(matches!(
+            &o[1],
+            Order::Health {
+                workers_down: 0,
+                workers_restarted: 1,
+                ..
+            }
+        ));
+        let other_run = Control::new(RUN + 1, ControlKind::Shutdown, 0, 0);
+        assert!(a.on(AgentEvent::Control(other_run)).is_empty());
+        let stop = Control::new(RUN, ControlKind::Shutdown, 0, 0);
+        assert!(matches!(
+            &a.on(AgentEvent::Control(stop))[..],
+            [Order::ShutDown(_)]
+        ));
+    }
+
+    fn admission(me: u32, side: Side) -> Admission {
+        Admission {
+            map: HostMap {
+                run: "r".into(),
+                run_id: RUN,
+                names: vec!["a".into(), "b".into()],
+                owners: vec![0, 1, 1],
+                coordinator: 0,
+                lease_ms: 1000,
+                grace_s: 5.0,
+            },
+            me,
+            side,
+            rules: PlanRules::new(RUN, 3, vec![ModuleId(1), ModuleId(2)], 1, 10),
+        }
+    }
+
+    fn plan(kind: MessageKind, island: u32, to: u32) -> (PlanHeader, Vec<u16>) {
+        let genes = vec![1u16, 2, 1];
+        let mut h = PlanHeader::new(kind, RUN, island, 4, 1.5, 2, &genes);
+        h.to = to;
+        h.set_evaluation(&Evaluation {
+            fitness: 1.5,
+            executed: 2,
+            reached: false,
+            energy: 0.0,
+            distance: 1.0,
+            stop: None,
+        });
+        (h, genes)
+    }
+
+    fn reason(a: &Admitted) -> Option<&'static str> {
+        match a {
+            Admitted::Refused(r) => Some(r.reason),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn the_bridge_admits_what_each_host_may_send_and_names_every_refusal() {
+        let coord = admission(0, Side::Coordinator);
+        let agent = admission(1, Side::Agent);
+        // A migrant from host 1's island 1 to island 0 (host 0): admitted at host 0 only.
+        let (h, g) = plan(MessageKind::Migrant, 1, 0);
+        let body = || Body::Migrant {
+            header: h,
+            genes: g.clone(),
+        };
+        assert!(matches!(coord.admit(1, body()), Admitted::Migrant { .. }));
+        assert_eq!(reason(&agent.admit(0, body())), Some("not_theirs"));
+        // Sent to a host that does not run island 0.
+        let (h2, g2) = plan(MessageKind::Migrant, 0, 0);
+        let wrong = Body::Migrant {
+            header: h2,
+            genes: g2,
+        };
+        assert_eq!(reason(&agent.admit(0, wrong)), Some("not_here"));
+        // A plan failing check_plan is refused by its reason.
+        let (mut h3, g3) = plan(MessageKind::Migrant, 1, 0);
+        h3.run = RUN + 1;
+        let foreign = Body::Migrant {
+            header: h3,
+            genes: g3,
+        };
+        assert_eq!(reason(&coord.admit(1, foreign)), Some("run"));
+        // Bests and reports of islands the sender does not run.
+        let (hb, gb) = plan(MessageKind::Best, 0, 0);
+        let best = Body::Best {
+            header: hb,
+            genes: gb,
+        };
+        assert_eq!(reason(&coord.admit(1, best)), Some("not_theirs"));
+        let (hb, gb) = plan(MessageKind::Best, 2, 0);
+        let best = Body::Best {
+            header: hb,
+            genes: gb,
+        };
+        assert!(matches!(
+            coord.admit(1, best.clone()),
+            Admitted::Best { .. }
+        ));
+        assert_eq!(reason(&agent.admit(0, best)), Some("not_theirs"));
+        let r = Report {
+            from: 0,
+            ..Report::default()
+        };
+        assert_eq!(reason(&coord.admit(1, Body::Report(r))), Some("not_theirs"));
+        // Orders come from the coordinator's host, to agents.
+        let c = Control::new(RUN, ControlKind::StopNow, 0, 0);
+        assert_eq!(
+            reason(&agent.admit(1, Body::Control(c))),
+            Some("not_coordinator")
+        );
+        assert!(matches!(
+            agent.admit(0, Body::Control(c)),
+            Admitted::Control(_)
+        ));
+        assert_eq!(
+            reason(&coord.admit(0, Body::Control(c))),
+            Some("wrong_side")
+        );
+        let exited = Body::Exited {
+            island: 0,
+            clean: true,
+            how: String::new(),
+        };
+        assert_eq!(reason(&coord.admit(1, exited)), Some("not_theirs"));
+        assert_eq!(coord.admit(1, Body::Ack { next: 3 }), Admitted::Nothing);
+    }
+}

@@ -36,14 +36,14 @@
 //! (weight times the rise of the centre of mass). Lowering returns nothing.
 
 use crate::config::SimConfig;
-use crate::geometry::{Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
-use crate::kinematics::{LimbPose, V3, solve_limb};
-use crate::robot::{JOINT_NAMES, LimbRole, RobotModel};
-use crate::support::{Foot, distribute, support_margin};
+use crate::kinematics::{LimbPose, V3};
+use crate::robot::{LimbRole, RobotModel};
 use crate::terrain::{Step, Terrain, Tread};
 use nalgebra::UnitQuaternion;
 use selfplan_proto::{Axis, Constraint, Evaluation, Inventory, ModuleId, ModuleKind, Sign, Stop};
 use serde::Serialize;
+
+mod constraints;
 
 /// The state of the robot between modules.
 #[derive(Clone, Debug, PartialEq)]
@@ -154,7 +154,7 @@ pub struct Violation {
     pub detail: String,
 }
 
-fn violation(constraint: Constraint, detail: impl Into<String>) -> Violation {
+pub(crate) fn violation(constraint: Constraint, detail: impl Into<String>) -> Violation {
     Violation {
         constraint,
         detail: detail.into(),
@@ -187,13 +187,13 @@ pub enum SimError {
 /// Ids up to this value are looked up in a dense table.
 const DENSE_IDS: usize = 1024;
 /// Length of the thigh near the hip that is not tested against the body, in capsule radii.
-const HIP_CLEARANCE_RADII: f64 = 2.5;
+pub(crate) const HIP_CLEARANCE_RADII: f64 = 2.5;
 /// Positions closer than this are the same (sums of increments are not exact in binary).
-const POSITION_EPS: f64 = 1e-9;
+pub(crate) const POSITION_EPS: f64 = 1e-9;
 
 /// Which parts of the robot moved since the last checked pose.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Scope {
+pub(crate) enum Scope {
     /// Nothing moved; only the support changed (a foot unloads or loads).
     Support,
     /// Only this limb moved.
@@ -723,14 +723,7 @@ impl Simulator {
             ModuleKind::Sleep => next.energy += en.sleep,
         }
         // Power, at the end of the module.
-        if next.energy > self.cfg.energy.budget {
-            let v = violation(
-                Constraint::Power,
-                format!(
-                    "energy {:.2} J beyond the budget {:.2} J",
-                    next.energy, self.cfg.energy.budget
-                ),
-            );
+        if let Err(v) = self.power(&next) {
             let f = next.figures;
             return Err((v, Some(Box::new((next, f)))));
         }
@@ -1004,247 +997,27 @@ impl Simulator {
         joints.max(self.robot.mass() * self.cfg.gravity * rise)
     }
 
-    /// Solves the limbs in `scope` and runs the checks; on success the poses, torques, centre of
-    /// mass and figures of `next` are current. On a violation, the figures known so far.
+    /// Solves the limbs in `scope` and runs the checks of [`constraints`] in order; on success
+    /// the poses, torques, centre of mass and figures of `next` are current. On a violation, the
+    /// figures known so far.
     fn check(&self, next: &mut State, scope: Scope) -> Result<(), (Violation, Figures)> {
-        let model = &self.robot.limb_model;
-        let r = model.radius;
         let mut fig = Figures {
             body_clearance_m: next.figures.body_clearance_m,
             ..Figures::UNKNOWN
         };
-        let moved = |k: usize| match scope {
-            Scope::Support => false,
-            Scope::Limb(i) => i == k,
-            Scope::All => true,
-        };
-        // Kinematic limits.
-        for (k, (m, l)) in self
-            .robot
-            .limbs
-            .iter()
-            .zip(next.limbs.iter_mut())
-            .enumerate()
-        {
-            if !moved(k) {
-                continue;
-            }
-            l.pose = solve_limb(model, m, &next.body_pos, &next.body_rot, &l.tip).map_err(|e| {
-                (
-                    violation(Constraint::KinematicLimit, format!("limb {}: {e}", m.id)),
-                    fig,
-                )
-            })?;
-        }
-        // Terrain interference: the body, then each moved limb's segments.
-        let b = &self.robot.body;
-        let body = Obb {
-            centre: next.body_pos,
-            rot: next.body_rot,
-            half: V3::new(b.length / 2.0, b.width / 2.0, b.height / 2.0),
-        };
-        if scope == Scope::All {
-            let mut pts: Vec<V2> = body.corners().iter().map(|c| V2::new(c.x, c.z)).collect();
-            let hull = convex_hull(&mut pts);
-            fig.body_clearance_m = self.terrain.polygon_distance(&hull);
-            if fig.body_clearance_m < self.cfg.body_clearance {
-                return Err((
-                    violation(
-                        Constraint::TerrainInterference,
-                        format!(
-                            "the body is {:.4} m from the terrain, needs {:.4} m",
-                            fig.body_clearance_m, self.cfg.body_clearance
-                        ),
-                    ),
-                    fig,
-                ));
-            }
-        }
-        let least = r - self.cfg.contact_tolerance - POSITION_EPS;
-        for (k, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {
-            if !moved(k) {
-                continue;
-            }
-            let p = &l.pose;
-            for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
-                let d = self
-                    .terrain
-                    .segment_distance(V2::new(a.x, a.z), V2::new(c.x, c.z));
-                if d < least {
-                    return Err((
-                        violation(
-                            Constraint::TerrainInterference,
-                            format!("limb {} {name} {:.4} m into the terrain", m.id, r - d),
-                        ),
-                        fig,
-                    ));
-                }
-            }
-        }
-        // Limb interference: moved limbs against the body and against every other limb.
-        let segs: Vec<[(V3, V3); 2]> = next
-            .limbs
-            .iter()
-            .map(|l| {
-                let p = &l.pose;
-                let d = p.knee - p.hip;
-                let n = d.norm().max(1e-12);
-                let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
-                [(start, p.knee), (p.knee, p.tip)]
-            })
-            .collect();
-        for (k, (m, s)) in self.robot.limbs.iter().zip(&segs).enumerate() {
-            if !moved(k) {
-                continue;
-            }
-            for (name, (a, c)) in [("thigh", s[0]), ("shank", s[1])] {
-                if segment_obb_within(&a, &c, &body, r) {
-                    return Err((
-                        violation(
-                            Constraint::LimbInterference,
-                            format!("limb {} {name} hits the body", m.id),
-                        ),
-                        fig,
-                    ));
-                }
-            }
-        }
-        for i in 0..segs.len() {
-            for j in (i + 1)..segs.len() {
-                if !(moved(i) || moved(j)) {
-                    continue;
-                }
-                if let Some(detail) = self.limbs_collide(i, j, &segs[i], &segs[j], r) {
-                    return Err((violation(Constraint::LimbInterference, detail), fig));
-                }
-            }
-        }
-        // Static stability.
-        let (com, mass) = self.centre_of_mass(next);
-        next.com = com;
-        let support: Vec<V3> = next
-            .limbs
-            .iter()
-            .filter(|l| l.contact)
-            .map(|l| l.foothold)
-            .collect();
-        fig.com_margin_m = support_margin(&support, &com);
-        if fig.com_margin_m < self.cfg.stability_margin {
-            return Err((
-                violation(
-                    Constraint::StaticStability,
-                    if support.len() < 3 {
-                        format!("{} feet support the robot", support.len())
-                    } else {
-                        format!(
-                            "centre of mass {:.4} m inside the support polygon, margin {:.4} m",
-                            fig.com_margin_m, self.cfg.stability_margin
-                        )
-                    },
-                ),
-                fig,
-            ));
-        }
-        // Actuator saturation: some pushing distribution within the friction cone and the limits.
-        let g = self.cfg.gravity;
-        let mut feet: Vec<Foot> = Vec::with_capacity(support.len());
-        let mut owners: Vec<usize> = Vec::with_capacity(support.len());
-        let mut free_ratio = (0.0f64, 0usize, 0usize);
-        let limits = [
-            model.hip_yaw.torque,
-            model.hip_pitch.torque,
-            model.knee.torque,
-        ];
-        for (k, l) in next.limbs.iter_mut().enumerate() {
-            let (w, gt) = l.pose.load_map(model, &l.foothold, g);
-            if l.contact {
-                feet.push(Foot {
-                    at: l.foothold,
-                    w,
-                    g: gt,
-                });
-                owners.push(k);
-            } else {
-                l.tau = gt;
-                for j in 0..3 {
-                    let ratio = gt[j].abs() / limits[j];
-                    if ratio > free_ratio.0 {
-                        free_ratio = (ratio, k, j);
-                    }
-                }
-            }
-        }
-        let loads = distribute(&feet, &com, mass * g, limits, self.cfg.friction);
-        let mut worst = free_ratio;
-        for (n, (&k, f)) in owners.iter().zip(&feet).enumerate() {
-            let force = loads.forces[n];
-            let mut tau = [0.0; 3];
-            for j in 0..3 {
-                tau[j] = f.w[j].dot(&force) + f.g[j];
-                let ratio = tau[j].abs() / limits[j];
-                if ratio > worst.0 {
-                    worst = (ratio, k, j);
-                }
-            }
-            next.limbs[k].tau = tau;
-        }
-        fig.max_torque_ratio = worst.0.max(loads.max_torque_ratio);
-        fig.min_contact_force_n = loads.min_force;
-        if !loads.feasible || fig.max_torque_ratio > 1.0 {
-            let (ratio, k, j) = worst;
-            return Err((
-                violation(
-                    Constraint::ActuatorSaturation,
-                    format!(
-                        "no pushing contact forces hold the robot within the torque limits: \
-                         limb {} {} at {:.3} of its limit {:.3} N m",
-                        self.robot.limbs[k].id,
-                        JOINT_NAMES[j],
-                        ratio.max(loads.max_torque_ratio),
-                        limits[j]
-                    ),
-                ),
-                fig,
-            ));
-        }
+        let at = |v: Violation, fig: Figures| (v, fig);
+        self.kinematic_limits(next, scope).map_err(|v| at(v, fig))?;
+        self.terrain_interference(next, scope, &mut fig)
+            .map_err(|v| at(v, fig))?;
+        self.limb_interference(next, scope)
+            .map_err(|v| at(v, fig))?;
+        let mass = self
+            .static_stability(next, &mut fig)
+            .map_err(|v| at(v, fig))?;
+        self.actuator_saturation(next, mass, &mut fig)
+            .map_err(|v| at(v, fig))?;
         next.figures = fig;
         Ok(())
-    }
-
-    fn limbs_collide(
-        &self,
-        i: usize,
-        j: usize,
-        a: &[(V3, V3); 2],
-        b: &[(V3, V3); 2],
-        r: f64,
-    ) -> Option<String> {
-        let bounds = |s: &[(V3, V3); 2]| {
-            let mut lo = s[0].0;
-            let mut hi = s[0].0;
-            for p in [s[0].1, s[1].0, s[1].1] {
-                lo = lo.inf(&p);
-                hi = hi.sup(&p);
-            }
-            (lo, hi)
-        };
-        let (alo, ahi) = bounds(a);
-        let (blo, bhi) = bounds(b);
-        let gap = 2.0 * r;
-        if (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap) {
-            return None;
-        }
-        for (sa, na) in a.iter().zip(["thigh", "shank"]) {
-            for (sb, nb) in b.iter().zip(["thigh", "shank"]) {
-                if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
-                    return Some(format!(
-                        "limb {} {na} hits limb {} {nb}",
-                        self.robot.limbs[i].id, self.robot.limbs[j].id
-                    ));
-                }
-            }
-        }
-        None
     }
 
     /// The whole robot's centre of mass (limbs included) and mass.

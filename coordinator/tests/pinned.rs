@@ -1,0 +1,48 @@
+//! A pinned regression: a short fixed-seed search on the shipped 5 in step must give the plan
+//! and fitness committed here. Any change of results between versions (simulator, GA,
+//! migration, filters, scenario files) shows here, and the commit that changes them must say why
+//! and update the values.
+
+use selfplan_coordinator::{Scenario, SearchFlags, prepare};
+use selfplan_proto::plan_hash;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// (plan hash, fitness bits, evaluations) of seed 7 after 40 generations.
+const PINNED: (u64, u64, u64) = (2_263_727_553_881_503_551, 4_614_931_301_822_234_400, 6088);
+
+#[test]
+fn a_short_fixed_seed_search_gives_the_pinned_plan() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/step-5in.toml");
+    let mut sc = Scenario::load(std::path::Path::new(path)).expect("the shipped scenario");
+    sc.stop.max_generations = Some(40);
+    sc.stop.max_evaluations = None;
+    sc.stop.stop_on_goal = false;
+    let p = prepare(sc).expect("prepared");
+    let flags = SearchFlags {
+        in_process: true,
+        threads: Some(2),
+        quiet: true,
+        ..SearchFlags::default()
+    };
+    let out = selfplan_coordinator::search(
+        &flags,
+        &p,
+        7,
+        &Arc::new(AtomicBool::new(false)),
+        &mut selfplan_coordinator::search::QuietView,
+    )
+    .expect("the search runs");
+    let best = out.best.expect("a best plan");
+    let genes: Vec<u16> = best.plan.iter().map(|g| g.get()).collect();
+    let got = (
+        plan_hash(&genes),
+        best.eval.fitness.to_bits(),
+        out.evaluations,
+    );
+    assert_eq!(
+        got, PINNED,
+        "results drifted: best plan {genes:?}, fitness {}",
+        best.eval.fitness
+    );
+}

@@ -1,0 +1,296 @@
+//! The six constraints of the simulation, one function each, in the order every checked pose
+//! runs them (power at the end of each module): kinematic limits, terrain interference, limb
+//! interference, static stability, actuator saturation, power. The module semantics that
+//! produce the poses are `apply` in the parent module; [`Simulator::check`] calls these.
+
+use super::{
+    Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
+};
+use crate::geometry::{Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
+use crate::kinematics::{V3, solve_limb};
+use crate::robot::JOINT_NAMES;
+use crate::support::{Foot, distribute, support_margin};
+use selfplan_proto::Constraint;
+
+/// Whether limb `k` moved in `scope` (its posture must be solved and checked again).
+fn moved(scope: Scope, k: usize) -> bool {
+    match scope {
+        Scope::Support => false,
+        Scope::Limb(i) => i == k,
+        Scope::All => true,
+    }
+}
+
+impl Simulator {
+    /// Kinematic limits: every moved limb reaches its tip within its joints' ranges (solving
+    /// the limb's posture).
+    pub(super) fn kinematic_limits(&self, next: &mut State, scope: Scope) -> Result<(), Violation> {
+        let model = &self.robot.limb_model;
+        for (k, (m, l)) in self
+            .robot
+            .limbs
+            .iter()
+            .zip(next.limbs.iter_mut())
+            .enumerate()
+        {
+            if !moved(scope, k) {
+                continue;
+            }
+            l.pose = solve_limb(model, m, &next.body_pos, &next.body_rot, &l.tip).map_err(|e| {
+                violation(Constraint::KinematicLimit, format!("limb {}: {e}", m.id))
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The body's box as an oriented box.
+    fn body_box(&self, next: &State) -> Obb {
+        let b = &self.robot.body;
+        Obb {
+            centre: next.body_pos,
+            rot: next.body_rot,
+            half: V3::new(b.length / 2.0, b.width / 2.0, b.height / 2.0),
+        }
+    }
+
+    /// Terrain interference: the body `body_clearance` from the terrain (when it moved), each
+    /// moved limb's segments at least their radius less the contact tolerance from it.
+    pub(super) fn terrain_interference(
+        &self,
+        next: &State,
+        scope: Scope,
+        fig: &mut Figures,
+    ) -> Result<(), Violation> {
+        let r = self.robot.limb_model.radius;
+        if scope == Scope::All {
+            let body = self.body_box(next);
+            let mut pts: Vec<V2> = body.corners().iter().map(|c| V2::new(c.x, c.z)).collect();
+            let hull = convex_hull(&mut pts);
+            fig.body_clearance_m = self.terrain.polygon_distance(&hull);
+            if fig.body_clearance_m < self.cfg.body_clearance {
+                return Err(violation(
+                    Constraint::TerrainInterference,
+                    format!(
+                        "the body is {:.4} m from the terrain, needs {:.4} m",
+                        fig.body_clearance_m, self.cfg.body_clearance
+                    ),
+                ));
+            }
+        }
+        let least = r - self.cfg.contact_tolerance - POSITION_EPS;
+        for (k, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {
+            if !moved(scope, k) {
+                continue;
+            }
+            let p = &l.pose;
+            for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
+                let d = self
+                    .terrain
+                    .segment_distance(V2::new(a.x, a.z), V2::new(c.x, c.z));
+                if d < least {
+                    return Err(violation(
+                        Constraint::TerrainInterference,
+                        format!("limb {} {name} {:.4} m into the terrain", m.id, r - d),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Limb interference: moved limbs against the body and against every other limb.
+    pub(super) fn limb_interference(&self, next: &State, scope: Scope) -> Result<(), Violation> {
+        let r = self.robot.limb_model.radius;
+        let body = self.body_box(next);
+        let segs: Vec<[(V3, V3); 2]> = next
+            .limbs
+            .iter()
+            .map(|l| {
+                let p = &l.pose;
+                let d = p.knee - p.hip;
+                let n = d.norm().max(1e-12);
+                let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
+                [(start, p.knee), (p.knee, p.tip)]
+            })
+            .collect();
+        for (k, (m, s)) in self.robot.limbs.iter().zip(&segs).enumerate() {
+            if !moved(scope, k) {
+                continue;
+            }
+            for (name, (a, c)) in [("thigh", s[0]), ("shank", s[1])] {
+                if segment_obb_within(&a, &c, &body, r) {
+                    return Err(violation(
+                        Constraint::LimbInterference,
+                        format!("limb {} {name} hits the body", m.id),
+                    ));
+                }
+            }
+        }
+        for i in 0..segs.len() {
+            for j in (i + 1)..segs.len() {
+                if !(moved(scope, i) || moved(scope, j)) {
+                    continue;
+                }
+                if let Some(detail) = self.limbs_collide(i, j, &segs[i], &segs[j], r) {
+                    return Err(violation(Constraint::LimbInterference, detail));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn limbs_collide(
+        &self,
+        i: usize,
+        j: usize,
+        a: &[(V3, V3); 2],
+        b: &[(V3, V3); 2],
+        r: f64,
+    ) -> Option<String> {
+        let bounds = |s: &[(V3, V3); 2]| {
+            let mut lo = s[0].0;
+            let mut hi = s[0].0;
+            for p in [s[0].1, s[1].0, s[1].1] {
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+            (lo, hi)
+        };
+        let (alo, ahi) = bounds(a);
+        let (blo, bhi) = bounds(b);
+        let gap = 2.0 * r;
+        if (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap) {
+            return None;
+        }
+        for (sa, na) in a.iter().zip(["thigh", "shank"]) {
+            for (sb, nb) in b.iter().zip(["thigh", "shank"]) {
+                if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
+                    return Some(format!(
+                        "limb {} {na} hits limb {} {nb}",
+                        self.robot.limbs[i].id, self.robot.limbs[j].id
+                    ));
+                }
+            }
+        }
+        None
+    }
+
+    /// Static stability: the centre of mass (limbs included, stored in `next`) at least
+    /// `stability_margin` inside the polygon of the standing feet. Returns the robot's mass.
+    pub(super) fn static_stability(
+        &self,
+        next: &mut State,
+        fig: &mut Figures,
+    ) -> Result<f64, Violation> {
+        let (com, mass) = self.centre_of_mass(next);
+        next.com = com;
+        let support: Vec<V3> = next
+            .limbs
+            .iter()
+            .filter(|l| l.contact)
+            .map(|l| l.foothold)
+            .collect();
+        fig.com_margin_m = support_margin(&support, &com);
+        if fig.com_margin_m < self.cfg.stability_margin {
+            return Err(violation(
+                Constraint::StaticStability,
+                if support.len() < 3 {
+                    format!("{} feet support the robot", support.len())
+                } else {
+                    format!(
+                        "centre of mass {:.4} m inside the support polygon, margin {:.4} m",
+                        fig.com_margin_m, self.cfg.stability_margin
+                    )
+                },
+            ));
+        }
+        Ok(mass)
+    }
+
+    /// Actuator saturation: some distribution of pushing contact forces within the friction
+    /// cone holds the robot with every joint within its torque limit (the joint torques, stored
+    /// in `next`, are those of the distribution that minimises the largest torque ratio).
+    pub(super) fn actuator_saturation(
+        &self,
+        next: &mut State,
+        mass: f64,
+        fig: &mut Figures,
+    ) -> Result<(), Violation> {
+        let model = &self.robot.limb_model;
+        let com = next.com;
+        let g = self.cfg.gravity;
+        let n_support = next.limbs.iter().filter(|l| l.contact).count();
+        let mut feet: Vec<Foot> = Vec::with_capacity(n_support);
+        let mut owners: Vec<usize> = Vec::with_capacity(n_support);
+        let mut free_ratio = (0.0f64, 0usize, 0usize);
+        let limits = [
+            model.hip_yaw.torque,
+            model.hip_pitch.torque,
+            model.knee.torque,
+        ];
+        for (k, l) in next.limbs.iter_mut().enumerate() {
+            let (w, gt) = l.pose.load_map(model, &l.foothold, g);
+            if l.contact {
+                feet.push(Foot {
+                    at: l.foothold,
+                    w,
+                    g: gt,
+                });
+                owners.push(k);
+            } else {
+                l.tau = gt;
+                for j in 0..3 {
+                    let ratio = gt[j].abs() / limits[j];
+                    if ratio > free_ratio.0 {
+                        free_ratio = (ratio, k, j);
+                    }
+                }
+            }
+        }
+        let loads = distribute(&feet, &com, mass * g, limits, self.cfg.friction);
+        let mut worst = free_ratio;
+        for (n, (&k, f)) in owners.iter().zip(&feet).enumerate() {
+            let force = loads.forces[n];
+            let mut tau = [0.0; 3];
+            for j in 0..3 {
+                tau[j] = f.w[j].dot(&force) + f.g[j];
+                let ratio = tau[j].abs() / limits[j];
+                if ratio > worst.0 {
+                    worst = (ratio, k, j);
+                }
+            }
+            next.limbs[k].tau = tau;
+        }
+        fig.max_torque_ratio = worst.0.max(loads.max_torque_ratio);
+        fig.min_contact_force_n = loads.min_force;
+        if !loads.feasible || fig.max_torque_ratio > 1.0 {
+            let (ratio, k, j) = worst;
+            return Err(violation(
+                Constraint::ActuatorSaturation,
+                format!(
+                    "no pushing contact forces hold the robot within the torque limits: \
+                     limb {} {} at {:.3} of its limit {:.3} N m",
+                    self.robot.limbs[k].id,
+                    JOINT_NAMES[j],
+                    ratio.max(loads.max_torque_ratio),
+                    limits[j]
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Power: the energy spent so far within the budget (checked at the end of each module).
+    pub(super) fn power(&self, next: &State) -> Result<(), Violation> {
+        if next.energy > self.cfg.energy.budget {
+            return Err(violation(
+                Constraint::Power,
+                format!(
+                    "energy {:.2} J beyond the budget {:.2} J",
+                    next.energy, self.cfg.energy.budget
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
