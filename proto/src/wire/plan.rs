@@ -279,7 +279,8 @@ impl Refusal {
     }
 }
 
-/// Checks a received plan of `kind` against `rules`, in the order the fields are listed.
+/// Checks a received plan of `kind` against `rules`: version, kind, run, declared and actual
+/// length, ids, fitness, executed count, then the sending island.
 pub fn check_plan(
     header: &PlanHeader,
     genes: &[u16],
@@ -302,12 +303,6 @@ pub fn check_plan(
         return Err(Refusal::Run {
             got: header.run,
             want: rules.run,
-        });
-    }
-    if header.island >= rules.islands {
-        return Err(Refusal::Island {
-            island: header.island,
-            islands: rules.islands,
         });
     }
     if header.len as usize != genes.len() {
@@ -337,6 +332,12 @@ pub fn check_plan(
         return Err(Refusal::Executed {
             executed: header.executed,
             len: genes.len(),
+        });
+    }
+    if header.island >= rules.islands {
+        return Err(Refusal::Island {
+            island: header.island,
+            islands: rules.islands,
         });
     }
     Ok(())
