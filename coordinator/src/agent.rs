@@ -188,7 +188,7 @@ fn serve(
             let mut up = Vec::new();
             for l in bridge.local.try_iter() {
                 match l {
-                    Local::Report(r) if r.kind == ReportKind::WorkerReady as u16 => up.push(r.from),
+                    Local::Report(ReportKind::WorkerReady, r) => up.push(r.from),
                     other => stash.borrow_mut().push(other),
                 }
             }
@@ -229,7 +229,7 @@ fn serve(
         let mut events: Vec<AgentEvent> = Vec::new();
         for l in stash.borrow_mut().drain(..).chain(bridge.local.try_iter()) {
             match l {
-                Local::Report(r) => events.push(AgentEvent::Report(r)),
+                Local::Report(kind, r) => events.push(AgentEvent::Report(kind, r)),
                 Local::Control(c) => events.push(AgentEvent::Control(c)),
                 Local::Exited { .. } | Local::Health { .. } => {}
             }

@@ -12,7 +12,7 @@
 use crate::hostlinks::Net;
 use crate::run_error::RunError;
 use crate::runfile::HostMap;
-use crate::supervise::{Admission, Admitted, Side};
+use crate::supervise::{Admission, Side};
 use iceoryx2::prelude::*;
 use selfplan_island::IslandSpec;
 use selfplan_proto::services as ipc;
@@ -35,7 +35,7 @@ const DELIVERY_PATIENCE: Duration = Duration::from_secs(30);
 #[derive(Debug)]
 pub enum Local {
     /// Agent: a report of this host's processes (worker readiness, islands finishing).
-    Report(Report),
+    Report(ReportKind, Report),
     /// Agent: the coordinator's order.
     Control(Control),
     /// Coordinator: host `host`'s sim-workers.
@@ -228,43 +228,18 @@ fn outbound(
         }
         // Migrants for remote islands.
         for (to, sub) in &ports.inboxes {
-            let Some(host) = spec.map.owner(*to) else {
-                continue;
-            };
-            loop {
-                match sub.receive() {
-                    Ok(Some(s)) => {
-                        let header = *s.user_header();
-                        let genes = s.payload().to_vec();
-                        drop(s);
-                        net.send(host, Body::Migrant { header, genes });
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        tracing::error!("bridge: inbox/{to} receive: {e:?}");
-                        break;
-                    }
-                }
+            if let Some(host) = spec.map.owner(*to) {
+                each_plan(sub, format_args!("inbox/{to}"), |header, genes| {
+                    net.send(host, Body::Migrant { header, genes });
+                });
             }
         }
         // Agent: bests before reports (an island publishes its best before the report of the
         // same generation, so the coordinator never sees an island finish before its best).
         if let Some(best) = &ports.best {
-            loop {
-                match best.receive() {
-                    Ok(Some(s)) => {
-                        let header = *s.user_header();
-                        let genes = s.payload().to_vec();
-                        drop(s);
-                        net.send(coordinator, Body::Best { header, genes });
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        tracing::error!("bridge: best receive: {e:?}");
-                        break;
-                    }
-                }
-            }
+            each_plan(best, format_args!("best"), |header, genes| {
+                net.send(coordinator, Body::Best { header, genes });
+            });
         }
         if let Some(report) = &ports.report {
             loop {
@@ -274,10 +249,10 @@ fn outbound(
                         drop(s);
                         match r.kind_for(spec.layout.run_id) {
                             Some(ReportKind::WorkerReady) => {
-                                let _ = local.send(Local::Report(r));
+                                let _ = local.send(Local::Report(ReportKind::WorkerReady, r));
                             }
                             Some(ReportKind::Finished) => {
-                                let _ = local.send(Local::Report(r));
+                                let _ = local.send(Local::Report(ReportKind::Finished, r));
                                 net.send(coordinator, Body::Report(r));
                             }
                             Some(ReportKind::Progress) => net.send(coordinator, Body::Report(r)),
@@ -295,6 +270,29 @@ fn outbound(
         net.tick();
     }
     drop(guards);
+}
+
+/// Hands every plan waiting at `sub` to `f`, until none is left or receiving fails (logged).
+fn each_plan(
+    sub: &ipc::PlanSubscriber,
+    what: std::fmt::Arguments<'_>,
+    mut f: impl FnMut(PlanHeader, Vec<u16>),
+) {
+    loop {
+        match sub.receive() {
+            Ok(Some(s)) => {
+                let header = *s.user_header();
+                let genes = s.payload().to_vec();
+                drop(s);
+                f(header, genes);
+            }
+            Ok(None) => return,
+            Err(e) => {
+                tracing::error!("bridge: {what} receive: {e:?}");
+                return;
+            }
+        }
+    }
 }
 
 struct OutPorts {
@@ -451,15 +449,13 @@ fn inbound(
             }
             for body in bodies {
                 match admission.admit(from, body) {
-                    Admitted::Refused(r) => {
-                        net.refuse_after_decoding(r.what, from, r.reason, &r.detail);
-                    }
-                    Admitted::Migrant { header, genes } => {
+                    Err(r) => net.refuse_after_decoding(r.what, from, r.reason, &r.detail),
+                    Ok(Body::Migrant { header, genes }) => {
                         if !deliver(&ports, &header, &genes) {
                             waiting.push_back((Instant::now() + DELIVERY_PATIENCE, header, genes));
                         }
                     }
-                    Admitted::Best { header, genes } => {
+                    Ok(Body::Best { header, genes }) => {
                         if let Some(p) = &ports.best {
                             match ipc::send_plan(p, header, &genes) {
                                 Ok(n) if n > 0 => woke_coordinator = true,
@@ -469,7 +465,7 @@ fn inbound(
                             }
                         }
                     }
-                    Admitted::Report(r) => {
+                    Ok(Body::Report(r)) => {
                         if let Some(p) = &ports.report {
                             match ipc::send_fixed(p, r) {
                                 Ok(n) if n > 0 => woke_coordinator = true,
@@ -479,7 +475,7 @@ fn inbound(
                             }
                         }
                     }
-                    Admitted::Control(c) => {
+                    Ok(Body::Control(c)) => {
                         if let Some(ControlKind::IslandLost) = c.kind_for(spec.layout.run_id) {
                             lost.insert(c.target);
                         }
@@ -493,33 +489,27 @@ fn inbound(
                         }
                         let _ = local.send(Local::Control(c));
                     }
-                    Admitted::Exited {
-                        host,
-                        island,
-                        clean,
-                        how,
-                    } => {
+                    Ok(Body::Exited { island, clean, how }) => {
                         let _ = local.send(Local::Exited {
-                            host,
+                            host: from,
                             island,
                             clean,
                             how,
                         });
                     }
-                    Admitted::Health {
-                        host,
+                    Ok(Body::Health {
                         workers_restarted,
                         workers_down,
                         note,
-                    } => {
+                    }) => {
                         let _ = local.send(Local::Health {
-                            host,
+                            host: from,
                             workers_restarted,
                             workers_down,
                             note,
                         });
                     }
-                    Admitted::Nothing => {}
+                    Ok(Body::Ack { .. }) => {}
                 }
             }
         }

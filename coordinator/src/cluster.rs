@@ -8,13 +8,13 @@ use crate::agent::StartRun;
 use crate::bridge::{Bridge, BridgeSpec, Local};
 use crate::host::{HostProcs, Role, START_TIMEOUT};
 use crate::hostlinks::{self as net, Net, NetEvent};
-use crate::run_error::{RunError, port};
+use crate::run_error::RunError;
 use crate::runfile::HostMap;
 use crate::search::{Outcome, RunView};
-use crate::supervise::{Hosts, Order, RunEvent, RunSupervisor, Side};
+use crate::supervise::{Hosts, Order, RunEvent, RunInfo, RunSupervisor, Side};
 use crate::{NetFaults, RunFile, Scenario};
 use selfplan_island::{IslandSpec, Member, SearchSpec};
-use selfplan_proto::services::{self as ipc, PlanSubscriber, ReportSubscriber};
+use selfplan_proto::services::{self as ipc, IpcError, PlanSubscriber, ReportSubscriber};
 use selfplan_proto::wire::envelope::Body;
 use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
 use selfplan_proto::{Layout, MessageKind, ModuleId, PROTOCOL_VERSION, Wake};
@@ -249,7 +249,7 @@ pub fn run_cluster(
     while !sup.is_done() {
         let mut events: Vec<RunEvent> = drain_reports(&mut c.reports, run)?
             .into_iter()
-            .map(|(_, r)| RunEvent::Report(r))
+            .map(|(kind, r)| RunEvent::Report(kind, r))
             .collect();
         events.extend(drain_bests(&mut c.bests, run)?);
         for (role, how) in c.host.reap() {
@@ -283,7 +283,7 @@ pub fn run_cluster(
                         workers_down,
                         note,
                     }),
-                    Local::Report(_) | Local::Control(_) => {}
+                    Local::Report(..) | Local::Control(_) => {}
                 }
             }
             for ev in r.events.try_iter() {
@@ -313,17 +313,13 @@ pub fn run_cluster(
     for ev in drain_bests(&mut c.bests, run)? {
         sup.on(ev);
     }
-    let mut summary = sup.summary();
-    if let Some(r) = &c.remote {
-        summary.faults.network = Some(NetFaults {
-            received: r.net.received(),
-            refused: r.net.refused(),
-            resent: r.net.stats.resent.load(Ordering::Relaxed),
-            duplicates: r.net.stats.duplicates.load(Ordering::Relaxed),
-        });
-    }
-    Ok(Outcome {
-        islands,
+    let network = c.remote.as_ref().map(|r| NetFaults {
+        received: r.net.received(),
+        refused: r.net.refused(),
+        resent: r.net.stats.resent.load(Ordering::Relaxed),
+        duplicates: r.net.stats.duplicates.load(Ordering::Relaxed),
+    });
+    let how = RunInfo {
         mode: if opts.deterministic {
             "deterministic"
         } else {
@@ -335,18 +331,8 @@ pub fn run_cluster(
             .as_ref()
             .map_or(opts.workers, |rf| rf.hosts.iter().map(|h| h.workers).sum()),
         run: Some(opts.run.clone()),
-        history: summary.history,
-        improvements: summary.improvements,
-        first_success: summary.first_success,
-        best: summary.best,
-        best_island: summary.best_island,
-        reason: summary.reason,
-        generations: summary.generations,
-        evaluations: summary.evaluations,
-        simulations: summary.simulations,
-        modules: summary.modules,
-        faults: Some(summary.faults),
-    })
+    };
+    Ok(sup.outcome(how, network))
 }
 
 /// Carries out one of the supervisor's orders.
@@ -359,14 +345,9 @@ fn carry_out(c: &mut Cluster, order: &Order, view: &mut dyn RunView) -> Result<(
     match order {
         Order::RestartWorker(w) => c.host.restart_worker(*w)?,
         Order::Log(msg) => view.note(msg),
-        // The supervisor has given the host's islands up; its link stays, in case it returns.
-        Order::GiveUpHost(_) | Order::ShutDown(_) => {}
-        Order::Health { .. } | Order::Exited { .. } => {}
-        Order::StopAt(_)
-        | Order::StopNow
-        | Order::IslandLost(_)
-        | Order::WorkerLost(_)
-        | Order::WorkerUp(_) => {}
+        // The rest are controls (sent above), the end of the loop (`ShutDown`), a host whose
+        // islands the supervisor has given up (its link stays, in case it returns), or agents'.
+        _ => {}
     }
     Ok(())
 }
@@ -376,7 +357,10 @@ fn drain_reports(
     run: u64,
 ) -> Result<Vec<(ReportKind, Report)>, RunError> {
     let mut out = Vec::new();
-    while let Some(s) = reports.receive().map_err(port("report receive"))? {
+    while let Some(s) = reports
+        .receive()
+        .map_err(IpcError::port("report receive"))?
+    {
         let r = *s.payload();
         drop(s);
         match r.kind_for(run) {
@@ -390,7 +374,7 @@ fn drain_reports(
 /// The best plans that arrived, as events.
 fn drain_bests(bests: &mut PlanSubscriber, run: u64) -> Result<Vec<RunEvent>, RunError> {
     let mut out = Vec::new();
-    while let Some(s) = bests.receive().map_err(port("best receive"))? {
+    while let Some(s) = bests.receive().map_err(IpcError::port("best receive"))? {
         let h = *s.user_header();
         let genes = s.payload().to_vec();
         drop(s);

@@ -11,8 +11,6 @@ use std::path::PathBuf;
 pub enum RunError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("iceoryx2 {what}: {detail}")]
-    Port { what: &'static str, detail: String },
     #[error("Zenoh {what}: {detail}")]
     Zenoh { what: String, detail: String },
     #[error("Zenoh configuration {key} = {value}: {detail}")]
@@ -65,13 +63,5 @@ pub(crate) fn zenoh(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> Run
     move |e| RunError::Zenoh {
         what,
         detail: e.to_string(),
-    }
-}
-
-/// An iceoryx2 port error while doing `what`.
-pub(crate) fn port<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> RunError {
-    move |e| RunError::Port {
-        what,
-        detail: format!("{e:?}"),
     }
 }

@@ -5,8 +5,9 @@
 //! shut down, a log line). No clock, no I/O: time arrives in the events, so every sequence of
 //! events can be replayed in a unit test.
 
-use crate::planfile::Faults;
+use crate::planfile::{Faults, NetFaults};
 use crate::runfile::HostMap;
+use crate::search::Outcome;
 use crate::tracker::{Reported, RunTracker};
 use selfplan_island::{Member, StopReason, StopRules};
 use selfplan_proto::wire::envelope::Body;
@@ -133,8 +134,8 @@ impl Order {
 /// What the coordinator's run loop sees.
 #[derive(Debug, Clone)]
 pub enum RunEvent {
-    /// A report of an island or worker (of this run; others are dropped before).
-    Report(Report),
+    /// A report of an island or worker, of this run (others are dropped before), by kind.
+    Report(ReportKind, Report),
     /// An island's improved best plan as of `generation`.
     Best {
         island: u32,
@@ -256,11 +257,6 @@ impl RunSupervisor {
         self.done
     }
 
-    /// The tracker (the stop decision, the best plans).
-    pub fn tracker(&self) -> &RunTracker {
-        &self.tracker
-    }
-
     fn host_name(&self, h: u32) -> String {
         self.hosts
             .as_ref()
@@ -273,7 +269,7 @@ impl RunSupervisor {
     pub fn on(&mut self, event: RunEvent) -> Vec<Order> {
         let mut orders = Vec::new();
         match event {
-            RunEvent::Report(r) => self.report(r, &mut orders),
+            RunEvent::Report(kind, r) => self.report(kind, r, &mut orders),
             RunEvent::Best {
                 island,
                 generation,
@@ -352,9 +348,9 @@ impl RunSupervisor {
             .is_some_and(|x| h != x.coordinator && (h as usize) < x.names.len())
     }
 
-    fn report(&mut self, r: Report, orders: &mut Vec<Order>) {
-        let res = match r.kind {
-            k if k == ReportKind::Progress as u16 => {
+    fn report(&mut self, kind: ReportKind, r: Report, orders: &mut Vec<Order>) {
+        let res = match kind {
+            ReportKind::Progress => {
                 if let Some(x) = self.latest.get_mut(r.from as usize) {
                     *x = Some(r);
                 }
@@ -370,7 +366,7 @@ impl RunSupervisor {
                     },
                 )
             }
-            k if k == ReportKind::Finished as u16 => {
+            ReportKind::Finished => {
                 if let Some(x) = self.latest.get_mut(r.from as usize)
                     && x.is_none_or(|l| l.generation <= r.generation)
                 {
@@ -378,13 +374,12 @@ impl RunSupervisor {
                 }
                 self.tracker.finished(r.from)
             }
-            k if k == ReportKind::WorkerReady as u16 => {
+            ReportKind::WorkerReady => {
                 if self.workers.ready(r.from) {
                     orders.push(Order::WorkerUp(r.from));
                 }
                 Ok(())
             }
-            _ => Ok(()),
         };
         if let Err(e) = res {
             orders.push(Order::Log(format!("bad report: {e}")));
@@ -430,22 +425,25 @@ impl RunSupervisor {
             return;
         }
         // Hosts unreachable past the grace are given up, with their islands.
-        if let Some(hosts) = self.hosts.clone() {
-            for h in 0..self.unreachable.len() {
-                if self.unreachable[h].is_some_and(|t| elapsed - t >= hosts.grace_s) {
-                    self.unreachable[h] = None;
-                    let name = self.host_name(h as u32);
-                    let its = hosts.islands.get(h).cloned().unwrap_or_default();
-                    orders.push(Order::Log(format!(
-                        "host {name} lost (unreachable for {} s): its islands {its:?} are given up; the run goes on",
-                        hosts.grace_s
-                    )));
-                    orders.push(Order::GiveUpHost(h as u32));
-                    self.faults.hosts_lost.push(name.clone());
-                    for i in its {
-                        self.island_ended(i, &format!("host {name} lost"), false, orders);
-                    }
-                }
+        let grace = self.hosts.as_ref().map_or(0.0, |x| x.grace_s);
+        for h in 0..self.unreachable.len() {
+            if !self.unreachable[h].is_some_and(|t| elapsed - t >= grace) {
+                continue;
+            }
+            self.unreachable[h] = None;
+            let name = self.host_name(h as u32);
+            let its = self
+                .hosts
+                .as_ref()
+                .and_then(|x| x.islands.get(h).cloned())
+                .unwrap_or_default();
+            orders.push(Order::Log(format!(
+                "host {name} lost (unreachable for {grace} s): its islands {its:?} are given up; the run goes on"
+            )));
+            orders.push(Order::GiveUpHost(h as u32));
+            self.faults.hosts_lost.push(name.clone());
+            for i in its {
+                self.island_ended(i, &format!("host {name} lost"), false, orders);
             }
         }
         if !self.running.iter().any(|&r| r) && !self.tracker.all_done() {
@@ -496,8 +494,9 @@ impl RunSupervisor {
     }
 
     /// The run's result once it is over: the best plan as of the stop, totals, history,
-    /// improvements, and the faults (with this host's islands' and the other hosts' counts).
-    pub fn summary(&mut self) -> RunSummary {
+    /// improvements, and the faults (with this host's islands', the other hosts' and the
+    /// network's counts); `how` says how it ran.
+    pub fn outcome(&mut self, how: RunInfo, network: Option<NetFaults>) -> Outcome {
         let (at, reason) = match self.stop {
             Some(s) => s,
             None => match self.tracker.stop_generation() {
@@ -516,6 +515,7 @@ impl RunSupervisor {
             faults.migrants_refused += r.migrants_refused;
         }
         faults.workers_restarted += self.remote_restarts.iter().sum::<u32>();
+        faults.network = network;
         let t = &self.tracker;
         let (best_island, best) = match t.best_at(at) {
             Some((i, m)) => (Some(i), Some(m.clone())),
@@ -541,7 +541,11 @@ impl RunSupervisor {
                     .map(move |(k, (g, m))| (i, *g, Some(bests[k - 1].1.clone()), m.clone()))
             })
             .collect();
-        RunSummary {
+        Outcome {
+            islands: self.islands,
+            mode: how.mode,
+            workers: how.workers,
+            run: how.run,
             history: t.best_history(generations),
             first_success: t.first_reached().map(|g| (g, t.totals_at(Some(g)).0)),
             improvements,
@@ -552,32 +556,26 @@ impl RunSupervisor {
             evaluations,
             simulations,
             modules: self.latest.iter().flatten().map(|r| r.modules).sum(),
-            faults,
+            faults: Some(faults),
         }
     }
 }
 
-/// A run's result, as [`RunSupervisor::summary`] gives it.
+/// How a run on processes ran, for its [`Outcome`].
 #[derive(Debug, Clone)]
-pub struct RunSummary {
-    pub history: Vec<f64>,
-    pub improvements: Vec<(u32, u64, Option<Member>, Member)>,
-    pub first_success: Option<(u64, u64)>,
-    pub best: Option<Member>,
-    pub best_island: Option<u32>,
-    pub reason: StopReason,
-    pub generations: u64,
-    pub evaluations: u64,
-    pub simulations: u64,
-    pub modules: u64,
-    pub faults: Faults,
+pub struct RunInfo {
+    /// `deterministic` or `async`.
+    pub mode: String,
+    /// Sim-workers over every host.
+    pub workers: u32,
+    pub run: Option<String>,
 }
 
 /// What an agent's loop sees.
 #[derive(Debug, Clone)]
 pub enum AgentEvent {
-    /// A report of this host's processes (worker readiness, islands finishing).
-    Report(Report),
+    /// A report of this host's processes (worker readiness, islands finishing), by kind.
+    Report(ReportKind, Report),
     /// The coordinator's order.
     Control(Control),
     HostDown(u32),
@@ -652,7 +650,7 @@ impl AgentSupervisor {
             return Vec::new();
         }
         match event {
-            AgentEvent::Report(r) if r.kind == ReportKind::WorkerReady as u16 => {
+            AgentEvent::Report(ReportKind::WorkerReady, r) => {
                 if self.workers.ready(r.from) {
                     vec![
                         Order::WorkerUp(r.from),
@@ -662,12 +660,11 @@ impl AgentSupervisor {
                     Vec::new()
                 }
             }
-            AgentEvent::Report(r) => {
-                if r.kind == ReportKind::Finished as u16 {
-                    self.finished.insert(r.from);
-                }
+            AgentEvent::Report(ReportKind::Finished, r) => {
+                self.finished.insert(r.from);
                 Vec::new()
             }
+            AgentEvent::Report(ReportKind::Progress, _) => Vec::new(),
             AgentEvent::Control(c) => {
                 if c.kind_for(self.run) == Some(ControlKind::Shutdown) {
                     self.shut_down("shut down by the coordinator".to_string())
@@ -735,37 +732,6 @@ pub enum Side {
     Agent,
 }
 
-/// What a bridge does with a message from another host.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Admitted {
-    /// Publish a migrant into the inbox of its island (on this host).
-    Migrant { header: PlanHeader, genes: Vec<u16> },
-    /// Coordinator: publish a remote island's best plan on this host.
-    Best { header: PlanHeader, genes: Vec<u16> },
-    /// Coordinator: publish a remote island's report on this host.
-    Report(Report),
-    /// Agent: publish the coordinator's order to this host's processes.
-    Control(Control),
-    /// Coordinator: an island of host `host` ended.
-    Exited {
-        host: u32,
-        island: u32,
-        clean: bool,
-        how: String,
-    },
-    /// Coordinator: host `host`'s workers.
-    Health {
-        host: u32,
-        workers_restarted: u32,
-        workers_down: u32,
-        note: String,
-    },
-    /// Nothing to hand on (an acknowledgement: the stream has used it).
-    Nothing,
-    /// Refused (logged and counted).
-    Refused(Refused),
-}
-
 /// Why a message from another host was refused: what it was, a short reason, the detail.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Refused {
@@ -823,70 +789,47 @@ impl Admission {
         })
     }
 
-    /// What to do with `body`, which host `from` sent (the envelope's own checks passed).
-    pub fn admit(&self, from: u32, body: Body) -> Admitted {
-        let checked = match body {
-            Body::Migrant { header, genes } => self
-                .plan(&header, &genes, MessageKind::Migrant, "migrant")
-                .and_then(|()| self.owned(header.island, from, "migrant"))
-                .and_then(|()| self.owned(header.to, self.me, "migrant"))
-                .map(|()| Admitted::Migrant { header, genes }),
-            Body::Best { header, genes } => self
-                .plan(&header, &genes, MessageKind::Best, "best plan")
-                .and_then(|()| self.owned(header.island, from, "best plan"))
-                .map(|()| Admitted::Best { header, genes }),
-            Body::Report(r) => self
-                .owned(r.from, from, "report")
-                .map(|()| Admitted::Report(r)),
-            Body::Control(c) => {
-                if from == self.map.coordinator {
-                    Ok(Admitted::Control(c))
-                } else {
-                    Err(Refused {
-                        what: "control",
-                        reason: "not_coordinator",
-                        detail: "orders come from the coordinator's host only".to_string(),
-                    })
-                }
+    /// Whether `body`, which host `from` sent (the envelope's own checks passed), may be
+    /// handed on: the body unchanged, or why it is refused. The caller knows `from`.
+    pub fn admit(&self, from: u32, body: Body) -> Result<Body, Refused> {
+        match &body {
+            Body::Migrant { header, genes } => {
+                self.plan(header, genes, MessageKind::Migrant, "migrant")?;
+                self.owned(header.island, from, "migrant")?;
+                self.owned(header.to, self.me, "migrant")?;
             }
-            Body::Exited { island, clean, how } => {
-                self.owned(island, from, "exit report")
-                    .map(|()| Admitted::Exited {
-                        host: from,
-                        island,
-                        clean,
-                        how,
-                    })
+            Body::Best { header, genes } => {
+                self.plan(header, genes, MessageKind::Best, "best plan")?;
+                self.owned(header.island, from, "best plan")?;
             }
-            Body::Health {
-                workers_restarted,
-                workers_down,
-                note,
-            } => Ok(Admitted::Health {
-                host: from,
-                workers_restarted,
-                workers_down,
-                note,
-            }),
-            Body::Ack { .. } => Ok(Admitted::Nothing),
-        };
-        let admitted = checked.unwrap_or_else(Admitted::Refused);
+            Body::Report(r) => self.owned(r.from, from, "report")?,
+            Body::Control(_) if from != self.map.coordinator => {
+                return Err(Refused {
+                    what: "control",
+                    reason: "not_coordinator",
+                    detail: "orders come from the coordinator's host only".to_string(),
+                });
+            }
+            Body::Exited { island, .. } => self.owned(*island, from, "exit report")?,
+            Body::Control(_) | Body::Health { .. } | Body::Ack { .. } => {}
+        }
         // What each side takes: a coordinator takes no orders, an agent no bests or reports.
-        match (&admitted, self.side) {
-            (Admitted::Control(_), Side::Coordinator)
-            | (
-                Admitted::Best { .. }
-                | Admitted::Report(_)
-                | Admitted::Exited { .. }
-                | Admitted::Health { .. },
-                Side::Agent,
-            ) => Admitted::Refused(Refused {
+        let for_coordinator = matches!(
+            body,
+            Body::Best { .. } | Body::Report(_) | Body::Exited { .. } | Body::Health { .. }
+        );
+        let wrong_side = match self.side {
+            Side::Coordinator => matches!(body, Body::Control(_)),
+            Side::Agent => for_coordinator,
+        };
+        if wrong_side {
+            return Err(Refused {
                 what: "message",
                 reason: "wrong_side",
                 detail: format!("not for the {:?} side of the run", self.side).to_lowercase(),
-            }),
-            _ => admitted,
+            });
         }
+        Ok(body)
     }
 }
 
@@ -910,17 +853,35 @@ mod tests {
     }
 
     fn report(kind: ReportKind, from: u32, generation: u64, reached: bool) -> RunEvent {
-        RunEvent::Report(Report {
-            version: PROTOCOL_VERSION,
-            kind: kind as u16,
-            from,
-            run: RUN,
-            generation,
-            evaluations: 10 * generation,
-            best_fitness: generation as f64,
-            reached: u8::from(reached),
-            ..Report::default()
-        })
+        RunEvent::Report(
+            kind,
+            Report {
+                version: PROTOCOL_VERSION,
+                kind: kind as u16,
+                from,
+                run: RUN,
+                generation,
+                evaluations: 10 * generation,
+                best_fitness: generation as f64,
+                reached: u8::from(reached),
+                ..Report::default()
+            },
+        )
+    }
+
+    fn summary(sup: &mut RunSupervisor) -> Outcome {
+        let how = RunInfo {
+            mode: "deterministic".into(),
+            workers: 1,
+            run: None,
+        };
+        sup.outcome(how, None)
+    }
+
+    fn faults(sup: &mut RunSupervisor) -> Faults {
+        summary(sup)
+            .faults
+            .expect("a run on processes counts its faults")
     }
 
     fn tick(sup: &mut RunSupervisor, elapsed: f64) -> Vec<Order> {
@@ -961,7 +922,7 @@ mod tests {
             matches!(orders.last(), Some(Order::ShutDown(_))),
             "{orders:?}"
         );
-        let s = sup.summary();
+        let s = summary(&mut sup);
         assert_eq!((s.generations, s.reason), (3, StopReason::Goal));
         assert_eq!(s.evaluations, 60);
     }
@@ -1012,7 +973,7 @@ mod tests {
             sup.on(report(ReportKind::WorkerReady, 1, 0, false))
                 .is_empty()
         );
-        assert_eq!(sup.summary().faults.workers_restarted, 1);
+        assert_eq!(faults(&mut sup).workers_restarted, 1);
     }
 
     #[test]
@@ -1026,7 +987,7 @@ mod tests {
         assert!(matches!(&orders[..], [Order::Log(m)] if m.contains("reachable again")));
         let orders = tick(&mut sup, 30.0);
         assert!(!orders.iter().any(|o| matches!(o, Order::GiveUpHost(_))));
-        assert!(sup.summary().faults.islands_lost.is_empty());
+        assert!(faults(&mut sup).islands_lost.is_empty());
     }
 
     #[test]
@@ -1042,9 +1003,9 @@ mod tests {
         let orders = tick(&mut sup, 11.0);
         assert!(orders.contains(&Order::GiveUpHost(1)), "{orders:?}");
         assert!(orders.contains(&Order::IslandLost(1)), "{orders:?}");
-        let s = sup.summary();
-        assert_eq!(s.faults.hosts_lost, vec!["b".to_string()]);
-        assert_eq!(s.faults.islands_lost, vec![1]);
+        let f = faults(&mut sup);
+        assert_eq!(f.hosts_lost, vec!["b".to_string()]);
+        assert_eq!(f.islands_lost, vec![1]);
         // The coordinator's own host and unknown hosts are never given up.
         assert!(sup.on(RunEvent::HostDown(0)).is_empty());
         assert!(sup.on(RunEvent::HostDown(9)).is_empty());
@@ -1090,7 +1051,7 @@ mod tests {
             "{orders:?}"
         );
         assert!(sup.is_done());
-        assert_eq!(sup.summary().reason, StopReason::Interrupted);
+        assert_eq!(summary(&mut sup).reason, StopReason::Interrupted);
 
         let mut wall = RunSupervisor::new(
             1,
@@ -1105,7 +1066,7 @@ mod tests {
         );
         assert!(tick(&mut wall, 1.9).is_empty());
         assert_eq!(tick(&mut wall, 2.0), vec![Order::StopNow]);
-        assert_eq!(wall.summary().reason, StopReason::WallTime);
+        assert_eq!(summary(&mut wall).reason, StopReason::WallTime);
     }
 
     #[test]
@@ -1145,13 +1106,16 @@ mod tests {
     fn an_agent_reports_its_islands_and_workers_and_obeys_shutdown() {
         let mut a = AgentSupervisor::new(RUN, 0, 5.0, 1);
         let fin = |island| {
-            AgentEvent::Report(Report {
-                version: PROTOCOL_VERSION,
-                kind: ReportKind::Finished as u16,
-                from: island,
-                run: RUN,
-                ..Report::default()
-            })
+            AgentEvent::Report(
+                ReportKind::Finished,
+                Report {
+                    version: PROTOCOL_VERSION,
+                    kind: ReportKind::Finished as u16,
+                    from: island,
+                    run: RUN,
+                    ..Report::default()
+                },
+            )
         };
         a.on(fin(2));
         let o = a.on(AgentEvent::IslandExited {
@@ -1187,13 +1151,16 @@ mod tests {
                 ..
             }
         )));
-        let ready = AgentEvent::Report(Report {
-            version: PROTOCOL_VERSION,
-            kind: ReportKind::WorkerReady as u16,
-            from: 0,
-            run: RUN,
-            ..Report::default()
-        });
+        let ready = AgentEvent::Report(
+            ReportKind::WorkerReady,
+            Report {
+                version: PROTOCOL_VERSION,
+                kind: ReportKind::WorkerReady as u16,
+                from: 0,
+                run: RUN,
+                ..Report::default()
+            },
+        );
         let o = a.on(ready);
         assert_eq!(o[0], Order::WorkerUp(0));
         assert!(matches!(
@@ -1245,11 +1212,8 @@ mod tests {
         (h, genes)
     }
 
-    fn reason(a: &Admitted) -> Option<&'static str> {
-        match a {
-            Admitted::Refused(r) => Some(r.reason),
-            _ => None,
-        }
+    fn reason(a: &Result<Body, Refused>) -> Option<&'static str> {
+        a.as_ref().err().map(|r| r.reason)
     }
 
     #[test]
@@ -1262,7 +1226,7 @@ mod tests {
             header: h,
             genes: g.clone(),
         };
-        assert!(matches!(coord.admit(1, body()), Admitted::Migrant { .. }));
+        assert!(matches!(coord.admit(1, body()), Ok(Body::Migrant { .. })));
         assert_eq!(reason(&agent.admit(0, body())), Some("not_theirs"));
         // Sent to a host that does not run island 0.
         let (h2, g2) = plan(MessageKind::Migrant, 0, 0);
@@ -1293,7 +1257,7 @@ mod tests {
         };
         assert!(matches!(
             coord.admit(1, best.clone()),
-            Admitted::Best { .. }
+            Ok(Body::Best { .. })
         ));
         assert_eq!(reason(&agent.admit(0, best)), Some("not_theirs"));
         let r = Report {
@@ -1309,7 +1273,7 @@ mod tests {
         );
         assert!(matches!(
             agent.admit(0, Body::Control(c)),
-            Admitted::Control(_)
+            Ok(Body::Control(_))
         ));
         assert_eq!(
             reason(&coord.admit(0, Body::Control(c))),
@@ -1321,6 +1285,9 @@ mod tests {
             how: String::new(),
         };
         assert_eq!(reason(&coord.admit(1, exited)), Some("not_theirs"));
-        assert_eq!(coord.admit(1, Body::Ack { next: 3 }), Admitted::Nothing);
+        assert_eq!(
+            coord.admit(1, Body::Ack { next: 3 }),
+            Ok(Body::Ack { next: 3 })
+        );
     }
 }

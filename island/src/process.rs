@@ -36,8 +36,6 @@ pub enum IslandError {
     Signal(#[from] SignalError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("iceoryx2 {what}: {detail}")]
-    Port { what: &'static str, detail: String },
     #[error(transparent)]
     Ga(#[from] GaError),
     #[error("cannot write the island log {path}: {source}")]
@@ -45,13 +43,6 @@ pub enum IslandError {
         path: std::path::PathBuf,
         source: std::io::Error,
     },
-}
-
-fn port(what: &'static str, e: impl std::fmt::Debug) -> IslandError {
-    IslandError::Port {
-        what,
-        detail: format!("{e:?}"),
-    }
 }
 
 /// The process's entry, with its command line (`args[0]` is the program name).
@@ -326,7 +317,7 @@ impl Proc {
             .ports
             .control
             .receive()
-            .map_err(|e| port("control receive", e))?
+            .map_err(IpcError::port("control receive"))?
         {
             let c: Control = *sample.payload();
             let now = self.now();
@@ -368,7 +359,7 @@ impl Proc {
             .ports
             .results
             .receive()
-            .map_err(|e| port("results receive", e))?
+            .map_err(IpcError::port("results receive"))?
         {
             let r = *sample.payload();
             drop(sample);
@@ -404,7 +395,7 @@ impl Proc {
             .ports
             .inbox
             .receive()
-            .map_err(|e| port("inbox receive", e))?
+            .map_err(IpcError::port("inbox receive"))?
         {
             let header = *sample.user_header();
             let genes: Vec<u16> = sample.payload().to_vec();

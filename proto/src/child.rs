@@ -57,15 +57,7 @@ pub fn child_main<S: DeserializeOwned, E: std::error::Error>(
         );
     let matches = match cli.try_get_matches_from(args) {
         Ok(m) => m,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() {
-                Exit::BadInput
-            } else {
-                Exit::Success
-            }
-            .into();
-        }
+        Err(e) => return parse_failed(&e).into(),
     };
     let (Some(path), Some(&n)) = (
         matches.get_one::<PathBuf>("spec"),
@@ -87,6 +79,17 @@ pub fn child_main<S: DeserializeOwned, E: std::error::Error>(
             eprintln!("{name} {n}: error: {}", chain(&e));
             Exit::Internal.into()
         }
+    }
+}
+
+/// Prints what the command-line parser said (an error, or `--help`, `--version`) and gives
+/// the exit that goes with it: [`Exit::BadInput`] for an error, [`Exit::Success`] otherwise.
+pub fn parse_failed(e: &clap::Error) -> Exit {
+    let _ = e.print();
+    if e.use_stderr() {
+        Exit::BadInput
+    } else {
+        Exit::Success
     }
 }
 

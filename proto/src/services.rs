@@ -49,6 +49,19 @@ pub enum IpcError {
     Node { name: String, detail: String },
     #[error("iceoryx2 wait on a wake-up event: {detail}")]
     Wait { detail: String },
+    /// A port could not receive, send or notify.
+    #[error("iceoryx2 {what}: {detail}")]
+    Port { what: &'static str, detail: String },
+}
+
+impl IpcError {
+    /// The error of a port operation `what` (receive, send, notify), for `map_err`.
+    pub fn port<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> IpcError {
+        move |e| IpcError::Port {
+            what,
+            detail: format!("{e:?}"),
+        }
+    }
 }
 
 fn fail(service: &str, what: &'static str, e: impl std::fmt::Debug) -> IpcError {

@@ -28,12 +28,6 @@ pub enum WorkerError {
     Signal(#[from] SignalError),
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    #[error("iceoryx2 {what}: {detail}")]
-    Port { what: &'static str, detail: String },
-}
-
-fn port(what: &'static str) -> impl Fn(String) -> WorkerError {
-    move |detail| WorkerError::Port { what, detail }
 }
 
 /// The process's entry, with its command line (`args[0]` is the program name).
@@ -71,10 +65,10 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
         run,
         ..Report::default()
     };
-    ipc::send_fixed(&report, ready).map_err(port("report ready"))?;
+    ipc::send_fixed(&report, ready).map_err(IpcError::port("report ready"))?;
     coordinator
         .notify()
-        .map_err(|e| port("wake the coordinator")(format!("{e:?}")))?;
+        .map_err(IpcError::port("wake the coordinator"))?;
     let mut dropped = 0u64;
     loop {
         if term.load(Ordering::SeqCst) {
@@ -87,7 +81,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
         let mut shutdown = false;
         while let Some(c) = control
             .receive()
-            .map_err(|e| port("control receive")(format!("{e:?}")))?
+            .map_err(IpcError::port("control receive"))?
         {
             if c.payload().kind_for(run) == Some(ControlKind::Shutdown) {
                 shutdown = true;
@@ -98,10 +92,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
         }
         // Evaluate everything queued; wake an island when its run of plans in the queue ends.
         let mut pending_wake: Option<u32> = None;
-        while let Some(sample) = work
-            .receive()
-            .map_err(|e| port("work receive")(format!("{e:?}")))?
-        {
+        while let Some(sample) = work.receive().map_err(IpcError::port("work receive"))? {
             let h = *sample.user_header();
             if let Err(why) = check_plan(&h, sample.payload(), MessageKind::Evaluate, &spec.rules) {
                 dropped += 1;

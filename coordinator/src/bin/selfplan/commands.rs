@@ -124,7 +124,7 @@ pub fn search(
     seed: u64,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Outcome, Failure> {
-    let mut view = TerminalView::new(flags.quiet);
+    let mut view = TerminalView::new(flags.quiet, p.sc.stop.max_generations);
     let out = lib::search(flags, p, seed, interrupted, &mut view);
     view.finish();
     Ok(out?)

@@ -85,15 +85,7 @@ fn main() -> ExitCode {
     }
     let cli = match Cli::try_parse_from(args) {
         Ok(c) => c,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() {
-                Exit::BadInput
-            } else {
-                Exit::Success
-            }
-            .into();
-        }
+        Err(e) => return selfplan_proto::child::parse_failed(&e).into(),
     };
     let result = match cli.command {
         Command::Inventory => commands::inventory(),

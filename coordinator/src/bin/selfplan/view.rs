@@ -16,13 +16,16 @@ pub struct TerminalView {
     multi: MultiProgress,
     quiet: bool,
     bars: Vec<ProgressBar>,
+    /// The generation limit, shown as each line's length.
+    generations: Option<u64>,
     /// Per line: when its rate was last measured, and the evaluations then.
     last: Vec<(Instant, u64)>,
     shown: Instant,
 }
 
 impl TerminalView {
-    pub fn new(quiet: bool) -> TerminalView {
+    /// A view of a search whose generations stop at `generations`.
+    pub fn new(quiet: bool, generations: Option<u64>) -> TerminalView {
         let multi = MultiProgress::with_draw_target(if quiet {
             ProgressDrawTarget::hidden()
         } else {
@@ -32,17 +35,20 @@ impl TerminalView {
             multi,
             quiet,
             bars: Vec::new(),
+            generations,
             last: Vec::new(),
             shown: Instant::now(),
         }
     }
 
-    /// Makes sure there are `n` lines, each with `prefix(i)`.
-    fn lines(&mut self, n: usize, prefix: impl Fn(usize) -> String) {
-        let style = ProgressStyle::with_template("{prefix} {pos:>6} {wide_msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar());
+    /// Makes sure there are `n` lines drawn with `template`, each with `prefix(i)`.
+    fn lines(&mut self, n: usize, template: &str, prefix: impl Fn(usize) -> String) {
+        let style =
+            ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar());
         while self.bars.len() < n {
-            let b = self.multi.add(ProgressBar::new(0));
+            let b = self
+                .multi
+                .add(ProgressBar::new(self.generations.unwrap_or(0)));
             b.set_style(style.clone());
             b.set_prefix(prefix(self.bars.len()));
             self.bars.push(b);
@@ -83,7 +89,9 @@ impl RunView for TerminalView {
 
     fn islands(&mut self, latest: &[Option<Report>]) {
         let Some(now) = self.due() else { return };
-        self.lines(latest.len(), |i| format!("island {i:>2} generation"));
+        self.lines(latest.len(), "{prefix} {pos:>6}/{len} {wide_msg}", |i| {
+            format!("island {i:>2} generation")
+        });
         for (i, r) in latest.iter().enumerate() {
             let Some(r) = r else { continue };
             let rate = self.rate(i, now, r.evaluations);
@@ -103,7 +111,11 @@ impl RunView for TerminalView {
 
     fn lockstep(&mut self, p: &Progress) {
         let Some(now) = self.due() else { return };
-        self.lines(1, |_| "generation".to_string());
+        self.lines(
+            1,
+            "{elapsed_precise} generation {pos}/{len} {wide_msg}",
+            |_| String::new(),
+        );
         let rate = self.rate(0, now, p.evaluations);
         let b = &self.bars[0];
         b.set_position(p.generation);
