@@ -168,6 +168,7 @@ fn serve(
         island.log_dir.clone_from(&args.log);
     }
     let coordinator = map.coordinator;
+    let worker_deadline = Duration::from_millis(island.worker_deadline_ms).as_secs_f64();
     let (net, inbox) = Net::join(session.clone(), map.clone(), me)?;
     let bridge = Bridge::start(
         BridgeSpec::for_host(&island, &map, me, Side::Agent),
@@ -223,7 +224,13 @@ fn serve(
         "selfplan agent: run {} started: islands {islands:?}, {} sim-worker(s)",
         layout.run, layout.workers
     );
-    let mut sup = AgentSupervisor::new(layout.run_id, coordinator, map.grace_s, layout.workers);
+    let mut sup = AgentSupervisor::new(
+        layout.run_id,
+        coordinator,
+        map.grace_s,
+        layout.workers,
+        worker_deadline,
+    );
     let started_at = Instant::now();
     let why = loop {
         let mut events: Vec<AgentEvent> = Vec::new();
@@ -257,6 +264,8 @@ fn serve(
                     Order::WorkerLost(w) => host.worker_lost(w),
                     Order::WorkerUp(w) => host.worker_up(w),
                     Order::RestartWorker(w) => host.restart_worker(w)?,
+                    Order::KillWorker(w) => host.kill(Role::Worker(w)),
+                    Order::KillIsland(i) => host.kill(Role::Island(i)),
                     Order::Health {
                         workers_restarted,
                         workers_down,

@@ -248,14 +248,16 @@ fn outbound(
                         let r = *s.payload();
                         drop(s);
                         match r.kind_for(spec.layout.run_id) {
-                            Some(ReportKind::WorkerReady) => {
-                                let _ = local.send(Local::Report(ReportKind::WorkerReady, r));
+                            Some(k @ (ReportKind::WorkerReady | ReportKind::WorkerAlive)) => {
+                                let _ = local.send(Local::Report(k, r));
                             }
                             Some(ReportKind::Finished) => {
                                 let _ = local.send(Local::Report(ReportKind::Finished, r));
                                 net.send(coordinator, Body::Report(r));
                             }
-                            Some(ReportKind::Progress) => net.send(coordinator, Body::Report(r)),
+                            Some(ReportKind::Progress | ReportKind::IslandAlive) => {
+                                net.send(coordinator, Body::Report(r));
+                            }
                             None => tracing::warn!("bridge: ignored a report of another run"),
                         }
                     }

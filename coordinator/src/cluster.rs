@@ -11,14 +11,14 @@ use crate::hostlinks::{self as net, Net, NetEvent};
 use crate::run_error::RunError;
 use crate::runfile::HostMap;
 use crate::search::{Outcome, RunView};
-use crate::supervise::{Hosts, Order, RunEvent, RunInfo, RunSupervisor, Side};
+use crate::supervise::{Deadlines, Hosts, Order, RunEvent, RunInfo, RunSupervisor, Side};
 use crate::{NetFaults, RunFile, Scenario};
 use selfplan_island::{IslandSpec, Member, SearchSpec};
 use selfplan_proto::services::{self as ipc, IpcError, PlanSubscriber, ReportSubscriber};
 use selfplan_proto::wire::envelope::Body;
 use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
-use selfplan_proto::{Layout, MessageKind, ModuleId, PROTOCOL_VERSION, Wake};
-use selfplan_sim::WorkerSpec;
+use selfplan_proto::{Layout, MessageKind, ModuleId, PlanRules, Wake, check_plan};
+use selfplan_sim::{Simulator, WorkerSpec};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -33,6 +33,8 @@ pub struct ClusterOptions {
     pub log_dir: Option<PathBuf>,
     pub worker_deadline: Duration,
     pub max_tries: u32,
+    /// An island silent this long is given up as lost; `None` waits for it (and says so).
+    pub island_deadline: Option<Duration>,
     pub crash_modulo: Option<u64>,
     /// Across the hosts of this run file (this host is its first).
     pub cluster: Option<RunFile>,
@@ -161,6 +163,7 @@ fn start_remote(
 /// run file (`opts.cluster`).
 pub fn run_cluster(
     sc: &Scenario,
+    sim: &Simulator,
     search: &SearchSpec,
     opts: &ClusterOptions,
     interrupted: &Arc<AtomicBool>,
@@ -190,9 +193,10 @@ pub fn run_cluster(
         log_dir: opts.log_dir.clone(),
         parent: 0,
     };
+    let rules = island_spec.plan_rules();
     let worker_spec = WorkerSpec {
         layout: layout.clone(),
-        rules: island_spec.plan_rules(),
+        rules: rules.clone(),
         robot: sc.robot.clone(),
         sim: sc.sim,
         steps: sc.steps.clone(),
@@ -244,6 +248,10 @@ pub fn run_cluster(
         search.stop,
         opts.deterministic,
         hosts,
+        Deadlines {
+            worker: opts.worker_deadline.as_secs_f64(),
+            island: opts.island_deadline.map(|d| d.as_secs_f64()),
+        },
     );
     let run = layout.run_id;
     while !sup.is_done() {
@@ -251,7 +259,7 @@ pub fn run_cluster(
             .into_iter()
             .map(|(kind, r)| RunEvent::Report(kind, r))
             .collect();
-        events.extend(drain_bests(&mut c.bests, run)?);
+        events.extend(drain_bests(&mut c.bests, &rules, sim)?);
         for (role, how) in c.host.reap() {
             events.push(match role {
                 Role::Worker(worker) => RunEvent::WorkerExited { worker, how },
@@ -310,7 +318,7 @@ pub fn run_cluster(
     c.stop_all();
     view.finish();
     // Whatever arrived before the processes exited.
-    for ev in drain_bests(&mut c.bests, run)? {
+    for ev in drain_bests(&mut c.bests, &rules, sim)? {
         sup.on(ev);
     }
     let network = c.remote.as_ref().map(|r| NetFaults {
@@ -344,6 +352,9 @@ fn carry_out(c: &mut Cluster, order: &Order, view: &mut dyn RunView) -> Result<(
     }
     match order {
         Order::RestartWorker(w) => c.host.restart_worker(*w)?,
+        Order::KillWorker(w) => c.host.kill(Role::Worker(*w)),
+        // An island of another host is given up all the same (nobody waits for it).
+        Order::KillIsland(i) => c.host.kill(Role::Island(*i)),
         Order::Log(msg) => view.note(msg),
         // The rest are controls (sent above), the end of the loop (`ShutDown`), a host whose
         // islands the supervisor has given up (its link stays, in case it returns), or agents'.
@@ -371,29 +382,49 @@ fn drain_reports(
     Ok(out)
 }
 
-/// The best plans that arrived, as events.
-fn drain_bests(bests: &mut PlanSubscriber, run: u64) -> Result<Vec<RunEvent>, RunError> {
+/// The best plans that arrived, as events: each checked like any received plan and simulated
+/// again, so a plan competes for the run's result with the fitness the coordinator's own
+/// simulator gives it (a forged or wrong one is refused and logged).
+fn drain_bests(
+    bests: &mut PlanSubscriber,
+    rules: &PlanRules,
+    sim: &Simulator,
+) -> Result<Vec<RunEvent>, RunError> {
     let mut out = Vec::new();
     while let Some(s) = bests.receive().map_err(IpcError::port("best receive"))? {
         let h = *s.user_header();
         let genes = s.payload().to_vec();
         drop(s);
-        if h.version != PROTOCOL_VERSION
-            || h.kind != MessageKind::Best as u16
-            || h.run != run
-            || h.len as usize != genes.len()
-        {
-            tracing::warn!("ignored a malformed best-plan report");
+        if let Err(why) = check_plan(&h, &genes, MessageKind::Best, rules) {
+            tracing::warn!(
+                island = h.island,
+                reason = why.name(),
+                "refused a best-plan report: {why}"
+            );
             continue;
         }
-        let m = Member {
-            plan: genes.into_iter().map(ModuleId).collect(),
-            eval: h.evaluation(),
-        };
+        let plan: Vec<ModuleId> = genes.into_iter().map(ModuleId).collect();
+        let claimed = h.evaluation();
+        let eval = sim.evaluate(&plan);
+        if eval.fitness.to_bits() != claimed.fitness.to_bits()
+            || eval.executed != claimed.executed
+            || eval.reached != claimed.reached
+        {
+            tracing::warn!(
+                island = h.island,
+                reason = "fitness",
+                "refused a best-plan report: it claims fitness {} ({} executed), simulated here {} ({} executed)",
+                claimed.fitness,
+                claimed.executed,
+                eval.fitness,
+                eval.executed
+            );
+            continue;
+        }
         out.push(RunEvent::Best {
             island: h.island,
             generation: h.generation,
-            member: m,
+            member: Member { plan, eval },
         });
     }
     Ok(out)

@@ -3,26 +3,26 @@
 //! `control` service, reaps exits, and shuts everything down. The coordinator runs one for its own
 //! host; `selfplan agent` runs one on every other host.
 
+use crate::limits::{Machine, RunSize};
 use crate::run_error::RunError;
+use crate::rundir::RunDir;
+use crate::supervise::ExitHow;
 use iceoryx2::prelude::*;
 use selfplan_island::IslandSpec;
-use selfplan_island::process::ISLAND_NAME;
+use selfplan_island::process::{ISLAND_NAME, IslandProcessSpec};
 use selfplan_proto::services::{self as ipc, ControlPublisher, Ipc};
 use selfplan_proto::wire::{Control, ControlKind};
 use selfplan_proto::{Layout, Wake};
 use selfplan_sim::WorkerSpec;
 use selfplan_sim::process::WORKER_NAME;
 use std::os::unix::process::{CommandExt as _, ExitStatusExt as _};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// How long workers get to start, and processes to exit when told.
 pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 const EXIT_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// Run directories (spec files) live in the temporary directory under this prefix.
-const RUN_DIR_PREFIX: &str = "selfplan-run-";
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
@@ -35,37 +35,10 @@ struct Proc {
     child: Child,
 }
 
-/// Removes the run directories of coordinators that died without cleaning up (SIGKILL).
-fn remove_stale_run_dirs() {
-    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let path = e.path();
-        let is_run = e
-            .file_name()
-            .to_str()
-            .is_some_and(|n| n.starts_with(RUN_DIR_PREFIX));
-        if !is_run {
-            continue;
-        }
-        let owner = std::fs::read_to_string(path.join("pid"))
-            .ok()
-            .and_then(|p| p.trim().parse::<u32>().ok());
-        let alive = owner.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
-        if owner.is_some() && !alive {
-            match std::fs::remove_dir_all(&path) {
-                Ok(()) => tracing::info!("removed {} of a dead run", path.display()),
-                Err(e) => tracing::warn!("cannot remove {}: {e}", path.display()),
-            }
-        }
-    }
-}
-
 /// One host's islands and sim-workers.
 pub struct HostProcs {
     pub layout: Layout,
-    dir: PathBuf,
+    dir: RunDir,
     /// This executable: it runs the island and worker processes under their names.
     exe: PathBuf,
     procs: Vec<Proc>,
@@ -87,7 +60,8 @@ impl std::fmt::Debug for HostProcs {
 }
 
 impl HostProcs {
-    /// Writes the specs into a fresh run directory (named after `run_dir`) and opens this
+    /// Checks that the run fits this machine ([`crate::limits`]), writes the specs into a fresh
+    /// private run directory (named after `run_dir`; a name in use is refused) and opens this
     /// process's iceoryx2 node and ports. Nothing is started yet.
     pub fn new(
         layout: Layout,
@@ -101,23 +75,39 @@ impl HostProcs {
             path: PathBuf::from("/proc/self/exe"),
             source,
         })?;
-        remove_stale_run_dirs();
-        let dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{run_dir}"));
-        let io =
-            |what: &'static str, path: PathBuf| move |source| RunError::Io { what, path, source };
-        std::fs::create_dir_all(&dir).map_err(io("cannot create", dir.clone()))?;
+        let topology = &island_spec.search.migration.topology;
+        let links = (0..layout.islands)
+            .map(|from| {
+                topology
+                    .neighbours(from, layout.islands)
+                    .iter()
+                    .filter(|to| islands.contains(to))
+                    .count()
+            })
+            .sum::<usize>();
+        let size = RunSize::of(
+            &layout,
+            u32::try_from(islands.len()).unwrap_or(u32::MAX),
+            u32::try_from(links).unwrap_or(u32::MAX),
+        );
+        size.check(&Machine::probe())?;
+        let dir = RunDir::create(run_dir)?;
         let parent = std::process::id();
-        std::fs::write(dir.join("pid"), parent.to_string())
-            .map_err(io("cannot write", dir.join("pid")))?;
         island_spec.parent = parent;
         worker_spec.parent = parent;
+        let island_file = IslandProcessSpec {
+            island: island_spec,
+            check: WorkerSpec {
+                crash_modulo: None,
+                ..worker_spec.clone()
+            },
+        };
         for (name, bytes) in [
-            ("island.spec", postcard::to_stdvec(&island_spec)),
+            ("island.spec", postcard::to_stdvec(&island_file)),
             ("worker.spec", postcard::to_stdvec(&worker_spec)),
         ] {
             let bytes = bytes.map_err(|source| RunError::Encode { what: name, source })?;
-            let path = dir.join(name);
-            std::fs::write(&path, bytes).map_err(io("cannot write", path.clone()))?;
+            dir.write(name, &bytes)?;
         }
         let node = ipc::create_node("selfplan-coordinator")?;
         let stale = ipc::cleanup_dead_nodes(&node);
@@ -154,7 +144,7 @@ impl HostProcs {
         let child = Command::new(exe)
             .arg0(name)
             .arg("--spec")
-            .arg(self.dir.join(spec))
+            .arg(self.dir.path().join(spec))
             .arg(flag)
             .arg(n.to_string())
             .stdin(Stdio::null())
@@ -230,14 +220,13 @@ impl HostProcs {
     }
 
     /// Reaps exited children; returns their roles and how they ended.
-    pub fn reap(&mut self) -> Vec<(Role, String)> {
+    pub fn reap(&mut self) -> Vec<(Role, ExitHow)> {
         let mut gone = Vec::new();
         self.procs.retain_mut(|p| match p.child.try_wait() {
             Ok(Some(status)) => {
-                let how = match (status.code(), status.signal()) {
-                    (Some(c), _) => format!("exit code {c}"),
-                    (_, Some(s)) => format!("signal {s}"),
-                    _ => "unknown status".to_string(),
+                let how = ExitHow {
+                    code: status.code(),
+                    signal: status.signal(),
                 };
                 gone.push((p.role, how));
                 false
@@ -254,6 +243,18 @@ impl HostProcs {
             tracing::debug!(cleaned = n, "dead nodes cleaned");
         }
         gone
+    }
+
+    /// Kills the process of `role` (SIGKILL works on a stopped process too); [`HostProcs::reap`]
+    /// reports its exit.
+    pub fn kill(&mut self, role: Role) {
+        for p in &mut self.procs {
+            if p.role == role
+                && let Err(e) = p.child.kill()
+            {
+                tracing::warn!("cannot kill {role:?}: {e}");
+            }
+        }
     }
 
     /// A worker died: its plans go to the others (its islands are told).
@@ -294,8 +295,6 @@ impl Drop for HostProcs {
         if !self.procs.is_empty() {
             self.stop_all();
         }
-        if let Err(e) = std::fs::remove_dir_all(&self.dir) {
-            tracing::warn!("cannot remove {}: {e}", self.dir.display());
-        }
+        // The run directory goes with `self.dir`.
     }
 }

@@ -9,13 +9,16 @@ pub mod agent;
 pub mod bridge;
 pub mod cluster;
 pub mod evaluate;
+pub mod files;
 pub mod filters;
 pub mod host;
 pub mod hostlinks;
+pub mod limits;
 pub mod pictures;
 pub mod planfile;
 pub mod probe;
 pub mod run_error;
+pub mod rundir;
 pub mod runfile;
 pub mod scenario;
 pub mod search;
@@ -25,7 +28,9 @@ pub mod tracker;
 
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
-pub use planfile::{Faults, NetFaults, PlanFile, PlanFileError, read_plan_ids};
+pub use planfile::{
+    Faults, NetFaults, PlanFile, PlanFileError, ReadPlan, read_plan, read_plan_ids,
+};
 pub use run_error::RunError;
 pub use runfile::{HostEntry, HostMap, HostTls, RunFile, RunFileError};
 pub use scenario::{Scenario, ScenarioError, TaskSpec, load_macros, load_robot, write_macros};

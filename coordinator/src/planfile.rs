@@ -27,8 +27,9 @@ pub struct PlanFile {
     pub evaluations: u64,
     /// Plans actually simulated.
     pub simulations: u64,
-    /// Modules simulated over the whole run (executed, plus the one that stopped each plan),
-    /// including work past the stopping generation: the measure of throughput.
+    /// Modules simulated for the accepted results up to the stopping generation (executed,
+    /// plus the one that stopped each plan): the measure of simulation work, the same for every
+    /// run of a seed in deterministic mode (islands that ran past the stop are not counted).
     pub modules_simulated: u64,
     pub generations: u64,
     pub wall_seconds: f64,
@@ -105,22 +106,48 @@ pub enum PlanFileError {
     },
 }
 
+/// What a plan file says when read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadPlan {
+    pub ids: Vec<ModuleId>,
+    /// The SHA-256 of the scenario the plan was made for, if the file says.
+    pub scenario_sha256: Option<String>,
+}
+
+/// The keys of a plan file that are read back; a key given twice is refused (serde's derived
+/// reader does), others are ignored.
+#[derive(serde::Deserialize)]
+struct PlanDoc {
+    plan: Option<Vec<serde_json::Value>>,
+    scenario: Option<ScenarioDoc>,
+}
+
+#[derive(serde::Deserialize)]
+struct ScenarioDoc {
+    sha256: Option<String>,
+}
+
 /// Reads the `plan` array of a plan file and checks every id against `inventory`.
 pub fn read_plan_ids(path: &Path, inventory: &Inventory) -> Result<Vec<ModuleId>, PlanFileError> {
+    read_plan(path, inventory).map(|r| r.ids)
+}
+
+/// Reads a plan file: its `plan` array, every id checked against `inventory`, and the hash of
+/// the scenario it was made for.
+pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFileError> {
     let text = std::fs::read_to_string(path).map_err(|source| PlanFileError::Read {
         path: path.into(),
         source,
     })?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| PlanFileError::Json {
-            path: path.into(),
-            message: e.to_string(),
-        })?;
-    let arr = value
-        .get("plan")
-        .and_then(|p| p.as_array())
+    let doc: PlanDoc = serde_json::from_str(&text).map_err(|e| PlanFileError::Json {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let arr = doc
+        .plan
         .ok_or_else(|| PlanFileError::NoPlan { path: path.into() })?;
-    arr.iter()
+    let ids = arr
+        .iter()
         .enumerate()
         .map(|(index, v)| {
             let id = v.as_u64().and_then(|n| u16::try_from(n).ok()).map(ModuleId);
@@ -133,5 +160,9 @@ pub fn read_plan_ids(path: &Path, inventory: &Inventory) -> Result<Vec<ModuleId>
                 }),
             }
         })
-        .collect()
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(ReadPlan {
+        ids,
+        scenario_sha256: doc.scenario.and_then(|s| s.sha256),
+    })
 }

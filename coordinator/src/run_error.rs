@@ -43,15 +43,22 @@ pub enum RunError {
     /// Bad input found while starting (a run file's host, a name in use).
     #[error("{0}")]
     BadInput(String),
+    #[error(transparent)]
+    RunDir(#[from] crate::rundir::RunDirError),
+    /// The run does not fit this machine.
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 impl RunError {
     /// The exit code this error means.
     pub fn exit(&self) -> Exit {
         match self {
-            RunError::ZenohConfig { .. } | RunError::Tls { .. } | RunError::BadInput(_) => {
-                Exit::BadInput
-            }
+            RunError::ZenohConfig { .. }
+            | RunError::Tls { .. }
+            | RunError::BadInput(_)
+            | RunError::Limit(_) => Exit::BadInput,
+            RunError::RunDir(e) if e.is_bad_input() => Exit::BadInput,
             _ => Exit::Internal,
         }
     }

@@ -57,6 +57,11 @@ pub struct SearchFlags {
     /// Seconds a sim-worker may hold plans without answering before they go to the others.
     #[arg(long, default_value_t = 10.0)]
     pub worker_deadline: f64,
+    /// Seconds an island may stay silent (no report) before the run says it waits for it;
+    /// given, an island silent this long is given up as lost (a SIGSTOPped or hung island).
+    /// Default: waited for (and reported every 10 s).
+    #[arg(long)]
+    pub island_deadline: Option<f64>,
     /// Lost attempts after which a plan is quarantined with the worst fitness.
     #[arg(long, default_value_t = 3)]
     pub max_tries: u32,
@@ -107,6 +112,58 @@ impl SearchError {
 
 fn bad(msg: String) -> SearchError {
     SearchError::BadInput(msg)
+}
+
+impl SearchFlags {
+    /// Checks every flag against its range (crate::limits), before anything starts.
+    pub fn check(&self, population: usize) -> Result<(), SearchError> {
+        use crate::limits::*;
+        let range = |flag: &str, v: u64, lo: u64, hi: u64| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(format!("--{flag} {v}: must be within [{lo}, {hi}]")))
+            }
+        };
+        if let Some(n) = self.islands {
+            range("islands", n.into(), 1, MAX_ISLANDS.into())?;
+        }
+        if let Some(n) = self.workers {
+            range("workers", n.into(), 1, MAX_WORKERS.into())?;
+        }
+        if let Some(n) = self.threads {
+            range("threads", n as u64, 1, MAX_THREADS as u64)?;
+        }
+        if let Some(n) = self.migrants {
+            let most = MAX_MIGRANTS.min(population);
+            if n > most {
+                return Err(bad(format!(
+                    "--migrants {n}: must be within [0, {most}] (at most the population, {population}, and {MAX_MIGRANTS})"
+                )));
+            }
+        }
+        if let Some(n) = self.migration_interval {
+            range("migration-interval", n, 1, MAX_INTERVAL)?;
+        }
+        range("max-tries", self.max_tries.into(), 1, MAX_TRIES.into())?;
+        if let Some(m) = self.fault_crash_modulo {
+            range("fault-crash-modulo", m, 1, u64::MAX)?;
+        }
+        let seconds = |flag: &str, s: f64| {
+            if s.is_finite() && s > 0.0 && s <= MAX_DEADLINE_S {
+                Ok(())
+            } else {
+                Err(bad(format!(
+                    "--{flag} {s}: must be a number of seconds within (0, {MAX_DEADLINE_S}]"
+                )))
+            }
+        };
+        seconds("worker-deadline", self.worker_deadline)?;
+        if let Some(s) = self.island_deadline {
+            seconds("island-deadline", s)?;
+        }
+        Ok(())
+    }
 }
 
 /// What the user sees while a search runs; the binary draws it on the terminal.
@@ -199,6 +256,7 @@ pub fn search(
 ) -> Result<Outcome, SearchError> {
     let started = Instant::now();
     let sc = &p.sc;
+    flags.check(sc.ga.population)?;
     let cluster = match &flags.cluster {
         Some(path) => {
             let rf = RunFile::load(path)?;
@@ -231,9 +289,6 @@ pub fn search(
         .map(RunFile::islands)
         .or(flags.islands)
         .unwrap_or(sc.islands.count);
-    if islands == 0 {
-        return Err(bad("--islands 0: at least one island is needed".into()));
-    }
     let mut layout = sc.islands.clone();
     if let Some(t) = &flags.topology {
         layout.topology.clone_from(t);
@@ -266,18 +321,11 @@ pub fn search(
         let threads = flags.threads.unwrap_or(cores);
         return search_in_process(&spec, &p.sim, threads, interrupted, started, view);
     }
-    let workers = flags.workers.unwrap_or(u32::try_from(cores).unwrap_or(1));
-    if workers == 0 {
-        return Err(bad(
-            "--workers 0: at least one sim-worker is needed (or --in-process)".into(),
-        ));
-    }
-    if !(flags.worker_deadline.is_finite() && flags.worker_deadline > 0.0) {
-        return Err(bad(format!(
-            "--worker-deadline {}: must be a positive number of seconds",
-            flags.worker_deadline
-        )));
-    }
+    let workers = flags.workers.unwrap_or(
+        u32::try_from(cores)
+            .unwrap_or(1)
+            .min(crate::limits::MAX_WORKERS),
+    );
     if let Some(dir) = &flags.log
         && !dir.is_dir()
     {
@@ -298,11 +346,12 @@ pub fn search(
         deterministic: !flags.asynchronous,
         log_dir: flags.log.clone(),
         worker_deadline: Duration::from_secs_f64(flags.worker_deadline),
-        max_tries: flags.max_tries.max(1),
+        max_tries: flags.max_tries,
+        island_deadline: flags.island_deadline.map(Duration::from_secs_f64),
         crash_modulo: flags.fault_crash_modulo,
         cluster,
     };
-    Ok(run_cluster(sc, &spec, &opts, interrupted, view)?)
+    Ok(run_cluster(sc, &p.sim, &spec, &opts, interrupted, view)?)
 }
 
 /// Every island in this process, batches evaluated on `threads` threads.
@@ -363,7 +412,8 @@ fn search_in_process(
 
 /// `0-1,1-2` as edges.
 fn parse_edges(text: &str) -> Result<Vec<[u32; 2]>, SearchError> {
-    text.split(',')
+    let edges = text
+        .split(',')
         .filter(|p| !p.trim().is_empty())
         .map(|p| {
             let (a, b) = p
@@ -377,7 +427,13 @@ fn parse_edges(text: &str) -> Result<Vec<[u32; 2]>, SearchError> {
             };
             Ok([n(a)?, n(b)?])
         })
-        .collect()
+        .collect::<Result<Vec<_>, SearchError>>()?;
+    if edges.is_empty() {
+        return Err(bad(format!(
+            "--edges {text:?}: no FROM-TO edge (give at least one, e.g. 0-1,1-0)"
+        )));
+    }
+    Ok(edges)
 }
 
 fn valid_run_name(r: &str) -> bool {

@@ -19,65 +19,226 @@ use std::collections::BTreeSet;
 pub const MAX_RESTARTS: u32 = 200;
 /// Seconds islands get to finish once the run is stopped.
 pub const STOP_TIMEOUT_S: f64 = 30.0;
+/// Seconds a started worker gets to report ready before it is taken for hung.
+pub const WORKER_START_S: f64 = 60.0;
+/// A worker that dies within this many seconds of its start died quickly: its next restart
+/// waits (0.1 s, doubled for every further quick death, at most [`MAX_BACKOFF_S`]).
+pub const QUICK_DEATH_S: f64 = 10.0;
+pub const MAX_BACKOFF_S: f64 = 10.0;
+/// Seconds between the notes that the run waits for a silent island.
+pub const SILENT_NOTE_S: f64 = 10.0;
 
-/// One host's sim-worker slots: which are down, how many restarts are left.
+/// How a child process ended, as the operator should read it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExitHow {
+    pub code: Option<i32>,
+    pub signal: Option<i32>,
+}
+
+impl ExitHow {
+    /// It refused its input (exit 2): starting it again would fail again.
+    pub fn bad_input(&self) -> bool {
+        self.code == Some(i32::from(selfplan_proto::Exit::BadInput.code()))
+    }
+}
+
+impl std::fmt::Display for ExitHow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.code, self.signal) {
+            (Some(2), _) => write!(f, "exit code 2: bad input, see its error above"),
+            (Some(c), _) => write!(f, "exit code {c}"),
+            (_, Some(7)) => write!(
+                f,
+                "signal 7, SIGBUS: out of shared memory (is /dev/shm full?)"
+            ),
+            (_, Some(9)) => write!(f, "signal 9, SIGKILL"),
+            (_, Some(6)) => write!(f, "signal 6, SIGABRT"),
+            (_, Some(11)) => write!(f, "signal 11, SIGSEGV"),
+            (_, Some(s)) => write!(f, "signal {s}"),
+            (None, None) => write!(f, "unknown status"),
+        }
+    }
+}
+
+/// One host's sim-worker slots: which run, which are hung (silent past the deadline), which
+/// wait for a restart (with back-off) or for their first report, which stay down.
 #[derive(Debug, Clone)]
 pub struct WorkerWatch {
     max_restarts: u32,
     restarts: u32,
-    alive: u32,
-    /// Restarted and not ready again.
-    down: BTreeSet<u32>,
+    /// Seconds of silence after which a running worker is hung.
+    deadline: f64,
+    slots: Vec<Slot>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum SlotState {
+    /// Started (or restarted) at this time, not ready yet.
+    Starting(f64),
+    /// Ready; last heard of at this time.
+    Running(f64),
+    /// Told to die (hung); waiting for its exit.
+    Killing,
+    /// Dead; restarted at this time.
+    Waiting(f64),
+    /// Dead for good (bad input, or no restarts left).
+    Down,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    state: SlotState,
+    /// When it was last started.
+    started: f64,
+    /// Deaths soon after a start, in a row.
+    quick_deaths: u32,
+    /// Restarted and not yet announced ready (the islands were told it is lost).
+    restarted: bool,
 }
 
 impl WorkerWatch {
-    /// `workers` slots, all running.
-    pub fn new(workers: u32, max_restarts: u32) -> WorkerWatch {
+    /// `workers` slots, all running (ready) at time 0; one silent `deadline` seconds is hung.
+    pub fn new(workers: u32, max_restarts: u32, deadline: f64) -> WorkerWatch {
         WorkerWatch {
             max_restarts,
             restarts: 0,
-            alive: workers,
-            down: BTreeSet::new(),
+            deadline,
+            slots: vec![
+                Slot {
+                    state: SlotState::Running(0.0),
+                    started: 0.0,
+                    quick_deaths: 0,
+                    restarted: false,
+                };
+                workers as usize
+            ],
         }
     }
 
-    /// Worker `w` ended: its plans go to the others ([`Order::WorkerLost`]) and it is restarted
-    /// while restarts last ([`Order::RestartWorker`]). Returns the orders and what to log.
-    fn exited(&mut self, w: u32, how: &str) -> (Vec<Order>, String) {
-        self.alive = self.alive.saturating_sub(1);
+    /// Worker `w` ended at `now`: its plans go to the others ([`Order::WorkerLost`]); it is
+    /// restarted while restarts last, at once or after a back-off if it died soon after its
+    /// start, and never when it refused its input. Returns the orders and what to log.
+    fn exited(&mut self, w: u32, how: ExitHow, now: f64) -> (Vec<Order>, String) {
         let mut orders = vec![Order::WorkerLost(w)];
-        let msg = if self.restarts < self.max_restarts {
-            self.restarts += 1;
-            self.alive += 1;
-            self.down.insert(w);
+        let can_restart = self.restarts < self.max_restarts;
+        let Some(slot) = self.slots.get_mut(w as usize) else {
+            return (orders, format!("an unknown sim-worker {w} ended ({how})"));
+        };
+        if how.bad_input() {
+            slot.state = SlotState::Down;
+            return (
+                orders,
+                format!("sim-worker {w} ended ({how}); it is not restarted"),
+            );
+        }
+        if !can_restart {
+            slot.state = SlotState::Down;
+            return (
+                orders,
+                format!(
+                    "sim-worker {w} ended ({how}); {} restarts used, it stays down",
+                    self.max_restarts
+                ),
+            );
+        }
+        self.restarts += 1;
+        slot.restarted = true;
+        if now - slot.started < QUICK_DEATH_S {
+            slot.quick_deaths += 1;
+        } else {
+            slot.quick_deaths = 0;
+        }
+        let wait = if slot.quick_deaths <= 1 {
+            0.0
+        } else {
+            (0.1 * 2f64.powi(i32::try_from(slot.quick_deaths - 2).unwrap_or(30))).min(MAX_BACKOFF_S)
+        };
+        let msg = if wait > 0.0 {
+            slot.state = SlotState::Waiting(now + wait);
+            format!(
+                "sim-worker {w} ended ({how}) {} times soon after starting; its plans go to the others; restarting it in {wait:.1} s",
+                slot.quick_deaths
+            )
+        } else {
+            slot.state = SlotState::Starting(now);
+            slot.started = now;
             orders.push(Order::RestartWorker(w));
             format!("sim-worker {w} ended ({how}); its plans go to the others; restarting it")
-        } else {
-            format!(
-                "sim-worker {w} ended ({how}); {} restarts used, it stays down",
-                self.max_restarts
-            )
         };
         (orders, msg)
     }
 
     /// Worker `w` reported ready: true if it was restarted (the islands may use it again).
-    fn ready(&mut self, w: u32) -> bool {
-        self.down.remove(&w)
+    fn ready(&mut self, w: u32, now: f64) -> bool {
+        let Some(slot) = self.slots.get_mut(w as usize) else {
+            return false;
+        };
+        if matches!(slot.state, SlotState::Starting(_) | SlotState::Running(_)) {
+            slot.state = SlotState::Running(now);
+        }
+        std::mem::take(&mut slot.restarted)
+    }
+
+    /// Worker `w` said it is alive.
+    fn alive(&mut self, w: u32, now: f64) {
+        if let Some(slot) = self.slots.get_mut(w as usize)
+            && let SlotState::Running(t) = &mut slot.state
+        {
+            *t = now;
+        }
+    }
+
+    /// Restarts whose back-off is over, and workers silent past the deadline (killed; their
+    /// exit restarts them).
+    fn tick(&mut self, now: f64) -> Vec<Order> {
+        let mut orders = Vec::new();
+        for (w, slot) in self.slots.iter_mut().enumerate() {
+            let w = u32::try_from(w).unwrap_or(u32::MAX);
+            match slot.state {
+                SlotState::Waiting(at) if now >= at => {
+                    slot.state = SlotState::Starting(now);
+                    slot.started = now;
+                    orders.push(Order::RestartWorker(w));
+                }
+                SlotState::Running(seen) if now - seen > self.deadline => {
+                    slot.state = SlotState::Killing;
+                    orders.push(Order::KillWorker(w));
+                    orders.push(Order::Log(format!(
+                        "sim-worker {w} silent for {:.1} s (hung or stopped): killing it; it is restarted",
+                        now - seen
+                    )));
+                }
+                SlotState::Starting(at) if now - at > WORKER_START_S.max(self.deadline) => {
+                    slot.state = SlotState::Killing;
+                    orders.push(Order::KillWorker(w));
+                    orders.push(Order::Log(format!(
+                        "sim-worker {w} not ready {:.0} s after its start: killing it",
+                        now - at
+                    )));
+                }
+                _ => {}
+            }
+        }
+        orders
     }
 
     pub fn restarts(&self) -> u32 {
         self.restarts
     }
 
-    /// Slots restarted and not ready yet.
+    /// Slots not running: restarted and not ready yet, waiting, or down.
     pub fn down(&self) -> u32 {
-        u32::try_from(self.down.len()).unwrap_or(u32::MAX)
+        let n = self
+            .slots
+            .iter()
+            .filter(|s| s.restarted || matches!(s.state, SlotState::Down | SlotState::Killing))
+            .count();
+        u32::try_from(n).unwrap_or(u32::MAX)
     }
 
     /// Whether no worker runs and none will be restarted.
     fn exhausted(&self) -> bool {
-        self.alive == 0 && self.restarts >= self.max_restarts
+        self.slots.iter().all(|s| s.state == SlotState::Down)
     }
 }
 
@@ -96,6 +257,10 @@ pub enum Order {
     WorkerUp(u32),
     /// Start worker slot `w` again.
     RestartWorker(u32),
+    /// Kill worker slot `w` (hung); its exit restarts it.
+    KillWorker(u32),
+    /// Kill island `i` (silent past `--island-deadline`, given up as lost).
+    KillIsland(u32),
     /// Host `h` is given up (its islands are lost).
     GiveUpHost(u32),
     /// Tell the coordinator about this host's workers (agents).
@@ -145,11 +310,11 @@ pub enum RunEvent {
     /// A process of this host ended (island or worker).
     IslandExited {
         island: u32,
-        how: String,
+        how: ExitHow,
     },
     WorkerExited {
         worker: u32,
-        how: String,
+        how: ExitHow,
     },
     /// An island of host `host` ended, as its agent says.
     RemoteIslandExited {
@@ -187,8 +352,27 @@ pub struct Hosts {
     pub grace_s: f64,
 }
 
+/// How long processes may stay silent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deadlines {
+    /// Seconds a ready sim-worker may stay silent before it is hung (killed and restarted).
+    pub worker: f64,
+    /// Seconds an island may stay silent before it is given up as lost; `None`: waited for,
+    /// and the wait reported every [`SILENT_NOTE_S`].
+    pub island: Option<f64>,
+}
+
+impl Default for Deadlines {
+    fn default() -> Self {
+        Deadlines {
+            worker: 10.0,
+            island: None,
+        }
+    }
+}
+
 /// The coordinator's decisions over a run: reports into the [`RunTracker`], exits of islands,
-/// workers and hosts, and when the run stops.
+/// workers and hosts, silent processes, and when the run stops.
 #[derive(Debug)]
 pub struct RunSupervisor {
     tracker: RunTracker,
@@ -204,6 +388,12 @@ pub struct RunSupervisor {
     stopped_at: Option<f64>,
     /// Whether each island's process is (as far as we know) running.
     running: Vec<bool>,
+    /// When each island was last heard of, and whether it said it finished.
+    island_seen: Vec<f64>,
+    finished: Vec<bool>,
+    /// When the run last said it waits for each silent island.
+    silent_noted: Vec<f64>,
+    island_deadline: Option<f64>,
     /// Hosts whose liveliness went, and since when.
     unreachable: Vec<Option<f64>>,
     /// Worker restarts on each other host, as its agent last said.
@@ -217,7 +407,8 @@ pub struct RunSupervisor {
 
 impl RunSupervisor {
     /// A run of `islands` islands (`local_islands` of them on this host) with this host's
-    /// `workers`, stopping by `rules` (and `wall_seconds`), across `hosts` if given.
+    /// `workers`, stopping by `rules` (and `wall_seconds`), across `hosts` if given, with the
+    /// `deadlines` of silent processes.
     pub fn new(
         islands: u32,
         local_islands: bool,
@@ -225,6 +416,7 @@ impl RunSupervisor {
         rules: StopRules,
         deterministic: bool,
         hosts: Option<Hosts>,
+        deadlines: Deadlines,
     ) -> RunSupervisor {
         let n_hosts = hosts.as_ref().map_or(0, |h| h.names.len());
         RunSupervisor {
@@ -238,9 +430,13 @@ impl RunSupervisor {
             stop: None,
             stopped_at: None,
             running: vec![true; islands as usize],
+            island_seen: vec![0.0; islands as usize],
+            finished: vec![false; islands as usize],
+            silent_noted: vec![0.0; islands as usize],
+            island_deadline: deadlines.island,
             unreachable: vec![None; n_hosts],
             remote_restarts: vec![0; n_hosts],
-            workers: WorkerWatch::new(workers, MAX_RESTARTS),
+            workers: WorkerWatch::new(workers, MAX_RESTARTS, deadlines.worker),
             faults: Faults::default(),
             now: 0.0,
             done: false,
@@ -275,6 +471,7 @@ impl RunSupervisor {
                 generation,
                 member,
             } => {
+                self.heard(island);
                 if let Err(e) = self.tracker.best(island, generation, member) {
                     orders.push(Order::Log(format!("bad best-plan report: {e}")));
                 }
@@ -286,10 +483,10 @@ impl RunSupervisor {
                     .copied()
                     .flatten()
                     .is_some_and(|r| r.kind == ReportKind::Finished as u16);
-                self.island_ended(island, &how, clean, &mut orders);
+                self.island_ended(island, &how.to_string(), clean, &mut orders);
             }
             RunEvent::WorkerExited { worker, how } => {
-                let (o, msg) = self.workers.exited(worker, &how);
+                let (o, msg) = self.workers.exited(worker, how, self.now);
                 if o.contains(&Order::RestartWorker(worker)) {
                     self.faults.workers_restarted += 1;
                 }
@@ -348,7 +545,19 @@ impl RunSupervisor {
             .is_some_and(|x| h != x.coordinator && (h as usize) < x.names.len())
     }
 
+    fn heard(&mut self, island: u32) {
+        if let Some(t) = self.island_seen.get_mut(island as usize) {
+            *t = self.now;
+        }
+    }
+
     fn report(&mut self, kind: ReportKind, r: Report, orders: &mut Vec<Order>) {
+        if matches!(
+            kind,
+            ReportKind::Progress | ReportKind::Finished | ReportKind::IslandAlive
+        ) {
+            self.heard(r.from);
+        }
         let res = match kind {
             ReportKind::Progress => {
                 if let Some(x) = self.latest.get_mut(r.from as usize) {
@@ -360,6 +569,7 @@ impl RunSupervisor {
                         generation: r.generation,
                         evaluations: r.evaluations,
                         simulations: r.simulations,
+                        modules: r.modules,
                         best_fitness: r.best_fitness,
                         reached: r.reached != 0,
                         stall: r.stall,
@@ -372,14 +582,22 @@ impl RunSupervisor {
                 {
                     *x = Some(r);
                 }
+                if let Some(f) = self.finished.get_mut(r.from as usize) {
+                    *f = true;
+                }
                 self.tracker.finished(r.from)
             }
             ReportKind::WorkerReady => {
-                if self.workers.ready(r.from) {
+                if self.workers.ready(r.from, self.now) {
                     orders.push(Order::WorkerUp(r.from));
                 }
                 Ok(())
             }
+            ReportKind::WorkerAlive => {
+                self.workers.alive(r.from, self.now);
+                Ok(())
+            }
+            ReportKind::IslandAlive => Ok(()),
         };
         if let Err(e) = res {
             orders.push(Order::Log(format!("bad report: {e}")));
@@ -446,6 +664,8 @@ impl RunSupervisor {
                 self.island_ended(i, &format!("host {name} lost"), false, orders);
             }
         }
+        orders.extend(self.workers.tick(elapsed));
+        self.silent_islands(orders);
         if !self.running.iter().any(|&r| r) && !self.tracker.all_done() {
             // Every island is gone without finishing.
             for i in 0..self.islands {
@@ -484,6 +704,51 @@ impl RunSupervisor {
                 );
                 orders.push(Order::Log(msg.clone()));
                 orders.push(Order::ShutDown(msg));
+            }
+        }
+    }
+
+    /// Islands silent for long: given up past the island deadline, else the run says it
+    /// waits for them (every [`SILENT_NOTE_S`]). Islands of an unreachable host are the host
+    /// grace's to give up.
+    fn silent_islands(&mut self, orders: &mut Vec<Order>) {
+        let now = self.now;
+        for i in 0..self.islands {
+            let k = i as usize;
+            if !self.running[k] || self.finished[k] || self.tracker.is_lost(i) {
+                continue;
+            }
+            let on_unreachable_host = self.hosts.as_ref().is_some_and(|h| {
+                h.islands
+                    .iter()
+                    .position(|its| its.contains(&i))
+                    .is_some_and(|host| self.unreachable.get(host).copied().flatten().is_some())
+            });
+            if on_unreachable_host {
+                continue;
+            }
+            let silent = now - self.island_seen[k];
+            let last = self.latest[k].map_or(0, |r| r.generation);
+            match self.island_deadline {
+                Some(d) if silent > d => {
+                    orders.push(Order::Log(format!(
+                        "island {i} silent for {silent:.1} s (stopped or hung) after generation {last}: given up as lost (--island-deadline {d})"
+                    )));
+                    orders.push(Order::KillIsland(i));
+                    self.island_ended(i, "silent past --island-deadline", false, orders);
+                }
+                _ if silent > SILENT_NOTE_S && now - self.silent_noted[k] >= SILENT_NOTE_S => {
+                    self.silent_noted[k] = now;
+                    let waits = if self.deterministic {
+                        "the run waits for it (its neighbours wait at their barrier)"
+                    } else {
+                        "the run waits for it to finish"
+                    };
+                    orders.push(Order::Log(format!(
+                        "island {i} silent for {silent:.0} s after generation {last}; {waits}; --island-deadline S gives it up"
+                    )));
+                }
+                _ => {}
             }
         }
     }
@@ -555,7 +820,7 @@ impl RunSupervisor {
             generations,
             evaluations,
             simulations,
-            modules: self.latest.iter().flatten().map(|r| r.modules).sum(),
+            modules: t.modules_at(at),
             faults: Some(faults),
         }
     }
@@ -582,11 +847,11 @@ pub enum AgentEvent {
     HostUp(u32),
     WorkerExited {
         worker: u32,
-        how: String,
+        how: ExitHow,
     },
     IslandExited {
         island: u32,
-        how: String,
+        how: ExitHow,
     },
     Tick {
         elapsed: f64,
@@ -608,8 +873,15 @@ pub struct AgentSupervisor {
 }
 
 impl AgentSupervisor {
-    /// Host part of run `run` with `workers` slots; the coordinator is host `coordinator`.
-    pub fn new(run: u64, coordinator: u32, grace_s: f64, workers: u32) -> AgentSupervisor {
+    /// Host part of run `run` with `workers` slots (hung after `worker_deadline` seconds of
+    /// silence); the coordinator is host `coordinator`.
+    pub fn new(
+        run: u64,
+        coordinator: u32,
+        grace_s: f64,
+        workers: u32,
+        worker_deadline: f64,
+    ) -> AgentSupervisor {
         AgentSupervisor {
             run,
             coordinator,
@@ -617,7 +889,7 @@ impl AgentSupervisor {
             finished: BTreeSet::new(),
             coordinator_down: None,
             now: 0.0,
-            workers: WorkerWatch::new(workers, MAX_RESTARTS),
+            workers: WorkerWatch::new(workers, MAX_RESTARTS, worker_deadline),
             done: false,
         }
     }
@@ -651,7 +923,7 @@ impl AgentSupervisor {
         }
         match event {
             AgentEvent::Report(ReportKind::WorkerReady, r) => {
-                if self.workers.ready(r.from) {
+                if self.workers.ready(r.from, self.now) {
                     vec![
                         Order::WorkerUp(r.from),
                         self.health(format!("sim-worker {} is ready again", r.from)),
@@ -664,12 +936,20 @@ impl AgentSupervisor {
                 self.finished.insert(r.from);
                 Vec::new()
             }
-            AgentEvent::Report(ReportKind::Progress, _) => Vec::new(),
+            AgentEvent::Report(ReportKind::WorkerAlive, r) => {
+                self.workers.alive(r.from, self.now);
+                Vec::new()
+            }
+            AgentEvent::Report(ReportKind::Progress | ReportKind::IslandAlive, _) => Vec::new(),
             AgentEvent::Control(c) => {
-                if c.kind_for(self.run) == Some(ControlKind::Shutdown) {
-                    self.shut_down("shut down by the coordinator".to_string())
-                } else {
-                    Vec::new()
+                match c.kind_for(self.run) {
+                    Some(ControlKind::Shutdown) => {
+                        self.shut_down("shut down by the coordinator".to_string())
+                    }
+                    // Given up by the coordinator (silent past its deadline): if it is one of
+                    // this host's, it goes.
+                    Some(ControlKind::IslandLost) => vec![Order::KillIsland(c.target)],
+                    _ => Vec::new(),
                 }
             }
             AgentEvent::HostDown(h) if h == self.coordinator && self.coordinator_down.is_none() => {
@@ -687,7 +967,7 @@ impl AgentSupervisor {
             }
             AgentEvent::HostDown(_) | AgentEvent::HostUp(_) => Vec::new(),
             AgentEvent::WorkerExited { worker, how } => {
-                let (mut orders, msg) = self.workers.exited(worker, &how);
+                let (mut orders, msg) = self.workers.exited(worker, how, self.now);
                 orders.push(Order::Log(msg.clone()));
                 orders.push(self.health(msg));
                 orders
@@ -698,7 +978,11 @@ impl AgentSupervisor {
                 if !clean {
                     orders.push(Order::Log(format!("island {island} died ({how})")));
                 }
-                orders.push(Order::Exited { island, clean, how });
+                orders.push(Order::Exited {
+                    island,
+                    clean,
+                    how: how.to_string(),
+                });
                 orders
             }
             AgentEvent::Tick {
@@ -719,7 +1003,11 @@ impl AgentSupervisor {
                     );
                     return self.shut_down(why);
                 }
-                Vec::new()
+                let mut orders = self.workers.tick(elapsed);
+                if orders.iter().any(|o| matches!(o, Order::RestartWorker(_))) {
+                    orders.push(self.health("restarting a sim-worker after its back-off".into()));
+                }
+                orders
             }
         }
     }
@@ -841,6 +1129,14 @@ mod tests {
     use selfplan_proto::{Evaluation, ModuleId};
 
     const RUN: u64 = 7;
+    const KILLED: ExitHow = ExitHow {
+        code: None,
+        signal: Some(9),
+    };
+    const CLEAN: ExitHow = ExitHow {
+        code: Some(0),
+        signal: None,
+    };
 
     fn rules() -> StopRules {
         StopRules {
@@ -902,7 +1198,7 @@ mod tests {
 
     #[test]
     fn a_stop_rule_holding_on_one_island_first_stops_everyone_at_that_generation() {
-        let mut sup = RunSupervisor::new(2, true, 2, rules(), true, None);
+        let mut sup = RunSupervisor::new(2, true, 2, rules(), true, None, Deadlines::default());
         for g in 1..=3 {
             sup.on(report(ReportKind::Progress, 0, g, g == 3));
         }
@@ -929,17 +1225,19 @@ mod tests {
 
     #[test]
     fn a_worker_dying_three_times_is_restarted_each_time_then_stays_down_past_the_limit() {
-        let mut w = WorkerWatch::new(1, 3);
+        let mut w = WorkerWatch::new(1, 3, 10.0);
         for k in 1..=3 {
-            let (orders, msg) = w.exited(0, "signal 9");
+            // Far apart: no back-off.
+            let t = 100.0 * f64::from(k);
+            let (orders, msg) = w.exited(0, KILLED, t);
             assert_eq!(orders, vec![Order::WorkerLost(0), Order::RestartWorker(0)]);
             assert!(msg.contains("restarting"), "{msg}");
             assert_eq!(w.restarts(), k);
             assert_eq!(w.down(), 1);
-            assert!(w.ready(0), "a restarted worker comes back");
-            assert!(!w.ready(0), "only once");
+            assert!(w.ready(0, t + 1.0), "a restarted worker comes back");
+            assert!(!w.ready(0, t + 1.0), "only once");
         }
-        let (orders, msg) = w.exited(0, "signal 9");
+        let (orders, msg) = w.exited(0, KILLED, 1000.0);
         assert_eq!(orders, vec![Order::WorkerLost(0)]);
         assert!(msg.contains("stays down"), "{msg}");
         assert!(w.exhausted());
@@ -947,11 +1245,11 @@ mod tests {
 
     #[test]
     fn the_run_stops_when_no_worker_is_left() {
-        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None);
-        sup.workers = WorkerWatch::new(1, 0);
+        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None, Deadlines::default());
+        sup.workers = WorkerWatch::new(1, 0, 10.0);
         let orders = sup.on(RunEvent::WorkerExited {
             worker: 0,
-            how: "signal 9".into(),
+            how: KILLED,
         });
         assert_eq!(orders[0], Order::WorkerLost(0));
         assert!(tick(&mut sup, 1.0).contains(&Order::StopNow));
@@ -959,10 +1257,13 @@ mod tests {
 
     #[test]
     fn a_restarted_worker_that_reports_ready_is_announced_once() {
-        let mut sup = RunSupervisor::new(1, true, 2, rules(), true, None);
+        let mut sup = RunSupervisor::new(1, true, 2, rules(), true, None, Deadlines::default());
         let orders = sup.on(RunEvent::WorkerExited {
             worker: 1,
-            how: "exit code 3".into(),
+            how: ExitHow {
+                code: Some(3),
+                signal: None,
+            },
         });
         assert!(orders.contains(&Order::RestartWorker(1)));
         assert_eq!(
@@ -978,7 +1279,15 @@ mod tests {
 
     #[test]
     fn a_host_lost_then_back_within_grace_keeps_its_islands() {
-        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, Some(two_hosts()));
+        let mut sup = RunSupervisor::new(
+            2,
+            true,
+            1,
+            rules(),
+            true,
+            Some(two_hosts()),
+            Deadlines::default(),
+        );
         tick(&mut sup, 1.0);
         let orders = sup.on(RunEvent::HostDown(1));
         assert!(matches!(&orders[..], [Order::Log(m)] if m.contains("unreachable")));
@@ -992,7 +1301,15 @@ mod tests {
 
     #[test]
     fn a_host_lost_past_grace_is_given_up_with_its_islands() {
-        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, Some(two_hosts()));
+        let mut sup = RunSupervisor::new(
+            2,
+            true,
+            1,
+            rules(),
+            true,
+            Some(two_hosts()),
+            Deadlines::default(),
+        );
         tick(&mut sup, 1.0);
         sup.on(RunEvent::HostDown(1));
         assert!(
@@ -1013,24 +1330,24 @@ mod tests {
 
     #[test]
     fn an_island_that_exits_after_finishing_is_not_lost_and_one_that_dies_is() {
-        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, None);
+        let mut sup = RunSupervisor::new(2, true, 1, rules(), true, None, Deadlines::default());
         sup.on(report(ReportKind::Progress, 0, 1, false));
         sup.on(report(ReportKind::Finished, 0, 1, false));
         let orders = sup.on(RunEvent::IslandExited {
             island: 0,
-            how: "exit code 0".into(),
+            how: CLEAN,
         });
         assert!(orders.is_empty(), "{orders:?}");
         let orders = sup.on(RunEvent::IslandExited {
             island: 1,
-            how: "signal 9".into(),
+            how: KILLED,
         });
         assert!(orders.contains(&Order::IslandLost(1)), "{orders:?}");
         // A second exit of the same island is ignored.
         assert!(
             sup.on(RunEvent::IslandExited {
                 island: 1,
-                how: "signal 9".into(),
+                how: KILLED,
             })
             .is_empty()
         );
@@ -1038,7 +1355,7 @@ mod tests {
 
     #[test]
     fn interrupt_and_wall_time_stop_now_and_the_stop_times_out() {
-        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None);
+        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None, Deadlines::default());
         let orders = sup.on(RunEvent::Tick {
             elapsed: 0.5,
             interrupted: true,
@@ -1063,6 +1380,7 @@ mod tests {
             },
             false,
             None,
+            Deadlines::default(),
         );
         assert!(tick(&mut wall, 1.9).is_empty());
         assert_eq!(tick(&mut wall, 2.0), vec![Order::StopNow]);
@@ -1080,7 +1398,7 @@ mod tests {
 
     #[test]
     fn an_agent_stops_after_its_coordinator_is_gone_past_grace_not_before() {
-        let mut a = AgentSupervisor::new(RUN, 0, 5.0, 2);
+        let mut a = AgentSupervisor::new(RUN, 0, 5.0, 2, 1000.0);
         a.on(AgentEvent::Tick {
             elapsed: 1.0,
             interrupted: false,
@@ -1104,7 +1422,7 @@ mod tests {
 
     #[test]
     fn an_agent_reports_its_islands_and_workers_and_obeys_shutdown() {
-        let mut a = AgentSupervisor::new(RUN, 0, 5.0, 1);
+        let mut a = AgentSupervisor::new(RUN, 0, 5.0, 1, 1000.0);
         let fin = |island| {
             AgentEvent::Report(
                 ReportKind::Finished,
@@ -1120,7 +1438,7 @@ mod tests {
         a.on(fin(2));
         let o = a.on(AgentEvent::IslandExited {
             island: 2,
-            how: "exit code 0".into(),
+            how: CLEAN,
         });
         assert_eq!(
             o,
@@ -1132,16 +1450,19 @@ mod tests {
         );
         let o = a.on(AgentEvent::IslandExited {
             island: 3,
-            how: "signal 9".into(),
+            how: KILLED,
         });
         assert!(o.contains(&Order::Exited {
             island: 3,
             clean: false,
-            how: "signal 9".into()
+            how: KILLED.to_string()
         }));
         let o = a.on(AgentEvent::WorkerExited {
             worker: 0,
-            how: "signal 6".into(),
+            how: ExitHow {
+                code: None,
+                signal: Some(6),
+            },
         });
         assert!(o.contains(&Order::RestartWorker(0)));
         assert!(o.iter().any(|x| matches!(
@@ -1178,6 +1499,145 @@ mod tests {
             &a.on(AgentEvent::Control(stop))[..],
             [Order::ShutDown(_)]
         ));
+    }
+
+    #[test]
+    fn a_worker_dying_at_once_again_and_again_is_restarted_with_growing_back_off() {
+        let mut w = WorkerWatch::new(1, 100, 10.0);
+        // First quick death: restarted at once.
+        let (orders, _) = w.exited(0, KILLED, 1.0);
+        assert!(orders.contains(&Order::RestartWorker(0)));
+        let mut t = 1.0;
+        let mut waits = Vec::new();
+        for _ in 0..5 {
+            t += 0.01;
+            let (orders, msg) = w.exited(0, KILLED, t);
+            assert_eq!(orders, vec![Order::WorkerLost(0)], "{msg}");
+            // Nothing before the back-off is over.
+            let start = t;
+            assert!(w.tick(t).is_empty());
+            loop {
+                t += 0.05;
+                if w.tick(t).contains(&Order::RestartWorker(0)) {
+                    break;
+                }
+                assert!(
+                    t - start < MAX_BACKOFF_S + 1.0,
+                    "restarted after its back-off"
+                );
+            }
+            waits.push(t - start);
+        }
+        assert!(waits.windows(2).all(|p| p[1] > p[0]), "{waits:?}");
+    }
+
+    #[test]
+    fn a_worker_that_refuses_its_input_is_not_restarted() {
+        let mut sup = RunSupervisor::new(1, true, 1, rules(), true, None, Deadlines::default());
+        let orders = sup.on(RunEvent::WorkerExited {
+            worker: 0,
+            how: ExitHow {
+                code: Some(2),
+                signal: None,
+            },
+        });
+        assert!(!orders.contains(&Order::RestartWorker(0)), "{orders:?}");
+        assert!(
+            orders
+                .iter()
+                .any(|o| matches!(o, Order::Log(m) if m.contains("bad input") && m.contains("not restarted"))),
+            "{orders:?}"
+        );
+        // It was the only one: the run stops.
+        assert!(tick(&mut sup, 1.0).contains(&Order::StopNow));
+    }
+
+    #[test]
+    fn a_silent_worker_is_killed_and_one_that_says_it_is_alive_is_not() {
+        let deadlines = Deadlines {
+            worker: 2.0,
+            island: None,
+        };
+        let mut sup = RunSupervisor::new(1, true, 2, rules(), true, None, deadlines);
+        let alive = |w| report(ReportKind::WorkerAlive, w, 0, false);
+        for k in 1..=5 {
+            let t = f64::from(k) * 0.5;
+            tick(&mut sup, t);
+            sup.on(alive(0));
+            if k <= 2 {
+                sup.on(alive(1));
+            }
+        }
+        // Worker 1 last spoke at 1.0 s: at 3.5 s it is hung, worker 0 is not.
+        let orders = tick(&mut sup, 3.5);
+        assert!(orders.contains(&Order::KillWorker(1)), "{orders:?}");
+        assert!(!orders.contains(&Order::KillWorker(0)), "{orders:?}");
+        assert!(!tick(&mut sup, 3.6).contains(&Order::KillWorker(1)), "once");
+        // Its death restarts it.
+        let orders = sup.on(RunEvent::WorkerExited {
+            worker: 1,
+            how: KILLED,
+        });
+        assert!(orders.contains(&Order::RestartWorker(1)), "{orders:?}");
+    }
+
+    #[test]
+    fn a_silent_island_is_waited_for_and_said_so_or_given_up_past_its_deadline() {
+        let patient = Deadlines {
+            worker: 1000.0,
+            island: None,
+        };
+        let mut waits = RunSupervisor::new(2, true, 1, rules(), true, None, patient);
+        waits.on(report(ReportKind::Progress, 0, 20, false));
+        waits.on(report(ReportKind::Progress, 1, 20, false));
+        let mut notes = 0;
+        for k in 1..=60 {
+            let t = f64::from(k);
+            // Island 0 keeps saying it is alive (waiting at its barrier); island 1 is silent.
+            waits.on(report(ReportKind::IslandAlive, 0, 20, false));
+            for o in tick(&mut waits, t) {
+                assert!(
+                    !matches!(o, Order::IslandLost(_) | Order::KillIsland(_)),
+                    "{o:?}"
+                );
+                if let Order::Log(m) = o {
+                    assert!(m.starts_with("island 1 silent"), "{m}");
+                    assert!(m.contains("waits"), "{m}");
+                    notes += 1;
+                }
+            }
+        }
+        assert!((4..=6).contains(&notes), "a note every 10 s: {notes}");
+
+        let deadlines = Deadlines {
+            worker: 1000.0,
+            island: Some(5.0),
+        };
+        let mut gives_up = RunSupervisor::new(2, true, 1, rules(), true, None, deadlines);
+        gives_up.on(report(ReportKind::Progress, 1, 3, false));
+        let mut lost_at = None;
+        for k in 1..=20 {
+            let t = f64::from(k);
+            gives_up.on(report(ReportKind::IslandAlive, 0, 3, false));
+            let orders = tick(&mut gives_up, t);
+            if orders.contains(&Order::IslandLost(1)) {
+                assert!(orders.contains(&Order::KillIsland(1)), "{orders:?}");
+                lost_at.get_or_insert(t);
+            }
+            assert!(!orders.contains(&Order::IslandLost(0)), "{orders:?}");
+        }
+        assert_eq!(lost_at, Some(6.0));
+        assert_eq!(faults(&mut gives_up).islands_lost, vec![1]);
+    }
+
+    #[test]
+    fn a_child_killed_by_sigbus_is_reported_as_out_of_shared_memory() {
+        let how = ExitHow {
+            code: None,
+            signal: Some(7),
+        };
+        assert!(how.to_string().contains("SIGBUS"), "{how}");
+        assert!(how.to_string().contains("/dev/shm"), "{how}");
     }
 
     fn admission(me: u32, side: Side) -> Admission {

@@ -16,6 +16,8 @@ pub struct Reported {
     pub generation: u64,
     pub evaluations: u64,
     pub simulations: u64,
+    /// Modules the workers simulated for the island's accepted results so far.
+    pub modules: u64,
     pub best_fitness: f64,
     pub reached: bool,
     pub stall: u64,
@@ -231,6 +233,19 @@ impl RunTracker {
             .fold((0, 0), |(e, s), r| (e + r.evaluations, s + r.simulations))
     }
 
+    /// Modules simulated, summed over islands as of generation `g` (`None`: latest): as of the
+    /// stopping generation, the same for every run of a seed.
+    pub fn modules_at(&self, g: Option<u64>) -> u64 {
+        self.tracks
+            .iter()
+            .filter_map(|t| match g {
+                Some(g) => t.at(g),
+                None => t.latest(),
+            })
+            .map(|r| r.modules)
+            .sum()
+    }
+
     /// Island `island`'s improvements: (generation, best plan from then on), in order.
     pub fn bests(&self, island: u32) -> &[(u64, Member)] {
         self.tracks
@@ -292,6 +307,7 @@ mod tests {
             generation: i.generation(),
             evaluations: i.evaluations(),
             simulations: i.simulations(),
+            modules: 0,
             best_fitness: i.best().map_or(f64::NEG_INFINITY, |b| b.eval.fitness),
             reached: i.best().is_some_and(|b| b.eval.reached),
             stall: i.stall(),
@@ -388,6 +404,7 @@ mod tests {
             generation: g,
             evaluations: 10 * g,
             simulations: 10 * g,
+            modules: 0,
             best_fitness: 1.0,
             reached: false,
             stall: 0,

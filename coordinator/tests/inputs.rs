@@ -193,6 +193,7 @@ fn plan_files_with_unknown_ids_are_refused() {
         (r#"{"plan":[1,"x"]}"#, "plan[1]"),
         (r#"{"plan":[1,-3]}"#, "plan[1]"),
         (r#"{"plans":[1]}"#, "`plan`"),
+        (r#"{"plan":[1,101],"plan":[1]}"#, "duplicate field `plan`"),
         ("[1, 2", "not JSON"),
     ];
     for (i, (text, expect)) in cases.iter().enumerate() {

@@ -1,9 +1,13 @@
-//! Migrants an island receives from other processes: each is checked on arrival, kept until its
+//! Migrants an island receives from other processes: each is checked on arrival (its header,
+//! its genes, and its fitness, which the receiver simulates again: a migrant competes with what
+//! this island's simulation says of it, never with what its sender claims), kept until its
 //! generation's barrier, and handed over in a fixed order (source, then rank), so the island's
 //! population does not depend on the order messages arrived. Pure.
 
 use crate::island::Member;
-use selfplan_proto::{MessageKind, PlanHeader, PlanRules, Refusal, check_plan};
+use selfplan_proto::{
+    Evaluation, MessageKind, ModuleId, PlanHeader, PlanRules, Refusal, check_plan,
+};
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Why a received migrant was not kept.
@@ -21,6 +25,12 @@ pub enum MigrantRefusal {
     Rank { rank: u16, of: u16 },
     /// The genes do not hash to the header's `plan_hash`: altered on the way.
     Hash { declared: u64, actual: u64 },
+    /// Simulated here, the plan does not give the evaluation its header claims.
+    Fitness {
+        declared: f64,
+        actual: f64,
+        executed: (u32, u32),
+    },
 }
 
 impl MigrantRefusal {
@@ -33,6 +43,7 @@ impl MigrantRefusal {
             MigrantRefusal::Late { .. } => "late",
             MigrantRefusal::Rank { .. } => "rank",
             MigrantRefusal::Hash { .. } => "hash",
+            MigrantRefusal::Fitness { .. } => "fitness",
         }
     }
 }
@@ -52,6 +63,15 @@ impl std::fmt::Display for MigrantRefusal {
             MigrantRefusal::Hash { declared, actual } => {
                 write!(f, "genes hash to {actual:#x}, header says {declared:#x}")
             }
+            MigrantRefusal::Fitness {
+                declared,
+                actual,
+                executed,
+            } => write!(
+                f,
+                "claims fitness {declared} ({} modules executed); simulated here it is {actual} ({} executed)",
+                executed.0, executed.1
+            ),
         }
     }
 }
@@ -84,8 +104,15 @@ impl Arrivals {
         }
     }
 
-    /// Checks a received migrant and keeps it for its barrier, or says why not.
-    pub fn offer(&mut self, header: &PlanHeader, genes: &[u16]) -> Result<(), MigrantRefusal> {
+    /// Checks a received migrant and keeps it for its barrier, or says why not. `simulate`
+    /// evaluates a plan with this run's simulator; it is called only for a migrant that passed
+    /// every other check, and the migrant is kept with its result.
+    pub fn offer(
+        &mut self,
+        header: &PlanHeader,
+        genes: &[u16],
+        simulate: &mut dyn FnMut(&[ModuleId]) -> Evaluation,
+    ) -> Result<(), MigrantRefusal> {
         let actual = selfplan_proto::plan_hash(genes);
         let valid = check_plan(header, genes, MessageKind::Migrant, &self.rules);
         if valid.is_ok() && actual != header.plan_hash {
@@ -133,18 +160,18 @@ impl Arrivals {
         // a migrant that will not come.
         match valid {
             Ok(()) => {
-                let plan = genes
-                    .iter()
-                    .copied()
-                    .map(selfplan_proto::ModuleId)
-                    .collect();
-                self.slots.insert(
-                    key,
-                    Some(Member {
-                        plan,
-                        eval: header.evaluation(),
-                    }),
-                );
+                let plan: Vec<ModuleId> = genes.iter().copied().map(ModuleId).collect();
+                let declared = header.evaluation();
+                let actual = simulate(&plan);
+                if !same_outcome(&declared, &actual) {
+                    self.slots.insert(key, None);
+                    return Err(MigrantRefusal::Fitness {
+                        declared: declared.fitness,
+                        actual: actual.fitness,
+                        executed: (declared.executed, actual.executed),
+                    });
+                }
+                self.slots.insert(key, Some(Member { plan, eval: actual }));
                 Ok(())
             }
             Err(r) => {
@@ -208,6 +235,14 @@ impl Arrivals {
     }
 }
 
+/// Whether two evaluations of a plan agree bit for bit in what the search uses.
+fn same_outcome(a: &Evaluation, b: &Evaluation) -> bool {
+    a.fitness.to_bits() == b.fitness.to_bits()
+        && a.executed == b.executed
+        && a.reached == b.reached
+        && a.energy.to_bits() == b.energy.to_bits()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,6 +250,41 @@ mod tests {
 
     fn rules() -> PlanRules {
         PlanRules::new(9, 8, vec![ModuleId(1), ModuleId(2)], 1, 10)
+    }
+
+    /// Offers a migrant to an honest receiver: its simulation agrees with the header.
+    fn offer(a: &mut Arrivals, h: PlanHeader, genes: &[u16]) -> Result<(), MigrantRefusal> {
+        a.offer(&h, genes, &mut |_| h.evaluation())
+    }
+
+    #[test]
+    fn a_migrant_whose_fitness_the_receiver_cannot_reproduce_is_refused() {
+        let mut a = Arrivals::new(rules(), [0]);
+        let forged = header(0, 20, 0, 1, 1.0e9);
+        let mut simulated = 0;
+        let err = a
+            .offer(&forged, &[1, 2], &mut |plan| {
+                simulated += 1;
+                assert_eq!(plan, &[ModuleId(1), ModuleId(2)]);
+                Evaluation {
+                    fitness: 3.0,
+                    ..forged.evaluation()
+                }
+            })
+            .expect_err("a forged fitness");
+        assert_eq!(err.name(), "fitness", "{err}");
+        assert!(err.to_string().contains("1000000000"), "{err}");
+        assert_eq!(simulated, 1);
+        // Its slot is filled: the barrier does not wait for it, and nothing is handed over.
+        assert!(a.missing(20).is_empty());
+        assert!(a.take(20).is_empty());
+        // A malformed migrant is never simulated.
+        let err = a
+            .offer(&header(0, 40, 0, 1, 1.0), &[1, 77], &mut |_| {
+                unreachable!("simulated a malformed plan")
+            })
+            .expect_err("an unknown module");
+        assert_eq!(err.name(), "unknown_module");
     }
 
     fn header(from: u32, generation: u64, rank: u16, of: u16, fitness: f64) -> PlanHeader {
@@ -236,10 +306,10 @@ mod tests {
     fn a_barrier_waits_for_every_sender_and_hands_over_in_order() {
         let mut a = Arrivals::new(rules(), [3, 1]);
         assert_eq!(a.missing(20), vec![1, 3]);
-        a.offer(&header(3, 20, 1, 2, 5.0), &[1, 2]).unwrap();
-        a.offer(&header(3, 20, 0, 2, 6.0), &[1, 2]).unwrap();
+        offer(&mut a, header(3, 20, 1, 2, 5.0), &[1, 2]).unwrap();
+        offer(&mut a, header(3, 20, 0, 2, 6.0), &[1, 2]).unwrap();
         assert_eq!(a.missing(20), vec![1]);
-        a.offer(&header(1, 20, 0, 1, 7.0), &[1, 2]).unwrap();
+        offer(&mut a, header(1, 20, 0, 1, 7.0), &[1, 2]).unwrap();
         assert!(a.missing(20).is_empty());
         let got: Vec<(u32, f64)> = a
             .take(20)
@@ -248,7 +318,7 @@ mod tests {
             .collect();
         assert_eq!(got, vec![(1, 7.0), (3, 6.0), (3, 5.0)]);
         assert_eq!(
-            a.offer(&header(1, 20, 0, 1, 7.0), &[1, 2]),
+            offer(&mut a, header(1, 20, 0, 1, 7.0), &[1, 2]),
             Err(MigrantRefusal::Late { generation: 20 })
         );
     }
@@ -276,7 +346,7 @@ mod tests {
             (header(0, 20, 3, 1, 1.0), vec![1, 2], "rank"),
         ];
         for (h, g, want) in cases {
-            let err = a.offer(&h, &g).expect_err(want);
+            let err = offer(&mut a, h, &g).expect_err(want);
             assert_eq!(err.name(), want, "{err}");
         }
         // The NaN migrant of island 0 filled its slot: the barrier does not wait for it.
@@ -285,7 +355,7 @@ mod tests {
         assert!(a.missing(20).is_empty());
         assert!(a.take(20).is_empty());
         assert_eq!(
-            a.offer(&header(0, 20, 0, 1, 1.0), &[1, 2]),
+            offer(&mut a, header(0, 20, 0, 1, 1.0), &[1, 2]),
             Err(MigrantRefusal::Late { generation: 20 })
         );
     }
@@ -293,9 +363,9 @@ mod tests {
     #[test]
     fn asynchronous_mode_takes_whatever_arrived() {
         let mut a = Arrivals::new(rules(), [0]);
-        a.offer(&header(0, 40, 0, 1, 2.0), &[1, 2]).unwrap();
-        a.offer(&header(0, 20, 0, 1, 1.0), &[1, 2]).unwrap();
-        a.offer(&header(0, 60, 0, 1, 3.0), &[1, 2]).unwrap();
+        offer(&mut a, header(0, 40, 0, 1, 2.0), &[1, 2]).unwrap();
+        offer(&mut a, header(0, 20, 0, 1, 1.0), &[1, 2]).unwrap();
+        offer(&mut a, header(0, 60, 0, 1, 3.0), &[1, 2]).unwrap();
         let got: Vec<f64> = a
             .take_up_to(45)
             .into_iter()

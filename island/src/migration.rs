@@ -25,6 +25,8 @@ pub enum MigrationError {
     SelfLoop(u32),
     #[error("migration.interval must be at least 1")]
     ZeroInterval,
+    #[error("the edge list is empty: an edges topology needs at least one FROM-TO edge")]
+    NoEdges,
 }
 
 impl Topology {
@@ -48,6 +50,9 @@ impl Topology {
     /// Checks the edges against the number of islands.
     pub fn validate(&self, islands: u32) -> Result<(), MigrationError> {
         if let Topology::Edges(e) = self {
+            if e.is_empty() {
+                return Err(MigrationError::NoEdges);
+            }
             for &(from, to) in e {
                 if from >= islands || to >= islands {
                     return Err(MigrationError::EdgeOutOfRange { from, to, islands });
@@ -83,9 +88,13 @@ impl Default for MigrationPolicy {
 }
 
 impl MigrationPolicy {
-    /// Whether islands migrate after completing `generation`.
+    /// Whether islands migrate after completing `generation`. With `count` 0 they never do:
+    /// no barrier waits for migrants nobody sends.
     pub fn due(&self, generation: u64) -> bool {
-        self.interval > 0 && generation > 0 && generation.is_multiple_of(self.interval)
+        self.count > 0
+            && self.interval > 0
+            && generation > 0
+            && generation.is_multiple_of(self.interval)
     }
 }
 
@@ -154,5 +163,19 @@ mod tests {
         assert!(e.validate(3).is_ok());
         assert!(Topology::Edges(vec![(0, 3)]).validate(3).is_err());
         assert!(Topology::Edges(vec![(1, 1)]).validate(3).is_err());
+        assert_eq!(
+            Topology::Edges(Vec::new()).validate(3),
+            Err(MigrationError::NoEdges)
+        );
+    }
+
+    #[test]
+    fn no_migrants_means_no_barrier() {
+        let none = MigrationPolicy {
+            count: 0,
+            ..MigrationPolicy::default()
+        };
+        assert!(!(1..100).any(|g| none.due(g)));
+        assert!(MigrationPolicy::default().due(20));
     }
 }

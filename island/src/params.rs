@@ -5,6 +5,11 @@
 use crate::ops::LengthBounds;
 use serde::{Deserialize, Serialize};
 
+/// The largest population [`GaParams::validate`] accepts.
+pub const MAX_POPULATION: usize = 100_000;
+/// The longest plan [`GaParams::validate`] accepts (`max_length`).
+pub const MAX_PLAN_LENGTH: usize = 20_000;
+
 /// GA settings (scenario `[ga]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -122,18 +127,18 @@ impl GaParams {
     /// Checks the settings' ranges.
     pub fn validate(&self) -> Result<(), GaError> {
         let bad = |key, value: String, reason| Err(GaError::Param { key, value, reason });
-        if self.population < 2 {
+        if !(2..=MAX_POPULATION).contains(&self.population) {
             return bad(
                 "population",
                 self.population.to_string(),
-                "must be at least 2",
+                "must be within [2, 100000]",
             );
         }
-        if self.tournament < 1 {
+        if !(1..=self.population).contains(&self.tournament) {
             return bad(
                 "tournament",
                 self.tournament.to_string(),
-                "must be at least 1",
+                "must be within [1, population]",
             );
         }
         if !(self.restart_min_gain.is_finite() && self.restart_min_gain >= 0.0) {
@@ -171,6 +176,13 @@ impl GaParams {
                 "elitism",
                 self.elitism.to_string(),
                 "must be below the population",
+            );
+        }
+        if !(1..=MAX_PLAN_LENGTH).contains(&self.max_length) {
+            return bad(
+                "max_length",
+                self.max_length.to_string(),
+                "must be within [1, 20000]",
             );
         }
         if self.min_length < 1 || self.min_length > self.max_length {

@@ -23,6 +23,16 @@ use std::time::{Duration, Instant};
 
 /// How often a waiting island looks at its deadlines and its parent.
 const TICK: Duration = Duration::from_millis(100);
+/// An island that has reported nothing for this long says it is alive.
+const ALIVE_EVERY: Duration = Duration::from_secs(1);
+
+/// What the island process's spec file holds: its island's orders, and the sim-workers' spec,
+/// from which it builds the simulator that checks every migrant it receives.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct IslandProcessSpec {
+    pub island: IslandSpec,
+    pub check: selfplan_sim::WorkerSpec,
+}
 
 /// The name the process runs under (its `argv[0]`).
 pub const ISLAND_NAME: &str = "selfplan-island";
@@ -38,6 +48,8 @@ pub enum IslandError {
     Ipc(#[from] IpcError),
     #[error(transparent)]
     Ga(#[from] GaError),
+    #[error("cannot build the simulator that checks migrants")]
+    Simulator(#[source] selfplan_sim::SimError),
     #[error("cannot write the island log {path}: {source}")]
     Log {
         path: std::path::PathBuf,
@@ -52,7 +64,7 @@ pub fn main(args: Vec<std::ffi::OsString>) -> ExitCode {
         "One island of a selfplan run (started by `selfplan plan`)",
         "island",
         args,
-        run,
+        |spec: IslandProcessSpec, id| run(spec.island, &spec.check, id),
     )
 }
 
@@ -108,9 +120,13 @@ struct Proc {
     /// Migrants not yet delivered (their island not subscribed yet, or its buffer full).
     outgoing: std::collections::VecDeque<(PlanHeader, Vec<u16>)>,
     waiting_logged: bool,
+    /// Simulates received migrants again.
+    sim: selfplan_sim::Simulator,
+    /// When this island last reported to the coordinator.
+    reported: Instant,
 }
 
-fn run(spec: IslandSpec, id: u32) -> Result<(), IslandError> {
+fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<(), IslandError> {
     let layout = spec.layout.clone();
     if id >= layout.islands {
         return Err(IslandError::NoSuchIsland {
@@ -118,6 +134,7 @@ fn run(spec: IslandSpec, id: u32) -> Result<(), IslandError> {
             islands: layout.islands,
         });
     }
+    let sim = check.simulator().map_err(IslandError::Simulator)?;
     let term = child::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-island-{id}"))?;
     let mut work = Vec::new();
@@ -188,6 +205,8 @@ fn run(spec: IslandSpec, id: u32) -> Result<(), IslandError> {
         modules: 0,
         outgoing: std::collections::VecDeque::new(),
         waiting_logged: false,
+        sim,
+        reported: Instant::now(),
     };
     let parent = p.spec.parent;
     p.batch = p.island.batch();
@@ -203,6 +222,10 @@ fn run(spec: IslandSpec, id: u32) -> Result<(), IslandError> {
         }
         if p.step()? == Flow::Exit {
             break;
+        }
+        if p.reported.elapsed() >= ALIVE_EVERY {
+            let g = p.island.generation();
+            p.report(ReportKind::IslandAlive, g);
         }
         ipc::wait_for_wake(&listener, TICK)?;
     }
@@ -400,7 +423,11 @@ impl Proc {
             let header = *sample.user_header();
             let genes: Vec<u16> = sample.payload().to_vec();
             drop(sample);
-            match self.arrivals.offer(&header, &genes) {
+            let sim = &self.sim;
+            match self
+                .arrivals
+                .offer(&header, &genes, &mut |plan| sim.evaluate(plan))
+            {
                 Ok(()) => {
                     if self.log.is_some() {
                         self.log(serde_json::json!({
@@ -685,6 +712,7 @@ impl Proc {
             restarts: self.island.restarts(),
             reserved: [0; 7],
         };
+        self.reported = Instant::now();
         match ipc::send_fixed(&self.ports.report, r) {
             Ok(n) if n > 0 => {}
             other => {

@@ -140,8 +140,12 @@ pub fn parent_gone(parent: u32) -> bool {
 /// purpose: gossip off, peers accepted by certificate rather than by name). Call once, first
 /// thing in `main`.
 pub fn init_logging() {
+    use std::io::IsTerminal as _;
+    // Colour only for a person at a terminal who has not asked for none (NO_COLOR).
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(colour)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
                 tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh_link_tls=error")

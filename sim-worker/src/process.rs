@@ -15,6 +15,9 @@ use std::time::Duration;
 
 /// How often an idle worker looks at its parent.
 const TICK: Duration = Duration::from_millis(200);
+/// How often a worker says it is alive (idle or busy, between plans): the coordinator kills
+/// and restarts one silent past `--worker-deadline`.
+const ALIVE_EVERY: Duration = Duration::from_millis(500);
 
 /// The name the process runs under (its `argv[0]`).
 pub const WORKER_NAME: &str = "selfplan-sim-worker";
@@ -70,7 +73,24 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
         .notify()
         .map_err(IpcError::port("wake the coordinator"))?;
     let mut dropped = 0u64;
+    let alive = Report {
+        kind: ReportKind::WorkerAlive as u16,
+        ..ready
+    };
+    let mut said = std::time::Instant::now();
+    let mut heartbeat = || {
+        if said.elapsed() >= ALIVE_EVERY {
+            said = std::time::Instant::now();
+            if let Err(e) = ipc::send_fixed(&report, alive) {
+                tracing::warn!(worker = slot, "cannot say it is alive: {e}");
+            }
+            if let Err(e) = coordinator.notify() {
+                tracing::warn!(worker = slot, "cannot wake the coordinator: {e:?}");
+            }
+        }
+    };
     loop {
+        heartbeat();
         if term.load(Ordering::SeqCst) {
             break;
         }
@@ -106,6 +126,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
             }
             let plan: Vec<ModuleId> = sample.payload().iter().copied().map(ModuleId).collect();
             drop(sample);
+            heartbeat();
             if let Some(m) = spec.crash_modulo
                 && m > 0
                 && h.plan_hash.is_multiple_of(m)

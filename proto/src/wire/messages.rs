@@ -47,7 +47,8 @@ pub struct Report {
     pub version: u16,
     /// A [`ReportKind`].
     pub kind: u16,
-    /// Island number, or worker slot for [`ReportKind::WorkerReady`].
+    /// Island number, or worker slot for [`ReportKind::WorkerReady`] and
+    /// [`ReportKind::WorkerAlive`].
     pub from: u32,
     pub run: u64,
     /// Generations completed (after the generation's migration).
@@ -86,6 +87,12 @@ pub enum ReportKind {
     Finished = 2,
     /// A worker is subscribed and ready for plans.
     WorkerReady = 3,
+    /// An island is alive (sent when it has reported nothing else for a second: while it
+    /// waits at a barrier, say); `generation` is the generations it has completed.
+    IslandAlive = 4,
+    /// A worker is alive (sent every half second, between plans), `from` its slot: a worker
+    /// silent past the deadline is hung, and is killed and restarted.
+    WorkerAlive = 5,
 }
 
 /// The coordinator's orders. Fixed size.
@@ -162,6 +169,8 @@ impl Report {
             1 => ReportKind::Progress,
             2 => ReportKind::Finished,
             3 => ReportKind::WorkerReady,
+            4 => ReportKind::IslandAlive,
+            5 => ReportKind::WorkerAlive,
             _ => return None,
         })
     }

@@ -4,10 +4,11 @@
 
 use crate::view::TerminalView;
 use anyhow::Context as _;
+use selfplan_coordinator::files;
 use selfplan_coordinator::planfile::ScenarioRef;
 use selfplan_coordinator::search::{self as lib, RunView as _};
 use selfplan_coordinator::{
-    Outcome, PlanFile, Prepared, Scenario, SearchError, SearchFlags, apply_filters, read_plan_ids,
+    Outcome, PlanFile, Prepared, Scenario, SearchError, SearchFlags, apply_filters, read_plan,
 };
 use selfplan_island::StopReason;
 use selfplan_proto::{Evaluation, Exit, Inventory, ModuleId};
@@ -261,7 +262,18 @@ pub fn verify(
 ) -> Result<Exit, Failure> {
     let sc = load(scenario)?;
     let inv = sc.inventory();
-    let plan = read_plan_ids(plan_path, &inv).map_err(bad_input)?;
+    let read = read_plan(plan_path, &inv).map_err(bad_input)?;
+    if let Some(made_for) = &read.scenario_sha256
+        && *made_for != sc.sha256
+    {
+        eprintln!(
+            "selfplan: warning: {} was made for a scenario with SHA-256 {made_for}; {} has {}: the plan is checked against a different scenario",
+            plan_path.display(),
+            scenario.display(),
+            sc.sha256
+        );
+    }
+    let plan = read.ids;
     let report = apply_filters(&inv, &sc.task, &sc.robot);
     let outside: Vec<String> = plan
         .iter()
@@ -362,35 +374,39 @@ pub fn print_table(plan: &[ModuleId], executed: u32) {
     }
 }
 
+/// Checks before a search that `out` can be written (exit 2 if not).
 pub fn check_writable(out: &Path) -> Result<(), Failure> {
-    let dir = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    if !dir.is_dir() {
-        return Err(bad_input(anyhow::anyhow!(
-            "--out {}: directory {} does not exist",
-            out.display(),
-            dir.display()
-        )));
-    }
-    Ok(())
-}
-
-pub fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
-    let text = serde_json::to_string_pretty(file).map_err(internal)?;
-    write_atomically(out, (text + "\n").as_bytes())
-}
-
-/// Writes beside the target and renames, so a reader never sees half a file.
-pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
-    let mut name = out.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    let tmp = out.with_file_name(name);
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, out))
-        .with_context(|| format!("cannot write {}", out.display()))
+    files::check_writable(out)
+        .context("--out")
         .map_err(bad_input)
+}
+
+/// Writes the plan file; if `out` cannot be written after all, the plan is saved beside it (or
+/// in the current or temporary directory) and the error says where (exit 3).
+pub fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(file).map_err(internal)? + "\n";
+    match files::write_or_save(out, text.as_bytes()) {
+        (Some(_), None) => Ok(()),
+        (Some(saved), Some(e)) => Err(internal(anyhow::anyhow!(
+            "cannot write the plan to {}: {e}; it is saved in {}",
+            out.display(),
+            saved.display()
+        ))),
+        (None, e) => {
+            // Nowhere would take it: the plan goes to stdout, so it is not lost.
+            println!("{text}");
+            Err(internal(anyhow::anyhow!(
+                "cannot write the plan to {} ({}) nor anywhere else: it is printed above",
+                out.display(),
+                e.map(|e| e.to_string()).unwrap_or_default()
+            )))
+        }
+    }
+}
+
+/// Writes beside the target, syncs and renames, so a reader never sees half a file.
+pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    files::write_atomically(out, bytes).map_err(bad_input)
 }
 
 pub fn install_interrupt(flag: &Arc<AtomicBool>) {

@@ -73,16 +73,35 @@ pub struct ShowArgs {
     frame_every: Option<usize>,
 }
 
+/// Makes the output directory `--out DIR`: used if it exists, made if its parent exists (as
+/// `mkdir`, not `mkdir -p`), else refused (exit 2); then checked for writing.
 fn make_dir(dir: &Path) -> Result<(), Failure> {
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("--out {}: cannot create the directory", dir.display()))
+    if !dir.is_dir() {
+        std::fs::create_dir(dir)
+            .with_context(|| {
+                format!(
+                    "--out {}: cannot create the directory (its parent must exist)",
+                    dir.display()
+                )
+            })
+            .map_err(bad_input)?;
+    }
+    selfplan_coordinator::files::check_writable(&dir.join("probe"))
+        .with_context(|| format!("--out {}", dir.display()))
         .map_err(bad_input)
 }
 
+fn check_seeds(seeds: u64) -> Result<(), Failure> {
+    if seeds == 0 {
+        return Err(bad_input(anyhow::anyhow!(
+            "--seeds 0: at least one seed is needed"
+        )));
+    }
+    Ok(())
+}
+
 fn write(path: &Path, text: &str) -> Result<(), Failure> {
-    std::fs::write(path, text)
-        .with_context(|| format!("cannot write {}", path.display()))
-        .map_err(bad_input)
+    crate::commands::write_atomically(path, text.as_bytes())
 }
 
 fn picture_failure(e: pictures::PictureError) -> Failure {
@@ -120,6 +139,7 @@ fn run_seeds(
 }
 
 pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
+    check_seeds(args.seeds)?;
     let p = prepare(load(&args.scenario)?)?;
     make_dir(&args.out)?;
     let interrupted = Arc::new(AtomicBool::new(false));
@@ -312,6 +332,7 @@ fn report(variant: &str, outcomes: &[Outcome]) -> String {
 }
 
 pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
+    check_seeds(args.seeds)?;
     let base = prepare(load(&args.scenario)?)?;
     make_dir(&args.out)?;
     let interrupted = Arc::new(AtomicBool::new(false));

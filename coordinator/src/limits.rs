@@ -1,0 +1,263 @@
+//! The bounds of a run: fixed upper bounds of every size a flag or a scenario sets, and a check
+//! of a run's needs (shared memory, processes, memory) against what this machine has, so a run
+//! that cannot fit is refused before anything starts, naming the bound. The arithmetic is pure
+//! ([`RunSize::check`] against a [`Machine`]); [`Machine::probe`] reads the machine.
+
+use selfplan_proto::Layout;
+
+/// Islands of one run (all hosts together).
+pub const MAX_ISLANDS: u32 = 1024;
+/// Sim-worker processes of one host.
+pub const MAX_WORKERS: u32 = 256;
+/// Evaluation threads of `--in-process`.
+pub const MAX_THREADS: usize = 1024;
+/// Migrants an island sends each neighbour per migration.
+pub const MAX_MIGRANTS: usize = 1024;
+/// Generations between migrations.
+pub const MAX_INTERVAL: u64 = 1_000_000;
+/// Seconds of `--worker-deadline` and `--island-deadline`.
+pub const MAX_DEADLINE_S: f64 = 86_400.0;
+/// Lost attempts before a plan is quarantined (`--max-tries`).
+pub const MAX_TRIES: u32 = 1000;
+
+/// What a run asks of one host.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunSize {
+    /// Islands whose services live on this host (all of the run's on one host).
+    pub islands: u32,
+    pub workers: u32,
+    /// Plans per generation of an island (its population).
+    pub batch: u32,
+    /// The longest plan (genes).
+    pub max_len: u32,
+    pub migrants: u32,
+    /// Directed migration edges into this host's islands.
+    pub links: u32,
+    /// Members of every island together, for the memory estimate.
+    pub members: u64,
+}
+
+/// What this machine has; `None` where it could not be read (that check is skipped).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Machine {
+    /// Bytes free on `/dev/shm`, where iceoryx2 keeps its segments.
+    pub shm_free: Option<u64>,
+    /// Processes this user may still start (`RLIMIT_NPROC` minus those running).
+    pub processes_free: Option<u64>,
+    /// Bytes of memory available (`MemAvailable`).
+    pub memory_available: Option<u64>,
+}
+
+/// A run that does not fit this machine.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LimitError {
+    #[error(
+        "the run needs about {} MiB of shared memory in /dev/shm ({islands} islands, {workers} sim-workers, plans up to {max_len} modules) but {} MiB are free: use fewer islands or workers, a shorter ga.max_length, or a larger /dev/shm",
+        needed / MIB, free / MIB
+    )]
+    SharedMemory {
+        needed: u64,
+        free: u64,
+        islands: u32,
+        workers: u32,
+        max_len: u32,
+    },
+    #[error(
+        "the run starts {needed} processes but this user may start only {free} more (ulimit -u): use fewer islands or workers"
+    )]
+    Processes { needed: u64, free: u64 },
+    #[error(
+        "the populations need about {} MiB of memory but {} MiB are available: use fewer islands, a smaller ga.population or a shorter ga.max_length",
+        needed / MIB, free / MIB
+    )]
+    Memory { needed: u64, free: u64 },
+}
+
+const MIB: u64 = 1 << 20;
+
+impl RunSize {
+    /// This host's share of a run laid out as `layout`.
+    pub fn of(layout: &Layout, islands: u32, links: u32) -> RunSize {
+        RunSize {
+            islands,
+            workers: layout.workers,
+            batch: layout.batch,
+            max_len: layout.max_len,
+            migrants: layout.migrants,
+            links,
+            members: u64::from(islands) * u64::from(layout.batch),
+        }
+    }
+
+    /// Bytes of `/dev/shm` the run's iceoryx2 services reserve on this host (the size of their
+    /// segments, touched or not: a page touched beyond the free space kills its process with
+    /// SIGBUS). Each plan-carrying publisher holds room for its subscribers' buffers: an
+    /// island's `best` publisher 4096 samples, its share of each worker's `work` service about
+    /// 3.3 batches, each inbox link `migrants x 64`; a sample is the longest plan plus its header
+    /// and iceoryx2's bookkeeping. Calibrated against measured segment sizes (BENCHMARKS,
+    /// "Shared memory"), within a few per cent and above them.
+    pub fn shm_needed(&self) -> u64 {
+        let sample = 2 * u64::from(self.max_len) + 900;
+        let islands = u64::from(self.islands);
+        let workers = u64::from(self.workers);
+        let samples = islands * 4096
+            + u64::from(self.links) * u64::from(self.migrants.max(1)) * 64
+            + islands * workers * (33 * u64::from(self.batch.max(1)) / 10 + 12);
+        let fixed = workers * 1_900_000 + islands * 300_000 + 2 * MIB;
+        // 10 % for what the calibration did not see.
+        (sample * samples + fixed) * 11 / 10
+    }
+
+    /// Processes the run starts on this host: islands, workers and room for one restarted
+    /// worker each.
+    pub fn processes(&self) -> u64 {
+        u64::from(self.islands) + 2 * u64::from(self.workers)
+    }
+
+    /// Bytes the populations hold: each member's plan twice (parents and children) and its
+    /// evaluation.
+    pub fn memory_needed(&self) -> u64 {
+        self.members * (2 * 2 * u64::from(self.max_len) + 512)
+    }
+
+    /// Checks the run against what `machine` has.
+    pub fn check(&self, machine: &Machine) -> Result<(), LimitError> {
+        if let Some(free) = machine.shm_free {
+            let needed = self.shm_needed();
+            if needed > free {
+                return Err(LimitError::SharedMemory {
+                    needed,
+                    free,
+                    islands: self.islands,
+                    workers: self.workers,
+                    max_len: self.max_len,
+                });
+            }
+        }
+        if let Some(free) = machine.processes_free {
+            let needed = self.processes();
+            if needed > free {
+                return Err(LimitError::Processes { needed, free });
+            }
+        }
+        if let Some(free) = machine.memory_available {
+            let needed = self.memory_needed();
+            if needed > free / 2 {
+                return Err(LimitError::Memory { needed, free });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Machine {
+    /// Reads this machine: `/dev/shm`'s free space, the user's process limit and count, the
+    /// available memory.
+    pub fn probe() -> Machine {
+        Machine {
+            shm_free: shm_free(),
+            processes_free: processes_free(),
+            memory_available: memory_available(),
+        }
+    }
+}
+
+fn shm_free() -> Option<u64> {
+    let s = rustix::fs::statvfs("/dev/shm").ok()?;
+    Some(s.f_bavail.saturating_mul(s.f_frsize))
+}
+
+fn processes_free() -> Option<u64> {
+    let limit = rustix::process::getrlimit(rustix::process::Resource::Nproc).current?;
+    let uid = rustix::process::getuid().as_raw();
+    let mut mine = 0u64;
+    for e in std::fs::read_dir("/proc").ok()?.flatten() {
+        let is_pid = e
+            .file_name()
+            .to_str()
+            .is_some_and(|n| n.bytes().all(|b| b.is_ascii_digit()));
+        if is_pid && rustix::fs::stat(e.path()).is_ok_and(|s| s.st_uid == uid) {
+            mine += 1;
+        }
+    }
+    Some(limit.saturating_sub(mine))
+}
+
+fn memory_available() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn size(islands: u32, workers: u32, batch: u32, max_len: u32) -> RunSize {
+        RunSize {
+            islands,
+            workers,
+            batch,
+            max_len,
+            migrants: 2,
+            links: islands,
+            members: u64::from(islands) * u64::from(batch),
+        }
+    }
+
+    /// The estimate is at or above every segment size measured (BENCHMARKS, "Shared memory")
+    /// and within 20 % of it.
+    #[test]
+    fn shm_estimate_covers_measured_segments() {
+        // (islands, workers, population, max_length, KiB measured)
+        let measured = [
+            (4, 2, 40, 800, 47_209u64),
+            (16, 2, 40, 800, 177_221),
+            (32, 2, 40, 800, 351_182),
+            (64, 2, 40, 800, 701_208),
+            (4, 8, 40, 800, 66_696),
+            (4, 16, 40, 800, 92_944),
+            (16, 8, 40, 800, 221_992),
+            (4, 2, 400, 800, 70_671),
+            (16, 2, 400, 800, 271_068),
+            (16, 2, 40, 3200, 519_521),
+        ];
+        for (i, w, b, l, kib) in measured {
+            let got = size(i, w, b, l).shm_needed();
+            let real = kib * 1024;
+            assert!(got >= real, "{i} islands {w} workers: {got} < {real}");
+            assert!(
+                got <= real * 120 / 100 + 4 * MIB,
+                "{i} islands {w} workers {b} {l}: {got} far above {real}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_run_too_big_for_the_machine_is_refused_naming_the_bound() {
+        let s = size(4, 2, 40, 800);
+        let small = Machine {
+            shm_free: Some(4 * MIB),
+            ..Machine::default()
+        };
+        let e = s.check(&small).unwrap_err();
+        assert!(matches!(e, LimitError::SharedMemory { free, .. } if free == 4 * MIB));
+        assert!(e.to_string().contains("/dev/shm"), "{e}");
+        let few = Machine {
+            processes_free: Some(5),
+            ..Machine::default()
+        };
+        assert_eq!(
+            s.check(&few),
+            Err(LimitError::Processes { needed: 8, free: 5 })
+        );
+        let big = Machine {
+            shm_free: Some(1 << 40),
+            processes_free: Some(10_000),
+            memory_available: Some(1 << 36),
+        };
+        assert_eq!(s.check(&big), Ok(()));
+        assert_eq!(s.check(&Machine::default()), Ok(()));
+    }
+}
