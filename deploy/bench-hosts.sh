@@ -40,6 +40,7 @@ lease_ms = 1000
 grace_s = 10
 [tls]
 ca = "certs/ca.pem"
+run_key = "certs/run.key"
 [[host]]
 name = "h0"
 endpoint = "quic/$net.1:7447"

@@ -85,6 +85,7 @@ run="$work/run.toml"
     echo "grace_s = 10"
     echo "[tls]"
     echo "ca = \"certs/ca.pem\""
+    echo "run_key = \"certs/run.key\""
     for ((k = 0; k < hosts; k++)); do
         echo "[[host]]"
         echo "name = \"h$k\""

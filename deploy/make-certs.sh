@@ -4,7 +4,10 @@
 #
 #   deploy/make-certs.sh OUTDIR HOST [HOST ...]
 #
-# Writes OUTDIR/ca.pem, OUTDIR/ca.key (keep it off the hosts), OUTDIR/HOST.pem, OUTDIR/HOST.key.
+# Writes OUTDIR/ca.pem, OUTDIR/ca.key (keep it off the hosts), OUTDIR/HOST.pem, OUTDIR/HOST.key,
+# and OUTDIR/run.key, the run's shared key (32 random bytes in hex): every message between hosts
+# is tagged with it (HMAC-SHA256), so a peer that holds some trusted certificate but not this
+# key is refused. Copy ca.pem, run.key and each host's own pair to that host.
 # Copy ca.pem and each host's own pair to that host. Keys are EC P-256, certificates valid
 # for 825 days; a host's name goes into its certificate (CN and DNS name), though peers are
 # accepted for being signed by the run's CA (the run file's hosts are addressed by IP).
@@ -24,6 +27,9 @@ if [ ! -f "$out/ca.pem" ]; then
         -addext "basicConstraints=critical,CA:TRUE" \
         -addext "keyUsage=critical,keyCertSign,cRLSign" \
         -out "$out/ca.pem" 2>/dev/null
+fi
+if [ ! -f "$out/run.key" ]; then
+    openssl rand -hex 32 > "$out/run.key"
 fi
 for host in "$@"; do
     key="$out/$host.key" crt="$out/$host.pem" csr="$out/$host.csr" ext="$out/$host.ext"

@@ -86,6 +86,7 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<(), RunE
         )));
     }
     let entry = &rf.hosts[me as usize];
+    let key = rf.load_key()?;
     let config = net::zenoh_config(&rf, entry)?;
     let session = net::open(config)?;
     let token = session
@@ -114,10 +115,24 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<(), RunE
         let Ok(Some(q)) = queryable.recv_timeout(Duration::from_millis(200)) else {
             continue;
         };
-        let bytes = q
+        let sealed = q
             .payload()
             .map(|p| p.to_bytes().to_vec())
             .unwrap_or_default();
+        let bytes = match &key {
+            Some(k) => match k.open(&net::start_key(&entry.name), &sealed) {
+                Some(b) => b.to_vec(),
+                None => {
+                    tracing::warn!(
+                        reason = "auth",
+                        "start order refused: not tagged with the run's key (an impostor, or a coordinator of another run); still waiting for the coordinator"
+                    );
+                    let _ = q.reply_err("not tagged with the run's key").wait();
+                    continue;
+                }
+            },
+            None => sealed,
+        };
         match postcard::from_bytes::<StartRun>(&bytes) {
             Ok(s) if s.host == me && s.map.names.len() == rf.hosts.len() => break (q, s),
             Ok(s) => {
@@ -139,7 +154,7 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<(), RunE
         }
     };
     drop(queryable);
-    let result = serve(args, &session, me, start, query, interrupted);
+    let result = serve(args, &session, me, start, query, key, interrupted);
     drop(token);
     if let Err(e) = session.close().wait() {
         tracing::warn!("closing the Zenoh session: {e}");
@@ -154,6 +169,7 @@ fn serve(
     me: u32,
     start: StartRun,
     query: zenoh::query::Query,
+    key: Option<Arc<crate::runkey::RunKey>>,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<(), RunError> {
     let StartRun {
@@ -169,7 +185,7 @@ fn serve(
     }
     let coordinator = map.coordinator;
     let worker_deadline = Duration::from_millis(island.worker_deadline_ms).as_secs_f64();
-    let (net, inbox) = Net::join(session.clone(), map.clone(), me)?;
+    let (net, inbox) = Net::join(session.clone(), map.clone(), me, key.clone())?;
     let bridge = Bridge::start(
         BridgeSpec::for_host(&island, &map, me, Side::Agent),
         Arc::clone(&net),
@@ -209,11 +225,16 @@ fn serve(
     query
         .reply(
             query.key_expr().clone(),
-            format!(
-                "started {} island(s) {:?} and {} sim-worker(s)",
-                islands.len(),
-                islands,
-                layout.workers
+            net::seal(
+                key.as_deref(),
+                &net::answer_context(&name),
+                format!(
+                    "started {} island(s) {:?} and {} sim-worker(s)",
+                    islands.len(),
+                    islands,
+                    layout.workers
+                )
+                .as_bytes(),
             ),
         )
         .wait()

@@ -109,7 +109,8 @@ fn start_remote(
     let me = &rf.hosts[0];
     let session = net::open(net::zenoh_config(rf, me)?)?;
     let map = HostMap::new(&layout.run, layout.run_id, rf);
-    let (net, inbox) = Net::join(session.clone(), map.clone(), 0)?;
+    let key = rf.load_key()?;
+    let (net, inbox) = Net::join(session.clone(), map.clone(), 0, key.clone())?;
     let bridge = Bridge::start(
         BridgeSpec::for_host(island_spec, &map, 0, Side::Coordinator),
         Arc::clone(&net),
@@ -144,7 +145,7 @@ fn start_remote(
             what: "the start order",
             source,
         })?;
-        let answer = net::ask_agent(&session, &h.name, bytes, START_TIMEOUT)?;
+        let answer = net::ask_agent(&session, &h.name, bytes, START_TIMEOUT, key.as_deref())?;
         view.note(&format!(
             "host {}: {}",
             h.name,

@@ -10,6 +10,7 @@
 
 use crate::run_error::{RunError, zenoh};
 use crate::runfile::HostMap;
+use crate::runkey::RunKey;
 use crate::{HostEntry, RunFile};
 use selfplan_proto::wire::envelope::{self as net, Body, Envelope, NetRefusal, Outbound};
 use serde::Serialize;
@@ -151,6 +152,8 @@ pub struct NetStats {
 
 struct Link {
     out: Outbound,
+    /// The key expression its messages are put on: the context of their tags.
+    key_expr: String,
     publisher: Option<zenoh::pubsub::Publisher<'static>>,
     /// Whether the host's liveliness token is there.
     up: bool,
@@ -165,12 +168,12 @@ const RESEND_AFTER: Duration = Duration::from_secs(1);
 
 impl Link {
     /// Puts every unacknowledged message again; returns how many.
-    fn resend(&mut self) -> u64 {
+    fn resend(&mut self, key: Option<&RunKey>) -> u64 {
         self.since = Instant::now();
         let Some(p) = &self.publisher else { return 0 };
         let mut n = 0u64;
         for bytes in self.out.unacked() {
-            if p.put(bytes.to_vec()).wait().is_ok() {
+            if p.put(seal(key, &self.key_expr, bytes)).wait().is_ok() {
                 n += 1;
             }
         }
@@ -178,8 +181,18 @@ impl Link {
     }
 }
 
+/// `bytes` tagged with the run's key for `key_expr` (as they are without a key: insecure runs).
+pub fn seal(key: Option<&RunKey>, key_expr: &str, bytes: &[u8]) -> Vec<u8> {
+    match key {
+        Some(k) => k.seal(key_expr, bytes),
+        None => bytes.to_vec(),
+    }
+}
+
 /// A host's place on the network during a run.
 pub struct Net {
+    /// The run's key: every message out is tagged with it, every one in checked.
+    key: Option<Arc<RunKey>>,
     /// Held so the session lives as long as the run (dropping the last handle closes it).
     _session: zenoh::Session,
     pub me: u32,
@@ -209,8 +222,14 @@ pub struct NetInbox {
 
 impl Net {
     /// Joins the run as host `me`: declares its token, subscribes to its stream and to the
-    /// others' tokens, and declares a publisher towards every other host.
-    pub fn join(session: zenoh::Session, map: HostMap, me: u32) -> Result<(Arc<Net>, NetInbox)> {
+    /// others' tokens, and declares a publisher towards every other host. With `key`, every
+    /// message is tagged and checked with it.
+    pub fn join(
+        session: zenoh::Session,
+        map: HostMap,
+        me: u32,
+        key: Option<Arc<RunKey>>,
+    ) -> Result<(Arc<Net>, NetInbox)> {
         let map = Arc::new(map);
         let hosts = map.hosts();
         let mut links = Vec::new();
@@ -230,6 +249,7 @@ impl Net {
             };
             links.push(Link {
                 out: Outbound::new(map.run_id, me, h, KEEP),
+                key_expr: data_key(&map.run, map.name(h)),
                 publisher,
                 up: false,
                 since: Instant::now(),
@@ -282,16 +302,28 @@ impl Net {
                 .wait()
                 .map_err(zenoh("liveliness subscriber"))?
         };
+        let tagging = key.clone();
         let data = {
             let m = Arc::clone(&map);
             let shared = Arc::clone(&shared);
             let key = data_key(&map.run, map.name(me));
+            let run_key = tagging.map(|k| (k, key.clone()));
             session
                 .declare_subscriber(key.clone())
                 .callback(move |s| {
-                    let bytes = s.payload().to_bytes();
+                    let sealed = s.payload().to_bytes();
                     shared.received.fetch_add(1, Ordering::Relaxed);
-                    match net::decode(&bytes, m.run_id, me, m.hosts()) {
+                    let bytes = match &run_key {
+                        Some((k, ctx)) => match k.open(ctx, &sealed) {
+                            Some(b) => b,
+                            None => {
+                                refuse_unauthenticated(&shared, sealed.len());
+                                return;
+                            }
+                        },
+                        None => &sealed[..],
+                    };
+                    match net::decode(bytes, m.run_id, me, m.hosts()) {
                         Ok(Envelope {
                             from,
                             body: Body::Ack { next },
@@ -311,6 +343,7 @@ impl Net {
                 .map_err(zenoh(format!("subscriber {key}")))?
         };
         let net = Arc::new(Net {
+            key,
             _session: session,
             me,
             links: Mutex::new(links),
@@ -341,7 +374,10 @@ impl Net {
         let bytes = link.out.send(body);
         let dropped = link.out.dropped();
         if let Some(p) = &link.publisher {
-            match p.put(bytes).wait() {
+            match p
+                .put(seal(self.key.as_deref(), &link.key_expr, &bytes))
+                .wait()
+            {
                 Ok(()) => {
                     self.stats.sent.fetch_add(1, Ordering::Relaxed);
                 }
@@ -390,7 +426,7 @@ impl Net {
             };
             l.up = up;
             if up {
-                let n = l.resend();
+                let n = l.resend(self.key.as_deref());
                 if n > 0 {
                     self.stats.resent.fetch_add(n, Ordering::Relaxed);
                     tracing::info!(
@@ -403,7 +439,7 @@ impl Net {
         }
         for (h, l) in links.iter_mut().enumerate() {
             if l.up && l.out.pending() > 0 && l.since.elapsed() >= RESEND_AFTER {
-                let n = l.resend();
+                let n = l.resend(self.key.as_deref());
                 self.stats.resent.fetch_add(n, Ordering::Relaxed);
                 tracing::debug!(
                     host = h,
@@ -444,6 +480,21 @@ struct Shared {
     acks: Mutex<Vec<(u32, u64)>>,
     received: AtomicU64,
     refused: AtomicU64,
+}
+
+/// A message whose tag does not verify with the run's key: an impostor (a peer some trusted CA
+/// signed, without this run's key), a host of another run, or bytes altered on the way. Logged
+/// (the first ten, then at every power of two) and counted.
+fn refuse_unauthenticated(shared: &Shared, len: usize) {
+    let n = shared.refused.fetch_add(1, Ordering::Relaxed) + 1;
+    if n <= 10 || n.is_power_of_two() {
+        tracing::warn!(
+            reason = "auth",
+            bytes = len,
+            refused = n,
+            "message from the network refused: not tagged with the run's key (an impostor, a host of another run, or altered on the way)"
+        );
+    }
 }
 
 fn refuse(shared: &Shared, why: &NetRefusal, len: usize) {
@@ -491,32 +542,54 @@ pub fn wait_for_agents(
     Ok(())
 }
 
-/// Asks host `name`'s agent to start its part of the run; returns its answer.
+/// The context of the tag on an agent's answer to its start order.
+pub fn answer_context(host: &str) -> String {
+    format!("{}/answer", start_key(host))
+}
+
+/// Asks host `name`'s agent to start its part of the run; returns its answer. With `key`, the
+/// order is tagged with it and only an answer tagged with it counts: others (an impostor
+/// answering for the host) are logged and ignored.
 pub fn ask_agent(
     session: &zenoh::Session,
     name: &str,
     payload: Vec<u8>,
     timeout: std::time::Duration,
+    key: Option<&RunKey>,
 ) -> Result<Vec<u8>> {
-    let key = start_key(name);
+    let key_expr = start_key(name);
     let replies = session
-        .get(key.clone())
-        .payload(payload)
+        .get(key_expr.clone())
+        .payload(seal(key, &key_expr, &payload))
         .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(timeout)
         .wait()
-        .map_err(zenoh(format!("query {key}")))?;
-    match replies.recv() {
-        Ok(r) => match r.result() {
-            Ok(s) => Ok(s.payload().to_bytes().to_vec()),
-            Err(e) => Err(RunError::StartUp(format!(
-                "starting the run's hosts: agent {name} refused: {}",
-                String::from_utf8_lossy(&e.payload().to_bytes())
-            ))),
-        },
-        Err(_) => Err(RunError::StartUp(format!(
+        .map_err(zenoh(format!("query {key_expr}")))?;
+    let mut refusal = None;
+    while let Ok(r) = replies.recv() {
+        match r.result() {
+            Ok(s) => {
+                let bytes = s.payload().to_bytes();
+                match key {
+                    None => return Ok(bytes.to_vec()),
+                    Some(k) => match k.open(&answer_context(name), &bytes) {
+                        Some(b) => return Ok(b.to_vec()),
+                        None => tracing::warn!(
+                            host = name,
+                            reason = "auth",
+                            "an answer to the start order not tagged with the run's key: ignored (an impostor answering for the host?)"
+                        ),
+                    },
+                }
+            }
+            Err(e) => refusal = Some(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+        }
+    }
+    Err(RunError::StartUp(match refusal {
+        Some(why) => format!("starting the run's hosts: agent {name} refused: {why}"),
+        None => format!(
             "starting the run's hosts: agent {name} did not answer within {} s",
             timeout.as_secs()
-        ))),
-    }
+        ),
+    }))
 }

@@ -20,6 +20,7 @@ pub mod probe;
 pub mod run_error;
 pub mod rundir;
 pub mod runfile;
+pub mod runkey;
 pub mod scenario;
 pub mod search;
 pub mod supervise;

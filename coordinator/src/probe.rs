@@ -1,9 +1,13 @@
 //! `selfplan probe` (hidden): the network seen from outside a run, for tests and benchmarks.
 //!
-//! - `probe outsider --connect EP [--tls-dir DIR]`: joins as a peer with whatever credentials it
-//!   is given (no certificate, or another CA's, while trusting the run's CA), tries for a while to reach the run, puts forged migrants
-//!   and orders on every key of the run it can name, and prints what it managed as one JSON line
-//!   (`{"peers": N, "heard": M, "put": K}`); a run that authenticates its hosts shows 0 peers.
+//! - `probe outsider --connect EP | --listen EP [--tls-dir DIR]`: joins as a peer with whatever
+//!   credentials it is given (no certificate, another CA's, or a certificate of the run's CA
+//!   without the run's key), dialling a host or listening at a host's endpoint as an impostor
+//!   would; for a while it puts forged migrants and orders (tagged with a key of its own) on
+//!   every key of the run it can name and asks the agent to start, and prints what it managed
+//!   as one JSON line (`{"peers": N, "heard": M, "put": K, "answers": A, "refusals": R}`). A
+//!   peer without a certificate of the run's CA shows 0 peers; one with such a certificate but
+//!   without the run's key gets no answer that counts (A = 0).
 //! - `probe echo RUN.toml --host NAME` answers pings as host NAME (its endpoint and identity).
 //! - `probe ping RUN.toml --host NAME --to OTHER` measures round trips to OTHER's echo and prints
 //!   p50 and p99 of half the round trip, in microseconds, as one JSON line.
@@ -27,8 +31,14 @@ pub struct ProbeArgs {
 pub enum ProbeKind {
     Outsider {
         /// The endpoint to try (a host of the run).
-        #[arg(long)]
-        connect: String,
+        #[arg(long, required_unless_present = "listen")]
+        connect: Option<String>,
+        /// Listen at this endpoint instead (an impostor at a host's address).
+        #[arg(long, conflicts_with = "connect")]
+        listen: Option<String>,
+        /// The host whose agent it asks to start.
+        #[arg(long, default_value = "b")]
+        agent: String,
         /// Directory with the CA to trust (ca.pem) and, optionally, the identity to present
         /// (cert.pem, key.pem): none, another CA's, or the run's own (a control).
         #[arg(long)]
@@ -65,10 +75,19 @@ pub fn probe(args: &ProbeArgs) -> Result<(), RunError> {
     match &args.what {
         ProbeKind::Outsider {
             connect,
+            listen,
+            agent,
             tls_dir,
             run,
             seconds,
-        } => outsider(connect, tls_dir.as_ref(), run, *seconds),
+        } => outsider(
+            connect.as_deref(),
+            listen.as_deref(),
+            agent,
+            tls_dir.as_ref(),
+            run,
+            *seconds,
+        ),
         ProbeKind::Echo {
             run_file,
             host,
@@ -187,7 +206,9 @@ fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> Result
 }
 
 fn outsider(
-    connect: &str,
+    connect: Option<&str>,
+    listen: Option<&str>,
+    agent: &str,
     tls_dir: Option<&PathBuf>,
     run: &str,
     seconds: f64,
@@ -197,13 +218,17 @@ fn outsider(
         cert: d.join("cert.pem"),
         key: d.join("key.pem"),
     });
-    let config = net::zenoh_config_for("", &[connect], tls.as_ref(), 2000, true)?;
+    let dial: Vec<&str> = connect.into_iter().collect();
+    let config = net::zenoh_config_for(listen.unwrap_or(""), &dial, tls.as_ref(), 2000, true)?;
     let session = net::open(config)?;
     let keys = [
         format!("selfplan/run/{run}/to/a"),
         format!("selfplan/run/{run}/to/b"),
-        "selfplan/agent/b/start".to_string(),
+        net::start_key(agent),
     ];
+    // Its own key: what it sends is well formed and tagged, only not with the run's key.
+    let forger = crate::runkey::RunKey::new(&[0x5a; 32]);
+    let (mut answers, mut refusals) = (0u64, 0u64);
     let heard = Arc::new(AtomicU64::new(0));
     let h = Arc::clone(&heard);
     let own = keys.clone();
@@ -223,14 +248,33 @@ fn outsider(
     while Instant::now() < until {
         peers = peers.max(session.info().peers_zid().wait().count());
         for key in &keys {
-            if session.put(key, vec![1u8, 0, 0, 0, 9, 9]).wait().is_ok() {
+            if session
+                .put(key, forger.seal(key, &[1u8, 0, 0, 0, 9, 9]))
+                .wait()
+                .is_ok()
+            {
                 put += 1;
+            }
+        }
+        if peers > 0
+            && let Ok(replies) = session
+                .get(net::start_key(agent))
+                .payload(forger.seal(&net::start_key(agent), &[2u8, 0, 1]))
+                .consolidation(zenoh::query::ConsolidationMode::None)
+                .timeout(Duration::from_millis(500))
+                .wait()
+        {
+            while let Ok(r) = replies.recv() {
+                match r.result() {
+                    Ok(_) => answers += 1,
+                    Err(_) => refusals += 1,
+                }
             }
         }
         std::thread::sleep(Duration::from_millis(200));
     }
     println!(
-        "{{\"peers\": {peers}, \"heard\": {}, \"put\": {put}}}",
+        "{{\"peers\": {peers}, \"heard\": {}, \"put\": {put}, \"answers\": {answers}, \"refusals\": {refusals}}}",
         heard.load(Ordering::Relaxed)
     );
     Ok(())

@@ -45,6 +45,8 @@ pub enum RunError {
     BadInput(String),
     #[error(transparent)]
     RunDir(#[from] crate::rundir::RunDirError),
+    #[error(transparent)]
+    RunKey(#[from] crate::runkey::RunKeyError),
     /// The run does not fit this machine.
     #[error(transparent)]
     Limit(#[from] crate::limits::LimitError),
@@ -57,6 +59,7 @@ impl RunError {
             RunError::ZenohConfig { .. }
             | RunError::Tls { .. }
             | RunError::BadInput(_)
+            | RunError::RunKey(_)
             | RunError::Limit(_) => Exit::BadInput,
             RunError::RunDir(e) if e.is_bad_input() => Exit::BadInput,
             _ => Exit::Internal,

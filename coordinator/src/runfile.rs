@@ -9,6 +9,7 @@
 //! grace_s = 30             # how long it may stay unreachable before its islands are given up
 //! [tls]                    # paths relative to this file
 //! ca = "certs/ca.pem"
+//! run_key = "certs/run.key"   # the run's shared key: every message between hosts is tagged with it
 //! [[host]]                 # the first host runs the coordinator
 //! name = "ground-0"
 //! endpoint = "quic/10.0.0.1:7447"
@@ -70,6 +71,8 @@ fn default_grace_s() -> f64 {
 #[serde(deny_unknown_fields)]
 struct RawTls {
     ca: PathBuf,
+    /// The run's shared key (64 hex digits), see [`crate::runkey`].
+    run_key: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -119,6 +122,8 @@ pub struct RunFile {
     pub lease_ms: u64,
     pub grace_s: f64,
     pub hosts: Vec<HostEntry>,
+    /// The run's shared key file ([`crate::runkey`]); `None` only with `insecure = true`.
+    pub run_key: Option<PathBuf>,
 }
 
 impl RunFile {
@@ -166,6 +171,19 @@ impl RunFile {
                 "a [tls] table with the run's CA (or insecure = true for a closed network)",
             ));
         }
+        let run_key = match &raw.tls {
+            Some(t) => match &t.run_key {
+                Some(k) => Some(rel(k)),
+                None => {
+                    return Err(bad(
+                        "tls.run_key",
+                        &"(missing)",
+                        "the run's shared key file (deploy/make-certs.sh writes run.key beside the certificates)",
+                    ));
+                }
+            },
+            None => None,
+        };
         let mut hosts: Vec<HostEntry> = Vec::new();
         let mut next_island = 0u32;
         for (k, h) in raw.hosts.iter().enumerate() {
@@ -210,8 +228,8 @@ impl RunFile {
                     "an endpoint no other host has",
                 ));
             }
-            if h.islands > 4096 {
-                return Err(bad(&key("islands"), &h.islands, "0 to 4096"));
+            if h.islands > crate::limits::MAX_ISLANDS {
+                return Err(bad(&key("islands"), &h.islands, "0 to 1024"));
             }
             if k == 0 && h.islands == 0 && raw.hosts.len() == 1 {
                 return Err(bad(
@@ -220,11 +238,11 @@ impl RunFile {
                     "at least 1 island in the run",
                 ));
             }
-            if !(1..=1024).contains(&h.workers) && h.islands > 0 {
+            if !(1..=crate::limits::MAX_WORKERS).contains(&h.workers) && h.islands > 0 {
                 return Err(bad(
                     &key("workers"),
                     &h.workers,
-                    "1 to 1024 for a host with islands",
+                    "1 to 256 for a host with islands",
                 ));
             }
             let tls = match &raw.tls {
@@ -266,12 +284,30 @@ impl RunFile {
         if next_island == 0 {
             return Err(bad("host.islands", &0, "at least 1 island in the run"));
         }
+        if next_island > crate::limits::MAX_ISLANDS {
+            return Err(bad(
+                "host.islands",
+                &next_island,
+                "at most 1024 islands over all hosts",
+            ));
+        }
         Ok(RunFile {
             path: path.to_path_buf(),
             lease_ms: raw.lease_ms,
             grace_s: raw.grace_s,
             hosts,
+            run_key,
         })
+    }
+
+    /// The run's key, loaded; `None` for an insecure run (no TLS, no key).
+    pub fn load_key(
+        &self,
+    ) -> Result<Option<std::sync::Arc<crate::runkey::RunKey>>, crate::runkey::RunKeyError> {
+        self.run_key
+            .as_deref()
+            .map(|p| crate::runkey::RunKey::load(p).map(std::sync::Arc::new))
+            .transpose()
     }
 
     /// Islands over all hosts.
@@ -351,6 +387,7 @@ mod tests {
 lease_ms = 1500
 [tls]
 ca = "certs/ca.pem"
+run_key = "certs/run.key"
 [[host]]
 name = "a"
 endpoint = "quic/10.0.0.1:7447"
@@ -413,7 +450,17 @@ key = "c.key"
                 "host[1].workers",
             ),
             (THREE.replace("cert = \"c.pem\"\n", ""), "host[2].cert"),
-            (THREE.replace("[tls]\nca = \"certs/ca.pem\"\n", ""), "tls"),
+            (
+                THREE.replace(
+                    "[tls]\nca = \"certs/ca.pem\"\nrun_key = \"certs/run.key\"\n",
+                    "",
+                ),
+                "tls",
+            ),
+            (
+                THREE.replace("run_key = \"certs/run.key\"\n", ""),
+                "tls.run_key",
+            ),
         ];
         for (text, key) in cases {
             let e = parse(&text).expect_err(key).to_string();

@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// How a search runs: islands, migration, processes. Shared by `plan`, `horizon` and `learn`.
-#[derive(clap::Args, Debug, Clone, Default)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct SearchFlags {
     /// Number of islands (populations, one process each); default from the scenario's
     /// [islands] count.
@@ -112,6 +112,31 @@ impl SearchError {
 
 fn bad(msg: String) -> SearchError {
     SearchError::BadInput(msg)
+}
+
+impl Default for SearchFlags {
+    /// The command line's defaults.
+    fn default() -> Self {
+        SearchFlags {
+            islands: None,
+            topology: None,
+            edges: None,
+            migration_interval: None,
+            migrants: None,
+            workers: None,
+            asynchronous: false,
+            in_process: false,
+            threads: None,
+            run: None,
+            log: None,
+            worker_deadline: 10.0,
+            island_deadline: None,
+            max_tries: 3,
+            fault_crash_modulo: None,
+            quiet: false,
+            cluster: None,
+        }
+    }
 }
 
 impl SearchFlags {
@@ -448,4 +473,56 @@ fn default_run_name() -> String {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos());
     format!("{}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser as _;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        flags: SearchFlags,
+    }
+
+    #[test]
+    fn the_default_flags_are_the_command_lines() {
+        let parsed = Cli::parse_from(["selfplan"]).flags;
+        assert_eq!(
+            format!("{parsed:?}"),
+            format!("{:?}", SearchFlags::default())
+        );
+        assert!(parsed.check(40).is_ok());
+    }
+
+    #[test]
+    fn every_ranged_flag_is_refused_out_of_range_naming_the_flag() {
+        let cases: [(&[&str], &str); 10] = [
+            (&["--islands", "10000"], "--islands 10000"),
+            (&["--islands", "0"], "--islands 0"),
+            (&["--workers", "1000"], "--workers 1000"),
+            (&["--migrants", "100000000"], "--migrants 100000000"),
+            (&["--migration-interval", "0"], "--migration-interval 0"),
+            (&["--worker-deadline", "1e300"], "--worker-deadline"),
+            (&["--worker-deadline", "2e19"], "--worker-deadline"),
+            (&["--worker-deadline=-1"], "--worker-deadline"),
+            (&["--island-deadline", "0"], "--island-deadline"),
+            (&["--max-tries", "0"], "--max-tries 0"),
+        ];
+        for (args, named) in cases {
+            let argv = std::iter::once("selfplan").chain(args.iter().copied());
+            let flags = Cli::try_parse_from(argv).expect("parses").flags;
+            let e = flags.check(40).expect_err(named);
+            assert!(matches!(e, SearchError::BadInput(_)), "{e}");
+            assert!(e.to_string().contains(named), "{named}: {e}");
+            assert_eq!(e.exit(), Exit::BadInput);
+        }
+        assert!(parse_edges("").is_err());
+        assert!(parse_edges(",,,").is_err());
+        assert_eq!(
+            parse_edges("0-1, 1-0").expect("edges"),
+            vec![[0, 1], [1, 0]]
+        );
+    }
 }

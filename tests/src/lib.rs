@@ -427,8 +427,9 @@ pub fn make_certs(out: &Path, names: &[&str]) {
 pub fn run_file(dir: &Path, hosts: &[HostLine], lease_ms: u64, grace_s: f64) -> PathBuf {
     let names: Vec<&str> = hosts.iter().map(|h| h.name.as_str()).collect();
     make_certs(&dir.join("certs"), &names);
-    let mut text =
-        format!("lease_ms = {lease_ms}\ngrace_s = {grace_s}\n[tls]\nca = \"certs/ca.pem\"\n");
+    let mut text = format!(
+        "lease_ms = {lease_ms}\ngrace_s = {grace_s}\n[tls]\nca = \"certs/ca.pem\"\nrun_key = \"certs/run.key\"\n"
+    );
     for h in hosts {
         text.push_str(&format!(
             "[[host]]\nname = \"{}\"\nendpoint = \"{}\"\nislands = {}\nworkers = {}\ncert = \"certs/{}.pem\"\nkey = \"certs/{}.key\"\n",

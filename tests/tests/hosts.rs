@@ -387,6 +387,84 @@ fn a_peer_without_the_runs_credentials_cannot_connect() {
     assert!(status.is_some_and(|s| s.success()), "agent: {status:?}");
 }
 
+/// An impostor listening at the coordinator's endpoint, where the agent dials: with another
+/// CA's certificate of the right name it gets no link at all; with a certificate of the run's
+/// CA (stolen, or of another run of the same CA) but without the run's key, it gets a link,
+/// yet nothing it sends is taken in: the agent refuses its start order and says why.
+#[test]
+fn an_impostor_at_the_coordinators_endpoint_is_not_believed() {
+    let _g = serial();
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        ..
+    }) = two_hosts("impostor", 2, 1000, 30.0)
+    else {
+        return;
+    };
+    let bin = binary("selfplan");
+    let rf = runfile.to_str().expect("utf-8");
+    let mut agent = hosts.start(
+        1,
+        &bin,
+        &["agent", rf, "--host", "b", "--wait", "60"],
+        &dir,
+        "agent",
+    );
+    assert!(
+        wait_until(Duration::from_secs(30), || text(&dir.join("agent.err"))
+            .contains("waiting for the coordinator")),
+        "the agent did not start: {}",
+        text(&dir.join("agent.err"))
+    );
+    let at = format!("quic/{}:7447", hosts.addr(0));
+    make_certs(&dir.join("other"), &["a"]);
+    let other_ca = identity(&dir, "other-ca", &dir.join("other"), "a");
+    let stolen = identity(&dir, "stolen", &dir.join("certs"), "a");
+    let listen_with = |d: &Path| {
+        probe(
+            &hosts,
+            0,
+            &dir,
+            &[
+                "probe",
+                "outsider",
+                "--listen",
+                &at,
+                "--agent",
+                "b",
+                "--tls-dir",
+                d.to_str().expect("utf-8"),
+                "--seconds",
+                "5",
+            ],
+        )
+    };
+    let o = listen_with(&other_ca);
+    assert_eq!(
+        o["peers"], 0,
+        "the agent linked to another CA's impostor: {o}"
+    );
+    assert_eq!(o["answers"], 0, "{o}");
+    let s = listen_with(&stolen);
+    assert!(
+        s["peers"].as_u64().unwrap_or(0) >= 1,
+        "the run CA's certificate did not link (the control): {s}"
+    );
+    assert_eq!(s["answers"], 0, "the agent believed an impostor: {s}");
+    assert!(s["refusals"].as_u64().unwrap_or(0) >= 1, "{s}");
+    let err = text(&dir.join("agent.err"));
+    assert!(
+        err.contains("not tagged with the run's key"),
+        "the agent did not say why it refused: {err}"
+    );
+    assert!(!err.contains("started"), "{err}");
+    selfplan_e2e::signal(agent.id(), "-TERM");
+    let status = wait_for(&mut agent, Duration::from_secs(20));
+    assert!(status.is_some_and(|st| st.success()), "agent: {status:?}");
+}
+
 #[test]
 fn a_cut_link_holds_a_deterministic_run_which_then_gives_the_uncut_plan() {
     let _g = serial();

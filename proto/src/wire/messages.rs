@@ -9,7 +9,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Evaluation of one plan, as a worker answers it. Fixed size.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[cfg_attr(
     feature = "ipc",
     derive(ZeroCopySend),
