@@ -487,9 +487,6 @@ impl RunSupervisor {
             }
             RunEvent::WorkerExited { worker, how } => {
                 let (o, msg) = self.workers.exited(worker, how, self.now);
-                if o.contains(&Order::RestartWorker(worker)) {
-                    self.faults.workers_restarted += 1;
-                }
                 orders.extend(o);
                 orders.push(Order::Log(msg));
             }
@@ -779,7 +776,9 @@ impl RunSupervisor {
             faults.migrants_accepted += r.migrants_accepted;
             faults.migrants_refused += r.migrants_refused;
         }
-        faults.workers_restarted += self.remote_restarts.iter().sum::<u32>();
+        // Restarts given, at once or after their back-off.
+        faults.workers_restarted =
+            self.workers.restarts() + self.remote_restarts.iter().sum::<u32>();
         faults.network = network;
         let t = &self.tracker;
         let (best_island, best) = match t.best_at(at) {

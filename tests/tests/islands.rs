@@ -391,6 +391,20 @@ fn malformed_migrants_are_refused_counted_and_the_island_keeps_running() {
             good.clone(),
             "hash",
         ),
+        // From a true sender, well formed, but claiming a fitness its plan does not have: the
+        // island simulates it again and refuses it.
+        (
+            PlanHeader {
+                island: 2,
+                rank: 1,
+                of: 2,
+                fitness: 1.0e9,
+                reached: 1,
+                ..base(&good)
+            },
+            good.clone(),
+            "fitness",
+        ),
     ];
     for (h, g, _) in &cases {
         // `send_plan` sets len and plan_hash from the genes: write the header by hand.
@@ -404,8 +418,26 @@ fn malformed_migrants_are_refused_counted_and_the_island_keeps_running() {
         );
     }
     wake.notify().expect("notify");
+    // A forged best plan for the coordinator: reaching the goal with a fitness of 1e9.
+    let best = layout
+        .best(&node)
+        .expect("best")
+        .publisher()
+        .expect("publisher");
+    let mut forged = PlanHeader::new(MessageKind::Best, layout.run_id, 0, 1, 1.0e9, 5, &good);
+    forged.reached = 1;
+    assert_eq!(
+        ipc::send_plan(&best, forged, &good).expect("send"),
+        1,
+        "the coordinator took it"
+    );
     let status = wait_for(&mut child, LIMIT).expect("the run ends");
     assert!(matches!(status.code(), Some(0 | 1)), "{status:?}");
+    let err = std::fs::read_to_string(dir.join("run.err")).unwrap_or_default();
+    assert!(
+        err.contains("refused a best-plan report") && err.contains("fitness"),
+        "the coordinator did not refuse the forged best plan: {err}"
+    );
     let log = read_jsonl(&log0);
     let refused: Vec<&str> = events(&log, "received")
         .into_iter()
@@ -419,6 +451,7 @@ fn malformed_migrants_are_refused_counted_and_the_island_keeps_running() {
     let v = json(&dir.join("plan.json"));
     assert_eq!(v["faults"]["migrants_refused"], cases.len());
     assert_eq!(v["verified"], true);
+    assert!(v["fitness"].as_f64().unwrap_or(f64::MAX) < 1.0e9, "{v}");
 }
 
 /// Waits until `island`'s log shows `n` generations.
@@ -478,7 +511,8 @@ fn deterministic_mode_gives_the_same_plan_with_one_or_two_workers_a_killed_or_a_
     assert_eq!(killed["plan"], one["plan"]);
     assert_eq!(killed["evaluations"], one["evaluations"]);
     assert!(killed["faults"]["workers_restarted"].as_u64() >= Some(1));
-    // A worker SIGSTOPped past the deadline, then let go: its late answers are dropped.
+    // A worker SIGSTOPped past the deadline: its plans go to the other, and the coordinator
+    // kills it (it has not said it is alive) and starts another.
     let name = run_name("ds");
     let mut child = start_plan(
         &dir,
@@ -496,7 +530,10 @@ fn deterministic_mode_gives_the_same_plan_with_one_or_two_workers_a_killed_or_a_
             .any(|l| l.iter().any(|e| e["status"] == "hung"))
             || !alive(child.id())
     });
-    signal(w, "-CONT");
+    // Killed by the coordinator by now, most likely; if not, let it go.
+    let _ = std::process::Command::new("kill")
+        .args(["-CONT", &w.to_string()])
+        .status();
     assert!(hung, "no island gave up on the stopped worker");
     let status = wait_for(&mut child, LIMIT).expect("the run ends");
     assert_eq!(status.code(), Some(0));
@@ -506,6 +543,10 @@ fn deterministic_mode_gives_the_same_plan_with_one_or_two_workers_a_killed_or_a_
     assert!(
         stopped["faults"]["plans_retried"].as_u64() >= Some(1),
         "{stopped}"
+    );
+    assert!(
+        stopped["faults"]["workers_restarted"].as_u64() >= Some(1),
+        "the stopped worker was not replaced: {stopped}"
     );
 }
 
@@ -608,7 +649,9 @@ fn a_killed_coordinators_processes_exit_and_the_next_run_cleans_up() {
     let _ = wait_for(&mut child, LIMIT);
     let gone = wait_until(Duration::from_secs(20), || kids.iter().all(|&k| !alive(k)));
     assert!(gone, "islands and workers outlived their coordinator");
-    let run_dir = std::env::temp_dir().join(format!("selfplan-run-{name}"));
+    let run_dir = selfplan_coordinator::rundir::user_root()
+        .expect("the run root")
+        .join(format!("run-{name}"));
     assert!(run_dir.exists(), "a killed coordinator cannot clean up");
     // The next run starts normally and cleans the dead run's resources.
     let short = scratch("coordinator-kill-next");
