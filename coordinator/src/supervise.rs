@@ -69,6 +69,8 @@ pub struct WorkerWatch {
     /// Seconds of silence after which a running worker is hung.
     deadline: f64,
     slots: Vec<Slot>,
+    /// Whether a tick has come (the first dates every slot: time before it was start-up).
+    ticked: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,6 +96,8 @@ struct Slot {
     quick_deaths: u32,
     /// Restarted and not yet announced ready (the islands were told it is lost).
     restarted: bool,
+    /// It said it is alive (or ready) since the last tick: the tick dates it.
+    heard: bool,
 }
 
 impl WorkerWatch {
@@ -109,9 +113,11 @@ impl WorkerWatch {
                     started: 0.0,
                     quick_deaths: 0,
                     restarted: false,
+                    heard: false,
                 };
                 workers as usize
             ],
+            ticked: false,
         }
     }
 
@@ -173,18 +179,18 @@ impl WorkerWatch {
         let Some(slot) = self.slots.get_mut(w as usize) else {
             return false;
         };
-        if matches!(slot.state, SlotState::Starting(_) | SlotState::Running(_)) {
+        if matches!(slot.state, SlotState::Starting(_)) {
             slot.state = SlotState::Running(now);
         }
+        slot.heard = true;
         std::mem::take(&mut slot.restarted)
     }
 
-    /// Worker `w` said it is alive.
-    fn alive(&mut self, w: u32, now: f64) {
-        if let Some(slot) = self.slots.get_mut(w as usize)
-            && let SlotState::Running(t) = &mut slot.state
-        {
-            *t = now;
+    /// Worker `w` said it is alive; the next tick dates it (events between ticks carry the
+    /// previous tick's time).
+    fn alive(&mut self, w: u32) {
+        if let Some(slot) = self.slots.get_mut(w as usize) {
+            slot.heard = true;
         }
     }
 
@@ -192,8 +198,14 @@ impl WorkerWatch {
     /// exit restarts them).
     fn tick(&mut self, now: f64) -> Vec<Order> {
         let mut orders = Vec::new();
+        let first = !std::mem::replace(&mut self.ticked, true);
         for (w, slot) in self.slots.iter_mut().enumerate() {
             let w = u32::try_from(w).unwrap_or(u32::MAX);
+            if let SlotState::Running(t) = &mut slot.state
+                && (first || std::mem::take(&mut slot.heard))
+            {
+                *t = now;
+            }
             match slot.state {
                 SlotState::Waiting(at) if now >= at => {
                     slot.state = SlotState::Starting(now);
@@ -388,8 +400,11 @@ pub struct RunSupervisor {
     stopped_at: Option<f64>,
     /// Whether each island's process is (as far as we know) running.
     running: Vec<bool>,
-    /// When each island was last heard of, and whether it said it finished.
-    island_seen: Vec<f64>,
+    /// When each island was last heard of (dated by the tick after; `None` before the first
+    /// tick), whether since the last tick, whether ever, and whether it said it finished.
+    island_seen: Vec<Option<f64>>,
+    island_heard: Vec<bool>,
+    heard_once: Vec<bool>,
     finished: Vec<bool>,
     /// When the run last said it waits for each silent island.
     silent_noted: Vec<f64>,
@@ -430,7 +445,9 @@ impl RunSupervisor {
             stop: None,
             stopped_at: None,
             running: vec![true; islands as usize],
-            island_seen: vec![0.0; islands as usize],
+            island_seen: vec![None; islands as usize],
+            island_heard: vec![false; islands as usize],
+            heard_once: vec![false; islands as usize],
             finished: vec![false; islands as usize],
             silent_noted: vec![0.0; islands as usize],
             island_deadline: deadlines.island,
@@ -543,8 +560,10 @@ impl RunSupervisor {
     }
 
     fn heard(&mut self, island: u32) {
-        if let Some(t) = self.island_seen.get_mut(island as usize) {
-            *t = self.now;
+        let k = island as usize;
+        if k < self.island_heard.len() {
+            self.island_heard[k] = true;
+            self.heard_once[k] = true;
         }
     }
 
@@ -591,7 +610,7 @@ impl RunSupervisor {
                 Ok(())
             }
             ReportKind::WorkerAlive => {
-                self.workers.alive(r.from, self.now);
+                self.workers.alive(r.from);
                 Ok(())
             }
             ReportKind::IslandAlive => Ok(()),
@@ -712,6 +731,9 @@ impl RunSupervisor {
         let now = self.now;
         for i in 0..self.islands {
             let k = i as usize;
+            if std::mem::take(&mut self.island_heard[k]) || self.island_seen[k].is_none() {
+                self.island_seen[k] = Some(now);
+            }
             if !self.running[k] || self.finished[k] || self.tracker.is_lost(i) {
                 continue;
             }
@@ -724,17 +746,25 @@ impl RunSupervisor {
             if on_unreachable_host {
                 continue;
             }
-            let silent = now - self.island_seen[k];
+            let silent = now - self.island_seen[k].unwrap_or(now);
+            // An island never heard of is still starting: it gets the start-up time too.
+            let grace = if self.heard_once[k] {
+                0.0
+            } else {
+                WORKER_START_S
+            };
             let last = self.latest[k].map_or(0, |r| r.generation);
             match self.island_deadline {
-                Some(d) if silent > d => {
+                Some(d) if silent > d.max(grace) => {
                     orders.push(Order::Log(format!(
                         "island {i} silent for {silent:.1} s (stopped or hung) after generation {last}: given up as lost (--island-deadline {d})"
                     )));
                     orders.push(Order::KillIsland(i));
                     self.island_ended(i, "silent past --island-deadline", false, orders);
                 }
-                _ if silent > SILENT_NOTE_S && now - self.silent_noted[k] >= SILENT_NOTE_S => {
+                _ if silent > SILENT_NOTE_S.max(grace)
+                    && now - self.silent_noted[k] >= SILENT_NOTE_S =>
+                {
                     self.silent_noted[k] = now;
                     let waits = if self.deterministic {
                         "the run waits for it (its neighbours wait at their barrier)"
@@ -936,7 +966,7 @@ impl AgentSupervisor {
                 Vec::new()
             }
             AgentEvent::Report(ReportKind::WorkerAlive, r) => {
-                self.workers.alive(r.from, self.now);
+                self.workers.alive(r.from);
                 Vec::new()
             }
             AgentEvent::Report(ReportKind::Progress | ReportKind::IslandAlive, _) => Vec::new(),
@@ -1567,17 +1597,68 @@ mod tests {
                 sup.on(alive(1));
             }
         }
-        // Worker 1 last spoke at 1.0 s: at 3.5 s it is hung, worker 0 is not.
-        let orders = tick(&mut sup, 3.5);
+        // Worker 1 last spoke after the tick of 1.0 s, dated by the tick of 1.5 s: at 3.6 s it
+        // is hung, worker 0 is not.
+        assert!(!tick(&mut sup, 3.4).contains(&Order::KillWorker(1)));
+        let orders = tick(&mut sup, 3.6);
         assert!(orders.contains(&Order::KillWorker(1)), "{orders:?}");
         assert!(!orders.contains(&Order::KillWorker(0)), "{orders:?}");
-        assert!(!tick(&mut sup, 3.6).contains(&Order::KillWorker(1)), "once");
+        assert!(!tick(&mut sup, 3.7).contains(&Order::KillWorker(1)), "once");
         // Its death restarts it.
         let orders = sup.on(RunEvent::WorkerExited {
             worker: 1,
             how: KILLED,
         });
         assert!(orders.contains(&Order::RestartWorker(1)), "{orders:?}");
+    }
+
+    #[test]
+    fn a_slow_start_up_is_not_silence() {
+        // The first tick comes 30 s into the run (64 islands starting on 2 cores): the workers
+        // and islands heard of before it are not hung, nor are islands never heard of yet.
+        let deadlines = Deadlines {
+            worker: 10.0,
+            island: Some(20.0),
+        };
+        let mut sup = RunSupervisor::new(2, true, 2, rules(), true, None, deadlines);
+        sup.on(report(ReportKind::WorkerAlive, 0, 0, false));
+        let orders = tick(&mut sup, 30.0);
+        assert!(
+            !orders.iter().any(|o| matches!(
+                o,
+                Order::KillWorker(_) | Order::KillIsland(_) | Order::Log(_)
+            )),
+            "{orders:?}"
+        );
+        sup.on(report(ReportKind::WorkerAlive, 0, 0, false));
+        sup.on(report(ReportKind::WorkerAlive, 1, 0, false));
+        sup.on(report(ReportKind::IslandAlive, 0, 0, false));
+        let orders = tick(&mut sup, 45.0);
+        assert!(
+            !orders
+                .iter()
+                .any(|o| matches!(o, Order::KillWorker(_) | Order::KillIsland(_))),
+            "{orders:?}"
+        );
+        // Island 1, never heard of, gets the start-up time before it counts as silent.
+        let mut lost_at = None;
+        for t in 46..=100 {
+            for w in 0..2 {
+                sup.on(report(ReportKind::WorkerAlive, w, 0, false));
+            }
+            sup.on(report(ReportKind::IslandAlive, 0, 0, false));
+            let orders = tick(&mut sup, f64::from(t));
+            assert!(
+                !orders
+                    .iter()
+                    .any(|o| matches!(o, Order::KillWorker(_) | Order::KillIsland(0))),
+                "{orders:?}"
+            );
+            if orders.contains(&Order::KillIsland(1)) {
+                lost_at.get_or_insert(t);
+            }
+        }
+        assert_eq!(lost_at, Some(91), "30 s (first tick) + the start-up time");
     }
 
     #[test]
@@ -1625,7 +1706,8 @@ mod tests {
             }
             assert!(!orders.contains(&Order::IslandLost(0)), "{orders:?}");
         }
-        assert_eq!(lost_at, Some(6.0));
+        // Heard of before the first tick (1 s), which dates it: silent past 5 s at 7 s.
+        assert_eq!(lost_at, Some(7.0));
         assert_eq!(faults(&mut gives_up).islands_lost, vec![1]);
     }
 

@@ -157,7 +157,7 @@ fn islands_of(pid: u32) -> Vec<(u32, u32)> {
 fn workers_killed_and_stopped_at_random_change_nothing() {
     let _s = serial();
     let faults = env("SELFPLAN_CHAOS_FAULTS", 12);
-    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 300);
+    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 800);
     let dir = scratch("chaos-workers");
     let sc = scenario(&dir, fixed_walk(gens, 3));
     let sc = sc.to_str().expect("utf-8");
@@ -195,7 +195,7 @@ fn workers_killed_and_stopped_at_random_change_nothing() {
         "no worker started"
     );
     while kills + stops < faults && alive(child.id()) {
-        std::thread::sleep(Duration::from_secs_f64(rng.random_range(0.2..0.8)));
+        std::thread::sleep(Duration::from_secs_f64(rng.random_range(0.1..0.5)));
         let ws = workers(child.id());
         if ws.is_empty() {
             continue;
@@ -205,11 +205,15 @@ fn workers_killed_and_stopped_at_random_change_nothing() {
             signal(w, "-KILL");
             kills += 1;
         } else {
-            // Stopped for up to 2.5 s: past the 1 s deadline the coordinator kills it.
-            let pause = rng.random_range(0.2..2.5);
+            // Stopped for up to 2 s: past the 1 s deadline the coordinator kills it.
+            let pause = rng.random_range(0.2..2.0);
             signal(w, "-STOP");
             std::thread::sleep(Duration::from_secs_f64(pause));
-            signal(w, "-CONT");
+            // Past the deadline the coordinator has killed it: then there is nobody to wake.
+            let _ = std::process::Command::new("kill")
+                .args(["-CONT", &w.to_string()])
+                .stderr(std::process::Stdio::null())
+                .status();
             stops += 1;
             if pause > 1.0 {
                 long_stops += 1;

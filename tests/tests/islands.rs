@@ -525,16 +525,19 @@ fn deterministic_mode_gives_the_same_plan_with_one_or_two_workers_a_killed_or_a_
     let w = child_named(child.id(), "selfplan-sim-worker").expect("a worker");
     signal(w, "-STOP");
     let hung = wait_until(Duration::from_secs(60), || {
-        island_logs(&dir, 2)
-            .iter()
-            .any(|l| l.iter().any(|e| e["status"] == "hung"))
-            || !alive(child.id())
+        island_logs(&dir, 2).iter().any(|l| {
+            l.iter()
+                .any(|e| e["status"] == "hung" || e["status"] == "lost")
+        })
     });
     // Killed by the coordinator by now, most likely; if not, let it go.
     let _ = std::process::Command::new("kill")
         .args(["-CONT", &w.to_string()])
         .status();
-    assert!(hung, "no island gave up on the stopped worker");
+    assert!(
+        hung,
+        "no island gave up on the stopped worker (hung, or lost when the coordinator killed it)"
+    );
     let status = wait_for(&mut child, LIMIT).expect("the run ends");
     assert_eq!(status.code(), Some(0));
     let stopped = json(&dir.join("plan.json"));
