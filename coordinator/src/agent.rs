@@ -282,7 +282,7 @@ fn serve(
         for ev in events {
             for order in sup.on(ev) {
                 match order {
-                    Order::WorkerLost(w) => host.worker_lost(w),
+                    Order::WorkerLost(w, blame) => host.worker_lost(w, blame),
                     Order::WorkerUp(w) => host.worker_up(w),
                     Order::RestartWorker(w) => host.restart_worker(w)?,
                     Order::KillWorker(w) => host.kill(Role::Worker(w)),

@@ -257,9 +257,15 @@ impl HostProcs {
         }
     }
 
-    /// A worker died: its plans go to the others (its islands are told).
-    pub fn worker_lost(&self, w: u32) {
-        self.order_kind(ControlKind::WorkerLost, w);
+    /// A worker died: its plans go to the others (its islands are told), the plan it was on
+    /// blamed if `blame`.
+    pub fn worker_lost(&self, w: u32, blame: bool) {
+        self.order(Control::new(
+            self.layout.run_id,
+            ControlKind::WorkerLost,
+            w,
+            u64::from(blame),
+        ));
     }
 
     /// Starts worker slot `w` again; the islands may use it once it reports ready.

@@ -23,7 +23,7 @@ pub const STOP_TIMEOUT_S: f64 = 30.0;
 pub const WORKER_START_S: f64 = 60.0;
 /// A worker that dies within this many seconds of its start died quickly: its next restart
 /// waits (0.1 s, doubled for every further quick death, at most [`MAX_BACKOFF_S`]).
-pub const QUICK_DEATH_S: f64 = 10.0;
+pub const QUICK_DEATH_S: f64 = 3.0;
 pub const MAX_BACKOFF_S: f64 = 10.0;
 /// Seconds between the notes that the run waits for a silent island.
 pub const SILENT_NOTE_S: f64 = 10.0;
@@ -125,11 +125,18 @@ impl WorkerWatch {
     /// restarted while restarts last, at once or after a back-off if it died soon after its
     /// start, and never when it refused its input. Returns the orders and what to log.
     fn exited(&mut self, w: u32, how: ExitHow, now: f64) -> (Vec<Order>, String) {
-        let mut orders = vec![Order::WorkerLost(w)];
         let can_restart = self.restarts < self.max_restarts;
         let Some(slot) = self.slots.get_mut(w as usize) else {
-            return (orders, format!("an unknown sim-worker {w} ended ({how})"));
+            return (
+                vec![Order::WorkerLost(w, false)],
+                format!("an unknown sim-worker {w} ended ({how})"),
+            );
         };
+        // The plan it was on is to blame if it died of itself (a crash, an exit) or hung (we
+        // killed it); not if someone else killed it (an operator, the OOM killer): then its
+        // plans are innocent and go again without a strike.
+        let killed_by_others = how.signal == Some(9) && slot.state != SlotState::Killing;
+        let mut orders = vec![Order::WorkerLost(w, !killed_by_others)];
         if how.bad_input() {
             slot.state = SlotState::Down;
             return (
@@ -263,8 +270,9 @@ pub enum Order {
     StopNow,
     /// Every island: island `i` is gone, do not wait for its migrants.
     IslandLost(u32),
-    /// This host's islands: worker slot `w` died, resend what it held.
-    WorkerLost(u32),
+    /// This host's islands: worker slot `w` died, resend what it held; `true` if the plan it
+    /// was on is to blame (a lost attempt towards quarantine).
+    WorkerLost(u32, bool),
     /// This host's islands: worker slot `w` is ready again.
     WorkerUp(u32),
     /// Start worker slot `w` again.
@@ -300,7 +308,7 @@ impl Order {
             Order::StopAt(g) => (ControlKind::StopAt, 0, g),
             Order::StopNow => (ControlKind::StopNow, 0, 0),
             Order::IslandLost(i) => (ControlKind::IslandLost, i, 0),
-            Order::WorkerLost(w) => (ControlKind::WorkerLost, w, 0),
+            Order::WorkerLost(w, blame) => (ControlKind::WorkerLost, w, u64::from(blame)),
             Order::WorkerUp(w) => (ControlKind::WorkerUp, w, 0),
             _ => return None,
         };
@@ -1259,7 +1267,10 @@ mod tests {
             // Far apart: no back-off.
             let t = 100.0 * f64::from(k);
             let (orders, msg) = w.exited(0, KILLED, t);
-            assert_eq!(orders, vec![Order::WorkerLost(0), Order::RestartWorker(0)]);
+            assert_eq!(
+                orders,
+                vec![Order::WorkerLost(0, false), Order::RestartWorker(0)]
+            );
             assert!(msg.contains("restarting"), "{msg}");
             assert_eq!(w.restarts(), k);
             assert_eq!(w.down(), 1);
@@ -1267,7 +1278,7 @@ mod tests {
             assert!(!w.ready(0, t + 1.0), "only once");
         }
         let (orders, msg) = w.exited(0, KILLED, 1000.0);
-        assert_eq!(orders, vec![Order::WorkerLost(0)]);
+        assert_eq!(orders, vec![Order::WorkerLost(0, false)]);
         assert!(msg.contains("stays down"), "{msg}");
         assert!(w.exhausted());
     }
@@ -1280,7 +1291,7 @@ mod tests {
             worker: 0,
             how: KILLED,
         });
-        assert_eq!(orders[0], Order::WorkerLost(0));
+        assert_eq!(orders[0], Order::WorkerLost(0, false));
         assert!(tick(&mut sup, 1.0).contains(&Order::StopNow));
     }
 
@@ -1541,7 +1552,7 @@ mod tests {
         for _ in 0..5 {
             t += 0.01;
             let (orders, msg) = w.exited(0, KILLED, t);
-            assert_eq!(orders, vec![Order::WorkerLost(0)], "{msg}");
+            assert_eq!(orders, vec![Order::WorkerLost(0, false)], "{msg}");
             // Nothing before the back-off is over.
             let start = t;
             assert!(w.tick(t).is_empty());
@@ -1604,12 +1615,28 @@ mod tests {
         assert!(orders.contains(&Order::KillWorker(1)), "{orders:?}");
         assert!(!orders.contains(&Order::KillWorker(0)), "{orders:?}");
         assert!(!tick(&mut sup, 3.7).contains(&Order::KillWorker(1)), "once");
-        // Its death restarts it.
+        // Its death restarts it, and the plan it was on is blamed (it hung); a worker killed by
+        // someone else is not, one that crashed is.
         let orders = sup.on(RunEvent::WorkerExited {
             worker: 1,
             how: KILLED,
         });
         assert!(orders.contains(&Order::RestartWorker(1)), "{orders:?}");
+        assert!(orders.contains(&Order::WorkerLost(1, true)), "{orders:?}");
+        let orders = sup.on(RunEvent::WorkerExited {
+            worker: 0,
+            how: KILLED,
+        });
+        assert!(orders.contains(&Order::WorkerLost(0, false)), "{orders:?}");
+        let aborted = ExitHow {
+            code: None,
+            signal: Some(6),
+        };
+        let orders = sup.on(RunEvent::WorkerExited {
+            worker: 0,
+            how: aborted,
+        });
+        assert!(orders.contains(&Order::WorkerLost(0, true)), "{orders:?}");
     }
 
     #[test]

@@ -237,11 +237,14 @@ impl Dispatch {
         Verdict::Accepted
     }
 
-    /// Worker slot `w` died: what it held goes back to be sent again (a lost attempt each) and it
-    /// takes nothing until [`Dispatch::worker_up`]. Returns how many plans were taken back.
-    pub fn worker_lost(&mut self, w: u32) -> usize {
+    /// Worker slot `w` died: what it held goes back to be sent again and it takes nothing until
+    /// [`Dispatch::worker_up`]. With `blame` (it crashed, or hung and was killed), the plan it
+    /// was on, the first sent of those it held (a worker answers in order), has lost an attempt:
+    /// after `max_tries` such losses it is quarantined; the others are innocent. Returns how many
+    /// plans were taken back.
+    pub fn worker_lost(&mut self, w: u32, blame: bool) -> usize {
         self.set_status(w, WorkerStatus::Down);
-        self.take_back(w)
+        self.take_back(w, blame)
     }
 
     /// Worker slot `w` is ready again.
@@ -252,19 +255,30 @@ impl Dispatch {
         }
     }
 
-    fn take_back(&mut self, w: u32) -> usize {
+    fn take_back(&mut self, w: u32, blame: bool) -> usize {
+        let held = |s: &Slot| s.result.is_none() && s.at.is_some_and(|(x, _)| x == w);
+        let first = self
+            .slots
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| held(s))
+            .min_by_key(|(i, s)| (s.at.map(|(_, t)| t), *i))
+            .map(|(i, _)| i);
         let mut n = 0;
-        for s in &mut self.slots {
-            if s.result.is_none() && s.at.is_some_and(|(x, _)| x == w) {
-                s.at = None;
+        for (i, s) in self.slots.iter_mut().enumerate() {
+            if !held(s) {
+                continue;
+            }
+            s.at = None;
+            n += 1;
+            if blame && Some(i) == first {
                 s.tries += 1;
-                n += 1;
-                if s.tries >= self.max_tries {
-                    s.result = Some(quarantine_evaluation());
-                    self.quarantined += 1;
-                } else {
-                    self.retried += 1;
-                }
+            }
+            if s.tries >= self.max_tries {
+                s.result = Some(quarantine_evaluation());
+                self.quarantined += 1;
+            } else {
+                self.retried += 1;
             }
         }
         n
@@ -297,7 +311,8 @@ impl Dispatch {
         }
         for &w in &hung {
             self.mark_hung(w, now);
-            self.take_back(w);
+            // No strike: a hung worker is killed by its supervisor, whose report blames.
+            self.take_back(w, false);
         }
         hung
     }
@@ -378,7 +393,7 @@ mod tests {
                 Verdict::Accepted
             );
         }
-        assert_eq!(d.worker_lost(1), 2);
+        assert_eq!(d.worker_lost(1, true), 2);
         let again = d.assign(2 * S);
         assert_eq!(again.len(), 2);
         assert!(again.iter().all(|a| a.worker == 0 && a.attempt == 2));
@@ -437,13 +452,36 @@ mod tests {
         for round in 0..3 {
             let a = d.assign(S);
             assert_eq!(a.len(), 1, "round {round}");
-            d.worker_lost(0);
+            d.worker_lost(0, true);
             d.worker_up(0, S);
         }
         assert!(d.assign(S).is_empty());
         let r = d.take_results().expect("complete");
         assert_eq!(r[0].fitness, f64::MIN);
         assert_eq!(d.quarantined(), 1);
+    }
+
+    #[test]
+    fn only_the_plan_a_dying_worker_was_on_is_blamed() {
+        let mut d = Dispatch::new(1, 3, 10 * S);
+        d.start(1, &plans(&[5, 5, 5]));
+        // Killed by someone else five times while holding all three: nobody is blamed.
+        for _ in 0..5 {
+            assert_eq!(d.assign(S).len(), 3);
+            d.worker_lost(0, false);
+            d.worker_up(0, S);
+        }
+        assert_eq!(d.quarantined(), 0);
+        // Crashing three times: only the first plan it held is quarantined.
+        for _ in 0..3 {
+            assert!(!d.assign(S).is_empty());
+            d.worker_lost(0, true);
+            d.worker_up(0, S);
+        }
+        assert_eq!(d.quarantined(), 1);
+        let rest = d.assign(S);
+        assert_eq!(rest.len(), 2);
+        assert!(rest.iter().all(|a| a.index != 0), "{rest:?}");
     }
 
     #[test]
@@ -496,7 +534,7 @@ mod tests {
                 step += 1;
                 prop_assert!(step < 10_000);
                 if let Some((w, at)) = deaths.next() && at <= inflight.len() && w < workers {
-                    d.worker_lost(w);
+                    d.worker_lost(w, true);
                     d.worker_up(w, S);
                 }
                 if let Some(a) = inflight.pop() {

@@ -351,7 +351,7 @@ impl Proc {
                 }
                 Some(ControlKind::StopNow) => self.stop_now = true,
                 Some(ControlKind::WorkerLost) => {
-                    let n = self.dispatch.worker_lost(c.target);
+                    let n = self.dispatch.worker_lost(c.target, c.value != 0);
                     tracing::info!(
                         island = self.id,
                         worker = c.target,
