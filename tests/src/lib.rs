@@ -440,3 +440,17 @@ pub fn run_file(dir: &Path, hosts: &[HostLine], lease_ms: u64, grace_s: f64) -> 
     std::fs::write(&path, text).expect("write run file");
     path
 }
+
+/// Edits of the walk scenario (`scenario`): no goal to stop at, exactly `gens` generations of
+/// `islands` islands migrating every 5.
+pub fn fixed_walk(gens: u64, islands: u32) -> impl Fn(String) -> String {
+    move |s| {
+        s.replace(
+            "max_generations = 2000",
+            &format!("max_generations = {gens}"),
+        )
+        .replace("stop_on_goal = true", "stop_on_goal = false")
+        .replace("count = 4", &format!("count = {islands}"))
+        .replace("interval = 20", "interval = 5")
+    }
+}

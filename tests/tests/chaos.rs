@@ -11,8 +11,8 @@
 use rand::{Rng as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 use selfplan_e2e::{
-    alive, binary, children, read_jsonl, run, scenario, scratch, serial, signal, start, wait_for,
-    wait_until,
+    alive, binary, children, fixed_walk, read_jsonl, run, scenario, scratch, serial, signal, start,
+    wait_for, wait_until,
 };
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -26,20 +26,6 @@ fn env(name: &str, default: u64) -> u64 {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
-}
-
-/// The walk with no goal to stop at: exactly `gens` generations of `islands` islands,
-/// migrating every 5.
-fn fixed_walk(gens: u64, islands: u32) -> impl Fn(String) -> String {
-    move |s| {
-        s.replace(
-            "max_generations = 2000",
-            &format!("max_generations = {gens}"),
-        )
-        .replace("stop_on_goal = true", "stop_on_goal = false")
-        .replace("count = 4", &format!("count = {islands}"))
-        .replace("interval = 20", "interval = 5")
-    }
 }
 
 fn json(path: &Path) -> Value {

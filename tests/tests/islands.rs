@@ -5,8 +5,8 @@
 //! directories; every wait is bounded.
 
 use selfplan_e2e::{
-    Scratch, alive, binary, children, ipc_files, read_jsonl, run, scenario, scratch, serial,
-    signal, start, wait_for, wait_until,
+    Scratch, alive, binary, children, fixed_walk, ipc_files, read_jsonl, run, scenario, scratch,
+    serial, signal, start, wait_for, wait_until,
 };
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
@@ -17,20 +17,6 @@ const LIMIT: Duration = Duration::from_secs(300);
 
 fn run_name(test: &str) -> String {
     format!("t{}-{test}", std::process::id())
-}
-
-/// The walk with no goal to stop at: exactly `gens` generations of `islands` islands migrating
-/// every 5.
-fn fixed_walk(gens: u64, islands: u32) -> impl Fn(String) -> String {
-    move |s| {
-        s.replace(
-            "max_generations = 2000",
-            &format!("max_generations = {gens}"),
-        )
-        .replace("stop_on_goal = true", "stop_on_goal = false")
-        .replace("count = 4", &format!("count = {islands}"))
-        .replace("interval = 20", "interval = 5")
-    }
 }
 
 /// The walk cut to 6 in, with `islands` islands: reached in a few seconds.
