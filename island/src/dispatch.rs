@@ -46,7 +46,11 @@ struct Slot {
     attempt: u32,
     /// Attempts lost with a dead or hung worker.
     tries: u32,
+    /// Where and when it was last sent.
     at: Option<(u32, Duration)>,
+    /// The order of its last send among all sends of this island: a worker answers its queue
+    /// in that order, which is not the slot order (longest plans go first).
+    sent: u64,
     result: Option<Evaluation>,
 }
 
@@ -69,6 +73,8 @@ pub struct Dispatch {
     retried: u64,
     quarantined: u64,
     late: u64,
+    /// Sends made so far (the next send's order).
+    sends: u64,
 }
 
 /// The evaluation a quarantined plan gets: the worst finite fitness, nothing executed.
@@ -102,6 +108,7 @@ impl Dispatch {
             retried: 0,
             quarantined: 0,
             late: 0,
+            sends: 0,
         }
     }
 
@@ -115,6 +122,7 @@ impl Dispatch {
                 attempt: 0,
                 tries: 0,
                 at: None,
+                sent: 0,
                 result: None,
             })
             .collect();
@@ -157,6 +165,8 @@ impl Dispatch {
             let slot = &mut self.slots[i];
             slot.attempt += 1;
             slot.at = Some((w as u32, now));
+            slot.sent = self.sends;
+            self.sends += 1;
             if let Some(l) = load[w].as_mut() {
                 *l += slot.cost;
             }
@@ -262,7 +272,7 @@ impl Dispatch {
             .iter()
             .enumerate()
             .filter(|(_, s)| held(s))
-            .min_by_key(|(i, s)| (s.at.map(|(_, t)| t), *i))
+            .min_by_key(|(_, s)| s.sent)
             .map(|(i, _)| i);
         let mut n = 0;
         for (i, s) in self.slots.iter_mut().enumerate() {
@@ -482,6 +492,29 @@ mod tests {
         let rest = d.assign(S);
         assert_eq!(rest.len(), 2);
         assert!(rest.iter().all(|a| a.index != 0), "{rest:?}");
+    }
+
+    #[test]
+    fn the_blamed_plan_is_the_first_sent_not_the_first_slot() {
+        // Longest plans are sent first: slot 2 goes first, and a worker that answers slot 2
+        // and then dies was on the next one sent (slot 1), not on slot 0.
+        let mut d = Dispatch::new(1, 1, 10 * S);
+        d.start(1, &plans(&[1, 4, 9]));
+        let a = d.assign(S);
+        assert_eq!(a.iter().map(|a| a.index).collect::<Vec<_>>(), [2, 1, 0]);
+        assert_eq!(
+            d.accept(1, 2, a[0].attempt, 0, eval(1.0), S),
+            Verdict::Accepted
+        );
+        assert_eq!(d.worker_lost(0, true), 2);
+        assert_eq!(d.quarantined(), 1);
+        d.worker_up(0, S);
+        let again = d.assign(S);
+        assert_eq!(
+            again.iter().map(|a| a.index).collect::<Vec<_>>(),
+            [0],
+            "slot 1 was the one it was on; slot 0 is innocent"
+        );
     }
 
     #[test]

@@ -351,6 +351,10 @@ impl Proc {
                 }
                 Some(ControlKind::StopNow) => self.stop_now = true,
                 Some(ControlKind::WorkerLost) => {
+                    // What the worker answered before it died is in the results queue (it was
+                    // published before the coordinator saw the death): take it first, so only
+                    // plans it never answered go back, and the first of those is the one it was on.
+                    self.drain_results()?;
                     let n = self.dispatch.worker_lost(c.target, c.value != 0);
                     tracing::info!(
                         island = self.id,
