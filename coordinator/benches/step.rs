@@ -1,11 +1,12 @@
 //! Benchmark of issue 2: the 5 in step over seeds 1..=N (env `BENCH_SEEDS`, default 10) within
 //! the paper's budget, and the simulator's throughput in modules per second on one core.
-//! Run: `cargo bench -p selfplan-coordinator --bench step`. Prints Markdown for BENCHMARKS.md.
+//! Run: `cargo bench -p selfplan-coordinator --bench step` (`BENCH_FULL=1`: no incremental
+//! evaluation). Prints Markdown for BENCHMARKS.md.
 
 use selfplan_coordinator::{Scenario, ThreadedEvaluator, apply_filters};
 use selfplan_island::{BatchEvaluator, Control, SearchSpec, run_search};
 use selfplan_proto::Inventory;
-use selfplan_sim::Simulator;
+use selfplan_sim::{IncrementalSpec, Simulator};
 use std::path::Path;
 use std::time::Instant;
 
@@ -49,6 +50,11 @@ fn main() {
         }
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // BENCH_FULL=1: every plan simulated from the start (`--full-simulation`).
+    let incremental = IncrementalSpec {
+        enabled: std::env::var("BENCH_FULL").is_err(),
+        ..IncrementalSpec::default()
+    };
     println!(
         "| seed | reached | evaluations | generations | wall s | plan executed | approach | climb |"
     );
@@ -72,7 +78,7 @@ fn main() {
             genes: report.reduced.ids(),
         };
         let t0 = Instant::now();
-        let mut ev = ThreadedEvaluator::new(&sim, threads);
+        let mut ev = ThreadedEvaluator::new(&sim, threads, incremental);
         let Ok(r) = run_search(&spec, &mut ev, &mut |_| Control::Continue) else {
             eprintln!("bench: bad GA settings");
             std::process::exit(2);
@@ -119,7 +125,12 @@ fn main() {
         .iter()
         .flat_map(|i| i.members().iter().map(|m| m.plan.clone()))
         .collect();
-    let mut ev = ThreadedEvaluator::new(&sim, 1);
+    // Every plan from the start: the simulator's own speed.
+    let full = IncrementalSpec {
+        enabled: false,
+        ..IncrementalSpec::default()
+    };
+    let mut ev = ThreadedEvaluator::new(&sim, 1, full);
     let t0 = Instant::now();
     let mut rounds = 0;
     while t0.elapsed().as_secs_f64() < 3.0 && !plans.is_empty() {

@@ -18,7 +18,7 @@ use selfplan_proto::services::{self as ipc, IpcError, PlanSubscriber, ReportSubs
 use selfplan_proto::wire::envelope::Body;
 use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
 use selfplan_proto::{Layout, MessageKind, ModuleId, PlanRules, Wake, check_plan};
-use selfplan_sim::{Simulator, WorkerSpec};
+use selfplan_sim::{Evaluator, IncrementalSpec, Simulator, WorkerSpec};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -36,6 +36,8 @@ pub struct ClusterOptions {
     /// An island silent this long is given up as lost; `None` waits for it (and says so).
     pub island_deadline: Option<Duration>,
     pub crash_modulo: Option<u64>,
+    /// How sim-workers evaluate.
+    pub incremental: selfplan_sim::IncrementalSpec,
     /// Across the hosts of this run file (this host is its first).
     pub cluster: Option<RunFile>,
 }
@@ -195,6 +197,13 @@ pub fn run_cluster(
         parent: 0,
     };
     let rules = island_spec.plan_rules();
+    // Best plans are simulated again here: from kept states of earlier bests (their own store,
+    // a quarter of a worker's), unless every plan is to be simulated from the start.
+    let verifier = Evaluator::new(IncrementalSpec {
+        bound: opts.incremental.bound / 4,
+        check: false,
+        ..opts.incremental
+    });
     let worker_spec = WorkerSpec {
         layout: layout.clone(),
         rules: rules.clone(),
@@ -203,6 +212,7 @@ pub fn run_cluster(
         steps: sc.steps.clone(),
         macros: sc.macros.clone(),
         crash_modulo: opts.crash_modulo,
+        incremental: opts.incremental,
         parent: 0,
     };
     let host = HostProcs::new(
@@ -260,7 +270,7 @@ pub fn run_cluster(
             .into_iter()
             .map(|(kind, r)| RunEvent::Report(kind, r))
             .collect();
-        events.extend(drain_bests(&mut c.bests, &rules, sim)?);
+        events.extend(drain_bests(&mut c.bests, &rules, sim, &verifier)?);
         for (role, how) in c.host.reap() {
             events.push(match role {
                 Role::Worker(worker) => RunEvent::WorkerExited { worker, how },
@@ -319,7 +329,7 @@ pub fn run_cluster(
     c.stop_all();
     view.finish();
     // Whatever arrived before the processes exited.
-    for ev in drain_bests(&mut c.bests, &rules, sim)? {
+    for ev in drain_bests(&mut c.bests, &rules, sim, &verifier)? {
         sup.on(ev);
     }
     let network = c.remote.as_ref().map(|r| NetFaults {
@@ -390,6 +400,7 @@ fn drain_bests(
     bests: &mut PlanSubscriber,
     rules: &PlanRules,
     sim: &Simulator,
+    verifier: &Evaluator,
 ) -> Result<Vec<RunEvent>, RunError> {
     let mut out = Vec::new();
     while let Some(s) = bests.receive().map_err(IpcError::port("best receive"))? {
@@ -406,7 +417,8 @@ fn drain_bests(
         }
         let plan: Vec<ModuleId> = genes.into_iter().map(ModuleId).collect();
         let claimed = h.evaluation();
-        let eval = sim.evaluate(&plan);
+        // Through the coordinator's own store: an island's successive bests share prefixes.
+        let eval = verifier.evaluate(sim, &plan).0.evaluation;
         if eval.fitness.to_bits() != claimed.fitness.to_bits()
             || eval.executed != claimed.executed
             || eval.reached != claimed.reached

@@ -1,42 +1,64 @@
 //! In-process batch evaluation on a few threads: the batch is cut into contiguous chunks, each
 //! thread simulates one, and results are put back in plan order, so the outcome does not depend
-//! on the number of threads.
+//! on the number of threads. The threads share one state store (incremental evaluation), so a
+//! child resumes from its parent's states whichever thread simulated the parent.
 
+use crate::planfile::IncrementalFigures;
 use selfplan_island::BatchEvaluator;
 use selfplan_proto::{Evaluation, Plan};
-use selfplan_sim::Simulator;
+use selfplan_sim::{Evaluator, IncrementalSpec, Simulator};
 
-/// Evaluates batches with `threads` threads sharing one simulator.
+/// Evaluates batches with `threads` threads sharing one simulator and one state store.
 #[derive(Debug)]
 pub struct ThreadedEvaluator<'a> {
     sim: &'a Simulator,
     threads: usize,
-    /// Modules simulated (executed plus the one that stopped each plan).
+    spec: IncrementalSpec,
+    evaluator: Evaluator,
+    /// Modules simulated (executed plus the one that stopped each plan), as if from the start.
     pub modules: u64,
+    /// Resumed results that differed from a simulation from the start (`check` only).
+    pub mismatches: Vec<selfplan_sim::Mismatch>,
 }
 
 impl<'a> ThreadedEvaluator<'a> {
     /// An evaluator on `threads` threads (at least one).
-    pub fn new(sim: &'a Simulator, threads: usize) -> Self {
+    pub fn new(sim: &'a Simulator, threads: usize, spec: IncrementalSpec) -> Self {
         ThreadedEvaluator {
             sim,
             threads: threads.max(1),
+            spec,
+            evaluator: Evaluator::new(spec),
             modules: 0,
+            mismatches: Vec::new(),
+        }
+    }
+
+    /// What incremental evaluation did so far.
+    pub fn figures(&self) -> IncrementalFigures {
+        let (st, _) = self.evaluator.stats();
+        IncrementalFigures {
+            enabled: self.spec.enabled,
+            modules_applied: st.modules_applied,
+            plans_resumed: st.resumed,
+            store_bytes_max: st.bytes,
+            store_bound: if self.spec.enabled { st.bound } else { 0 },
         }
     }
 }
 
 impl BatchEvaluator for ThreadedEvaluator<'_> {
     fn evaluate_batch(&mut self, plans: &[Plan]) -> Vec<Evaluation> {
-        let sim = self.sim;
+        let (sim, ev) = (self.sim, &self.evaluator);
         let chunk = plans.len().div_ceil(self.threads).max(1);
-        let results: Vec<Evaluation> = if self.threads == 1 || plans.len() < 2 {
-            plans.iter().map(|p| sim.evaluate(p)).collect()
+        let one = |p: &Plan| ev.evaluate(sim, p);
+        let results: Vec<_> = if self.threads == 1 || plans.len() < 2 {
+            plans.iter().map(one).collect()
         } else {
             std::thread::scope(|s| {
                 let handles: Vec<_> = plans
                     .chunks(chunk)
-                    .map(|c| s.spawn(move || c.iter().map(|p| sim.evaluate(p)).collect::<Vec<_>>()))
+                    .map(|c| s.spawn(move || c.iter().map(one).collect::<Vec<_>>()))
                     .collect();
                 handles
                     .into_iter()
@@ -49,10 +71,12 @@ impl BatchEvaluator for ThreadedEvaluator<'_> {
                     .collect()
             })
         };
-        self.modules += results
-            .iter()
-            .map(Evaluation::modules_simulated)
-            .sum::<u64>();
-        results
+        let mut out = Vec::with_capacity(results.len());
+        for (kept, mismatch) in results {
+            self.modules += kept.evaluation.modules_simulated();
+            self.mismatches.extend(mismatch);
+            out.push(kept.evaluation);
+        }
+        out
     }
 }

@@ -19,6 +19,8 @@ pub const MAX_INTERVAL: u64 = 1_000_000;
 pub const MAX_DEADLINE_S: f64 = 86_400.0;
 /// Lost attempts before a plan is quarantined (`--max-tries`).
 pub const MAX_TRIES: u32 = 1000;
+/// Memory for kept states per sim-worker (`--state-memory`), MiB.
+pub const MAX_STATE_MIB: u64 = 65_536;
 
 /// What a run asks of one host.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

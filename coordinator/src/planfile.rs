@@ -45,6 +45,25 @@ pub struct PlanFile {
     pub best_island: Option<u32>,
     /// Faults met and migration counts (island processes only).
     pub faults: Option<Faults>,
+    /// What incremental evaluation saved.
+    pub incremental: IncrementalFigures,
+}
+
+/// What incremental evaluation did in a run (see ARCHITECTURE.md, "Incremental evaluation").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct IncrementalFigures {
+    /// Whether plans resumed from kept states (`false` with `--full-simulation`).
+    pub enabled: bool,
+    /// Modules the simulator applied (a macro counts its constituents); `modules_simulated`
+    /// counts every plan's modules as if simulated from the start. Depends on which worker got
+    /// which plan, so unlike `modules_simulated` it may differ between runs of a seed.
+    pub modules_applied: u64,
+    /// Plans that resumed from a kept state.
+    pub plans_resumed: u64,
+    /// The most bytes one process's state store held (as last reported).
+    pub store_bytes_max: u64,
+    /// The bound of one process's store, bytes.
+    pub store_bound: u64,
 }
 
 /// Counters of a run of island processes, summed over islands.

@@ -9,7 +9,7 @@ use crate::{RunFile, Scenario, ThreadedEvaluator, apply_filters};
 use selfplan_island::{Control, GaError, Member, Progress, SearchSpec, StopReason, run_search};
 use selfplan_proto::wire::Report;
 use selfplan_proto::{Exit, Inventory, ModuleId};
-use selfplan_sim::{SimError, Simulator};
+use selfplan_sim::{IncrementalSpec, SimError, Simulator};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -65,6 +65,17 @@ pub struct SearchFlags {
     /// Lost attempts after which a plan is quarantined with the worst fitness.
     #[arg(long, default_value_t = 3)]
     pub max_tries: u32,
+    /// Simulate every plan from the start: no resuming from the states of a parent's prefix
+    /// (incremental evaluation, the default). The same plans, slower; for comparison.
+    #[arg(long)]
+    pub full_simulation: bool,
+    /// Check every resumed result against a simulation from the start (a debugging aid, as slow
+    /// as --full-simulation); a mismatch is logged as an error and the full result used.
+    #[arg(long)]
+    pub check_incremental: bool,
+    /// Memory for kept states per sim-worker (and in-process evaluator), MiB.
+    #[arg(long, value_name = "MIB", default_value_t = 64)]
+    pub state_memory: u64,
     /// Fault injection for tests: sim-workers abort on plans whose hash is a multiple of N.
     #[arg(long, hide = true)]
     pub fault_crash_modulo: Option<u64>,
@@ -133,6 +144,9 @@ impl Default for SearchFlags {
             island_deadline: None,
             max_tries: 3,
             fault_crash_modulo: None,
+            full_simulation: false,
+            check_incremental: false,
+            state_memory: 64,
             quiet: false,
             cluster: None,
         }
@@ -140,6 +154,16 @@ impl Default for SearchFlags {
 }
 
 impl SearchFlags {
+    /// How processes evaluate, as the flags say.
+    pub fn incremental(&self) -> IncrementalSpec {
+        IncrementalSpec {
+            enabled: !self.full_simulation,
+            bound: usize::try_from(self.state_memory.saturating_mul(1 << 20)).unwrap_or(usize::MAX),
+            check: self.check_incremental,
+            ..IncrementalSpec::default()
+        }
+    }
+
     /// Checks every flag against its range (crate::limits), before anything starts.
     pub fn check(&self, population: usize) -> Result<(), SearchError> {
         use crate::limits::*;
@@ -171,6 +195,7 @@ impl SearchFlags {
             range("migration-interval", n, 1, MAX_INTERVAL)?;
         }
         range("max-tries", self.max_tries.into(), 1, MAX_TRIES.into())?;
+        range("state-memory", self.state_memory, 1, MAX_STATE_MIB)?;
         if let Some(m) = self.fault_crash_modulo {
             range("fault-crash-modulo", m, 1, u64::MAX)?;
         }
@@ -269,6 +294,7 @@ pub struct Outcome {
     pub workers: u32,
     pub run: Option<String>,
     pub faults: Option<crate::Faults>,
+    pub incremental: crate::planfile::IncrementalFigures,
 }
 
 /// Runs one search on `p` with `seed` as `flags` say: island processes, or in process.
@@ -344,7 +370,8 @@ pub fn search(
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     if flags.in_process {
         let threads = flags.threads.unwrap_or(cores);
-        return search_in_process(&spec, &p.sim, threads, interrupted, started, view);
+        let inc = flags.incremental();
+        return search_in_process(&spec, &p.sim, inc, threads, interrupted, started, view);
     }
     let workers = flags.workers.unwrap_or(
         u32::try_from(cores)
@@ -374,21 +401,28 @@ pub fn search(
         max_tries: flags.max_tries,
         island_deadline: flags.island_deadline.map(Duration::from_secs_f64),
         crash_modulo: flags.fault_crash_modulo,
+        incremental: flags.incremental(),
         cluster,
     };
-    Ok(run_cluster(sc, &p.sim, &spec, &opts, interrupted, view)?)
+    let mut outcome = run_cluster(sc, &p.sim, &spec, &opts, interrupted, view)?;
+    outcome.incremental.enabled = opts.incremental.enabled;
+    if opts.incremental.enabled {
+        outcome.incremental.store_bound = opts.incremental.bound as u64;
+    }
+    Ok(outcome)
 }
 
 /// Every island in this process, batches evaluated on `threads` threads.
 fn search_in_process(
     spec: &SearchSpec,
     sim: &Simulator,
+    incremental: IncrementalSpec,
     threads: usize,
     interrupted: &Arc<AtomicBool>,
     started: Instant,
     view: &mut dyn RunView,
 ) -> Result<Outcome, SearchError> {
-    let mut evaluator = ThreadedEvaluator::new(sim, threads);
+    let mut evaluator = ThreadedEvaluator::new(sim, threads, incremental);
     let wall = spec.stop.max_wall_seconds;
     let mut history = Vec::new();
     let mut first_success = None;
@@ -432,6 +466,7 @@ fn search_in_process(
         workers: 0,
         run: None,
         faults: None,
+        incremental: evaluator.figures(),
     })
 }
 

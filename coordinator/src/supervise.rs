@@ -404,6 +404,8 @@ pub struct RunSupervisor {
     local_islands: bool,
     hosts: Option<Hosts>,
     latest: Vec<Option<Report>>,
+    /// The most bytes a worker said its state store held.
+    store_bytes_max: u64,
     stop: Option<(Option<u64>, StopReason)>,
     stopped_at: Option<f64>,
     /// Whether each island's process is (as far as we know) running.
@@ -450,6 +452,7 @@ impl RunSupervisor {
             local_islands,
             hosts,
             latest: vec![None; islands as usize],
+            store_bytes_max: 0,
             stop: None,
             stopped_at: None,
             running: vec![true; islands as usize],
@@ -619,6 +622,7 @@ impl RunSupervisor {
             }
             ReportKind::WorkerAlive => {
                 self.workers.alive(r.from);
+                self.store_bytes_max = self.store_bytes_max.max(r.store_bytes);
                 Ok(())
             }
             ReportKind::IslandAlive => Ok(()),
@@ -859,6 +863,13 @@ impl RunSupervisor {
             simulations,
             modules: t.modules_at(at),
             faults: Some(faults),
+            incremental: crate::planfile::IncrementalFigures {
+                enabled: false,
+                modules_applied: self.latest.iter().flatten().map(|r| r.applied).sum(),
+                plans_resumed: self.latest.iter().flatten().map(|r| r.resumed).sum(),
+                store_bytes_max: self.store_bytes_max,
+                store_bound: 0,
+            },
         }
     }
 }

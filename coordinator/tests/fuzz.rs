@@ -588,6 +588,7 @@ fn fuzz_spec_files() {
         steps: p.sc.steps.clone(),
         macros: Vec::new(),
         crash_modulo: None,
+        incremental: selfplan_sim::IncrementalSpec::default(),
         parent: 1,
     };
     let island = IslandSpec {

@@ -8,7 +8,7 @@ use selfplan_island::{
     BatchEvaluator, Control, MigrationPolicy, SearchSpec, StopRules, run_search,
 };
 use selfplan_proto::Inventory;
-use selfplan_sim::{RobotModel, Simulator};
+use selfplan_sim::{IncrementalSpec, RobotModel, Simulator};
 use std::path::{Path, PathBuf};
 
 fn root() -> PathBuf {
@@ -230,28 +230,52 @@ fn small_search(sc: &Scenario) -> SearchSpec {
 }
 
 #[test]
-fn results_do_not_depend_on_the_number_of_threads_and_known_results_are_exact() {
+fn results_do_not_depend_on_threads_or_incremental_evaluation_and_known_results_are_exact() {
     let sc = Scenario::load(&root().join("scenarios/walk-24in.toml")).expect("loads");
     let sim =
         Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &Inventory::paper()).expect("sim");
     let spec = small_search(&sc);
-    let one = run_search(&spec, &mut ThreadedEvaluator::new(&sim, 1), &mut |_| {
-        Control::Continue
-    })
-    .expect("runs");
-    let two = run_search(&spec, &mut ThreadedEvaluator::new(&sim, 2), &mut |_| {
-        Control::Continue
-    })
-    .expect("runs");
-    let (a, b) = (one.best.expect("best"), two.best.expect("best"));
+    let full = IncrementalSpec {
+        enabled: false,
+        ..IncrementalSpec::default()
+    };
+    let checked = IncrementalSpec {
+        check: true,
+        ..IncrementalSpec::default()
+    };
+    let mut e1 = ThreadedEvaluator::new(&sim, 1, checked);
+    let one = run_search(&spec, &mut e1, &mut |_| Control::Continue).expect("runs");
+    let mut e2 = ThreadedEvaluator::new(&sim, 2, IncrementalSpec::default());
+    let two = run_search(&spec, &mut e2, &mut |_| Control::Continue).expect("runs");
+    let mut e3 = ThreadedEvaluator::new(&sim, 2, full);
+    let three = run_search(&spec, &mut e3, &mut |_| Control::Continue).expect("runs");
+    assert!(e1.mismatches.is_empty(), "{:?}", e1.mismatches.first());
+    let (a, b, c) = (
+        one.best.expect("best"),
+        two.best.expect("best"),
+        three.best.expect("best"),
+    );
     assert_eq!(a.plan, b.plan);
+    assert_eq!(a.plan, c.plan);
     assert_eq!(a.eval.fitness.to_bits(), b.eval.fitness.to_bits());
+    assert_eq!(a.eval.fitness.to_bits(), c.eval.fitness.to_bits());
+    assert_eq!(
+        (one.evaluations, e1.modules),
+        (three.evaluations, e3.modules)
+    );
+    // Incremental evaluation applied fewer modules than simulating from the start.
+    let (inc, fig) = (e2.figures(), e3.figures());
+    assert!(inc.plans_resumed > 0, "{inc:?}");
+    assert!(
+        inc.modules_applied < fig.modules_applied,
+        "{inc:?} against {fig:?}"
+    );
     assert!(
         one.simulations < one.evaluations,
         "some results are known from parents"
     );
     // Every member's evaluation, simulated or known from a parent, is what the simulator says.
-    let mut ev = ThreadedEvaluator::new(&sim, 2);
+    let mut ev = ThreadedEvaluator::new(&sim, 2, full);
     for island in &one.islands {
         let plans: Vec<_> = island.members().iter().map(|m| m.plan.clone()).collect();
         let fresh = ev.evaluate_batch(&plans);

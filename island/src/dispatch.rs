@@ -51,6 +51,8 @@ struct Slot {
     /// The order of its last send among all sends of this island: a worker answers its queue
     /// in that order, which is not the slot order (longest plans go first).
     sent: u64,
+    /// The worker it should go to, if it can (see [`Dispatch::prefer`]).
+    prefer: Option<u32>,
     result: Option<Evaluation>,
 }
 
@@ -123,6 +125,7 @@ impl Dispatch {
                 tries: 0,
                 at: None,
                 sent: 0,
+                prefer: None,
                 result: None,
             })
             .collect();
@@ -132,8 +135,18 @@ impl Dispatch {
         self.generation
     }
 
+    /// Prefers worker `prefer[i]` for plan `i` of the batch (the worker that holds its parent's
+    /// states, so it resumes from them): taken when that worker's outstanding cost is within
+    /// one plan's cost of the least loaded.
+    pub fn prefer(&mut self, prefer: &[Option<u32>]) {
+        for (s, p) in self.slots.iter_mut().zip(prefer) {
+            s.prefer = *p;
+        }
+    }
+
     /// Sends to make now: every plan without a result or a worker goes to the ready worker with
-    /// the least outstanding cost (longest plans first, ties to the lowest slot).
+    /// the least outstanding cost, or to its preferred worker within one plan's cost of that
+    /// (longest plans first, ties to the lowest slot).
     pub fn assign(&mut self, now: Duration) -> Vec<Assignment> {
         let mut load: Vec<Option<u64>> = self
             .workers
@@ -151,15 +164,28 @@ impl Dispatch {
             .filter(|&i| self.slots[i].at.is_none() && self.slots[i].result.is_none())
             .collect();
         todo.sort_by(|&a, &b| self.slots[b].cost.cmp(&self.slots[a].cost).then(a.cmp(&b)));
+        let slack = todo.first().map_or(0, |&i| self.slots[i].cost);
         let mut out = Vec::with_capacity(todo.len());
         for i in todo {
-            let Some((w, _)) = load
+            let Some((least, least_load)) = load
                 .iter()
                 .enumerate()
                 .filter_map(|(w, l)| l.map(|l| (w, l)))
                 .min_by_key(|&(w, l)| (l, w))
             else {
                 break;
+            };
+            let w = match self.slots[i].prefer.map(|p| p as usize) {
+                Some(p)
+                    if load
+                        .get(p)
+                        .copied()
+                        .flatten()
+                        .is_some_and(|l| l <= least_load + slack) =>
+                {
+                    p
+                }
+                _ => least,
             };
             let busy = self.has_outstanding_except(w, i);
             let slot = &mut self.slots[i];
@@ -515,6 +541,22 @@ mod tests {
             [0],
             "slot 1 was the one it was on; slot 0 is innocent"
         );
+    }
+
+    #[test]
+    fn plans_go_to_their_preferred_worker_while_the_load_stays_even() {
+        let mut d = Dispatch::new(2, 3, 10 * S);
+        d.start(1, &plans(&[5, 5, 5, 5]));
+        d.prefer(&[Some(1), Some(1), Some(0), None]);
+        let a = d.assign(S);
+        let to: Vec<u32> = a.iter().map(|a| a.worker).collect();
+        assert_eq!(to, [1, 1, 0, 0], "{a:?}");
+        // Everything prefers worker 1: it gets one plan more at most.
+        let mut d = Dispatch::new(2, 3, 10 * S);
+        d.start(1, &plans(&[5; 6]));
+        d.prefer(&[Some(1); 6]);
+        let on1 = d.assign(S).iter().filter(|a| a.worker == 1).count();
+        assert_eq!(on1, 4);
     }
 
     #[test]

@@ -21,6 +21,8 @@ pub struct Member {
 struct Pending {
     plan: Plan,
     known: Option<Evaluation>,
+    /// The member whose first genes it keeps (the states of those are where it may resume).
+    head: Option<usize>,
 }
 
 /// A recorded improvement of the island's best plan.
@@ -78,6 +80,7 @@ impl Island {
                     &mut init,
                 ),
                 known: None,
+                head: None,
             })
             .collect();
         Ok(Island {
@@ -157,6 +160,16 @@ impl Island {
             .iter()
             .filter(|p| p.known.is_none())
             .map(|p| p.plan.clone())
+            .collect()
+    }
+
+    /// For each plan of [`Island::batch`] (same order), the current member whose first genes it
+    /// keeps: a worker that simulated that member can resume the plan from its states.
+    pub fn batch_heads(&self) -> Vec<Option<&Plan>> {
+        self.pending
+            .iter()
+            .filter(|p| p.known.is_none())
+            .map(|p| p.head.and_then(|i| self.members.get(i)).map(|m| &m.plan))
             .collect()
     }
 
@@ -257,10 +270,12 @@ impl Island {
                 ([pa.plan.clone(), pb.plan.clone()], None)
             };
             let heads = [
-                (pa, cuts.map_or(pa.plan.len(), |c| c.0)),
-                (pb, cuts.map_or(pb.plan.len(), |c| c.1)),
+                (a, pa, cuts.map_or(pa.plan.len(), |c| c.0)),
+                (b, pb, cuts.map_or(pb.plan.len(), |c| c.1)),
             ];
-            for ((mut plan, (head, cut)), active) in children.into_iter().zip(heads).zip([ra, rb]) {
+            for ((mut plan, (at, head, cut)), active) in
+                children.into_iter().zip(heads).zip([ra, rb])
+            {
                 if pending.len() >= want {
                     break;
                 }
@@ -296,7 +311,11 @@ impl Island {
                 ];
                 kept = sites.into_iter().flatten().fold(kept, usize::min);
                 let known = inherited(head, kept);
-                pending.push(Pending { plan, known });
+                pending.push(Pending {
+                    plan,
+                    known,
+                    head: (kept > 0).then_some(at),
+                });
             }
         }
         self.pending = pending;
@@ -317,6 +336,7 @@ impl Island {
                     &mut self.init,
                 ),
                 known: None,
+                head: None,
             })
             .collect();
         self.lineage_best = f64::NEG_INFINITY;

@@ -115,13 +115,21 @@ struct Proc {
     lost_islands: Vec<u32>,
     /// Modules simulated for this island's accepted results.
     modules: u64,
+    /// Of those, the modules the workers applied (the rest resumed from kept states), and the
+    /// plans that resumed.
+    applied: u64,
+    resumed: u64,
+    /// Which worker simulated each current member (by plan hash): its children go there.
+    simulated_by: std::collections::HashMap<u64, u32>,
     /// The plans of the batch being evaluated (index = position in the dispatch).
     batch: Vec<selfplan_proto::Plan>,
     /// Migrants not yet delivered (their island not subscribed yet, or its buffer full).
     outgoing: std::collections::VecDeque<(PlanHeader, Vec<u16>)>,
     waiting_logged: bool,
-    /// Simulates received migrants again.
+    /// Simulates received migrants again (through its own store: migrants of a sender share
+    /// prefixes).
     sim: selfplan_sim::Simulator,
+    verifier: selfplan_sim::Evaluator,
     /// When this island last reported to the coordinator.
     reported: Instant,
 }
@@ -203,9 +211,17 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
         lost_islands: Vec::new(),
         batch: Vec::new(),
         modules: 0,
+        applied: 0,
+        resumed: 0,
+        simulated_by: std::collections::HashMap::new(),
         outgoing: std::collections::VecDeque::new(),
         waiting_logged: false,
         sim,
+        verifier: selfplan_sim::Evaluator::new(selfplan_sim::IncrementalSpec {
+            bound: check.incremental.bound / 4,
+            check: false,
+            ..check.incremental
+        }),
         reported: Instant::now(),
     };
     let parent = p.spec.parent;
@@ -405,6 +421,11 @@ impl Proc {
                     .accept(r.generation, r.index, r.attempt, r.worker, eval, now);
             if verdict == Verdict::Accepted {
                 self.modules += cost;
+                self.applied += u64::from(r.applied);
+                self.resumed += u64::from(r.resumed_at > 0);
+                if let Some(plan) = self.batch.get(r.index as usize) {
+                    self.simulated_by.insert(hash_of(plan), r.worker);
+                }
             } else {
                 tracing::debug!(
                     island = self.id,
@@ -427,10 +448,12 @@ impl Proc {
             let header = *sample.user_header();
             let genes: Vec<u16> = sample.payload().to_vec();
             drop(sample);
-            let sim = &self.sim;
+            let (sim, verifier) = (&self.sim, &self.verifier);
             match self
                 .arrivals
-                .offer(&header, &genes, &mut |plan| sim.evaluate(plan))
+                .offer(&header, &genes, &mut |plan| {
+                    verifier.evaluate(sim, plan).0.evaluation
+                })
             {
                 Ok(()) => {
                     if self.log.is_some() {
@@ -649,9 +672,23 @@ impl Proc {
             self.finish()?;
             return Ok(());
         }
+        let members: std::collections::HashSet<u64> = self
+            .island
+            .members()
+            .iter()
+            .map(|m| hash_of(&m.plan))
+            .collect();
+        self.simulated_by.retain(|h, _| members.contains(h));
         self.island.breed();
         self.batch = self.island.batch();
         self.dispatch.start(g, &self.batch);
+        let prefer: Vec<Option<u32>> = self
+            .island
+            .batch_heads()
+            .into_iter()
+            .map(|h| h.and_then(|p| self.simulated_by.get(&hash_of(p)).copied()))
+            .collect();
+        self.dispatch.prefer(&prefer);
         self.phase = Phase::Evaluating;
         Ok(())
     }
@@ -715,6 +752,9 @@ impl Proc {
             quarantined: self.dispatch.quarantined(),
             restarts: self.island.restarts(),
             reserved: [0; 7],
+            applied: self.applied,
+            resumed: self.resumed,
+            store_bytes: 0,
         };
         self.reported = Instant::now();
         match ipc::send_fixed(&self.ports.report, r) {
@@ -732,4 +772,10 @@ impl Proc {
             tracing::warn!(island = self.id, "cannot wake the coordinator: {e:?}");
         }
     }
+}
+
+/// The hash a plan is known by (as in its messages' headers).
+fn hash_of(plan: &selfplan_proto::Plan) -> u64 {
+    let genes: Vec<u16> = plan.iter().map(|g| g.get()).collect();
+    selfplan_proto::plan_hash(&genes)
 }

@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod geometry;
+pub mod incremental;
 pub mod kinematics;
 pub mod lp;
 #[cfg(feature = "process")]
@@ -17,7 +18,10 @@ pub mod support;
 pub mod terrain;
 
 pub use config::{EnergyModel, FeetGoal, FitnessWeights, Increments, SimConfig, StartPose};
+pub use incremental::{
+    Evaluator, IncrementalSpec, Kept, Mismatch, StateStore, StoreStats, evaluate_kept, same_bits,
+};
 pub use robot::{BodyModel, Equipment, JointModel, LimbModel, LimbMount, LimbRole, RobotModel};
-pub use sim::{Figures, Outcome, Phase, Probe, SimError, Simulator, State, Violation};
+pub use sim::{Figures, Outcome, Phase, Probe, Resume, SimError, Simulator, State, Violation};
 pub use spec::WorkerSpec;
 pub use terrain::{Step, Terrain, Tread};

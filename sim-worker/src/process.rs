@@ -48,6 +48,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
     let layout = &spec.layout;
     let run = layout.run_id;
     let sim = spec.simulator().map_err(WorkerError::Simulator)?;
+    let evaluator = crate::Evaluator::new(spec.incremental);
     let term = child::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-sim-worker-{slot}"))?;
     let work = layout.work(&node, slot)?.subscriber()?;
@@ -78,9 +79,18 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
         ..ready
     };
     let mut said = std::time::Instant::now();
-    let mut heartbeat = || {
+    let mut heartbeat = |evaluator: &crate::Evaluator| {
         if said.elapsed() >= ALIVE_EVERY {
             said = std::time::Instant::now();
+            let (st, _) = evaluator.stats();
+            let alive = Report {
+                simulations: st.plans,
+                modules: st.modules_applied,
+                applied: st.modules_applied,
+                resumed: st.resumed,
+                store_bytes: st.bytes,
+                ..alive
+            };
             if let Err(e) = ipc::send_fixed(&report, alive) {
                 tracing::warn!(worker = slot, "cannot say it is alive: {e}");
             }
@@ -90,7 +100,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
         }
     };
     loop {
-        heartbeat();
+        heartbeat(&evaluator);
         if term.load(Ordering::SeqCst) {
             break;
         }
@@ -126,7 +136,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
             }
             let plan: Vec<ModuleId> = sample.payload().iter().copied().map(ModuleId).collect();
             drop(sample);
-            heartbeat();
+            heartbeat(&evaluator);
             if let Some(m) = spec.crash_modulo
                 && m > 0
                 && h.plan_hash.is_multiple_of(m)
@@ -142,8 +152,25 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
             {
                 wake(&wakes, prev, slot);
             }
-            let eval = sim.evaluate(&plan);
-            let r = EvalResult::answer(&h, slot, &eval);
+            let (kept, mismatch) = evaluator.evaluate(&sim, &plan);
+            if let Some(m) = mismatch {
+                tracing::error!(
+                    worker = slot,
+                    plan = h.plan_hash,
+                    resumed_at = m.resumed_at,
+                    "incremental evaluation mismatch: resumed {:?}, from the start {:?} (the \
+                     latter is used)",
+                    m.resumed,
+                    m.full
+                );
+            }
+            let r = EvalResult::answer_costed(
+                &h,
+                slot,
+                &kept.evaluation,
+                kept.applied,
+                kept.resumed_at,
+            );
             match ipc::send_fixed(&results[h.island as usize], r) {
                 Ok(n) if n > 0 => {}
                 // The island is gone (it finished, or died): nobody waits for this result.

@@ -161,7 +161,17 @@ pub(crate) fn violation(constraint: Constraint, detail: impl Into<String>) -> Vi
     }
 }
 
-/// The result of a run: the evaluation and the final state.
+/// Where a run starts.
+#[derive(Clone, Copy, Debug)]
+pub enum Resume<'a> {
+    /// The start pose.
+    Start,
+    /// The state after the plan's first `genes` genes, as a run of a plan with the same first
+    /// `genes` genes left it (none of them stopped it or reached the goal).
+    After { genes: usize, state: &'a State },
+}
+
+/// The result of a run: the evaluation and the final state (after the last gene executed).
 #[derive(Clone, Debug)]
 pub struct Outcome {
     pub evaluation: Evaluation,
@@ -398,12 +408,32 @@ impl Simulator {
     /// Runs a plan, reporting every checked phase of every module (and the pose that violated a
     /// constraint, last) as `observe(gene index, probe)`.
     pub fn run_traced(&self, plan: &[ModuleId], observe: &mut dyn FnMut(usize, &Probe)) -> Outcome {
-        let mut state = self.start.clone();
-        let mut executed = 0u32;
+        self.run_from(Resume::Start, plan, observe, &mut |_, _| {})
+            .0
+    }
+
+    /// Runs `plan` from `from`: the start pose, or the state a run of the same plan had after
+    /// its first `genes` genes (executed without a stop and short of the goal; see
+    /// [`crate::incremental`]). `observe` sees every checked phase of the genes run, `passed(n,
+    /// state)` the state after each gene `n - 1` that ran through without reaching the goal.
+    /// Returns the outcome, the same bits as a run from the start, and the modules applied.
+    pub fn run_from(
+        &self,
+        from: Resume<'_>,
+        plan: &[ModuleId],
+        observe: &mut dyn FnMut(usize, &Probe),
+        passed: &mut dyn FnMut(usize, &State),
+    ) -> (Outcome, u64) {
+        let (mut state, first) = match from {
+            Resume::Start => (self.start.clone(), 0),
+            Resume::After { genes, state } => (state.clone(), genes.min(plan.len())),
+        };
+        let mut executed = u32::try_from(first).unwrap_or(u32::MAX);
+        let mut applied = 0u64;
         let mut stop = None;
-        let mut reached = self.reached(&state);
+        let mut reached = first == 0 && self.reached(&state);
         if !reached {
-            'genes: for (i, &id) in plan.iter().enumerate() {
+            'genes: for (i, &id) in plan.iter().enumerate().skip(first) {
                 // A macro runs as its constituents in order; it stops at the first that violates
                 // a constraint, keeping the state (and so the credit) of those before it.
                 let one = [id];
@@ -412,6 +442,7 @@ impl Simulator {
                     None => (&one[..], false),
                 };
                 for (k, &part) in parts.iter().enumerate() {
+                    applied += 1;
                     match self.apply_observed(&state, part, &mut |p| observe(i, p)) {
                         Ok(next) => {
                             state = next;
@@ -442,13 +473,14 @@ impl Simulator {
                     }
                 }
                 executed += 1;
+                passed(i + 1, &state);
             }
         }
         let distance = self.distance(&state);
         let w = &self.cfg.fitness;
         let fitness = w.distance * (self.d0 - distance) - w.power * state.energy
             + if reached { w.goal } else { 0.0 };
-        Outcome {
+        let outcome = Outcome {
             evaluation: Evaluation {
                 fitness,
                 executed,
@@ -458,7 +490,8 @@ impl Simulator {
                 stop,
             },
             state,
-        }
+        };
+        (outcome, applied)
     }
 
     /// Whether the goal holds: every leg stands, the body's centre is at x >= goal_x, and every

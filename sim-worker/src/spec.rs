@@ -22,6 +22,8 @@ pub struct WorkerSpec {
     /// Fault injection for tests of the fault handling: the worker aborts (as a crash would)
     /// on any plan whose hash is a multiple of this. Never set in a real run.
     pub crash_modulo: Option<u64>,
+    /// Whether and how plans resume from kept states (`--full-simulation`, `--check-incremental`).
+    pub incremental: crate::IncrementalSpec,
     /// The coordinator's process id: the worker exits when its parent is no longer this.
     pub parent: u32,
 }

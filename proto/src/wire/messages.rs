@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 #[cfg_attr(
     feature = "ipc",
     derive(ZeroCopySend),
-    type_name("selfplan.EvalResult.v2")
+    type_name("selfplan.EvalResult.v3")
 )]
 #[repr(C)]
 pub struct EvalResult {
@@ -37,11 +37,16 @@ pub struct EvalResult {
     pub stop_module: u16,
     /// Zero; makes the tail padding a field.
     pub reserved: [u8; 2],
+    /// Modules the worker applied for this plan (a macro counts its constituents): fewer than
+    /// the plan's executed modules when it resumed from a kept state.
+    pub applied: u32,
+    /// Genes a kept state stood for (0: simulated from the start).
+    pub resumed_at: u32,
 }
 
 /// What an island or worker tells the coordinator. Fixed size.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("selfplan.Report.v2"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("selfplan.Report.v3"))]
 #[repr(C)]
 pub struct Report {
     pub version: u16,
@@ -74,6 +79,13 @@ pub struct Report {
     pub reached: u8,
     /// Zero; makes the tail padding a field.
     pub reserved: [u8; 7],
+    /// Modules the workers applied for this island (less than `modules` where plans resumed
+    /// from kept states); for a worker's report, modules it applied in all.
+    pub applied: u64,
+    /// Plans that resumed from a kept state (an island's, or a worker's in all).
+    pub resumed: u64,
+    /// A worker's report: bytes its state store holds now; an island's: 0.
+    pub store_bytes: u64,
 }
 
 /// What a [`Report`] says.
@@ -203,6 +215,23 @@ impl EvalResult {
             stop_index,
             stop_module,
             reserved: [0; 2],
+            applied: 0,
+            resumed_at: 0,
+        }
+    }
+
+    /// [`EvalResult::answer`] with what the evaluation cost.
+    pub fn answer_costed(
+        request: &PlanHeader,
+        worker: u32,
+        eval: &crate::Evaluation,
+        applied: u64,
+        resumed_at: usize,
+    ) -> EvalResult {
+        EvalResult {
+            applied: u32::try_from(applied).unwrap_or(u32::MAX),
+            resumed_at: u32::try_from(resumed_at).unwrap_or(u32::MAX),
+            ..EvalResult::answer(request, worker, eval)
         }
     }
 
@@ -223,8 +252,8 @@ impl EvalResult {
 // Sizes and alignments: a field added, removed or reordered shows here first. Each size is
 // the sum of the fields' sizes, so no padding is implicit.
 const _: () = {
-    assert!(std::mem::size_of::<EvalResult>() == 80 && std::mem::align_of::<EvalResult>() == 8);
-    assert!(std::mem::size_of::<Report>() == 136 && std::mem::align_of::<Report>() == 8);
+    assert!(std::mem::size_of::<EvalResult>() == 88 && std::mem::align_of::<EvalResult>() == 8);
+    assert!(std::mem::size_of::<Report>() == 160 && std::mem::align_of::<Report>() == 8);
     assert!(std::mem::size_of::<Control>() == 24 && std::mem::align_of::<Control>() == 8);
 };
 

@@ -248,6 +248,7 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         run: outcome.run,
         best_island: outcome.best_island,
         faults: outcome.faults,
+        incremental: outcome.incremental,
     };
     write_json(&args.out, &file)?;
     println!("wrote {}", args.out.display());
