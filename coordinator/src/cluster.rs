@@ -265,11 +265,19 @@ pub fn run_cluster(
         },
     );
     let run = layout.run_id;
+    let mut first_generation = None;
     while !sup.is_done() {
         let mut events: Vec<RunEvent> = drain_reports(&mut c.reports, run)?
             .into_iter()
             .map(|(kind, r)| RunEvent::Report(kind, r))
             .collect();
+        if first_generation.is_none()
+            && events
+                .iter()
+                .any(|e| matches!(e, RunEvent::Report(ReportKind::Progress, _)))
+        {
+            first_generation = Some(Instant::now());
+        }
         events.extend(drain_bests(&mut c.bests, &rules, sim, &verifier)?);
         for (role, how) in c.host.reap() {
             events.push(match role {
@@ -326,6 +334,7 @@ pub fn run_cluster(
             ipc::wait_for_wake(&listener, TICK)?;
         }
     }
+    let decided = Some(Instant::now());
     c.stop_all();
     view.finish();
     // Whatever arrived before the processes exited.
@@ -351,7 +360,10 @@ pub fn run_cluster(
             .map_or(opts.workers, |rf| rf.hosts.iter().map(|h| h.workers).sum()),
         run: Some(opts.run.clone()),
     };
-    Ok(sup.outcome(how, network))
+    let mut outcome = sup.outcome(how, network);
+    outcome.first_generation = first_generation;
+    outcome.decided = decided;
+    Ok(outcome)
 }
 
 /// Carries out one of the supervisor's orders.

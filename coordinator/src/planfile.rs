@@ -47,6 +47,19 @@ pub struct PlanFile {
     pub faults: Option<Faults>,
     /// What incremental evaluation saved.
     pub incremental: IncrementalFigures,
+    /// Where the wall time went around the search.
+    pub timing: Timing,
+}
+
+/// Seconds from the start of `selfplan plan` (its first instruction) to its milestones.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Timing {
+    /// Scenario loaded, processes started, first generation of some island completed.
+    pub first_generation_s: Option<f64>,
+    /// The stop decided (the goal reached, a budget spent).
+    pub decided_s: Option<f64>,
+    /// From the decision to the plan ready to write: processes stopped, the plan simulated again.
+    pub decided_to_plan_s: Option<f64>,
 }
 
 /// What incremental evaluation did in a run (see ARCHITECTURE.md, "Incremental evaluation").

@@ -295,6 +295,9 @@ pub struct Outcome {
     pub run: Option<String>,
     pub faults: Option<crate::Faults>,
     pub incremental: crate::planfile::IncrementalFigures,
+    /// When the first generation completed and when the stop was decided.
+    pub first_generation: Option<Instant>,
+    pub decided: Option<Instant>,
 }
 
 /// Runs one search on `p` with `seed` as `flags` say: island processes, or in process.
@@ -426,7 +429,9 @@ fn search_in_process(
     let wall = spec.stop.max_wall_seconds;
     let mut history = Vec::new();
     let mut first_success = None;
+    let mut first_generation = None;
     let result = run_search(spec, &mut evaluator, &mut |p| {
+        first_generation.get_or_insert_with(Instant::now);
         history.push(p.best_fitness);
         if p.reached && first_success.is_none() {
             first_success = Some((p.generation, p.evaluations));
@@ -440,6 +445,7 @@ fn search_in_process(
         }
         Control::Continue
     })?;
+    let decided = Some(Instant::now());
     view.finish();
     let improvements = result
         .islands
@@ -467,6 +473,8 @@ fn search_in_process(
         run: None,
         faults: None,
         incremental: evaluator.figures(),
+        first_generation,
+        decided,
     })
 }
 

@@ -870,6 +870,8 @@ impl RunSupervisor {
                 store_bytes_max: self.store_bytes_max,
                 store_bound: 0,
             },
+            first_generation: None,
+            decided: None,
         }
     }
 }

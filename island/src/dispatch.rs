@@ -137,7 +137,7 @@ impl Dispatch {
 
     /// Prefers worker `prefer[i]` for plan `i` of the batch (the worker that holds its parent's
     /// states, so it resumes from them): taken when that worker's outstanding cost is within
-    /// one plan's cost of the least loaded.
+    /// half the batch's cost per worker (at least one plan's cost) of the least loaded.
     pub fn prefer(&mut self, prefer: &[Option<u32>]) {
         for (s, p) in self.slots.iter_mut().zip(prefer) {
             s.prefer = *p;
@@ -164,7 +164,12 @@ impl Dispatch {
             .filter(|&i| self.slots[i].at.is_none() && self.slots[i].result.is_none())
             .collect();
         todo.sort_by(|&a, &b| self.slots[b].cost.cmp(&self.slots[a].cost).then(a.cmp(&b)));
-        let slack = todo.first().map_or(0, |&i| self.slots[i].cost);
+        // A preferred worker may take up to half the batch more than the least loaded: its
+        // plans resume from kept states there (cheap), and the other islands' batches fill the
+        // gap on the other workers.
+        let ready = load.iter().filter(|l| l.is_some()).count().max(1) as u64;
+        let total: u64 = todo.iter().map(|&i| self.slots[i].cost).sum();
+        let slack = (total / ready / 2).max(todo.first().map_or(0, |&i| self.slots[i].cost));
         let mut out = Vec::with_capacity(todo.len());
         for i in todo {
             let Some((least, least_load)) = load
@@ -551,12 +556,12 @@ mod tests {
         let a = d.assign(S);
         let to: Vec<u32> = a.iter().map(|a| a.worker).collect();
         assert_eq!(to, [1, 1, 0, 0], "{a:?}");
-        // Everything prefers worker 1: it gets one plan more at most.
+        // Everything prefers worker 1: it gets half a worker's share more at most.
         let mut d = Dispatch::new(2, 3, 10 * S);
-        d.start(1, &plans(&[5; 6]));
-        d.prefer(&[Some(1); 6]);
+        d.start(1, &plans(&[5; 12]));
+        d.prefer(&[Some(1); 12]);
         let on1 = d.assign(S).iter().filter(|a| a.worker == 1).count();
-        assert_eq!(on1, 4);
+        assert_eq!(on1, 8);
     }
 
     #[test]

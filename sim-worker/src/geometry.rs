@@ -33,7 +33,19 @@ impl Rect {
 pub fn point_rect_distance(p: V2, r: &Rect) -> f64 {
     let dx = (r.x0 - p.x).max(p.x - r.x1).max(0.0);
     let dz = (r.z0 - p.y).max(p.y - r.z1).max(0.0);
-    dx.hypot(dz)
+    gap_length(dx, dz)
+}
+
+/// `x.hypot(z)` for `x, z >= 0`, the same bits, without the call when one is zero (a point
+/// above or beside a rectangle, the common case).
+pub fn gap_length(x: f64, z: f64) -> f64 {
+    if x == 0.0 {
+        z
+    } else if z == 0.0 {
+        x
+    } else {
+        x.hypot(z)
+    }
 }
 
 /// Distance from point `p` to the segment `a`-`b`.
@@ -84,21 +96,30 @@ pub fn segment_rect_distance(a: V2, b: V2, r: &Rect) -> f64 {
         return 0.0;
     }
     let mut d = point_rect_distance(a, r).min(point_rect_distance(b, r));
+    let (lo, hi) = (a.inf(&b), a.sup(&b));
     for c in r.corners() {
+        // A corner farther than `d` from the segment's bounding box is farther than `d` from
+        // the segment: it cannot lower the minimum.
+        if c.x < lo.x - d || c.x > hi.x + d || c.y < lo.y - d || c.y > hi.y + d {
+            continue;
+        }
         d = d.min(point_segment_distance(c, a, b));
     }
     d
 }
 
+/// A convex hull's vertices (inline up to 10: a body box's outline, or six feet).
+pub type Hull = smallvec::SmallVec<[V2; 10]>;
+
 /// The convex hull of `pts` in counter-clockwise order (Andrew's monotone chain); collinear and
 /// repeated points are dropped.
-pub fn convex_hull(pts: &mut [V2]) -> Vec<V2> {
+pub fn convex_hull(pts: &mut [V2]) -> Hull {
     pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     let cross = |o: V2, a: V2, b: V2| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
-    let mut hull: Vec<V2> = Vec::with_capacity(pts.len() + 1);
+    let mut hull = Hull::with_capacity(pts.len() + 1);
     for pass in 0..2 {
         let start = hull.len();
-        let push = |p: V2, hull: &mut Vec<V2>| {
+        let push = |p: V2, hull: &mut Hull| {
             while hull.len() >= start + 2
                 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
             {

@@ -60,7 +60,11 @@ impl Entry {
         std::mem::size_of::<Entry>()
             + std::mem::size_of::<u64>()
             + std::mem::size_of_val(&*self.prefix)
-            + std::mem::size_of_val(self.state.limbs.as_slice())
+            + if self.state.limbs.spilled() {
+                self.state.limbs.capacity() * std::mem::size_of::<crate::sim::LimbState>()
+            } else {
+                0
+            }
     }
 }
 

@@ -130,11 +130,28 @@ impl LimbPose {
         ]
     }
 
+    /// [`LimbPose::torques`] with no force at the tip: what holds the limb's own segments (the
+    /// force terms, zero, left out).
+    fn gravity_torques(&self, model: &LimbModel, gravity: f64) -> [f64; 3] {
+        let thigh_mid = (self.hip + self.knee) / 2.0;
+        let shank_mid = (self.knee + self.tip) / 2.0;
+        let g_thigh = V3::new(0.0, 0.0, -model.thigh_mass * gravity);
+        let g_shank = V3::new(0.0, 0.0, -model.shank_mass * gravity);
+        let about_hip =
+            (thigh_mid - self.hip).cross(&g_thigh) + (shank_mid - self.hip).cross(&g_shank);
+        let about_knee = (shank_mid - self.knee).cross(&g_shank);
+        [
+            self.yaw_axis.dot(&about_hip),
+            self.pitch_axis.dot(&about_hip),
+            self.pitch_axis.dot(&about_knee),
+        ]
+    }
+
     /// How the joint torques depend on a force at `at` (world): torque `j` is `w[j] . F + g[j]`,
     /// where `g` holds the limb's own segments. Exact for the quasi-static limb (the torques are
     /// linear in the force).
     pub fn load_map(&self, model: &LimbModel, at: &V3, gravity: f64) -> ([V3; 3], [f64; 3]) {
-        let g = self.torques(model, &V3::zeros(), gravity);
+        let g = self.gravity_torques(model, gravity);
         let w = [
             self.yaw_axis.cross(&(at - self.hip)),
             self.pitch_axis.cross(&(at - self.hip)),

@@ -50,8 +50,9 @@ mod constraints;
 pub struct State {
     pub body_pos: V3,
     pub body_rot: UnitQuaternion<f64>,
-    /// Tips (world) and poses, in the robot's limb order.
-    pub limbs: Vec<LimbState>,
+    /// Tips (world) and poses, in the robot's limb order (inline for up to six limbs: a state
+    /// is copied at every sub-step, without allocating).
+    pub limbs: Limbs,
     pub holding: bool,
     pub video_on: bool,
     /// Energy spent so far, joules.
@@ -61,6 +62,12 @@ pub struct State {
     /// The figures of the last checked pose.
     pub figures: Figures,
 }
+
+/// The limbs of a [`State`].
+pub type Limbs = smallvec::SmallVec<[LimbState; INLINE_LIMBS]>;
+
+/// Limbs a [`State`] holds without allocating (the paper's robot has six).
+pub const INLINE_LIMBS: usize = 6;
 
 /// One limb's tip and whether it stands on the terrain.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -268,7 +275,7 @@ impl Simulator {
             start: State {
                 body_pos: V3::zeros(),
                 body_rot: UnitQuaternion::identity(),
-                limbs: Vec::new(),
+                limbs: Limbs::new(),
                 holding: false,
                 video_on: false,
                 energy: 0.0,

@@ -11,6 +11,7 @@
 //! equilibrium equations decides. Either way the distribution reported is the one that minimises
 //! the largest torque ratio.
 
+use crate::geometry::V2;
 use crate::kinematics::V3;
 use crate::lp::{Row, minimise};
 
@@ -31,12 +32,15 @@ pub struct Loads {
     /// Whether every joint of every supporting leg is within its limit.
     pub feasible: bool,
     /// Force at each foot, in the order given, newtons.
-    pub forces: Vec<V3>,
+    pub forces: Forces,
     /// The largest |torque| / limit over the supporting legs' joints.
     pub max_torque_ratio: f64,
     /// The least vertical contact force, newtons.
     pub min_force: f64,
 }
+
+/// Forces at the feet (inline for up to six).
+pub type Forces = smallvec::SmallVec<[V3; 6]>;
 
 /// Signed distance of `com` (projected on x-y) inside the convex hull of the support points;
 /// negative outside, `-inf` with fewer than three points or a degenerate hull.
@@ -44,15 +48,50 @@ pub fn support_margin(support: &[V3], com: &V3) -> f64 {
     if support.len() < 3 {
         return f64::NEG_INFINITY;
     }
-    let mut pts: Vec<crate::geometry::V2> = support
-        .iter()
-        .map(|p| crate::geometry::V2::new(p.x, p.y))
-        .collect();
-    let hull = crate::geometry::convex_hull(&mut pts);
+    let pts: Points = support.iter().map(|p| V2::new(p.x, p.y)).collect();
+    SUPPORT.with(|memo| {
+        let mut memo = memo.borrow_mut();
+        let same = memo.0.len() == pts.len()
+            && memo
+                .0
+                .iter()
+                .zip(&pts)
+                .all(|(a, b)| a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits());
+        if !same {
+            let edges = support_edges(&mut pts.clone());
+            *memo = (pts, edges);
+        }
+        let Some(edges) = &memo.1 else {
+            return f64::NEG_INFINITY;
+        };
+        let mut margin = f64::INFINITY;
+        for &(a, e, len) in edges {
+            let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
+            margin = margin.min(cross / len);
+        }
+        margin
+    })
+}
+
+type Points = smallvec::SmallVec<[V2; 8]>;
+/// A support polygon's edges: (start, direction, length), zero-length edges left out.
+type Edges = smallvec::SmallVec<[(V2, V2, f64); 8]>;
+
+thread_local! {
+    /// The last support polygon this thread measured against: the feet stand still through a
+    /// swing's sub-steps, so its hull and edges are the same many times in a row. A memo only:
+    /// the result is the same bits with or without it.
+    static SUPPORT: std::cell::RefCell<(Points, Option<Edges>)> =
+        std::cell::RefCell::new((Points::new(), None));
+}
+
+/// The hull's edges of `pts`, `None` for a degenerate hull.
+fn support_edges(pts: &mut [V2]) -> Option<Edges> {
+    let hull = crate::geometry::convex_hull(pts);
     if hull.len() < 3 {
-        return f64::NEG_INFINITY;
+        return None;
     }
-    let mut margin = f64::INFINITY;
+    let mut edges = Edges::new();
     for k in 0..hull.len() {
         let a = hull[k];
         let b = hull[(k + 1) % hull.len()];
@@ -61,10 +100,9 @@ pub fn support_margin(support: &[V3], com: &V3) -> f64 {
         if len < 1e-12 {
             continue;
         }
-        let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
-        margin = margin.min(cross / len);
+        edges.push((a, e, len));
     }
-    margin
+    Some(edges)
 }
 
 /// Distributes `weight` (newtons, acting at `com`) over `feet`. `limits` are the joint torque
@@ -87,7 +125,7 @@ pub fn distribute(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f6
 fn unreachable_loads(n: usize) -> Loads {
     Loads {
         feasible: false,
-        forces: vec![V3::zeros(); n],
+        forces: smallvec::smallvec![V3::zeros(); n],
         max_torque_ratio: f64::INFINITY,
         min_force: f64::NEG_INFINITY,
     }
@@ -135,10 +173,10 @@ fn vertical_three(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opt
 /// within its limit; the t that minimises the largest torque ratio (a convex, piecewise linear
 /// function of t: bisection on its slope).
 fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Option<Loads> {
-    let cols: Vec<V3> = feet
-        .iter()
-        .map(|f| V3::new(1.0, f.at.x - com.x, f.at.y - com.y))
-        .collect();
+    let cols: [V3; 4] = std::array::from_fn(|i| {
+        let f = &feet[i];
+        V3::new(1.0, f.at.x - com.x, f.at.y - com.y)
+    });
     // Null vector of the 3 x 4 matrix: signed 3 x 3 minors.
     let minor = |i: usize, j: usize, k: usize| cols[i].dot(&cols[j].cross(&cols[k]));
     let v = [
@@ -154,13 +192,13 @@ fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opti
     }
     let inv = aat.try_inverse()?;
     let lambda = inv * V3::new(weight, 0.0, 0.0);
-    let f0: Vec<f64> = cols.iter().map(|c| c.dot(&lambda)).collect();
+    let f0: [f64; 4] = cols.map(|c| c.dot(&lambda));
     let vn = v.iter().map(|x| x * x).sum::<f64>().sqrt();
     if vn < 1e-15 {
         let ratio = ratio_of(feet, &f0, limits);
         return Some(loads_of(&f0, ratio));
     }
-    let v: Vec<f64> = v.iter().map(|x| x / vn).collect();
+    let v: [f64; 4] = v.map(|x| x / vn);
     // Each constraint lo <= alpha + beta t <= hi gives an interval of t.
     fn clamp(span: &mut (f64, f64), alpha: f64, beta: f64, lo: f64, hi: f64) {
         if beta.abs() < 1e-15 {
@@ -197,7 +235,7 @@ fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opti
             .map(|&(a, b)| (a + b * t).abs())
             .fold(0.0f64, f64::max)
     };
-    let at = |t: f64| -> Vec<f64> { (0..4).map(|i| f0[i] + t * v[i]).collect() };
+    let at = |t: f64| -> [f64; 4] { std::array::from_fn(|i| f0[i] + t * v[i]) };
     if tlo <= thi {
         // Feasible: minimise the largest ratio on [tlo, thi].
         let t = minimise_convex(&terms, tlo, thi);
@@ -298,7 +336,7 @@ fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64
     let mut c = vec![0.0; n];
     c[s] = 1.0;
     let sol = minimise(&c, &rows).ok()?;
-    let forces: Vec<V3> = feet
+    let forces: Forces = feet
         .iter()
         .enumerate()
         .map(|(i, _)| {

@@ -2,7 +2,7 @@
 //! uniform in y, so the terrain is a union of axis-aligned rectangles in the x-z plane and every
 //! distance to it is exact and closed form in f64 (see `geometry`).
 
-use crate::geometry::{Rect, V2, polygon_rect_signed_distance, segment_rect_distance};
+use crate::geometry::{Rect, V2, gap_length, polygon_rect_signed_distance, segment_rect_distance};
 use serde::{Deserialize, Serialize};
 
 /// One step: a riser at `at` (x, metres) raising the level by `rise`; a tread of depth `run`, or
@@ -169,7 +169,7 @@ impl Terrain {
             // A rectangle can be nearer than `d` only if its x range or top comes within `d`.
             let gap_x = (r.x0 - hi).max(lo - r.x1).max(0.0);
             let gap_z = (zmin - r.z1).max(0.0);
-            if gap_x.hypot(gap_z) >= d {
+            if gap_length(gap_x, gap_z) >= d {
                 continue;
             }
             d = d.min(segment_rect_distance(a, b, r));
@@ -190,7 +190,7 @@ impl Terrain {
         for r in &self.rects {
             let gap_x = (r.x0 - hi).max(lo - r.x1).max(0.0);
             let gap_z = (zmin - r.z1).max(0.0);
-            if d >= 0.0 && gap_x.hypot(gap_z) >= d {
+            if d >= 0.0 && gap_length(gap_x, gap_z) >= d {
                 continue;
             }
             d = d.min(polygon_rect_signed_distance(poly, r));

@@ -179,3 +179,53 @@ fn sigint_writes_the_best_plan_so_far_marked_unfinished() {
     assert_eq!(v["stop_reason"], "interrupted");
     assert!(v["plan"].as_array().is_some_and(|p| !p.is_empty()));
 }
+
+#[test]
+fn incremental_evaluation_gives_the_plan_of_full_simulation_on_processes() {
+    let dir = scratch("incremental");
+    // A walk of 60 generations that does not stop at the goal: long plans, many children.
+    let sc = scenario(&dir, |s| {
+        s.replace("max_generations = 2000", "max_generations = 60")
+            .replace("stop_on_goal = true", "stop_on_goal = false")
+            .replace("count = 4", "count = 2")
+    });
+    let mut got = Vec::new();
+    for (name, extra) in [
+        ("inc.json", &[][..]),
+        ("full.json", &["--full-simulation"][..]),
+        ("checked.json", &["--check-incremental"][..]),
+    ] {
+        let mut args = vec!["--seed", "5", "--workers", "2", "--out", name, "--quiet"];
+        args.extend_from_slice(extra);
+        let r = selfplan(&dir, "plan", &sc, &args);
+        assert!(
+            matches!(r.code, Some(0 | 1)),
+            "{name}: {:?}\n{}",
+            r.code,
+            r.stderr
+        );
+        assert!(!r.stderr.contains("mismatch"), "{name}: {}", r.stderr);
+        assert!(r.stdout.contains("timing: first generation at"), "{}", r.stdout);
+        got.push(json(&dir.join(name)));
+    }
+    let same = ["plan", "fitness", "evaluations", "simulations", "modules_simulated"];
+    for key in same {
+        assert_eq!(got[0][key], got[1][key], "{key}");
+        assert_eq!(got[0][key], got[2][key], "{key}");
+    }
+    let (inc, full) = (&got[0]["incremental"], &got[1]["incremental"]);
+    assert_eq!(inc["enabled"], true);
+    assert_eq!(full["enabled"], false);
+    assert_eq!(full["plans_resumed"], 0);
+    let applied = |v: &serde_json::Value| v["modules_applied"].as_u64().expect("applied");
+    assert!(inc["plans_resumed"].as_u64() > Some(0), "{inc}");
+    assert!(applied(inc) < applied(full), "{inc} against {full}");
+    // Without a store every module of every plan is applied.
+    assert_eq!(
+        Some(applied(full)),
+        got[1]["modules_simulated"].as_u64(),
+        "{full}"
+    );
+    let bound = inc["store_bound"].as_u64().expect("bound");
+    assert!(inc["store_bytes_max"].as_u64() <= Some(bound), "{inc}");
+}

@@ -10,7 +10,9 @@ use crate::geometry::{Obb, V2, convex_hull, segment_obb_within, segment_segment_
 use crate::kinematics::{V3, solve_limb};
 use crate::robot::JOINT_NAMES;
 use crate::support::{Foot, distribute, support_margin};
+use super::INLINE_LIMBS;
 use selfplan_proto::Constraint;
+use smallvec::SmallVec;
 
 /// Whether limb `k` moved in `scope` (its posture must be solved and checked again).
 fn moved(scope: Scope, k: usize) -> bool {
@@ -64,7 +66,7 @@ impl Simulator {
         let r = self.robot.limb_model.radius;
         if scope == Scope::All {
             let body = self.body_box(next);
-            let mut pts: Vec<V2> = body.corners().iter().map(|c| V2::new(c.x, c.z)).collect();
+            let mut pts: [V2; 8] = body.corners().map(|c| V2::new(c.x, c.z));
             let hull = convex_hull(&mut pts);
             fig.body_clearance_m = self.terrain.polygon_distance(&hull);
             if fig.body_clearance_m < self.cfg.body_clearance {
@@ -102,7 +104,7 @@ impl Simulator {
     pub(super) fn limb_interference(&self, next: &State, scope: Scope) -> Result<(), Violation> {
         let r = self.robot.limb_model.radius;
         let body = self.body_box(next);
-        let segs: Vec<[(V3, V3); 2]> = next
+        let segs: SmallVec<[[(V3, V3); 2]; INLINE_LIMBS]> = next
             .limbs
             .iter()
             .map(|l| {
@@ -184,7 +186,7 @@ impl Simulator {
     ) -> Result<f64, Violation> {
         let (com, mass) = self.centre_of_mass(next);
         next.com = com;
-        let support: Vec<V3> = next
+        let support: SmallVec<[V3; INLINE_LIMBS]> = next
             .limbs
             .iter()
             .filter(|l| l.contact)
@@ -220,8 +222,8 @@ impl Simulator {
         let com = next.com;
         let g = self.cfg.gravity;
         let n_support = next.limbs.iter().filter(|l| l.contact).count();
-        let mut feet: Vec<Foot> = Vec::with_capacity(n_support);
-        let mut owners: Vec<usize> = Vec::with_capacity(n_support);
+        let mut feet: SmallVec<[Foot; INLINE_LIMBS]> = SmallVec::with_capacity(n_support);
+        let mut owners: SmallVec<[usize; INLINE_LIMBS]> = SmallVec::with_capacity(n_support);
         let mut free_ratio = (0.0f64, 0usize, 0usize);
         let limits = [
             model.hip_yaw.torque,

@@ -5,7 +5,7 @@
 use crate::view::TerminalView;
 use anyhow::Context as _;
 use selfplan_coordinator::files;
-use selfplan_coordinator::planfile::ScenarioRef;
+use selfplan_coordinator::planfile::{ScenarioRef, Timing};
 use selfplan_coordinator::search::{self as lib, RunView as _};
 use selfplan_coordinator::{
     Outcome, PlanFile, Prepared, Scenario, SearchError, SearchFlags, apply_filters, read_plan,
@@ -219,6 +219,18 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
             f.islands_lost
         );
     }
+    let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
+    let timing = Timing {
+        first_generation_s: since(outcome.first_generation),
+        decided_s: since(outcome.decided),
+        decided_to_plan_s: outcome.decided.map(|t| t.elapsed().as_secs_f64()),
+    };
+    println!(
+        "timing: first generation at {:.3} s, stop decided at {:.3} s, plan ready {:.3} s later",
+        timing.first_generation_s.unwrap_or(f64::NAN),
+        timing.decided_s.unwrap_or(f64::NAN),
+        timing.decided_to_plan_s.unwrap_or(f64::NAN)
+    );
     let file = PlanFile {
         scenario: ScenarioRef {
             name: sc.name.clone(),
@@ -249,6 +261,7 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         best_island: outcome.best_island,
         faults: outcome.faults,
         incremental: outcome.incremental,
+        timing,
     };
     write_json(&args.out, &file)?;
     println!("wrote {}", args.out.display());

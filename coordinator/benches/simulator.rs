@@ -1,0 +1,92 @@
+//! The simulator's speed on one core, in modules applied per second: the shipped plans of the
+//! step, the stairs and the walk, and 200 children of each (a gene replaced near where the
+//! plan's first modules end, as the GA's children are), every plan simulated from the start.
+//! The corpus is fixed (ChaCha8, seed 13), so a run of this bench at another commit measures
+//! the same plans under that commit's code: `BENCHMARKS.md` keeps both figures of one run.
+//!
+//! Run: `cargo bench -p selfplan-coordinator --bench simulator` (`BENCH_SECONDS`, default 5,
+//! per scenario). Prints one Markdown row per scenario.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use selfplan_coordinator::Scenario;
+use selfplan_proto::{Inventory, ModuleId};
+use selfplan_sim::{Resume, Simulator};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn plan_of(file: &str) -> Vec<ModuleId> {
+    let text = std::fs::read_to_string(root().join(file)).unwrap_or_else(|e| {
+        eprintln!("bench: {file}: {e}");
+        std::process::exit(2);
+    });
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| {
+        eprintln!("bench: {file}: {e}");
+        std::process::exit(2);
+    });
+    v["plan"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|x| x.as_u64().and_then(|x| u16::try_from(x).ok()))
+        .map(ModuleId)
+        .collect()
+}
+
+fn main() {
+    let seconds: f64 = std::env::var("BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5.0);
+    println!("| scenario | plans | modules a plan | modules/s (one core) |");
+    println!("|---|---:|---:|---:|");
+    for (scenario, plan) in [
+        ("scenarios/step-5in.toml", "plans/step-5in.json"),
+        ("scenarios/stairs-4x4in.toml", "plans/stairs-4x4in.json"),
+        ("scenarios/walk-24in.toml", "plans/walk-24in.json"),
+    ] {
+        let sc = Scenario::load(&root().join(scenario)).unwrap_or_else(|e| {
+            eprintln!("bench: {e}");
+            std::process::exit(2);
+        });
+        let sim = Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &Inventory::paper())
+            .unwrap_or_else(|e| {
+                eprintln!("bench: {e}");
+                std::process::exit(2);
+            });
+        let base = plan_of(plan);
+        let mut genes = base.clone();
+        genes.sort_unstable();
+        genes.dedup();
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let mut corpus = vec![base.clone()];
+        let executed = sim.evaluate(&base).executed as usize;
+        for _ in 0..200 {
+            let mut child = base.clone();
+            let at = rng.random_range(0..executed.max(1));
+            child[at] = genes[rng.random_range(0..genes.len())];
+            corpus.push(child);
+        }
+        let t0 = Instant::now();
+        let (mut modules, mut rounds) = (0u64, 0u64);
+        while t0.elapsed().as_secs_f64() < seconds {
+            for p in &corpus {
+                let (_, applied) = sim.run_from(Resume::Start, p, &mut |_, _| {}, &mut |_, _| {});
+                modules += applied;
+            }
+            rounds += 1;
+        }
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "| {} | {} | {:.1} | {:.0} |",
+            sc.name,
+            corpus.len(),
+            modules as f64 / (rounds as f64 * corpus.len() as f64),
+            modules as f64 / secs
+        );
+    }
+}
