@@ -89,7 +89,12 @@ impl HostProcs {
             &layout,
             u32::try_from(islands.len()).unwrap_or(u32::MAX),
             u32::try_from(links).unwrap_or(u32::MAX),
-        );
+        )
+        .with_state(if worker_spec.incremental.enabled {
+            worker_spec.incremental.bound as u64
+        } else {
+            0
+        });
         size.check(&Machine::probe())?;
         let dir = RunDir::create(run_dir)?;
         let parent = std::process::id();

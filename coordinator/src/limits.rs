@@ -37,6 +37,9 @@ pub struct RunSize {
     pub links: u32,
     /// Members of every island together, for the memory estimate.
     pub members: u64,
+    /// The bound of one sim-worker's kept states (`--state-memory`), bytes; islands keep a
+    /// quarter of it each, for the migrants they simulate again.
+    pub state_bytes: u64,
 }
 
 /// What this machine has; `None` where it could not be read (that check is skipped).
@@ -69,7 +72,7 @@ pub enum LimitError {
     )]
     Processes { needed: u64, free: u64 },
     #[error(
-        "the populations need about {} MiB of memory but {} MiB are available: use fewer islands, a smaller ga.population or a shorter ga.max_length",
+        "the populations and kept states need about {} MiB of memory but {} MiB are available: use fewer islands or workers, a smaller ga.population, a shorter ga.max_length or a smaller --state-memory",
         needed / MIB, free / MIB
     )]
     Memory { needed: u64, free: u64 },
@@ -88,6 +91,15 @@ impl RunSize {
             migrants: layout.migrants,
             links,
             members: u64::from(islands) * u64::from(layout.batch),
+            state_bytes: 0,
+        }
+    }
+
+    /// The same, with kept states of `bytes` per sim-worker.
+    pub fn with_state(self, bytes: u64) -> RunSize {
+        RunSize {
+            state_bytes: bytes,
+            ..self
         }
     }
 
@@ -116,10 +128,14 @@ impl RunSize {
         u64::from(self.islands) + 2 * u64::from(self.workers)
     }
 
-    /// Bytes the populations hold: each member's plan twice (parents and children) and its
-    /// evaluation.
+    /// Bytes the populations hold (each member's plan twice, parents and children, and its
+    /// evaluation), and the kept states at their bound (every worker's, a quarter of that for
+    /// each island).
     pub fn memory_needed(&self) -> u64 {
-        self.members * (2 * 2 * u64::from(self.max_len) + 512)
+        let states = self
+            .state_bytes
+            .saturating_mul(u64::from(self.workers) + u64::from(self.islands).div_ceil(4));
+        (self.members * (2 * 2 * u64::from(self.max_len) + 512)).saturating_add(states)
     }
 
     /// Checks the run against what `machine` has.
@@ -205,6 +221,7 @@ mod tests {
             migrants: 2,
             links: islands,
             members: u64::from(islands) * u64::from(batch),
+            state_bytes: 0,
         }
     }
 
@@ -261,5 +278,10 @@ mod tests {
         };
         assert_eq!(s.check(&big), Ok(()));
         assert_eq!(s.check(&Machine::default()), Ok(()));
+        // Kept states count: 2 workers and 1 island's quarter at 16 GiB each do not fit 64 GiB.
+        let states = s.with_state(16 << 30);
+        let e = states.check(&big).unwrap_err();
+        assert!(matches!(e, LimitError::Memory { .. }), "{e}");
+        assert!(e.to_string().contains("--state-memory"), "{e}");
     }
 }

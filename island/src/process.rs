@@ -449,12 +449,9 @@ impl Proc {
             let genes: Vec<u16> = sample.payload().to_vec();
             drop(sample);
             let (sim, verifier) = (&self.sim, &self.verifier);
-            match self
-                .arrivals
-                .offer(&header, &genes, &mut |plan| {
-                    verifier.evaluate(sim, plan).0.evaluation
-                })
-            {
+            match self.arrivals.offer(&header, &genes, &mut |plan| {
+                verifier.evaluate(sim, plan).0.evaluation
+            }) {
                 Ok(()) => {
                     if self.log.is_some() {
                         self.log(serde_json::json!({

@@ -698,14 +698,14 @@ impl Simulator {
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
                     * V3::new(sign.factor() * inc.drive, 0.0, 0.0);
                 self.move_whole(&mut next, delta, UnitQuaternion::identity());
-                self.checked(&mut next, Scope::All, state)?;
+                self.checked(&mut next, Scope::All, &Before::of(state))?;
             }
             ModuleKind::Turn { sign } => {
                 self.need(self.robot.equipment.wheels, "wheels")
                     .map_err(plain)?;
                 let r = UnitQuaternion::from_axis_angle(&V3::z_axis(), sign.factor() * inc.turn);
                 self.move_whole(&mut next, V3::zeros(), r);
-                self.checked(&mut next, Scope::All, state)?;
+                self.checked(&mut next, Scope::All, &Before::of(state))?;
             }
             ModuleKind::Grasp | ModuleKind::Release => {
                 self.need(self.robot.equipment.gripper, "a gripper")
@@ -798,7 +798,7 @@ impl Simulator {
     }
 
     /// Checks `next` (which moved by `scope` from `prev`) and adds the work of the motion.
-    fn checked(&self, next: &mut State, scope: Scope, prev: &State) -> Result<(), Failed> {
+    fn checked(&self, next: &mut State, scope: Scope, prev: &Before) -> Result<(), Failed> {
         match self.check(next, scope) {
             Ok(()) => {
                 next.energy += self.work(prev, next);
@@ -830,12 +830,14 @@ impl Simulator {
             .fold(reach, f64::max);
         let travel = delta.norm() + angle.abs() * far_tip;
         let n = self.substeps(travel);
-        let mut prev = from.clone();
+        // One state moved in place through the sub-steps (a copy per sub-step would cost more
+        // than some checks): what the work needs of the pose before is kept aside.
+        let mut next = from.clone();
         for k in 1..=n {
             let s = k as f64 / n as f64;
             let rot = from.body_rot * UnitQuaternion::from_axis_angle(&axis, angle * s);
             let pos = from.body_pos + delta * s;
-            let mut next = prev.clone();
+            let prev = Before::of(&next);
             next.body_pos = pos;
             next.body_rot = rot;
             for (l, l0) in next.limbs.iter_mut().zip(&from.limbs) {
@@ -856,9 +858,8 @@ impl Simulator {
                     };
                     (v, p)
                 })?;
-            prev = next;
         }
-        Ok(prev)
+        Ok(next)
     }
 
     /// A standing foot unloads: the other legs hold the robot in the pose it had.
@@ -893,13 +894,14 @@ impl Simulator {
         ctx: &mut Ctx<'_, '_>,
     ) -> Result<State, Failed> {
         let limb = self.robot.limbs[i].id;
-        let mut prev = from;
+        // One state moved in place through the sub-steps (see `move_body`).
+        let mut next = from;
         let mut worst: Option<Figures> = None;
         for &to in waypoints {
-            let a = prev.limbs[i].tip;
+            let a = next.limbs[i].tip;
             let n = self.substeps((to - a).norm());
             for k in 1..=n {
-                let mut next = prev.clone();
+                let prev = Before::of(&next);
                 next.limbs[i].tip = if k == n {
                     to
                 } else {
@@ -914,9 +916,9 @@ impl Simulator {
                         (v, p)
                     })?;
                 worst = Some(worst.map_or(next.figures, |w| w.worst(next.figures)));
-                prev = next;
             }
         }
+        let prev = next;
         if let Some(figures) = worst {
             (ctx.observe)(&Probe {
                 phase: Phase::Swing,
@@ -1026,14 +1028,14 @@ impl Simulator {
 
     /// The work of the motion from `a` to `b` (both checked): the larger of the joint work and
     /// the work against gravity.
-    fn work(&self, a: &State, b: &State) -> f64 {
+    fn work(&self, a: &Before, b: &State) -> f64 {
         let mut joints = 0.0;
-        for (la, lb) in a.limbs.iter().zip(&b.limbs) {
+        for ((tau, q), lb) in a.joints.iter().zip(&b.limbs) {
             for k in 0..3 {
-                joints += (0.5 * (la.tau[k] + lb.tau[k]) * (lb.pose.q[k] - la.pose.q[k])).abs();
+                joints += (0.5 * (tau[k] + lb.tau[k]) * (lb.pose.q[k] - q[k])).abs();
             }
         }
-        let rise = (b.com.z - a.com.z).max(0.0);
+        let rise = (b.com.z - a.com_z).max(0.0);
         joints.max(self.robot.mass() * self.cfg.gravity * rise)
     }
 
@@ -1071,6 +1073,22 @@ impl Simulator {
             mass += m;
         }
         (moment / mass, mass)
+    }
+}
+
+/// What the work of a motion needs of the pose it starts from: each limb's joint torques and
+/// angles, and the centre of mass's height.
+struct Before {
+    joints: smallvec::SmallVec<[([f64; 3], [f64; 3]); INLINE_LIMBS]>,
+    com_z: f64,
+}
+
+impl Before {
+    fn of(s: &State) -> Before {
+        Before {
+            joints: s.limbs.iter().map(|l| (l.tau, l.pose.q)).collect(),
+            com_z: s.com.z,
+        }
     }
 }
 

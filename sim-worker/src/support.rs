@@ -48,42 +48,21 @@ pub fn support_margin(support: &[V3], com: &V3) -> f64 {
     if support.len() < 3 {
         return f64::NEG_INFINITY;
     }
-    let pts: Points = support.iter().map(|p| V2::new(p.x, p.y)).collect();
-    SUPPORT.with(|memo| {
-        let mut memo = memo.borrow_mut();
-        let same = memo.0.len() == pts.len()
-            && memo
-                .0
-                .iter()
-                .zip(&pts)
-                .all(|(a, b)| a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits());
-        if !same {
-            let edges = support_edges(&mut pts.clone());
-            *memo = (pts, edges);
-        }
-        let Some(edges) = &memo.1 else {
-            return f64::NEG_INFINITY;
-        };
-        let mut margin = f64::INFINITY;
-        for &(a, e, len) in edges {
-            let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
-            margin = margin.min(cross / len);
-        }
-        margin
-    })
+    let mut pts: Points = support.iter().map(|p| V2::new(p.x, p.y)).collect();
+    let Some(edges) = support_edges(&mut pts) else {
+        return f64::NEG_INFINITY;
+    };
+    let mut margin = f64::INFINITY;
+    for &(a, e, len) in &edges {
+        let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
+        margin = margin.min(cross / len);
+    }
+    margin
 }
 
 type Points = smallvec::SmallVec<[V2; 8]>;
 /// A support polygon's edges: (start, direction, length), zero-length edges left out.
 type Edges = smallvec::SmallVec<[(V2, V2, f64); 8]>;
-
-thread_local! {
-    /// The last support polygon this thread measured against: the feet stand still through a
-    /// swing's sub-steps, so its hull and edges are the same many times in a row. A memo only:
-    /// the result is the same bits with or without it.
-    static SUPPORT: std::cell::RefCell<(Points, Option<Edges>)> =
-        std::cell::RefCell::new((Points::new(), None));
-}
 
 /// The hull's edges of `pts`, `None` for a degenerate hull.
 fn support_edges(pts: &mut [V2]) -> Option<Edges> {

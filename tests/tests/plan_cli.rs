@@ -205,10 +205,20 @@ fn incremental_evaluation_gives_the_plan_of_full_simulation_on_processes() {
             r.stderr
         );
         assert!(!r.stderr.contains("mismatch"), "{name}: {}", r.stderr);
-        assert!(r.stdout.contains("timing: first generation at"), "{}", r.stdout);
+        assert!(
+            r.stdout.contains("timing: first generation at"),
+            "{}",
+            r.stdout
+        );
         got.push(json(&dir.join(name)));
     }
-    let same = ["plan", "fitness", "evaluations", "simulations", "modules_simulated"];
+    let same = [
+        "plan",
+        "fitness",
+        "evaluations",
+        "simulations",
+        "modules_simulated",
+    ];
     for key in same {
         assert_eq!(got[0][key], got[1][key], "{key}");
         assert_eq!(got[0][key], got[2][key], "{key}");

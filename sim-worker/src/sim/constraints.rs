@@ -3,6 +3,7 @@
 //! interference, static stability, actuator saturation, power. The module semantics that
 //! produce the poses are `apply` in the parent module; [`Simulator::check`] calls these.
 
+use super::INLINE_LIMBS;
 use super::{
     Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
 };
@@ -10,7 +11,6 @@ use crate::geometry::{Obb, V2, convex_hull, segment_obb_within, segment_segment_
 use crate::kinematics::{V3, solve_limb};
 use crate::robot::JOINT_NAMES;
 use crate::support::{Foot, distribute, support_margin};
-use super::INLINE_LIMBS;
 use selfplan_proto::Constraint;
 use smallvec::SmallVec;
 
