@@ -13,7 +13,7 @@ mkdir -p "$out"
 cd "$root"
 cargo build --release --workspace --quiet
 sp=target/release/selfplan
-parts=${PARTS:-step stairs paper walk solar shows horizon learn islands}   # also: transfer
+parts=${PARTS:-step stairs paper walk solar shows horizon learn islands speed}   # also: transfer
 for part in $parts; do
   case $part in
   step) # the 5 in step over 10 seeds, in process (the bench) and as processes
@@ -39,5 +39,13 @@ for part in $parts; do
   transfer) # about 80 min on 2 cores with the model of issue 10
     $sp learn scenarios/stairs-4x4in.toml --seeds 5 --out "$out/transfer" --transfer scenarios/stairs-3x5in.toml --quiet | tee "$out/transfer.log" ;;
   islands) BENCH_PARTS=1,2 cargo bench -q -p selfplan-coordinator --bench islands 2>/dev/null | tee "$out/islands.md" ;;
+  speed) # issue 13: wall time as selfplan plan runs it, the simulator, the scaling (about 25 min)
+    cargo bench -q -p selfplan-coordinator --bench speed 2>/dev/null | tee "$out/speed-step.md"
+    BENCH_SCENARIO=scenarios/stairs-4x4in.toml BENCH_SEEDS=5 BENCH_MODES=incremental,in-process \
+      cargo bench -q -p selfplan-coordinator --bench speed 2>/dev/null | tee "$out/speed-stairs.md"
+    BENCH_SCENARIO=scenarios/stairs-4x4in.toml BENCH_SEEDS=1 BENCH_MODES=full,incremental \
+      cargo bench -q -p selfplan-coordinator --bench speed 2>/dev/null | tee "$out/speed-stairs-full.md"
+    cargo bench -q -p selfplan-coordinator --bench simulator 2>/dev/null | tee "$out/simulator.md"
+    BENCH_SCALING=1 cargo bench -q -p selfplan-coordinator --bench speed 2>/dev/null | tee "$out/scaling.md" ;;
   esac
 done
