@@ -216,67 +216,78 @@ fn stairs(n: usize) -> impl Fn(String) -> String {
 }
 
 fn scaling(tmp: &Path) {
-    let budget: u64 = env_or("BENCH_BUDGET", 20_000);
+    let budget: u64 = env_or("BENCH_BUDGET", 200_000);
+    let full_budget: u64 = env_or("BENCH_FULL_BUDGET", 20_000);
     let seed: u64 = env_or("BENCH_SEED", 1);
-    let budget_edit = move |t: String| {
-        t.replace("max_generations = 8000", "max_generations = 2000")
-            .replace(
-                "max_evaluations = 1280000",
-                &format!("max_evaluations = {budget}"),
-            )
-            .replace(
-                "max_evaluations = 320000",
-                &format!("max_evaluations = {budget}"),
-            )
+    scaling_runs(tmp, seed, &[("incremental", budget), ("full", full_budget)]);
+}
+
+fn scaling_runs(tmp: &Path, seed: u64, modes: &[(&'static str, u64)]) {
+    let with_budget = |budget: u64| {
+        move |t: String| {
+            t.replace("max_generations = 8000", "max_generations = 2000")
+                .replace(
+                    "max_evaluations = 1280000",
+                    &format!("max_evaluations = {budget}"),
+                )
+                .replace(
+                    "max_evaluations = 320000",
+                    &format!("max_evaluations = {budget}"),
+                )
+        }
     };
-    let mut tasks: Vec<(String, f64, PathBuf)> = Vec::new();
-    for n in [1usize, 2, 4, 8] {
-        let s = stairs(n);
-        let name = format!("stairs-{n}x4in");
-        let p = variant(tmp, "scenarios/stairs-4x4in.toml", &name, &|t| {
-            budget_edit(s(t))
-        });
-        tasks.push((name, n as f64, p));
-    }
-    for inches in [12u32, 24, 48, 96] {
-        let name = format!("walk-{inches}in");
-        let goal = f64::from(inches) * 0.0254;
-        let p = variant(tmp, "scenarios/walk-24in.toml", &name, &|t| {
-            budget_edit(t.replace(
-                "goal_x = 0.6096            # 24 in",
-                &format!("goal_x = {goal:.4}"),
-            ))
-        });
-        tasks.push((name, f64::from(inches), p));
+    // (task, mode, budget, scenario file)
+    let mut tasks: Vec<(String, &'static str, u64, PathBuf)> = Vec::new();
+    for &(mode, budget) in modes {
+        let edit = with_budget(budget);
+        for n in [1usize, 2, 4, 8] {
+            let s = stairs(n);
+            let name = format!("stairs-{n}x4in");
+            let file = format!("{name}-{mode}");
+            let p = variant(tmp, "scenarios/stairs-4x4in.toml", &file, &|t| edit(s(t)));
+            tasks.push((name, mode, budget, p));
+        }
+        for inches in [12u32, 24, 48, 96] {
+            let name = format!("walk-{inches}in");
+            let goal = f64::from(inches) * 0.0254;
+            let file = format!("{name}-{mode}");
+            let p = variant(tmp, "scenarios/walk-24in.toml", &file, &|t| {
+                edit(t.replace(
+                    "goal_x = 0.6096            # 24 in",
+                    &format!("goal_x = {goal:.4}"),
+                ))
+            });
+            tasks.push((name, mode, budget, p));
+        }
     }
     println!(
-        "| task | mode | reached | evaluations | wall s | executed modules of the best | modules simulated per evaluation | modules applied per evaluation | wall ms per 1000 evaluations |"
+        "| task | mode | budget | reached | evaluations | wall s | executed modules of the best | modules simulated per evaluation | modules applied per evaluation | wall ms per 1000 evaluations |"
     );
-    println!("|---|---|:---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---|---:|:---:|---:|---:|---:|---:|---:|---:|");
     let mut points: Vec<(String, &'static str, f64, f64)> = Vec::new();
-    for (name, _, path) in &tasks {
-        for (m, extra) in [
-            ("incremental", &[][..]),
-            ("full", &["--full-simulation"][..]),
-        ] {
-            let out = tmp.join(format!("{name}-{m}.json"));
-            let r = plan(path, seed, extra, &out);
-            let executed = std::fs::read_to_string(&out)
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                .and_then(|v| v["executed"].as_f64())
-                .unwrap_or(f64::NAN);
-            let per = r.applied / r.evaluations;
-            println!(
-                "| {name} | {m} | {} | {:.0} | {:.2} | {executed:.0} | {:.1} | {per:.1} | {:.1} |",
-                if r.reached { "yes" } else { "no" },
-                r.evaluations,
-                r.wall,
-                r.modules / r.evaluations,
-                1000.0 * 1000.0 * r.wall / r.evaluations
-            );
-            points.push((name.clone(), m, r.modules / r.evaluations, per));
-        }
+    for (name, m, budget, path) in &tasks {
+        let extra: &[&str] = if *m == "full" {
+            &["--full-simulation"]
+        } else {
+            &[]
+        };
+        let out = tmp.join(format!("{name}-{m}.json"));
+        let r = plan(path, seed, extra, &out);
+        let executed = std::fs::read_to_string(&out)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["executed"].as_f64())
+            .unwrap_or(f64::NAN);
+        let per = r.applied / r.evaluations;
+        println!(
+            "| {name} | {m} | {budget} | {} | {:.0} | {:.2} | {executed:.0} | {:.1} | {per:.1} | {:.1} |",
+            if r.reached { "yes" } else { "no" },
+            r.evaluations,
+            r.wall,
+            r.modules / r.evaluations,
+            1000.0 * 1000.0 * r.wall / r.evaluations
+        );
+        points.push((name.clone(), m, r.modules / r.evaluations, per));
     }
     let svg = root().join("docs/scaling.svg");
     if let Err(e) = plot(&svg, &points) {
@@ -292,6 +303,7 @@ fn plot(
     path: &Path,
     points: &[(String, &str, f64, f64)],
 ) -> Result<(), Box<dyn std::error::Error>> {
+    selfplan_coordinator::pictures::register_font();
     let root = SVGBackend::new(path, (800, 560)).into_drawing_area();
     root.fill(&WHITE)?;
     let xs: Vec<f64> = points.iter().map(|p| p.2).collect();

@@ -19,7 +19,8 @@ pub enum PictureError {
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 const SIZE: (u32, u32) = (1000, 600);
 
-fn register_font() {
+/// Registers the bundled font as plotters' `sans-serif` (once; drawing text needs it).
+pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The font is part of this build; should it be refused, text is left out.
