@@ -7,6 +7,8 @@
 //! Run: `cargo build --release --workspace && cargo bench -p selfplan-coordinator --bench islands`
 //! (`BENCH_PARTS=1,2,3` selects parts). Prints Markdown for BENCHMARKS.md.
 
+mod common;
+use common::median;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -26,18 +28,6 @@ fn selfplan() -> PathBuf {
         }
     }
     p
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        f64::NAN
-    } else if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
 }
 
 /// Runs `selfplan plan` with `args`; the plan file as JSON.

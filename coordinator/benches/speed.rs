@@ -10,6 +10,8 @@
 //! `BENCH_SCENARIO` (default `scenarios/step-5in.toml`), `BENCH_SEEDS` (10), `BENCH_MODES`
 //! (`incremental,full,in-process`). Prints Markdown for BENCHMARKS.md.
 
+mod common;
+use common::median;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -69,20 +71,6 @@ fn plan(scenario: &Path, seed: u64, extra: &[&str], out: &Path) -> Run {
         applied: num(&v["incremental"]["modules_applied"]),
         first_generation: num(&v["timing"]["first_generation_s"]),
         decided_to_plan: num(&v["timing"]["decided_to_plan_s"]),
-    }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| !x.is_nan());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
     }
 }
 
@@ -156,7 +144,7 @@ fn main() {
     for (m, runs) in names.iter().zip(&all) {
         let walls: Vec<f64> = runs.iter().map(|r| r.wall).collect();
         let evals: f64 = runs.iter().map(|r| r.evaluations).sum();
-        let med = median(walls.clone());
+        let med = median(&mut walls.clone());
         medians.push(med);
         println!(
             "| {m} | {}/{} | {:.2} | {:.2} | {:.0} | {:.1} | {:.1} | {:.3} | {:.3} |",
@@ -164,11 +152,11 @@ fn main() {
             runs.len(),
             med,
             worst(&walls),
-            median(runs.iter().map(|r| r.evaluations).collect()),
+            median(&mut runs.iter().map(|r| r.evaluations).collect()),
             runs.iter().map(|r| r.modules).sum::<f64>() / evals,
             runs.iter().map(|r| r.applied).sum::<f64>() / evals,
-            median(runs.iter().map(|r| r.first_generation).collect()),
-            median(runs.iter().map(|r| r.decided_to_plan).collect()),
+            median(&mut runs.iter().map(|r| r.first_generation).collect()),
+            median(&mut runs.iter().map(|r| r.decided_to_plan).collect()),
         );
     }
     for (m, med) in names.iter().zip(&medians).skip(1) {

@@ -3,25 +3,14 @@
 //! Run: `cargo bench -p selfplan-coordinator --bench step` (`BENCH_FULL=1`: no incremental
 //! evaluation). Prints Markdown for BENCHMARKS.md.
 
+mod common;
+use common::median;
 use selfplan_coordinator::{Scenario, ThreadedEvaluator, apply_filters};
 use selfplan_island::{BatchEvaluator, Control, SearchSpec, run_search};
 use selfplan_proto::Inventory;
 use selfplan_sim::{IncrementalSpec, Simulator};
 use std::path::Path;
 use std::time::Instant;
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
 
 fn main() {
     let seeds: u64 = std::env::var("BENCH_SEEDS")
