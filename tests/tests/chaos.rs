@@ -5,7 +5,8 @@
 //! killed at random moments: the run completes, the lost islands are reported, and nothing is
 //! received twice.
 //!
-//! CI runs a short soak. The long one (BENCHMARKS, "Chaos soak"):
+//! CI runs a short soak. The long one (BENCHMARKS, "Chaos soak", measured before incremental
+//! evaluation; with it, a run of the same length needs about 5x the generations):
 //! `SELFPLAN_CHAOS_FAULTS=60 SELFPLAN_CHAOS_GENERATIONS=2000 cargo test --release -p selfplan-e2e --test chaos -- --nocapture`.
 
 use rand::{Rng as _, SeedableRng as _};
@@ -143,7 +144,9 @@ fn islands_of(pid: u32) -> Vec<(u32, u32)> {
 fn workers_killed_and_stopped_at_random_change_nothing() {
     let _s = serial();
     let faults = env("SELFPLAN_CHAOS_FAULTS", 12);
-    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 800);
+    // Long enough for every fault at CI's pace: incremental evaluation made 800 generations
+    // too short (the run ended after 4 of 12 faults).
+    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 3000);
     let dir = scratch("chaos-workers");
     let sc = scenario(&dir, fixed_walk(gens, 3));
     let sc = sc.to_str().expect("utf-8");
@@ -243,7 +246,8 @@ fn workers_killed_and_stopped_at_random_change_nothing() {
 #[test]
 fn islands_killed_at_random_are_reported_and_nothing_is_received_twice() {
     let _s = serial();
-    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 300);
+    // Long enough for both kills (up to 2 s apart) at CI's pace with incremental evaluation.
+    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 1500);
     let dir = scratch("chaos-islands");
     let sc = scenario(&dir, fixed_walk(gens, 4));
     let sc = sc.to_str().expect("utf-8");
@@ -290,7 +294,15 @@ fn islands_killed_at_random_are_reported_and_nothing_is_received_twice() {
     let m = migrations(&dir.join("log"), 4);
     for (k, &n) in &m.received {
         let sent = m.sent.get(k).copied().unwrap_or(0);
-        assert!(n <= sent.max(1), "{k:?} received {n} times, sent {sent}");
+        // A killed sender's log may have lost its last lines (it was buffered when the signal
+        // came): then all that is known is that it sends at most `migrants` (2) to a neighbour
+        // a migration, two of them alike when its best two plans are the same genes.
+        let most = if killed.contains(&k.0) {
+            2
+        } else {
+            sent.max(1)
+        };
+        assert!(n <= most, "{k:?} received {n} times, sent {sent}");
     }
     let checked = assert_sent_once_received_once(&m, &killed);
     println!(
