@@ -363,6 +363,10 @@ pub fn run_cluster(
     let mut outcome = sup.outcome(how, network);
     outcome.first_generation = first_generation;
     outcome.decided = decided;
+    outcome.incremental.enabled = opts.incremental.enabled;
+    if opts.incremental.enabled {
+        outcome.incremental.store_bound = opts.incremental.bound as u64;
+    }
     Ok(outcome)
 }
 

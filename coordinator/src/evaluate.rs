@@ -36,7 +36,7 @@ impl<'a> ThreadedEvaluator<'a> {
 
     /// What incremental evaluation did so far.
     pub fn figures(&self) -> IncrementalFigures {
-        let (st, _) = self.evaluator.stats();
+        let st = self.evaluator.stats();
         IncrementalFigures {
             enabled: self.spec.enabled,
             modules_applied: st.modules_applied,

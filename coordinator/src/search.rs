@@ -407,12 +407,7 @@ pub fn search(
         incremental: flags.incremental(),
         cluster,
     };
-    let mut outcome = run_cluster(sc, &p.sim, &spec, &opts, interrupted, view)?;
-    outcome.incremental.enabled = opts.incremental.enabled;
-    if opts.incremental.enabled {
-        outcome.incremental.store_bound = opts.incremental.bound as u64;
-    }
-    Ok(outcome)
+    Ok(run_cluster(sc, &p.sim, &spec, &opts, interrupted, view)?)
 }
 
 /// Every island in this process, batches evaluated on `threads` threads.

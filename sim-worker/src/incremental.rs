@@ -162,10 +162,16 @@ impl StateStore {
 
     /// Keeps `state` as the state after `prefix`.
     pub fn keep(&mut self, prefix: &[ModuleId], state: &State) {
+        let h = prefix.iter().fold(PrefixHash::EMPTY, |h, &g| h.then(g));
+        self.keep_hashed(h, prefix, state);
+    }
+
+    /// [`StateStore::keep`] with the prefix's hash known.
+    fn keep_hashed(&mut self, h: PrefixHash, prefix: &[ModuleId], state: &State) {
         if prefix.is_empty() {
             return;
         }
-        let h = prefix.iter().fold(PrefixHash::EMPTY, |h, &g| h.then(g)).0;
+        let h = h.0;
         self.clock += 1;
         let e = Entry {
             prefix: prefix.into(),
@@ -227,7 +233,7 @@ pub struct Kept {
 pub fn evaluate_kept(sim: &Simulator, store: &mut StateStore, plan: &[ModuleId]) -> Evaluation {
     let found = store.lookup(plan);
     let every = store.every;
-    let (kept, passed) = run_kept(sim, plan, found, every);
+    let (kept, passed) = run_kept(sim, plan, found, Some(every));
     store.take(plan, &kept, passed);
     kept.evaluation
 }
@@ -244,17 +250,18 @@ pub fn evaluate_shared(sim: &Simulator, store: &Mutex<StateStore>, plan: &[Modul
         let mut s = lock();
         (s.lookup(plan), s.every)
     };
-    let (kept, passed) = run_kept(sim, plan, found, every);
+    let (kept, passed) = run_kept(sim, plan, found, Some(every));
     lock().take(plan, &kept, passed);
     kept
 }
 
-/// Runs `plan` from `found` (or the start), collecting the states to keep.
+/// Runs `plan` from `found` (or the start), collecting the states to keep: after every
+/// `every`-th gene and where it stopped (`None`: none).
 fn run_kept(
     sim: &Simulator,
     plan: &[ModuleId],
     found: Option<(usize, State)>,
-    every: usize,
+    every: Option<usize>,
 ) -> (Kept, Vec<(usize, State)>) {
     let from = match &found {
         Some((genes, state)) => Resume::After {
@@ -266,13 +273,17 @@ fn run_kept(
     let resumed_at = found.as_ref().map_or(0, |f| f.0);
     let mut passed: Vec<(usize, State)> = Vec::new();
     let (outcome, applied) = sim.run_from(from, plan, &mut |_, _| {}, &mut |n, s| {
-        if n > resumed_at && n.is_multiple_of(every) {
+        if n > resumed_at && every.is_some_and(|every| n.is_multiple_of(every)) {
             passed.push((n, s.clone()));
         }
     });
     let e = &outcome.evaluation;
     let last = e.executed as usize;
-    if !e.reached && last > resumed_at && passed.last().is_none_or(|(n, _)| *n != last) {
+    if every.is_some()
+        && !e.reached
+        && last > resumed_at
+        && passed.last().is_none_or(|(n, _)| *n != last)
+    {
         passed.push((last, outcome.state));
     }
     let kept = Kept {
@@ -286,8 +297,14 @@ fn run_kept(
 impl StateStore {
     /// Keeps what a run passed and counts it.
     fn take(&mut self, plan: &[ModuleId], kept: &Kept, passed: Vec<(usize, State)>) {
+        // One pass of the rolling hash over the plan serves every kept prefix (in order).
+        let (mut h, mut at) = (PrefixHash::EMPTY, 0);
         for (n, s) in &passed {
-            self.keep(&plan[..*n], s);
+            for &g in &plan[at..*n] {
+                h = h.then(g);
+            }
+            at = *n;
+            self.keep_hashed(h, &plan[..*n], s);
         }
         let st = &mut self.stats;
         st.plans += 1;
@@ -339,19 +356,12 @@ pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
         && a.distance.to_bits() == b.distance.to_bits()
 }
 
-/// One process's evaluator: its store per [`IncrementalSpec`].
+/// One process's evaluator: its store per [`IncrementalSpec`] (with incremental evaluation off,
+/// a store of no room, which only counts the plans and modules of full runs).
 #[derive(Debug)]
 pub struct Evaluator {
     spec: IncrementalSpec,
     store: Mutex<StateStore>,
-    full: Mutex<FullStats>,
-}
-
-#[derive(Clone, Copy, Debug, Default)]
-struct FullStats {
-    plans: u64,
-    applied: u64,
-    mismatches: u64,
 }
 
 impl Evaluator {
@@ -360,26 +370,20 @@ impl Evaluator {
         Evaluator {
             spec,
             store: Mutex::new(StateStore::new(spec.every, bound)),
-            full: Mutex::new(FullStats::default()),
         }
+    }
+
+    fn store(&self) -> std::sync::MutexGuard<'_, StateStore> {
+        self.store
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     /// Evaluates `plan` (from threads at once, if need be); a [`Mismatch`] found by the check.
     pub fn evaluate(&self, sim: &Simulator, plan: &[ModuleId]) -> (Kept, Option<Mismatch>) {
         if !self.spec.enabled {
-            let (outcome, applied) =
-                sim.run_from(Resume::Start, plan, &mut |_, _| {}, &mut |_, _| {});
-            let mut f = self
-                .full
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner);
-            f.plans += 1;
-            f.applied += applied;
-            let kept = Kept {
-                evaluation: outcome.evaluation,
-                applied,
-                resumed_at: 0,
-            };
+            let (kept, _) = run_kept(sim, plan, None, None);
+            self.store().take(plan, &kept, Vec::new());
             return (kept, None);
         }
         let mut kept = evaluate_shared(sim, &self.store, plan);
@@ -391,10 +395,6 @@ impl Evaluator {
                     full: full.clone(),
                     resumed_at: kept.resumed_at,
                 };
-                self.full
-                    .lock()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner)
-                    .mismatches += 1;
                 kept.evaluation = full;
                 return (kept, Some(m));
             }
@@ -402,20 +402,8 @@ impl Evaluator {
         (kept, None)
     }
 
-    /// What the store did (with no store: the plans and modules of full runs), and the
-    /// mismatches the check found.
-    pub fn stats(&self) -> (StoreStats, u64) {
-        let f = *self
-            .full
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let mut s = self
-            .store
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .stats();
-        s.plans += f.plans;
-        s.modules_applied += f.applied;
-        (s, f.mismatches)
+    /// What the store did (with no store: the plans and modules of full runs).
+    pub fn stats(&self) -> StoreStats {
+        self.store().stats()
     }
 }

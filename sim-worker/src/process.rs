@@ -82,7 +82,7 @@ fn run(spec: &WorkerSpec, slot: u32) -> Result<(), WorkerError> {
     let mut heartbeat = |evaluator: &crate::Evaluator| {
         if said.elapsed() >= ALIVE_EVERY {
             said = std::time::Instant::now();
-            let (st, _) = evaluator.stats();
+            let st = evaluator.stats();
             let alive = Report {
                 simulations: st.plans,
                 modules: st.modules_applied,

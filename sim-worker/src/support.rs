@@ -48,29 +48,12 @@ pub fn support_margin(support: &[V3], com: &V3) -> f64 {
     if support.len() < 3 {
         return f64::NEG_INFINITY;
     }
-    let mut pts: Points = support.iter().map(|p| V2::new(p.x, p.y)).collect();
-    let Some(edges) = support_edges(&mut pts) else {
-        return f64::NEG_INFINITY;
-    };
-    let mut margin = f64::INFINITY;
-    for &(a, e, len) in &edges {
-        let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
-        margin = margin.min(cross / len);
-    }
-    margin
-}
-
-type Points = smallvec::SmallVec<[V2; 8]>;
-/// A support polygon's edges: (start, direction, length), zero-length edges left out.
-type Edges = smallvec::SmallVec<[(V2, V2, f64); 8]>;
-
-/// The hull's edges of `pts`, `None` for a degenerate hull.
-fn support_edges(pts: &mut [V2]) -> Option<Edges> {
-    let hull = crate::geometry::convex_hull(pts);
+    let mut pts: smallvec::SmallVec<[V2; 8]> = support.iter().map(|p| V2::new(p.x, p.y)).collect();
+    let hull = crate::geometry::convex_hull(&mut pts);
     if hull.len() < 3 {
-        return None;
+        return f64::NEG_INFINITY;
     }
-    let mut edges = Edges::new();
+    let mut margin = f64::INFINITY;
     for k in 0..hull.len() {
         let a = hull[k];
         let b = hull[(k + 1) % hull.len()];
@@ -79,9 +62,10 @@ fn support_edges(pts: &mut [V2]) -> Option<Edges> {
         if len < 1e-12 {
             continue;
         }
-        edges.push((a, e, len));
+        let cross = e.x * (com.y - a.y) - e.y * (com.x - a.x);
+        margin = margin.min(cross / len);
     }
-    Some(edges)
+    margin
 }
 
 /// Distributes `weight` (newtons, acting at `com`) over `feet`. `limits` are the joint torque

@@ -7,7 +7,7 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use selfplan_proto::{Evaluation, Inventory, Macro, ModuleId};
-use selfplan_sim::{RobotModel, SimConfig, Simulator, StateStore, Step, evaluate_kept};
+use selfplan_sim::{RobotModel, SimConfig, Simulator, StateStore, Step, evaluate_kept, same_bits};
 
 /// The macro's id in [`step`]'s inventory.
 const MACRO: ModuleId = ModuleId(1001);
@@ -59,13 +59,6 @@ fn genes() -> Vec<ModuleId> {
     g.dedup();
     g.push(MACRO);
     g
-}
-
-fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
-    a == b
-        && a.fitness.to_bits() == b.fitness.to_bits()
-        && a.energy.to_bits() == b.energy.to_bits()
-        && a.distance.to_bits() == b.distance.to_bits()
 }
 
 #[test]
