@@ -5,7 +5,9 @@
 //! the same plans under that commit's code: `BENCHMARKS.md` keeps both figures of one run.
 //!
 //! Run: `cargo bench -p selfplan-coordinator --bench simulator` (`BENCH_SECONDS`, default 5,
-//! per scenario). Prints one Markdown row per scenario.
+//! per scenario). Prints one Markdown row per scenario, with a digest of every plan's outcome
+//! (fitness, energy, distance and the final figures, bit for bit, FNV-1a): two commits whose
+//! digests agree simulate the corpus to the same bits.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,8 +44,8 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5.0);
-    println!("| scenario | plans | modules a plan | modules/s (one core) |");
-    println!("|---|---:|---:|---:|");
+    println!("| scenario | plans | modules a plan | modules/s (one core) | outcome digest |");
+    println!("|---|---:|---:|---:|---|");
     for (scenario, plan) in [
         ("scenarios/step-5in.toml", "plans/step-5in.json"),
         ("scenarios/stairs-4x4in.toml", "plans/stairs-4x4in.json"),
@@ -71,6 +73,26 @@ fn main() {
             child[at] = genes[rng.random_range(0..genes.len())];
             corpus.push(child);
         }
+        let digest = corpus.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, p| {
+            let (out, _) = sim.run_from(Resume::Start, p, &mut |_, _| {}, &mut |_, _| {});
+            let e = &out.evaluation;
+            let f = &out.state.figures;
+            [
+                e.fitness.to_bits(),
+                e.energy.to_bits(),
+                e.distance.to_bits(),
+                u64::from(e.executed),
+                u64::from(e.reached),
+                f.com_margin_m.to_bits(),
+                f.min_contact_force_n.to_bits(),
+                f.max_torque_ratio.to_bits(),
+                f.body_clearance_m.to_bits(),
+            ]
+            .iter()
+            .flat_map(|w| w.to_le_bytes())
+            .chain(e.stop.iter().flat_map(|s| s.detail.bytes()))
+            .fold(h, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
+        });
         let t0 = Instant::now();
         let (mut modules, mut rounds) = (0u64, 0u64);
         while t0.elapsed().as_secs_f64() < seconds {
@@ -82,7 +104,7 @@ fn main() {
         }
         let secs = t0.elapsed().as_secs_f64();
         println!(
-            "| {} | {} | {:.1} | {:.0} |",
+            "| {} | {} | {:.1} | {:.0} | {digest:016x} |",
             sc.name,
             corpus.len(),
             modules as f64 / (rounds as f64 * corpus.len() as f64),
