@@ -45,6 +45,8 @@ use serde::Serialize;
 
 mod constraints;
 
+use constraints::Memo;
+
 /// The state of the robot between modules.
 #[derive(Clone, Debug, PartialEq)]
 pub struct State {
@@ -367,7 +369,7 @@ impl Simulator {
                 self.check_foothold(&state, i).map_err(bad)?;
             }
         }
-        self.check(&mut state, Scope::All)
+        self.check(&mut state, Scope::All, &mut Memo::default())
             .map_err(|(v, _)| bad(v))?;
         Ok(state)
     }
@@ -570,7 +572,11 @@ impl Simulator {
         id: ModuleId,
         observe: &mut Observer<'_>,
     ) -> Result<State, Violation> {
-        let mut ctx = Ctx { id, observe };
+        let mut ctx = Ctx {
+            id,
+            observe,
+            memo: Memo::default(),
+        };
         let result = self.apply_inner(state, &mut ctx);
         if let Err((_, pose)) = &result {
             let (st, figures) = match pose {
@@ -610,7 +616,7 @@ impl Simulator {
                 d[axis.index()] = sign.factor() * inc.body_translation;
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw) * d;
-                next = self.move_body(next, delta, V3::z_axis(), 0.0)?;
+                next = self.move_body(next, delta, V3::z_axis(), 0.0, ctx)?;
             }
             ModuleKind::BodyRotate { axis, sign } => {
                 let ax = match axis {
@@ -618,7 +624,13 @@ impl Simulator {
                     Axis::Y => V3::y_axis(),
                     Axis::Z => V3::z_axis(),
                 };
-                next = self.move_body(next, V3::zeros(), ax, sign.factor() * inc.body_rotation)?;
+                next = self.move_body(
+                    next,
+                    V3::zeros(),
+                    ax,
+                    sign.factor() * inc.body_rotation,
+                    ctx,
+                )?;
             }
             ModuleKind::LimbTranslate { limb, axis, sign } => {
                 let i = self.limb(limb).map_err(plain)?;
@@ -698,14 +710,14 @@ impl Simulator {
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
                     * V3::new(sign.factor() * inc.drive, 0.0, 0.0);
                 self.move_whole(&mut next, delta, UnitQuaternion::identity());
-                self.checked(&mut next, Scope::All, &Before::of(state))?;
+                self.checked(&mut next, Scope::All, &Before::of(state), &mut ctx.memo)?;
             }
             ModuleKind::Turn { sign } => {
                 self.need(self.robot.equipment.wheels, "wheels")
                     .map_err(plain)?;
                 let r = UnitQuaternion::from_axis_angle(&V3::z_axis(), sign.factor() * inc.turn);
                 self.move_whole(&mut next, V3::zeros(), r);
-                self.checked(&mut next, Scope::All, &Before::of(state))?;
+                self.checked(&mut next, Scope::All, &Before::of(state), &mut ctx.memo)?;
             }
             ModuleKind::Grasp | ModuleKind::Release => {
                 self.need(self.robot.equipment.gripper, "a gripper")
@@ -798,8 +810,14 @@ impl Simulator {
     }
 
     /// Checks `next` (which moved by `scope` from `prev`) and adds the work of the motion.
-    fn checked(&self, next: &mut State, scope: Scope, prev: &Before) -> Result<(), Failed> {
-        match self.check(next, scope) {
+    fn checked(
+        &self,
+        next: &mut State,
+        scope: Scope,
+        prev: &Before,
+        memo: &mut Memo,
+    ) -> Result<(), Failed> {
+        match self.check(next, scope, memo) {
             Ok(()) => {
                 next.energy += self.work(prev, next);
                 Ok(())
@@ -819,6 +837,7 @@ impl Simulator {
         delta: V3,
         axis: nalgebra::Unit<V3>,
         angle: f64,
+        ctx: &mut Ctx<'_, '_>,
     ) -> Result<State, Failed> {
         let b = &self.robot.body;
         let reach = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
@@ -846,7 +865,7 @@ impl Simulator {
                     l.tip = pos + rot * local;
                 }
             }
-            self.checked(&mut next, Scope::All, &prev)
+            self.checked(&mut next, Scope::All, &prev, &mut ctx.memo)
                 .map_err(|(v, p)| {
                     let v = if n > 1 && k < n {
                         Violation {
@@ -867,7 +886,8 @@ impl Simulator {
         let mut next = from;
         next.limbs[i].contact = false;
         let limb = self.robot.limbs[i].id;
-        self.check(&mut next, Scope::Support).map_err(|(v, f)| {
+        self.check(&mut next, Scope::Support, &mut ctx.memo)
+            .map_err(|(v, f)| {
             let v = Violation {
                 detail: format!("lifting limb {limb}: {}", v.detail),
                 ..v
@@ -907,7 +927,7 @@ impl Simulator {
                 } else {
                     a + (to - a) * (k as f64 / n as f64)
                 };
-                self.checked(&mut next, Scope::Limb(i), &prev)
+                self.checked(&mut next, Scope::Limb(i), &prev, &mut ctx.memo)
                     .map_err(|(v, p)| {
                         let v = Violation {
                             detail: format!("while limb {limb} swings: {}", v.detail),
@@ -948,7 +968,7 @@ impl Simulator {
         let tip = next.limbs[i].tip;
         next.limbs[i].contact = true;
         next.limbs[i].foothold = V3::new(tip.x, tip.y, tip.z - r);
-        self.check(&mut next, Scope::Support)
+        self.check(&mut next, Scope::Support, &mut ctx.memo)
             .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))?;
         Ok(next)
     }
@@ -1042,7 +1062,12 @@ impl Simulator {
     /// Solves the limbs in `scope` and runs the checks of [`constraints`] in order; on success
     /// the poses, torques, centre of mass and figures of `next` are current. On a violation, the
     /// figures known so far.
-    fn check(&self, next: &mut State, scope: Scope) -> Result<(), (Violation, Figures)> {
+    fn check(
+        &self,
+        next: &mut State,
+        scope: Scope,
+        memo: &mut Memo,
+    ) -> Result<(), (Violation, Figures)> {
         let mut fig = Figures {
             body_clearance_m: next.figures.body_clearance_m,
             ..Figures::UNKNOWN
@@ -1054,7 +1079,7 @@ impl Simulator {
         self.limb_interference(next, scope)
             .map_err(|v| at(v, fig))?;
         let mass = self
-            .static_stability(next, &mut fig)
+            .static_stability(next, &mut fig, memo)
             .map_err(|v| at(v, fig))?;
         self.actuator_saturation(next, mass, &mut fig)
             .map_err(|v| at(v, fig))?;
@@ -1099,6 +1124,8 @@ type Failed = (Violation, Option<Box<(State, Figures)>>);
 struct Ctx<'a, 'o> {
     id: ModuleId,
     observe: &'a mut Observer<'o>,
+    /// What the module's checks may reuse from one pose to the next.
+    memo: Memo,
 }
 
 fn placeholder_pose(tip: V3) -> LimbPose {

@@ -11,7 +11,7 @@
 //! equilibrium equations decides. Either way the distribution reported is the one that minimises
 //! the largest torque ratio.
 
-use crate::geometry::V2;
+use crate::geometry::{Hull, V2};
 use crate::kinematics::V3;
 use crate::lp::{Row, minimise};
 
@@ -45,14 +45,22 @@ pub type Forces = smallvec::SmallVec<[V3; 6]>;
 /// Signed distance of `com` (projected on x-y) inside the convex hull of the support points;
 /// negative outside, `-inf` with fewer than three points or a degenerate hull.
 pub fn support_margin(support: &[V3], com: &V3) -> f64 {
+    support_hull(support).map_or(f64::NEG_INFINITY, |hull| hull_margin(&hull, com))
+}
+
+/// The support polygon: the convex hull (x-y, counter-clockwise) of the support points, `None`
+/// with fewer than three points or a degenerate hull.
+pub fn support_hull(support: &[V3]) -> Option<Hull> {
     if support.len() < 3 {
-        return f64::NEG_INFINITY;
+        return None;
     }
     let mut pts: smallvec::SmallVec<[V2; 8]> = support.iter().map(|p| V2::new(p.x, p.y)).collect();
     let hull = crate::geometry::convex_hull(&mut pts);
-    if hull.len() < 3 {
-        return f64::NEG_INFINITY;
-    }
+    (hull.len() >= 3).then_some(hull)
+}
+
+/// Signed distance of `com` (projected on x-y) inside a support polygon from [`support_hull`].
+pub fn hull_margin(hull: &[V2], com: &V3) -> f64 {
     let mut margin = f64::INFINITY;
     for k in 0..hull.len() {
         let a = hull[k];

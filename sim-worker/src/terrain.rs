@@ -29,6 +29,10 @@ pub struct Segment {
 const FAR: f64 = 1.0e3;
 /// How deep the terrain's rectangles go below its lowest level, metres.
 const DEPTH: f64 = 10.0;
+/// How far beyond a threshold a gap must be for [`Terrain::segment_within`] to decide without
+/// measuring, metres: far above the rounding of any distance here (coordinates within 1 km,
+/// so below 1e-12 m), so the computed distance is past the threshold too.
+pub const CULL_MARGIN: f64 = 1e-9;
 
 /// The terrain as a height profile and as rectangles in the x-z plane.
 #[derive(Clone, Debug)]
@@ -178,6 +182,25 @@ impl Terrain {
             }
         }
         d
+    }
+
+    /// Whether the segment `a`-`b` (x, z) comes closer than `least` to the terrain: the same
+    /// answer as `segment_distance(a, b) < least`, bit for bit. A segment whose gap to every
+    /// rectangle (in x or below it in z) is `least` and [`CULL_MARGIN`] more is decided without
+    /// a distance (a standing shank and every thigh clear of a riser); any other is measured.
+    pub fn segment_within(&self, a: V2, b: V2, least: f64) -> bool {
+        let (lo, hi) = (a.x.min(b.x), a.x.max(b.x));
+        let zmin = a.y.min(b.y);
+        let clear = least + CULL_MARGIN;
+        for r in &self.rects {
+            let gap_x = (r.x0 - hi).max(lo - r.x1);
+            let gap_z = zmin - r.z1;
+            // Written so that a NaN is measured, not passed.
+            if !(gap_x >= clear || gap_z >= clear) {
+                return self.segment_distance(a, b) < least;
+            }
+        }
+        false
     }
 
     /// Signed distance in the x-z plane from a convex polygon (counter-clockwise) to the

@@ -7,10 +7,10 @@ use super::INLINE_LIMBS;
 use super::{
     Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
 };
-use crate::geometry::{Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
+use crate::geometry::{Hull, Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
 use crate::kinematics::{V3, solve_limb};
 use crate::robot::JOINT_NAMES;
-use crate::support::{Foot, distribute, support_margin};
+use crate::support::{Foot, distribute, hull_margin, support_hull};
 use selfplan_proto::Constraint;
 use smallvec::SmallVec;
 
@@ -20,6 +20,30 @@ fn moved(scope: Scope, k: usize) -> bool {
         Scope::Support => false,
         Scope::Limb(i) => i == k,
         Scope::All => true,
+    }
+}
+
+/// What the checks of one module reuse from pose to pose, each entry keyed by the bits of what
+/// it was computed from (so a reuse is the same bits as computing it again): the support
+/// polygon, which changes only when a foot lifts or lands.
+#[derive(Debug, Default)]
+pub(super) struct Memo {
+    support: Option<(SmallVec<[V3; INLINE_LIMBS]>, Option<Hull>)>,
+}
+
+impl Memo {
+    /// The support polygon of these footholds (see [`support_hull`]).
+    fn support_hull(&mut self, support: &[V3]) -> Option<&Hull> {
+        let same = |a: &[V3], b: &[V3]| {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(p, q)| (0..3).all(|k| p[k].to_bits() == q[k].to_bits()))
+        };
+        if !self.support.as_ref().is_some_and(|(key, _)| same(key, support)) {
+            self.support = Some((SmallVec::from_slice(support), support_hull(support)));
+        }
+        self.support.as_ref().and_then(|(_, hull)| hull.as_ref())
     }
 }
 
@@ -86,10 +110,9 @@ impl Simulator {
             }
             let p = &l.pose;
             for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
-                let d = self
-                    .terrain
-                    .segment_distance(V2::new(a.x, a.z), V2::new(c.x, c.z));
-                if d < least {
+                let (a, c) = (V2::new(a.x, a.z), V2::new(c.x, c.z));
+                if self.terrain.segment_within(a, c, least) {
+                    let d = self.terrain.segment_distance(a, c);
                     return Err(violation(
                         Constraint::TerrainInterference,
                         format!("limb {} {name} {:.4} m into the terrain", m.id, r - d),
@@ -183,6 +206,7 @@ impl Simulator {
         &self,
         next: &mut State,
         fig: &mut Figures,
+        memo: &mut Memo,
     ) -> Result<f64, Violation> {
         let (com, mass) = self.centre_of_mass(next);
         next.com = com;
@@ -192,7 +216,9 @@ impl Simulator {
             .filter(|l| l.contact)
             .map(|l| l.foothold)
             .collect();
-        fig.com_margin_m = support_margin(&support, &com);
+        fig.com_margin_m = memo
+            .support_hull(&support)
+            .map_or(f64::NEG_INFINITY, |hull| hull_margin(hull, &com));
         if fig.com_margin_m < self.cfg.stability_margin {
             return Err(violation(
                 Constraint::StaticStability,
