@@ -1111,10 +1111,26 @@ struct Before {
 impl Before {
     fn of(s: &State) -> Before {
         Before {
-            joints: s.limbs.iter().map(|l| (l.tau, l.pose.q)).collect(),
+            joints: map_limbs(&s.limbs, |l| (l.tau, l.pose.q)),
             com_z: s.com.z,
         }
     }
+}
+
+/// `limbs.iter().map(f).collect()` into an inline vector, without the general `collect`'s
+/// bookkeeping (it runs at every sub-step).
+pub(crate) fn map_limbs<T: Copy + Default>(
+    limbs: &[LimbState],
+    f: impl Fn(&LimbState) -> T,
+) -> smallvec::SmallVec<[T; INLINE_LIMBS]> {
+    if limbs.len() > INLINE_LIMBS {
+        return limbs.iter().map(f).collect();
+    }
+    let mut buf = [T::default(); INLINE_LIMBS];
+    for (b, l) in buf.iter_mut().zip(limbs) {
+        *b = f(l);
+    }
+    smallvec::SmallVec::from_buf_and_len(buf, limbs.len())
 }
 
 /// A violation with the pose that violated it (and its figures so far), when there was one.

@@ -226,13 +226,19 @@ fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opti
 }
 
 /// argmin over [lo, hi] of max_k |alpha_k + beta_k t| (convex): bisection on the slope of the
-/// active term.
+/// active term. Every few halvings the terms that cannot be the largest anywhere in what is
+/// left of the interval are dropped ([`prune_terms`]): the same midpoints, the same bits as
+/// bisecting over all of them, with fewer terms to look at.
 fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
+    let mut live: smallvec::SmallVec<[(f64, f64); 12]> = terms.iter().copied().collect();
     let (mut lo, mut hi) = (lo, hi);
-    for _ in 0..48 {
+    for step in 0..48 {
+        if step % PRUNE_EVERY == 0 && live.len() > 1 {
+            prune_terms(&mut live, lo, hi);
+        }
         let mid = 0.5 * (lo + hi);
         let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
-        for &(a, b) in terms {
+        for &(a, b) in &live {
             let v = (a + b * mid).abs();
             if v > best {
                 best = v;
@@ -248,6 +254,32 @@ fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
         }
     }
     0.5 * (lo + hi)
+}
+
+/// Halvings of [`minimise_convex`] between two prunings.
+const PRUNE_EVERY: usize = 4;
+
+/// Drops, keeping the order of the rest, every term that is below some other term at every
+/// point of `[lo, hi]` as the bisection computes them, so it is never the (first) largest
+/// there. The computed `a + b t` is monotone in `t` (rounding is monotone), so a term's
+/// largest |value| over the interval is at an end, and the least of one whose sign is the same
+/// at both ends is at an end too: a term whose largest is below another's least is dropped.
+/// Nothing is dropped unless both ends are finite.
+fn prune_terms(live: &mut smallvec::SmallVec<[(f64, f64); 12]>, lo: f64, hi: f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return;
+    }
+    let ends = |&(a, b): &(f64, f64)| (a + b * lo, a + b * hi);
+    let floor = live
+        .iter()
+        .map(ends)
+        .filter(|&(x, y)| (x > 0.0 && y > 0.0) || (x < 0.0 && y < 0.0))
+        .map(|(x, y)| x.abs().min(y.abs()))
+        .fold(f64::NEG_INFINITY, f64::max);
+    live.retain(|t| {
+        let (x, y) = ends(t);
+        !(x.abs().max(y.abs()) < floor)
+    });
 }
 
 /// The general case: forces in the friction pyramid (|fx| + |fy| <= mu fz, inscribed in the cone),
@@ -410,5 +442,50 @@ mod tests {
         assert!((support_margin(&sq, &V3::new(0.2, 0.5, 0.0)) - 0.2).abs() < 1e-12);
         assert!((support_margin(&sq, &V3::new(-0.1, 0.5, 0.0)) + 0.1).abs() < 1e-12);
         assert_eq!(support_margin(&sq[..2], &V3::zeros()), f64::NEG_INFINITY);
+    }
+
+    /// [`minimise_convex`] as a plain scan of every term at every halving: the reference its bits
+    /// are held to.
+    fn minimise_scanning(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
+        let (mut lo, mut hi) = (lo, hi);
+        for _ in 0..48 {
+            let mid = 0.5 * (lo + hi);
+            let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
+            for &(a, b) in terms {
+                let v = (a + b * mid).abs();
+                if v > best {
+                    best = v;
+                    slope = if a + b * mid >= 0.0 { b } else { -b };
+                }
+            }
+            if slope > 0.0 {
+                hi = mid;
+            } else if slope < 0.0 {
+                lo = mid;
+            } else {
+                return mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn pruned_bisection_is_the_same_bits(
+            terms in proptest::collection::vec(
+                (
+                    proptest::prop_oneof![-2.0f64..2.0, proptest::strategy::Just(0.0), proptest::strategy::Just(0.5)],
+                    proptest::prop_oneof![-1e-2f64..1e-2, proptest::strategy::Just(0.0), proptest::strategy::Just(1e-3)],
+                ),
+                1..16,
+            ),
+            lo in -1e3f64..1e3,
+            width in proptest::prop_oneof![0.0f64..1e-6, 0.0f64..1.0, 0.0f64..1e4],
+        ) {
+            let hi = lo + width;
+            let got = minimise_convex(&terms, lo, hi);
+            let want = minimise_scanning(&terms, lo, hi);
+            proptest::prop_assert_eq!(got.to_bits(), want.to_bits(), "{:?} on [{}, {}]", terms, lo, hi);
+        }
     }
 }

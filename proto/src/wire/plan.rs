@@ -190,14 +190,46 @@ pub fn plan_hash(genes: &[u16]) -> u64 {
 
 /// What a receiver accepts.
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(from = "RulesFields", into = "RulesFields")]
 pub struct PlanRules {
     pub run: u64,
     /// Islands of the run: a plan's `island` is below this.
     pub islands: u32,
     /// The reduced inventory, sorted ascending.
-    pub genes: Vec<ModuleId>,
+    genes: Vec<ModuleId>,
     pub min_len: usize,
     pub max_len: usize,
+    /// `genes` as one bit per id (a worker checks every gene of every plan it is sent).
+    known: Vec<u64>,
+}
+
+/// [`PlanRules`] as written: the lookup table is rebuilt on reading.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RulesFields {
+    run: u64,
+    islands: u32,
+    genes: Vec<ModuleId>,
+    min_len: usize,
+    max_len: usize,
+}
+
+impl From<RulesFields> for PlanRules {
+    fn from(f: RulesFields) -> Self {
+        PlanRules::new(f.run, f.islands, f.genes, f.min_len, f.max_len)
+    }
+}
+
+impl From<PlanRules> for RulesFields {
+    fn from(r: PlanRules) -> Self {
+        RulesFields {
+            run: r.run,
+            islands: r.islands,
+            genes: r.genes,
+            min_len: r.min_len,
+            max_len: r.max_len,
+        }
+    }
 }
 
 impl PlanRules {
@@ -211,13 +243,31 @@ impl PlanRules {
     ) -> Self {
         genes.sort_unstable();
         genes.dedup();
+        let words = genes.last().map_or(0, |g| usize::from(g.get()) / 64 + 1);
+        let mut known = vec![0u64; words];
+        for g in &genes {
+            known[usize::from(g.get()) / 64] |= 1 << (g.get() % 64);
+        }
         PlanRules {
             run,
             islands,
             genes,
             min_len,
             max_len,
+            known,
         }
+    }
+
+    /// The reduced inventory, sorted ascending.
+    pub fn genes(&self) -> &[ModuleId] {
+        &self.genes
+    }
+
+    /// Whether `id` is in the reduced inventory.
+    pub fn knows(&self, id: u16) -> bool {
+        self.known
+            .get(usize::from(id) / 64)
+            .is_some_and(|w| w & (1 << (id % 64)) != 0)
     }
 }
 
@@ -321,7 +371,7 @@ pub fn check_plan(
     if let Some((index, &id)) = genes
         .iter()
         .enumerate()
-        .find(|(_, g)| rules.genes.binary_search(&ModuleId(**g)).is_err())
+        .find(|(_, g)| !rules.knows(**g))
     {
         return Err(Refusal::UnknownModule { index, id });
     }
@@ -473,6 +523,20 @@ mod tests {
             genes[at] = id;
             let h = good(&genes);
             prop_assert_eq!(check_plan(&h, &genes, MessageKind::Migrant, &rules()), Err(Refusal::UnknownModule { index: at, id }));
+        }
+
+        #[test]
+        fn the_lookup_table_knows_the_inventory_and_survives_encoding(
+            ids in proptest::collection::vec(any::<u16>(), 0..80),
+            probes in proptest::collection::vec(any::<u16>(), 0..80),
+        ) {
+            let genes: Vec<ModuleId> = ids.iter().copied().map(ModuleId).collect();
+            let r = PlanRules::new(7, 3, genes.clone(), 1, 100);
+            for p in probes.iter().chain(&ids).copied().chain([0, u16::MAX]) {
+                prop_assert_eq!(r.knows(p), ids.contains(&p), "id {}", p);
+            }
+            let back: PlanRules = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+            prop_assert_eq!(back, r);
         }
     }
 }

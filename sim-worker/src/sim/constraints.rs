@@ -3,7 +3,7 @@
 //! interference, static stability, actuator saturation, power. The module semantics that
 //! produce the poses are `apply` in the parent module; [`Simulator::check`] calls these.
 
-use super::INLINE_LIMBS;
+use super::{INLINE_LIMBS, map_limbs};
 use super::{
     Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
 };
@@ -127,17 +127,13 @@ impl Simulator {
     pub(super) fn limb_interference(&self, next: &State, scope: Scope) -> Result<(), Violation> {
         let r = self.robot.limb_model.radius;
         let body = self.body_box(next);
-        let segs: SmallVec<[[(V3, V3); 2]; INLINE_LIMBS]> = next
-            .limbs
-            .iter()
-            .map(|l| {
-                let p = &l.pose;
-                let d = p.knee - p.hip;
-                let n = d.norm().max(1e-12);
-                let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
-                [(start, p.knee), (p.knee, p.tip)]
-            })
-            .collect();
+        let segs: SmallVec<[[(V3, V3); 2]; INLINE_LIMBS]> = map_limbs(&next.limbs, |l| {
+            let p = &l.pose;
+            let d = p.knee - p.hip;
+            let n = d.norm().max(1e-12);
+            let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
+            [(start, p.knee), (p.knee, p.tip)]
+        });
         for (k, (m, s)) in self.robot.limbs.iter().zip(&segs).enumerate() {
             if !moved(scope, k) {
                 continue;
