@@ -202,6 +202,127 @@ fn draw_convergence<DB: DrawingBackend>(
     Ok(())
 }
 
+/// One planner's results for [`comparison`].
+#[derive(Clone, Debug)]
+pub struct MethodResult {
+    pub name: String,
+    /// Success rate and its 95% interval.
+    pub rate: f64,
+    pub low: f64,
+    pub high: f64,
+    /// Evaluations to the first success of each successful run.
+    pub to_success: Vec<f64>,
+    /// Runs in all (the ECDF's denominator).
+    pub runs: usize,
+}
+
+/// The comparison of planners: success rates with their intervals (left) and the empirical
+/// distribution of evaluations to success on a log axis (right), as `stem.svg` and `stem.png`.
+pub fn comparison(
+    stem: &Path,
+    title: &str,
+    methods: &[MethodResult],
+) -> Result<Vec<PathBuf>, PictureError> {
+    both(
+        stem,
+        &|backend| on_backend!(backend, root => draw_comparison(&root, title, methods)),
+    )
+}
+
+fn draw_comparison<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    methods: &[MethodResult],
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root.titled(title, ("sans-serif", 24)).map_err(e)?;
+    let (left, right) = root.split_horizontally(380);
+    let colours = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
+    let n = methods.len().max(1);
+    let mut bars = ChartBuilder::on(&left)
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f64..n as f64, 0f64..1.05)
+        .map_err(e)?;
+    let names: Vec<String> = methods.iter().map(|m| m.name.clone()).collect();
+    bars.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n * 2 + 1)
+        .x_label_formatter(&|x| {
+            let k = x.floor() as usize;
+            if (x - k as f64 - 0.5).abs() < 0.26 {
+                names.get(k).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc("success rate (95% Wilson interval)")
+        .draw()
+        .map_err(e)?;
+    for (k, m) in methods.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        let x = k as f64;
+        bars.draw_series(std::iter::once(Rectangle::new(
+            [(x + 0.15, 0.0), (x + 0.85, m.rate)],
+            c.mix(0.5).filled(),
+        )))
+        .map_err(e)?;
+        bars.draw_series(std::iter::once(PathElement::new(
+            vec![(x + 0.5, m.low), (x + 0.5, m.high)],
+            BLACK.stroke_width(2),
+        )))
+        .map_err(e)?;
+    }
+    let all: Vec<f64> = methods
+        .iter()
+        .flat_map(|m| m.to_success.iter().copied())
+        .filter(|v| *v > 0.0)
+        .collect();
+    let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+        (lo / 1.5, hi * 1.5)
+    } else {
+        (1.0, 10.0)
+    };
+    let mut ecdf = ChartBuilder::on(&right)
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d((lo..hi).log_scale(), 0f64..1.05)
+        .map_err(e)?;
+    ecdf.configure_mesh()
+        .x_desc("evaluations to the first success (log)")
+        .y_desc("fraction of runs that succeeded by then")
+        .draw()
+        .map_err(e)?;
+    for (k, m) in methods.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        let mut v = m.to_success.clone();
+        v.sort_by(f64::total_cmp);
+        let runs = m.runs.max(1) as f64;
+        let mut pts = vec![(lo, 0.0)];
+        for (i, x) in v.iter().enumerate() {
+            pts.push((*x, i as f64 / runs));
+            pts.push((*x, (i + 1) as f64 / runs));
+        }
+        pts.push((hi, v.len() as f64 / runs));
+        ecdf.draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .map_err(e)?
+            .label(m.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    ecdf.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
 /// The robot at one moment, in the x-z plane, as the simulator computed it: the body's outline
 /// and each limb's hip, knee and tip from its solved 3D pose.
 #[derive(Clone, Debug)]

@@ -12,6 +12,9 @@ pub enum Purpose {
     Init = 1,
     /// Selection, crossover and mutation.
     Evolve = 2,
+    /// The baseline planners of `compare` (random plans, hill climbers), one stream per
+    /// climber in place of the island.
+    Baseline = 3,
 }
 
 /// The stream for `island` and `purpose` under `master`.

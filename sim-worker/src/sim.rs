@@ -888,12 +888,12 @@ impl Simulator {
         let limb = self.robot.limbs[i].id;
         self.check(&mut next, Scope::Support, &mut ctx.memo)
             .map_err(|(v, f)| {
-            let v = Violation {
-                detail: format!("lifting limb {limb}: {}", v.detail),
-                ..v
-            };
-            (v, Some(Box::new((next.clone(), f))))
-        })?;
+                let v = Violation {
+                    detail: format!("lifting limb {limb}: {}", v.detail),
+                    ..v
+                };
+                (v, Some(Box::new((next.clone(), f))))
+            })?;
         (ctx.observe)(&Probe {
             phase: Phase::Lift,
             state: &next,

@@ -368,11 +368,7 @@ pub fn check_plan(
             max: rules.max_len,
         });
     }
-    if let Some((index, &id)) = genes
-        .iter()
-        .enumerate()
-        .find(|(_, g)| !rules.knows(**g))
-    {
+    if let Some((index, &id)) = genes.iter().enumerate().find(|(_, g)| !rules.knows(**g)) {
         return Err(Refusal::UnknownModule { index, id });
     }
     if !header.fitness.is_finite() {

@@ -3,10 +3,10 @@
 //! interference, static stability, actuator saturation, power. The module semantics that
 //! produce the poses are `apply` in the parent module; [`Simulator::check`] calls these.
 
-use super::{INLINE_LIMBS, map_limbs};
 use super::{
     Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
 };
+use super::{INLINE_LIMBS, map_limbs};
 use crate::geometry::{Hull, Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
 use crate::kinematics::{V3, solve_limb};
 use crate::robot::JOINT_NAMES;
@@ -40,7 +40,11 @@ impl Memo {
                     .zip(b)
                     .all(|(p, q)| (0..3).all(|k| p[k].to_bits() == q[k].to_bits()))
         };
-        if !self.support.as_ref().is_some_and(|(key, _)| same(key, support)) {
+        if !self
+            .support
+            .as_ref()
+            .is_some_and(|(key, _)| same(key, support))
+        {
             self.support = Some((SmallVec::from_slice(support), support_hull(support)));
         }
         self.support.as_ref().and_then(|(_, hull)| hull.as_ref())

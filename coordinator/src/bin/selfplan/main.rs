@@ -20,6 +20,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 mod commands;
+mod compare;
 mod study;
 mod view;
 
@@ -50,6 +51,10 @@ enum Command {
     Learn(study::LearnArgs),
     /// Draw the robot going through a plan, side view (the paper's Figure 5).
     Show(study::ShowArgs),
+    /// Run other planners (random plans, hill climbing, beam search, the paper's GA) and the
+    /// island GA on one scenario and budget, seed by seed; write the runs, a summary with
+    /// confidence intervals and paired tests, and a plot.
+    Compare(compare::CompareArgs),
     /// Serve one host of a run across hosts: wait for the coordinator (`plan --cluster`), run
     /// this host's islands and sim-workers, bridge them to the network.
     Agent(AgentArgs),
@@ -94,6 +99,7 @@ fn main() -> ExitCode {
         Command::Horizon(a) => study::horizon(&a),
         Command::Learn(a) => study::learn(&a),
         Command::Show(a) => study::show(&a),
+        Command::Compare(a) => compare::compare(&a),
         Command::Agent(a) => {
             let interrupted = Arc::new(AtomicBool::new(false));
             commands::install_interrupt(&interrupted);

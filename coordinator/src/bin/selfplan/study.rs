@@ -75,7 +75,7 @@ pub struct ShowArgs {
 
 /// Makes the output directory `--out DIR`: used if it exists, made if its parent exists (as
 /// `mkdir`, not `mkdir -p`), else refused (exit 2); then checked for writing.
-fn make_dir(dir: &Path) -> Result<(), Failure> {
+pub(crate) fn make_dir(dir: &Path) -> Result<(), Failure> {
     if !dir.is_dir() {
         std::fs::create_dir(dir)
             .with_context(|| {
@@ -91,7 +91,7 @@ fn make_dir(dir: &Path) -> Result<(), Failure> {
         .map_err(bad_input)
 }
 
-fn check_seeds(seeds: u64) -> Result<(), Failure> {
+pub(crate) fn check_seeds(seeds: u64) -> Result<(), Failure> {
     if seeds == 0 {
         return Err(bad_input(anyhow::anyhow!(
             "--seeds 0: at least one seed is needed"
@@ -100,7 +100,7 @@ fn check_seeds(seeds: u64) -> Result<(), Failure> {
     Ok(())
 }
 
-fn write(path: &Path, text: &str) -> Result<(), Failure> {
+pub(crate) fn write(path: &Path, text: &str) -> Result<(), Failure> {
     crate::commands::write_atomically(path, text.as_bytes())
 }
 

@@ -1,0 +1,160 @@
+//! The baseline planners on the real simulator: beam search's expansion and pruning, the
+//! budget accounting of every planner, and determinism (the same seed, the same bits, whatever
+//! the threads).
+
+use selfplan_coordinator::planners::{
+    BeamParams, Node, RmhcParams, beam, expand, prune, random_search, rmhc,
+};
+use selfplan_coordinator::{Prepared, Scenario, ThreadedEvaluator, prepare};
+use selfplan_island::{Purpose, derive_rng};
+use selfplan_sim::{IncrementalSpec, Resume};
+use std::path::Path;
+
+fn walk() -> Prepared {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/walk-24in.toml");
+    prepare(Scenario::load(&path).expect("scenario")).expect("prepared")
+}
+
+fn start(p: &Prepared) -> Node {
+    let (o, _) = p
+        .sim
+        .run_from(Resume::Start, &[], &mut |_, _| {}, &mut |_, _| {});
+    Node {
+        plan: Vec::new(),
+        eval: o.evaluation,
+        state: o.state,
+    }
+}
+
+#[test]
+fn a_level_expands_every_gene_of_every_node_in_order_and_keeps_the_fittest_alive() {
+    let p = walk();
+    let nodes = vec![start(&p)];
+    let children = expand(&p.sim, &nodes, &p.genes, 1);
+    assert_eq!(children.len(), p.genes.len());
+    for ((c, applied), g) in children.iter().zip(&p.genes) {
+        assert_eq!(c.plan, vec![*g]);
+        assert!(*applied >= 1);
+        // The same as a simulation from the start.
+        assert_eq!(c.eval, p.sim.evaluate(&c.plan));
+    }
+    let alive = children
+        .iter()
+        .filter(|(c, _)| c.eval.stop.is_none())
+        .count();
+    let mut tie = derive_rng(1, 0, Purpose::Baseline);
+    let kept = prune(children.into_iter().map(|(c, _)| c).collect(), 4, &mut tie);
+    assert!(kept.len() <= 4 && kept.len() <= alive && !kept.is_empty());
+    assert!(
+        kept.iter().all(|n| n.eval.stop.is_none()),
+        "dead ends are dropped"
+    );
+    assert!(
+        kept.windows(2)
+            .all(|w| w[0].eval.fitness >= w[1].eval.fitness),
+        "fittest first"
+    );
+    // Two threads expand to the same children in the same order.
+    let one = expand(&p.sim, &kept, &p.genes, 1);
+    let two = expand(&p.sim, &kept, &p.genes, 2);
+    assert_eq!(one.len(), kept.len() * p.genes.len());
+    for ((a, ma), (b, mb)) in one.iter().zip(&two) {
+        assert_eq!((&a.plan, &a.eval, ma), (&b.plan, &b.eval, mb));
+    }
+}
+
+#[test]
+fn every_planner_keeps_to_its_budget_and_repeats_itself() {
+    let p = walk();
+    let ga = &p.sc.ga;
+    let spec = IncrementalSpec::default();
+    for budget in [1, 37, 500] {
+        let r = random_search(
+            &p.genes,
+            ga,
+            budget,
+            5,
+            &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+        );
+        assert_eq!(
+            r.evaluations, budget,
+            "random spends its budget on the walk"
+        );
+        assert!(r.modules >= budget, "each plan applies a module at least");
+        let params = RmhcParams {
+            climbers: 4,
+            restart_after: 20,
+        };
+        let a = rmhc(
+            &p.genes,
+            ga,
+            &params,
+            budget,
+            5,
+            &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+        );
+        let b = rmhc(
+            &p.genes,
+            ga,
+            &params,
+            budget,
+            5,
+            &mut ThreadedEvaluator::new(&p.sim, 1, spec),
+        );
+        assert!(a.evaluations <= budget);
+        assert_eq!(
+            a, b,
+            "the same seed, the same run, on any number of threads"
+        );
+        let w = BeamParams {
+            width: 3,
+            threads: 2,
+        };
+        let x = beam(&p.sim, &p.genes, ga, &w, budget, 5);
+        let y = beam(
+            &p.sim,
+            &p.genes,
+            ga,
+            &BeamParams { threads: 1, ..w },
+            budget,
+            5,
+        );
+        assert!(x.evaluations <= budget, "{} > {budget}", x.evaluations);
+        assert_eq!(x.modules, y.modules);
+        assert_eq!(x.best, y.best);
+    }
+}
+
+#[test]
+fn hill_climbing_climbs() {
+    let p = walk();
+    let spec = IncrementalSpec::default();
+    let params = RmhcParams {
+        climbers: 4,
+        restart_after: 400,
+    };
+    let first = rmhc(
+        &p.genes,
+        &p.sc.ga,
+        &params,
+        4,
+        2,
+        &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+    );
+    let later = rmhc(
+        &p.genes,
+        &p.sc.ga,
+        &params,
+        4000,
+        2,
+        &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+    );
+    let f =
+        |r: &selfplan_coordinator::planners::PlannerRun| r.best.as_ref().map(|b| b.eval.fitness);
+    assert!(
+        f(&later) > f(&first),
+        "{:?} then {:?}",
+        f(&first),
+        f(&later)
+    );
+}
