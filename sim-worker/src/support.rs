@@ -278,7 +278,9 @@ fn prune_terms(live: &mut smallvec::SmallVec<[(f64, f64); 12]>, lo: f64, hi: f64
         .fold(f64::NEG_INFINITY, f64::max);
     live.retain(|t| {
         let (x, y) = ends(t);
-        !(x.abs().max(y.abs()) < floor)
+        let top = x.abs().max(y.abs());
+        // A NaN is kept: nothing is known of it.
+        top >= floor || top.is_nan()
     });
 }
 
