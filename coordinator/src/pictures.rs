@@ -294,6 +294,16 @@ fn draw_comparison<DB: DrawingBackend>(
         .build_cartesian_2d((lo..hi).log_scale(), 0f64..1.05)
         .map_err(e)?;
     ecdf.configure_mesh()
+        .x_labels(8)
+        .x_label_formatter(&|x| {
+            if *x >= 1e6 {
+                format!("{:.3}M", x / 1e6)
+            } else if *x >= 1e3 {
+                format!("{:.0}k", x / 1e3)
+            } else {
+                format!("{x:.0}")
+            }
+        })
         .x_desc("evaluations to the first success (log)")
         .y_desc("fraction of runs that succeeded by then")
         .draw()

@@ -58,6 +58,79 @@ pub struct CompareArgs {
     /// Hill climbing: steps without a gain after which a climber restarts.
     #[arg(long, default_value_t = 400)]
     restart_after: u64,
+    /// Run nothing: read DIR/compare.csv (this scenario's rows) and write the summary and the
+    /// plot again from it.
+    #[arg(long)]
+    summarise_only: bool,
+}
+
+/// The rows of `scenario` in a compare.csv (as [`csv_rows`] writes it).
+fn read_rows(path: &std::path::Path, scenario: &str) -> Result<Vec<Row>, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
+    let bad =
+        |n: usize, why: &str| bad_input(anyhow::anyhow!("{} line {n}: {why}", path.display()));
+    let mut rows = Vec::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 11 {
+            return Err(bad(n + 1, "not 11 fields"));
+        }
+        if f[0] != scenario {
+            continue;
+        }
+        let num = |i: usize| -> Result<u64, Failure> {
+            f[i].parse().map_err(|_| bad(n + 1, "not a number"))
+        };
+        let real = |i: usize| -> Result<f64, Failure> {
+            f[i].parse().map_err(|_| bad(n + 1, "not a number"))
+        };
+        let to_success = if f[4].is_empty() {
+            None
+        } else {
+            Some((num(4)?, num(5)?))
+        };
+        rows.push(Row {
+            method: f[1].to_string(),
+            seed: num(2)?,
+            reached: f[3] == "true",
+            to_success,
+            evaluations: num(6)?,
+            modules: num(7)?,
+            wall_s: real(8)?,
+            fitness: real(9)?,
+            executed: u32::try_from(num(10)?).map_err(|_| bad(n + 1, "executed too large"))?,
+        });
+    }
+    Ok(rows)
+}
+
+/// Writes summary.csv and the plot of `rows`.
+fn summarise(
+    name: &str,
+    methods: &[String],
+    rows: &[Row],
+    a: &CompareArgs,
+    budget: u64,
+    csv: &std::path::Path,
+) -> Result<(), Failure> {
+    let (text, plot) = summary(name, methods, rows);
+    write(&a.out.join("summary.csv"), &text)?;
+    let seeds = rows.iter().map(|r| r.seed).max().unwrap_or(0);
+    let title = format!("{name}: {seeds} seed(s), budget {budget} evaluations");
+    let files = pictures::comparison(&a.out.join("compare"), &title, &plot).map_err(internal)?;
+    print!("{text}");
+    println!(
+        "wrote {}, {} and {}",
+        csv.display(),
+        a.out.join("summary.csv").display(),
+        files
+            .iter()
+            .map(|f| f.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
 }
 
 /// One run of one planner.
@@ -318,6 +391,11 @@ pub fn compare(a: &CompareArgs) -> Result<Exit, Failure> {
     install_interrupt(&interrupted);
     let name = p.sc.name.clone();
     let csv = a.out.join("compare.csv");
+    if a.summarise_only {
+        let rows = read_rows(&csv, &name)?;
+        summarise(&name, &methods, &rows, a, budget, &csv)?;
+        return Ok(Exit::Success);
+    }
     let mut rows = Vec::new();
     println!(
         "compare {name}: {} planner(s) x {} seed(s), budget {budget} evaluations each",
@@ -343,21 +421,7 @@ pub fn compare(a: &CompareArgs) -> Result<Exit, Failure> {
             write(&csv, &csv_rows(&name, &rows))?;
         }
     }
-    let (text, plot) = summary(&name, &methods, &rows);
-    write(&a.out.join("summary.csv"), &text)?;
-    let title = format!("{name}: {} seed(s), budget {budget} evaluations", a.seeds);
-    let files = pictures::comparison(&a.out.join("compare"), &title, &plot).map_err(internal)?;
-    print!("{text}");
-    println!(
-        "wrote {}, {} and {}",
-        csv.display(),
-        a.out.join("summary.csv").display(),
-        files
-            .iter()
-            .map(|f| f.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    summarise(&name, &methods, &rows, a, budget, &csv)?;
     if interrupted.load(Ordering::SeqCst) {
         eprintln!("selfplan: compare interrupted: the summary covers the runs that ended");
         return Ok(Exit::NotReached);
