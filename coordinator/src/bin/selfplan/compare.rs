@@ -408,6 +408,10 @@ pub fn compare(a: &CompareArgs) -> Result<Exit, Failure> {
                 break 'runs;
             }
             let r = run_one(a, m, seed, &p, &paper, budget, &interrupted)?;
+            if interrupted.load(Ordering::SeqCst) {
+                // A run cut short is not a run of the budget: it is left out.
+                break 'runs;
+            }
             println!(
                 "{m:>8} seed {seed:>3}: {} after {} evaluations ({} modules), {:.2} s, best fitness {:.3}",
                 if r.reached { "goal" } else { "no goal" },
