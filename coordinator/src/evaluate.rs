@@ -50,27 +50,8 @@ impl<'a> ThreadedEvaluator<'a> {
 impl BatchEvaluator for ThreadedEvaluator<'_> {
     fn evaluate_batch(&mut self, plans: &[Plan]) -> Vec<Evaluation> {
         let (sim, ev) = (self.sim, &self.evaluator);
-        let chunk = plans.len().div_ceil(self.threads).max(1);
         let one = |p: &Plan| ev.evaluate(sim, p);
-        let results: Vec<_> = if self.threads == 1 || plans.len() < 2 {
-            plans.iter().map(one).collect()
-        } else {
-            std::thread::scope(|s| {
-                let handles: Vec<_> = plans
-                    .chunks(chunk)
-                    .map(|c| s.spawn(move || c.iter().map(one).collect::<Vec<_>>()))
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| match h.join() {
-                        Ok(v) => v,
-                        // The simulator does not panic on any plan (it is tested so); should a
-                        // thread die anyway, its panic is carried to the caller.
-                        Err(e) => std::panic::resume_unwind(e),
-                    })
-                    .collect()
-            })
-        };
+        let results = map_in_order(plans, self.threads, one);
         let mut out = Vec::with_capacity(results.len());
         for (kept, mismatch) in results {
             self.modules += kept.evaluation.modules_simulated();
@@ -79,4 +60,34 @@ impl BatchEvaluator for ThreadedEvaluator<'_> {
         }
         out
     }
+}
+
+/// `items.iter().map(f).collect()` on `threads` threads: the items cut into contiguous chunks,
+/// one thread each, the results put back in item order (so they do not depend on `threads`).
+/// A thread's panic is carried to the caller.
+pub fn map_in_order<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    if threads <= 1 || items.len() < 2 {
+        return items.iter().map(f).collect();
+    }
+    let chunk = items.len().div_ceil(threads).max(1);
+    let f = &f;
+    std::thread::scope(|s| {
+        let handles: Vec<_> = items
+            .chunks(chunk)
+            .map(|c| s.spawn(move || c.iter().map(f).collect::<Vec<_>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| match h.join() {
+                Ok(v) => v,
+                // The simulator does not panic on any plan (it is tested so); should a thread
+                // die anyway, its panic is carried to the caller.
+                Err(e) => std::panic::resume_unwind(e),
+            })
+            .collect()
+    })
 }

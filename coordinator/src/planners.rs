@@ -9,6 +9,7 @@
 //! the modules the simulator applied (a macro counts its constituents), the work itself.
 
 use crate::ThreadedEvaluator;
+use crate::evaluate::map_in_order;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use selfplan_island::ops::{delete_gene, insert_gene, mutate, random_plan};
@@ -295,21 +296,7 @@ pub fn expand(
             applied,
         )
     };
-    let threads = threads.max(1);
-    if threads == 1 || work.len() < 2 {
-        return work.iter().map(one).collect();
-    }
-    let chunk = work.len().div_ceil(threads);
-    std::thread::scope(|s| {
-        let handles: Vec<_> = work
-            .chunks(chunk)
-            .map(|c| s.spawn(move || c.iter().map(one).collect::<Vec<_>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_default())
-            .collect()
-    })
+    map_in_order(&work, threads, one)
 }
 
 /// A state's key for spotting the same pose reached by other module orders: the body's

@@ -237,14 +237,7 @@ fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
             prune_terms(&mut live, lo, hi);
         }
         let mid = 0.5 * (lo + hi);
-        let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
-        for &(a, b) in &live {
-            let v = (a + b * mid).abs();
-            if v > best {
-                best = v;
-                slope = if a + b * mid >= 0.0 { b } else { -b };
-            }
-        }
+        let slope = slope_at(&live, mid);
         if slope > 0.0 {
             hi = mid;
         } else if slope < 0.0 {
@@ -254,6 +247,20 @@ fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
         }
     }
     0.5 * (lo + hi)
+}
+
+/// The slope at `t` of max_k |alpha_k + beta_k t|: that of the first term with the largest
+/// value (0 when none is finite and larger than -inf).
+fn slope_at(terms: &[(f64, f64)], t: f64) -> f64 {
+    let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
+    for &(a, b) in terms {
+        let v = (a + b * t).abs();
+        if v > best {
+            best = v;
+            slope = if a + b * t >= 0.0 { b } else { -b };
+        }
+    }
+    slope
 }
 
 /// Halvings of [`minimise_convex`] between two prunings.
@@ -446,20 +453,13 @@ mod tests {
         assert_eq!(support_margin(&sq[..2], &V3::zeros()), f64::NEG_INFINITY);
     }
 
-    /// [`minimise_convex`] as a plain scan of every term at every halving: the reference its bits
-    /// are held to.
+    /// [`minimise_convex`] without pruning, every term scanned at every halving: the reference
+    /// its bits are held to.
     fn minimise_scanning(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
         let (mut lo, mut hi) = (lo, hi);
         for _ in 0..48 {
             let mid = 0.5 * (lo + hi);
-            let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
-            for &(a, b) in terms {
-                let v = (a + b * mid).abs();
-                if v > best {
-                    best = v;
-                    slope = if a + b * mid >= 0.0 { b } else { -b };
-                }
-            }
+            let slope = slope_at(terms, mid);
             if slope > 0.0 {
                 hi = mid;
             } else if slope < 0.0 {

@@ -166,15 +166,13 @@ fn paper_ga(p: &Prepared) -> Result<Prepared, Failure> {
     prepare(sc)
 }
 
-/// The scenario with only the evaluation budget (and the goal) to stop it.
-fn budgeted(p: &Prepared, budget: u64) -> Result<Prepared, Failure> {
-    let mut sc = p.sc.clone();
+/// Leaves the scenario only the evaluation budget (and the goal) to stop it.
+fn budget_only(sc: &mut selfplan_coordinator::Scenario, budget: u64) {
     sc.stop.max_evaluations = Some(budget);
     sc.stop.max_generations = None;
     sc.stop.stall_generations = None;
     sc.stop.max_wall_seconds = None;
     sc.stop.stop_on_goal = true;
-    prepare(sc)
 }
 
 fn row_of(method: &str, seed: u64, run: PlannerRun, wall_s: f64) -> Row {
@@ -381,11 +379,11 @@ pub fn compare(a: &CompareArgs) -> Result<Exit, Failure> {
             "--beam-width and --climbers must be within 1..=100000"
         )));
     }
-    let sc = load(&a.scenario)?;
+    let mut sc = load(&a.scenario)?;
     let budget = a.budget.or(sc.stop.max_evaluations).unwrap_or(320_000);
     make_dir(&a.out)?;
-    let base = prepare(sc)?;
-    let p = budgeted(&base, budget)?;
+    budget_only(&mut sc, budget);
+    let p = prepare(sc)?;
     let paper = paper_ga(&p)?;
     let interrupted = Arc::new(AtomicBool::new(false));
     install_interrupt(&interrupted);
