@@ -212,7 +212,7 @@ fn serve(
             Ok(up)
         },
         || {
-            std::thread::sleep(TICK);
+            std::thread::sleep(crate::host::START_TICK);
             Ok(())
         },
     );

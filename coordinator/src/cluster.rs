@@ -6,7 +6,7 @@
 
 use crate::agent::StartRun;
 use crate::bridge::{Bridge, BridgeSpec, Local};
-use crate::host::{HostProcs, Role, START_TIMEOUT};
+use crate::host::{HostProcs, Role, START_TICK, START_TIMEOUT};
 use crate::hostlinks::{self as net, Net, NetEvent};
 use crate::run_error::RunError;
 use crate::runfile::HostMap;
@@ -243,7 +243,7 @@ pub fn run_cluster(
                     .map(|(_, r)| r.from)
                     .collect())
             },
-            || Ok(ipc::wait_for_wake(&listener, TICK)?),
+            || Ok(ipc::wait_for_wake(&listener, START_TICK)?),
         )?;
     }
     let hosts = c.remote.as_ref().map(|r| Hosts {

@@ -62,9 +62,10 @@ impl BatchEvaluator for ThreadedEvaluator<'_> {
     }
 }
 
-/// `items.iter().map(f).collect()` on `threads` threads: the items cut into contiguous chunks,
-/// one thread each, the results put back in item order (so they do not depend on `threads`).
-/// A thread's panic is carried to the caller.
+/// `items.iter().map(f).collect()` on `threads` threads: each thread takes the next item not yet
+/// taken (plans differ widely in cost, so fixed shares would leave a thread idle), and the
+/// results are put back in item order (so they do not depend on `threads` or on timing). A
+/// thread's panic is carried to the caller.
 pub fn map_in_order<T: Sync, R: Send>(
     items: &[T],
     threads: usize,
@@ -73,21 +74,67 @@ pub fn map_in_order<T: Sync, R: Send>(
     if threads <= 1 || items.len() < 2 {
         return items.iter().map(f).collect();
     }
-    let chunk = items.len().div_ceil(threads).max(1);
-    let f = &f;
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (f, next) = (&f, &next);
+    let taken = |_| {
+        let mut out = Vec::new();
+        loop {
+            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(item) = items.get(i) else {
+                return out;
+            };
+            out.push((i, f(item)));
+        }
+    };
+    let mut slots: Vec<Option<R>> = std::iter::repeat_with(|| None).take(items.len()).collect();
     std::thread::scope(|s| {
-        let handles: Vec<_> = items
-            .chunks(chunk)
-            .map(|c| s.spawn(move || c.iter().map(f).collect::<Vec<_>>()))
+        let handles: Vec<_> = (0..threads.min(items.len()))
+            .map(|t| s.spawn(move || taken(t)))
             .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| match h.join() {
-                Ok(v) => v,
+        for h in handles {
+            match h.join() {
+                Ok(v) => {
+                    for (i, r) in v {
+                        slots[i] = Some(r);
+                    }
+                }
                 // The simulator does not panic on any plan (it is tested so); should a thread
                 // die anyway, its panic is carried to the caller.
                 Err(e) => std::panic::resume_unwind(e),
+            }
+        }
+    });
+    slots
+        .into_iter()
+        .map(|r| r.expect("every index below the length is taken by exactly one thread"))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::map_in_order;
+
+    #[test]
+    fn map_in_order_keeps_item_order_whatever_the_threads() {
+        // Uneven costs, so threads take items in an order that depends on timing.
+        let items: Vec<u64> = (0..200).map(|i| (i * 7919) % 97).collect();
+        let f = |&x: &u64| (0..x * 50).fold(x, |a, b| a.wrapping_mul(31).wrapping_add(b));
+        let plain: Vec<u64> = items.iter().map(f).collect();
+        for threads in [1, 2, 3, 8, 500] {
+            assert_eq!(map_in_order(&items, threads, f), plain, "threads {threads}");
+        }
+        assert!(map_in_order(&[] as &[u64], 4, f).is_empty());
+    }
+
+    #[test]
+    fn map_in_order_carries_a_thread_panic() {
+        let items: Vec<u32> = (0..10).collect();
+        let r = std::panic::catch_unwind(|| {
+            map_in_order(&items, 2, |&x| {
+                assert!(x != 7, "item seven");
+                x
             })
-            .collect()
-    })
+        });
+        assert!(r.is_err());
+    }
 }

@@ -23,6 +23,11 @@ use std::time::{Duration, Instant};
 /// How long workers get to start, and processes to exit when told.
 pub const START_TIMEOUT: Duration = Duration::from_secs(60);
 const EXIT_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long the start-up waits at most between looks for workers' readiness. Short: a
+/// worker's report can land just after the wake-up that announced it was looked at (the
+/// coordinator's subscriber connects to a new publisher on that look), and a search of a
+/// second should not wait a run's tick for it.
+pub const START_TICK: Duration = Duration::from_millis(2);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {

@@ -51,7 +51,8 @@ type KeyMap = HashMap<u64, Entry, std::hash::BuildHasherDefault<KeyHasher>>;
 #[derive(Clone, Debug)]
 struct Entry {
     prefix: Box<[ModuleId]>,
-    state: State,
+    /// Boxed, so the map's table stays small: growing it moves entries, not states.
+    state: Box<State>,
     used: u64,
 }
 
@@ -59,6 +60,7 @@ impl Entry {
     fn bytes(&self) -> usize {
         std::mem::size_of::<Entry>()
             + std::mem::size_of::<u64>()
+            + std::mem::size_of::<State>()
             + std::mem::size_of_val(&*self.prefix)
             + if self.state.limbs.spilled() {
                 self.state.limbs.capacity() * std::mem::size_of::<crate::sim::LimbState>()
@@ -135,7 +137,9 @@ impl StateStore {
         }
     }
 
-    /// The longest kept prefix of `plan` (and its state): `(genes, state)`.
+    /// The longest kept prefix of `plan` (and its state): `(genes, state)`. Found through the
+    /// kept multiples of the spacing; after an eviction took the multiple below it, a longer
+    /// kept prefix can be passed over for a shorter one (never for a wrong one).
     pub fn lookup(&mut self, plan: &[ModuleId]) -> Option<(usize, State)> {
         let reach = plan.len().min(self.longest);
         let mut hashes = std::mem::take(&mut self.hashes);
@@ -146,16 +150,41 @@ impl StateStore {
             hashes.push(h.0);
         }
         self.clock += 1;
-        let mut found = None;
-        for n in (1..=reach).rev() {
-            if let Some(e) = self.map.get_mut(&hashes[n - 1])
-                && *e.prefix == plan[..n]
-            {
-                e.used = self.clock;
-                found = Some((n, e.state.clone()));
-                break;
-            }
+        // A plan that passed gene n passed every multiple of `every` below it and kept its
+        // state there, so the longest kept prefix lies within `every` genes of the longest kept
+        // multiple: look at the multiples first, then only above the one found. (An evicted
+        // entry can only make the prefix found shorter, never a wrong one: every entry found is
+        // checked gene by gene.)
+        let every = self.every;
+        let matches = |map: &KeyMap, n: usize| {
+            map.get(&hashes[n - 1])
+                .is_some_and(|e| *e.prefix == plan[..n])
+        };
+        let base = (1..=reach / every)
+            .rev()
+            .map(|m| m * every)
+            .find(|&n| matches(&self.map, n))
+            .unwrap_or(0);
+        let top = reach.min(base + every - 1).max(base);
+        let n = (base + 1..=top)
+            .rev()
+            .find(|&n| matches(&self.map, n))
+            .unwrap_or(base);
+        // The multiple is used too (it is what finds `n` next time): least recently used
+        // eviction must not take it while `n` stays in use.
+        if base > 0
+            && let Some(e) = self.map.get_mut(&hashes[base - 1])
+        {
+            e.used = self.clock;
         }
+        let found = if n == 0 {
+            None
+        } else {
+            self.map.get_mut(&hashes[n - 1]).map(|e| {
+                e.used = self.clock;
+                (n, State::clone(&e.state))
+            })
+        };
         self.hashes = hashes;
         found
     }
@@ -163,11 +192,11 @@ impl StateStore {
     /// Keeps `state` as the state after `prefix`.
     pub fn keep(&mut self, prefix: &[ModuleId], state: &State) {
         let h = prefix.iter().fold(PrefixHash::EMPTY, |h, &g| h.then(g));
-        self.keep_hashed(h, prefix, state);
+        self.keep_hashed(h, prefix, state.clone());
     }
 
-    /// [`StateStore::keep`] with the prefix's hash known.
-    fn keep_hashed(&mut self, h: PrefixHash, prefix: &[ModuleId], state: &State) {
+    /// [`StateStore::keep`] with the prefix's hash known and the state given up.
+    fn keep_hashed(&mut self, h: PrefixHash, prefix: &[ModuleId], state: State) {
         if prefix.is_empty() {
             return;
         }
@@ -175,7 +204,7 @@ impl StateStore {
         self.clock += 1;
         let e = Entry {
             prefix: prefix.into(),
-            state: state.clone(),
+            state: Box::new(state),
             used: self.clock,
         };
         let add = e.bytes();
@@ -299,12 +328,12 @@ impl StateStore {
     fn take(&mut self, plan: &[ModuleId], kept: &Kept, passed: Vec<(usize, State)>) {
         // One pass of the rolling hash over the plan serves every kept prefix (in order).
         let (mut h, mut at) = (PrefixHash::EMPTY, 0);
-        for (n, s) in &passed {
-            for &g in &plan[at..*n] {
+        for (n, s) in passed {
+            for &g in &plan[at..n] {
                 h = h.then(g);
             }
-            at = *n;
-            self.keep_hashed(h, &plan[..*n], s);
+            at = n;
+            self.keep_hashed(h, &plan[..n], s);
         }
         let st = &mut self.stats;
         st.plans += 1;

@@ -96,6 +96,41 @@ fn a_child_is_simulated_only_from_where_it_differs() {
 }
 
 #[test]
+fn a_child_resumes_where_its_parent_stopped_between_kept_multiples() {
+    let sim = step();
+    let genes = genes();
+    // A parent that stops at a gene count that is not a multiple of the spacing.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (parent, stopped) = std::iter::repeat_with(|| {
+        let mut p = step_plan();
+        let i = rng.random_range(30..120);
+        p[i] = genes[rng.random_range(0..genes.len())];
+        let e = sim.evaluate(&p);
+        (p, e)
+    })
+    .take(500)
+    .find(|(_, e)| !e.reached && e.executed % 4 != 0 && e.executed > 8)
+    .expect("some mutation stops the plan off the spacing");
+    let mut store = StateStore::new(4, 64 << 20);
+    evaluate_kept(&sim, &mut store, &parent);
+    let at = stopped.executed as usize;
+    let mut child = parent.clone();
+    child[at] = genes
+        .iter()
+        .copied()
+        .find(|&g| g != parent[at])
+        .expect("two genes");
+    let e = evaluate_kept(&sim, &mut store, &child);
+    assert!(same_bits(&e, &sim.evaluate(&child)));
+    assert_eq!(
+        store.stats().genes_skipped,
+        at as u64,
+        "resumed at the parent's stop, {at} genes: {:?}",
+        store.stats()
+    );
+}
+
+#[test]
 fn the_store_stays_within_its_bound() {
     let sim = step();
     let base = step_plan();
