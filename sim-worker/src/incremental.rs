@@ -308,8 +308,12 @@ fn run_kept(
     });
     let e = &outcome.evaluation;
     let last = e.executed as usize;
+    // A macro that stops part-way leaves the state of its constituents before the one that
+    // failed: that is not the state after `last` genes, so it is not kept.
+    let inside_macro = e.stop.as_ref().is_some_and(|s| sim.is_macro(s.module));
     if every.is_some()
         && !e.reached
+        && !inside_macro
         && last > resumed_at
         && passed.last().is_none_or(|(n, _)| *n != last)
     {

@@ -201,6 +201,16 @@ pub enum SimError {
     NoTopTread,
     #[error(transparent)]
     Macro(selfplan_proto::MacroError),
+    /// The modules a robot already executed cannot be executed on this terrain: the robot
+    /// cannot be where they would have left it.
+    #[error(
+        "executed module #{} ({}) of {executed} cannot run here: {}: {}",
+        stop.module_index + 1,
+        stop.module,
+        stop.constraint,
+        stop.detail
+    )]
+    PrefixStops { executed: usize, stop: Box<Stop> },
 }
 
 /// Ids up to this value are looked up in a dense table.
@@ -372,6 +382,28 @@ impl Simulator {
         self.check(&mut state, Scope::All, &mut Memo::default())
             .map_err(|(v, _)| bad(v))?;
         Ok(state)
+    }
+
+    /// This simulator with the robot where `prefix` leaves it (a robot that has executed those
+    /// modules): plans then run from that state, and every figure of a plan `p` is that of
+    /// `prefix ++ p` from the start (fitness, energy, distance, whether it reached the goal),
+    /// with the executed count and a stop's module index counted from the end of `prefix`.
+    /// The distance and the goal stay those of the original start. A prefix that reaches the
+    /// goal on the way leaves the robot at the goal. Refused when a module of `prefix` violates
+    /// a constraint here.
+    pub fn started_after(mut self, prefix: &[ModuleId]) -> Result<Simulator, SimError> {
+        if prefix.is_empty() {
+            return Ok(self);
+        }
+        let outcome = self.run(prefix, |_, _| {});
+        if let Some(stop) = outcome.evaluation.stop {
+            return Err(SimError::PrefixStops {
+                executed: prefix.len(),
+                stop: Box::new(stop),
+            });
+        }
+        self.start = outcome.state;
+        Ok(self)
     }
 
     /// The robot, terrain and settings.
@@ -554,6 +586,11 @@ impl Simulator {
             body
         };
         (1.0 - w.feet_share) * body + w.feet_share * feet
+    }
+
+    /// Whether `id` is a macro module (it runs as its constituents).
+    pub fn is_macro(&self, id: ModuleId) -> bool {
+        self.macros.contains_key(&id)
     }
 
     fn kind_of(&self, id: ModuleId) -> Option<ModuleKind> {

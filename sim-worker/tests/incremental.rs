@@ -1,13 +1,16 @@
 //! Incremental evaluation is exact: a plan evaluated from a kept state of a shared prefix gets
 //! the same bits as from the start, for children of random cuts, mutations, insertions and
 //! deletions of a real step plan, with a macro among the genes, whatever the store's spacing and
-//! bound; the store stays within its bound.
+//! bound; the store stays within its bound. A simulator started after a prefix (re-planning)
+//! gives a plan the figures of the prefix and the plan run from the start.
 
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use selfplan_proto::{Evaluation, Inventory, Macro, ModuleId};
-use selfplan_sim::{RobotModel, SimConfig, Simulator, StateStore, Step, evaluate_kept, same_bits};
+use selfplan_sim::{
+    RobotModel, SimConfig, SimError, Simulator, StateStore, Step, evaluate_kept, same_bits,
+};
 
 /// The macro's id in [`step`]'s inventory.
 const MACRO: ModuleId = ModuleId(1001);
@@ -131,6 +134,35 @@ fn a_child_resumes_where_its_parent_stopped_between_kept_multiples() {
 }
 
 #[test]
+fn a_macro_that_stops_part_way_leaves_no_state_for_its_prefix() {
+    // A macro stopped after some of its constituents leaves their state: not the state after
+    // the genes before it, which a child differing at the macro would resume from.
+    let sim = step();
+    let base = step_plan();
+    let parent = (0..base.len())
+        .map(|i| {
+            let mut p = base.clone();
+            p.insert(i, MACRO);
+            p
+        })
+        .find(|p| {
+            let e = sim.evaluate(p);
+            e.stop
+                .as_ref()
+                .is_some_and(|s| s.module == MACRO && !s.detail.starts_with("constituent 1 "))
+        })
+        .expect("the macro stops part-way somewhere in the step plan");
+    let at = sim.evaluate(&parent).executed as usize;
+    let mut store = StateStore::new(3, 64 << 20);
+    evaluate_kept(&sim, &mut store, &parent);
+    let mut child = parent.clone();
+    child[at] = base[at];
+    let got = evaluate_kept(&sim, &mut store, &child);
+    let full = sim.evaluate(&child);
+    assert!(same_bits(&got, &full), "{got:?} != {full:?}");
+}
+
+#[test]
 fn the_store_stays_within_its_bound() {
     let sim = step();
     let base = step_plan();
@@ -148,6 +180,48 @@ fn the_store_stays_within_its_bound() {
         assert!(store.stats().bytes <= bound as u64, "{:?}", store.stats());
     }
     assert!(store.stats().evicted > 0, "{:?}", store.stats());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    /// A plan run on a simulator started after its first k genes has the figures of the whole
+    /// plan from the start (its executed count and stop counted from k), for mutants of the
+    /// shipped plan that stop anywhere before, at or after k.
+    #[test]
+    fn a_plan_after_an_executed_prefix_has_the_whole_plans_figures(
+        seed in any::<u64>(),
+        cut in 0usize..150,
+        site in 0usize..150,
+    ) {
+        let genes = genes();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut plan = step_plan();
+        plan[site] = genes[rng.random_range(0..genes.len())];
+        let whole = step().evaluate(&plan);
+        match step().started_after(&plan[..cut]) {
+            Ok(after) => {
+                prop_assert!(whole.executed as usize >= cut || whole.reached);
+                let rest = after.evaluate(&plan[cut..]);
+                prop_assert_eq!(rest.fitness.to_bits(), whole.fitness.to_bits());
+                prop_assert_eq!(rest.energy.to_bits(), whole.energy.to_bits());
+                prop_assert_eq!(rest.distance.to_bits(), whole.distance.to_bits());
+                prop_assert_eq!(rest.reached, whole.reached);
+                if (whole.executed as usize) >= cut {
+                    prop_assert_eq!(rest.executed as usize + cut, whole.executed as usize);
+                }
+                prop_assert_eq!(
+                    rest.stop.as_ref().map(|s| s.module_index as usize + cut),
+                    whole.stop.as_ref().map(|s| s.module_index as usize)
+                );
+            }
+            Err(SimError::PrefixStops { executed, stop }) => {
+                prop_assert_eq!(executed, cut);
+                prop_assert_eq!(Some(stop.module_index), whole.stop.as_ref().map(|s| s.module_index));
+                prop_assert!((stop.module_index as usize) < cut);
+            }
+            Err(e) => prop_assert!(false, "{e}"),
+        }
+    }
 }
 
 proptest! {
