@@ -65,6 +65,7 @@ fn main() {
             stop: sc.stop,
             migration,
             genes: report.reduced.ids(),
+            warm: Vec::new(),
         };
         let t0 = Instant::now();
         let mut ev = ThreadedEvaluator::new(&sim, threads, incremental);

@@ -258,6 +258,8 @@ fn outbound(
                             Some(ReportKind::Progress | ReportKind::IslandAlive) => {
                                 net.send(coordinator, Body::Report(r));
                             }
+                            // Runs across hosts are not checkpointed: their islands save nothing.
+                            Some(ReportKind::Saved) => {}
                             None => tracing::warn!("bridge: ignored a report of another run"),
                         }
                     }

@@ -12,7 +12,7 @@ use crate::run_error::RunError;
 use crate::runfile::HostMap;
 use crate::search::{Outcome, RunView};
 use crate::supervise::{Deadlines, Hosts, Order, RunEvent, RunInfo, RunSupervisor, Side};
-use crate::{NetFaults, RunFile, Scenario};
+use crate::{NetFaults, Prepared, RunFile};
 use selfplan_island::{IslandSpec, Member, SearchSpec};
 use selfplan_proto::services::{self as ipc, IpcError, PlanSubscriber, ReportSubscriber};
 use selfplan_proto::wire::envelope::Body;
@@ -40,6 +40,10 @@ pub struct ClusterOptions {
     pub incremental: selfplan_sim::IncrementalSpec,
     /// Across the hosts of this run file (this host is its first).
     pub cluster: Option<RunFile>,
+    /// Checkpoints to write, composed of the islands' saved states.
+    pub checkpoint: Option<crate::checkpoint::Saver>,
+    /// The checkpoint this run continues.
+    pub resume: Option<crate::checkpoint::Checkpoint>,
 }
 
 const TICK: Duration = Duration::from_millis(50);
@@ -165,14 +169,14 @@ fn start_remote(
 /// Runs the search on island and sim-worker processes: on this host, or across the hosts of a
 /// run file (`opts.cluster`).
 pub fn run_cluster(
-    sc: &Scenario,
-    sim: &Simulator,
+    p: &Prepared,
     search: &SearchSpec,
     opts: &ClusterOptions,
     interrupted: &Arc<AtomicBool>,
     view: &mut dyn RunView,
 ) -> Result<Outcome, RunError> {
     let started = Instant::now();
+    let (sc, sim) = (&p.sc, &p.sim);
     let islands = search.islands;
     let (local_islands, workers): (Vec<u32>, u32) = match &opts.cluster {
         Some(rf) => (rf.hosts[0].island_ids().collect(), rf.hosts[0].workers),
@@ -195,6 +199,9 @@ pub fn run_cluster(
         max_tries: opts.max_tries,
         log_dir: opts.log_dir.clone(),
         parent: 0,
+        checkpoint_every: opts.checkpoint.as_ref().map(|c| c.every),
+        resume: opts.resume.is_some(),
+        state_dir: None,
     };
     let rules = island_spec.plan_rules();
     // Best plans are simulated again here: from kept states of earlier bests (their own store,
@@ -214,6 +221,7 @@ pub fn run_cluster(
         crash_modulo: opts.crash_modulo,
         incremental: opts.incremental,
         parent: 0,
+        prefix: p.prefix.clone(),
     };
     let host = HostProcs::new(
         layout.clone(),
@@ -231,6 +239,9 @@ pub fn run_cluster(
     };
     if let Some(rf) = &opts.cluster {
         c.remote = Some(start_remote(rf, &layout, &island_spec, &worker_spec, view)?);
+    }
+    if let Some(ck) = &opts.resume {
+        c.host.write_resume(&ck.islands)?;
     }
     {
         let Cluster { host, reports, .. } = &mut c;
@@ -264,8 +275,17 @@ pub fn run_cluster(
             island: opts.island_deadline.map(|d| d.as_secs_f64()),
         },
     );
+    if let Some(ck) = &opts.resume {
+        sup.resume_from(
+            ck.generation,
+            &ck.islands,
+            ck.history.clone(),
+            ck.first_success,
+        );
+    }
     let run = layout.run_id;
     let mut first_generation = None;
+    let mut saved = Saved::default();
     while !sup.is_done() {
         let mut events: Vec<RunEvent> = drain_reports(&mut c.reports, run)?
             .into_iter()
@@ -325,8 +345,18 @@ pub fn run_cluster(
             interrupted: interrupted.load(Ordering::SeqCst),
         });
         for ev in events {
+            let done_saving = match &ev {
+                RunEvent::Report(ReportKind::Saved, r) => Some((r.from, r.generation)),
+                _ => None,
+            };
             for order in sup.on(ev) {
                 carry_out(&mut c, &order, view)?;
+            }
+            if let (Some((island, g)), Some(saver)) = (done_saving, &opts.checkpoint)
+                && let Some(e) =
+                    saved.on_saved(island, g, islands, saver, &mut sup, c.host.dir(), started)
+            {
+                view.note(&e);
             }
         }
         view.islands(sup.latest());
@@ -368,6 +398,64 @@ pub fn run_cluster(
         outcome.incremental.store_bound = opts.incremental.bound as u64;
     }
     Ok(outcome)
+}
+
+/// The islands' saved states of each generation, until every island's is in and the
+/// checkpoint is written.
+#[derive(Debug, Default)]
+struct Saved {
+    by_generation: std::collections::BTreeMap<u64, std::collections::BTreeSet<u32>>,
+    /// The latest generation checkpointed.
+    written: u64,
+}
+
+impl Saved {
+    /// Island `island` saved its state after generation `g`: once every island has, the
+    /// checkpoint of `g` is composed and written (unless the run stops by `g`) and the states
+    /// of `g` and before are removed. Returns what went wrong, for the view.
+    #[allow(clippy::too_many_arguments)]
+    fn on_saved(
+        &mut self,
+        island: u32,
+        g: u64,
+        islands: u32,
+        saver: &crate::checkpoint::Saver,
+        sup: &mut RunSupervisor,
+        dir: &std::path::Path,
+        started: Instant,
+    ) -> Option<String> {
+        if g <= self.written {
+            return None;
+        }
+        let set = self.by_generation.entry(g).or_default();
+        set.insert(island);
+        if set.len() < islands as usize {
+            return None;
+        }
+        let done: Vec<u64> = self.by_generation.range(..=g).map(|(&k, _)| k).collect();
+        self.by_generation.retain(|&k, _| k > g);
+        self.written = g;
+        let result = if sup.stops_by(g) {
+            Ok(())
+        } else {
+            let states: Result<Vec<selfplan_island::Island>, String> = (0..islands)
+                .map(|i| {
+                    let path = selfplan_island::spec::saved_state_file(dir, i, g);
+                    let bytes =
+                        std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                    postcard::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+                })
+                .collect();
+            let (history, first) = sup.history(g);
+            states.and_then(|s| saver.save(g, &s, &history, first, started.elapsed().as_secs_f64()))
+        };
+        for k in done {
+            for i in 0..islands {
+                let _ = std::fs::remove_file(selfplan_island::spec::saved_state_file(dir, i, k));
+            }
+        }
+        result.err()
+    }
 }
 
 /// Carries out one of the supervisor's orders.

@@ -16,7 +16,7 @@ use selfplan_proto::{Layout, Wake};
 use selfplan_sim::WorkerSpec;
 use selfplan_sim::process::WORKER_NAME;
 use std::os::unix::process::{CommandExt as _, ExitStatusExt as _};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -104,6 +104,7 @@ impl HostProcs {
         let dir = RunDir::create(run_dir)?;
         let parent = std::process::id();
         island_spec.parent = parent;
+        island_spec.state_dir = Some(dir.path().to_path_buf());
         worker_spec.parent = parent;
         let island_file = IslandProcessSpec {
             island: island_spec,
@@ -143,6 +144,26 @@ impl HostProcs {
             wakes,
             islands,
         })
+    }
+
+    /// The run's private directory (specs, islands' saved states).
+    pub fn dir(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// Writes the states the islands of a resumed run start from (before they are started).
+    pub fn write_resume(&self, islands: &[selfplan_island::Island]) -> Result<(), RunError> {
+        for i in islands.iter().filter(|i| self.islands.contains(&i.id())) {
+            let bytes = postcard::to_stdvec(i).map_err(|source| RunError::Encode {
+                what: "an island's saved state",
+                source,
+            })?;
+            let path = selfplan_island::spec::resume_file(self.dir.path(), i.id());
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+            self.dir
+                .write(name.as_deref().unwrap_or("island.resume"), &bytes)?;
+        }
+        Ok(())
     }
 
     pub fn spawn(&mut self, role: Role) -> Result<(), RunError> {

@@ -7,6 +7,7 @@
 
 pub mod agent;
 pub mod bridge;
+pub mod checkpoint;
 pub mod cluster;
 pub mod evaluate;
 pub mod files;
@@ -32,7 +33,7 @@ pub mod tracker;
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
 pub use planfile::{
-    Faults, NetFaults, PlanFile, PlanFileError, ReadPlan, read_plan, read_plan_ids,
+    Faults, NetFaults, PlanFile, PlanFileError, ReadPlan, ReplannedFrom, read_plan, read_plan_ids,
 };
 pub use run_error::RunError;
 pub use runfile::{HostEntry, HostMap, HostTls, RunFile, RunFileError};

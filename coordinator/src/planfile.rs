@@ -49,6 +49,21 @@ pub struct PlanFile {
     pub incremental: IncrementalFigures,
     /// Where the wall time went around the search.
     pub timing: Timing,
+    /// Set by `selfplan replan`: the plan this one continues after the modules the robot had
+    /// executed of it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replanned_from: Option<ReplannedFrom>,
+}
+
+/// The old plan of a re-planned one.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct ReplannedFrom {
+    /// The old plan file, as given.
+    pub plan: String,
+    /// The SHA-256 of the old plan file.
+    pub sha256: String,
+    /// Modules of it the robot had executed: the first modules of this plan.
+    pub executed: usize,
 }
 
 /// Seconds from the start of `selfplan plan` (its first instruction) to its milestones.
@@ -144,6 +159,8 @@ pub struct ReadPlan {
     pub ids: Vec<ModuleId>,
     /// The SHA-256 of the scenario the plan was made for, if the file says.
     pub scenario_sha256: Option<String>,
+    /// The SHA-256 of the file itself.
+    pub file_sha256: String,
 }
 
 /// The keys of a plan file that are read back; a key given twice is refused (serde's derived
@@ -196,5 +213,6 @@ pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFil
     Ok(ReadPlan {
         ids,
         scenario_sha256: doc.scenario.and_then(|s| s.sha256),
+        file_sha256: crate::scenario::sha256_hex(text.as_bytes()),
     })
 }

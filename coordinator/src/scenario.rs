@@ -251,7 +251,7 @@ impl Scenario {
             path: path.into(),
             message: e.to_string(),
         })?;
-        let sha256 = hex(&Sha256::digest(bytes));
+        let sha256 = sha256_hex(bytes);
         // The scenario's own keys first, then the robot file it names.
         let mut steps = file.terrain.step.clone();
         let v = Validator { path };
@@ -384,6 +384,11 @@ pub fn parse_robot(text: &str, path: &Path) -> Result<RobotModel, ScenarioError>
     })?;
     validate_robot(&Validator { path }, &robot)?;
     Ok(robot)
+}
+
+/// The SHA-256 of `bytes`, in hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
 }
 
 fn hex(bytes: &[u8]) -> String {

@@ -3,12 +3,16 @@
 //! migration, processes or in process, across hosts), and [`search`], which runs it and gives
 //! an [`Outcome`]. What the user sees while it runs goes through a [`RunView`].
 
+use crate::checkpoint::{Checkpoint, Saver};
 use crate::cluster::{ClusterOptions, run_cluster};
+use crate::planfile::ReplannedFrom;
 use crate::run_error::RunError;
 use crate::{RunFile, Scenario, ThreadedEvaluator, apply_filters};
-use selfplan_island::{Control, GaError, Member, Progress, SearchSpec, StopReason, run_search};
+use selfplan_island::{
+    Control, GaError, Island, Member, Progress, SearchSpec, Start, StopReason, run_search_from,
+};
 use selfplan_proto::wire::Report;
-use selfplan_proto::{Exit, Inventory, ModuleId};
+use selfplan_proto::{Exit, Inventory, ModuleId, Plan};
 use selfplan_sim::{IncrementalSpec, SimError, Simulator};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -16,7 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// How a search runs: islands, migration, processes. Shared by `plan`, `horizon` and `learn`.
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SearchFlags {
     /// Number of islands (populations, one process each); default from the scenario's
     /// [islands] count.
@@ -86,6 +90,15 @@ pub struct SearchFlags {
     /// sim-workers per host come from the file.
     #[arg(long, value_name = "RUN.toml")]
     pub cluster: Option<PathBuf>,
+    /// Write the whole search state to this file every --checkpoint-every generations
+    /// (atomically: a crash leaves the previous checkpoint or the new one, whole);
+    /// `selfplan resume FILE` continues the search from it.
+    #[arg(long, value_name = "FILE")]
+    pub checkpoint: Option<PathBuf>,
+    /// Generations between checkpoints; with several islands, a multiple of the migration
+    /// interval (checkpoints are taken at migration barriers).
+    #[arg(long, value_name = "G", default_value_t = 100)]
+    pub checkpoint_every: u64,
 }
 
 /// Why a search could not run.
@@ -149,6 +162,8 @@ impl Default for SearchFlags {
             state_memory: 64,
             quiet: false,
             cluster: None,
+            checkpoint: None,
+            checkpoint_every: 100,
         }
     }
 }
@@ -241,13 +256,20 @@ impl RunView for QuietView {
     fn finish(&mut self) {}
 }
 
-/// A scenario ready to search: its simulator and reduced inventory.
+/// A scenario ready to search: its simulator and reduced inventory, and where the search
+/// starts (from the start pose, or after modules the robot executed already).
 #[derive(Debug)]
 pub struct Prepared {
     pub sc: Scenario,
+    /// The simulator, started after `prefix`.
     pub sim: Simulator,
     pub genes: Vec<ModuleId>,
     pub inv: Inventory,
+    /// Modules the robot has executed already (`replan`): the search plans what follows them.
+    pub prefix: Vec<ModuleId>,
+    /// Plans that seed the first populations beside random ones (`replan`: the rest of the
+    /// old plan).
+    pub warm: Vec<Plan>,
 }
 
 /// The simulator of a scenario on `inv`.
@@ -262,14 +284,31 @@ pub fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, SearchErro
 
 /// Builds the simulator and applies the filter hierarchy.
 pub fn prepare(sc: Scenario) -> Result<Prepared, SearchError> {
+    prepare_after(sc, Vec::new(), Vec::new())
+}
+
+/// [`prepare`] for a robot that has executed `prefix` already (refused, exit 2, when a module
+/// of it cannot run on this scenario), the search seeded with `warm` plans.
+pub fn prepare_after(
+    sc: Scenario,
+    prefix: Vec<ModuleId>,
+    warm: Vec<Plan>,
+) -> Result<Prepared, SearchError> {
     let inv = sc.inventory();
-    let sim = build_sim(&sc, &inv)?;
+    let sim = build_sim(&sc, &inv)?
+        .started_after(&prefix)
+        .map_err(|source| SearchError::Simulator {
+            path: sc.path.clone(),
+            source,
+        })?;
     let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
     Ok(Prepared {
         sc,
         sim,
         genes,
         inv,
+        prefix,
+        warm,
     })
 }
 
@@ -305,6 +344,29 @@ pub fn search(
     flags: &SearchFlags,
     p: &Prepared,
     seed: u64,
+    interrupted: &Arc<AtomicBool>,
+    view: &mut dyn RunView,
+) -> Result<Outcome, SearchError> {
+    search_resumable(flags, p, seed, &Resumable::default(), interrupted, view)
+}
+
+/// What a search writes into its checkpoints beside its state, and the checkpoint it resumes.
+#[derive(Debug, Default)]
+pub struct Resumable {
+    /// Where the plan is to be written.
+    pub out: PathBuf,
+    /// The re-planning's origin, if it is one.
+    pub replanned_from: Option<ReplannedFrom>,
+    /// Continue this checkpoint instead of starting afresh.
+    pub from: Option<Checkpoint>,
+}
+
+/// [`search`], saving checkpoints as `flags` say and continuing `res.from` if given.
+pub fn search_resumable(
+    flags: &SearchFlags,
+    p: &Prepared,
+    seed: u64,
+    res: &Resumable,
     interrupted: &Arc<AtomicBool>,
     view: &mut dyn RunView,
 ) -> Result<Outcome, SearchError> {
@@ -369,13 +431,76 @@ pub fn search(
         stop: sc.stop,
         migration,
         genes: p.genes.clone(),
+        warm: p.warm.clone(),
     };
+    if let Some(path) = &flags.checkpoint {
+        if flags.checkpoint_every == 0 {
+            return Err(bad(
+                "--checkpoint-every 0: give at least 1 generation".into()
+            ));
+        }
+        if islands > 1
+            && !flags
+                .checkpoint_every
+                .is_multiple_of(spec.migration.interval)
+        {
+            return Err(bad(format!(
+                "--checkpoint-every {}: checkpoints are taken at migration barriers, so it must be a multiple of the migration interval, {}",
+                flags.checkpoint_every, spec.migration.interval
+            )));
+        }
+        if flags.cluster.is_some() {
+            return Err(bad(format!(
+                "--checkpoint {} with --cluster: a run across hosts cannot be checkpointed yet",
+                path.display()
+            )));
+        }
+        crate::files::check_writable(path).map_err(|e| bad(format!("--checkpoint: {e}")))?;
+    }
+    if let Some(ck) = &res.from
+        && ck.search != spec
+    {
+        return Err(bad(format!(
+            "the checkpoint's search (seed {}, {} islands, its GA, stop, migration and genes) is not the one these settings give (seed {seed}, {islands} islands)",
+            ck.search.seed, ck.search.islands
+        )));
+    }
+    let saver = flags.checkpoint.as_ref().map(|path| Saver {
+        path: path.clone(),
+        every: flags.checkpoint_every,
+        base: Checkpoint {
+            scenario: sc.path.clone(),
+            scenario_sha256: sc.sha256.clone(),
+            seed,
+            out: res.out.clone(),
+            search: spec.clone(),
+            flags: flags.clone(),
+            prefix: p.prefix.clone(),
+            replanned_from: res.replanned_from.clone(),
+            generation: 0,
+            islands: Vec::new(),
+            history: Vec::new(),
+            first_success: None,
+            elapsed_s: 0.0,
+        },
+        before: res.from.as_ref().map_or(0.0, |c| c.elapsed_s),
+    });
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     if flags.in_process {
         let threads = flags.threads.unwrap_or(cores);
         let inc = flags.incremental();
-        return search_in_process(&spec, &p.sim, inc, threads, interrupted, started, view);
+        return search_in_process(
+            &spec,
+            &p.sim,
+            inc,
+            threads,
+            (saver.as_ref(), res.from.as_ref()),
+            interrupted,
+            started,
+            view,
+        );
     }
+
     let workers = flags.workers.unwrap_or(
         u32::try_from(cores)
             .unwrap_or(1)
@@ -406,42 +531,75 @@ pub fn search(
         crash_modulo: flags.fault_crash_modulo,
         incremental: flags.incremental(),
         cluster,
+        checkpoint: saver,
+        resume: res.from.clone(),
     };
-    Ok(run_cluster(sc, &p.sim, &spec, &opts, interrupted, view)?)
+    Ok(run_cluster(p, &spec, &opts, interrupted, view)?)
 }
 
-/// Every island in this process, batches evaluated on `threads` threads.
+/// Every island in this process, batches evaluated on `threads` threads; saved by `saving.0`,
+/// continuing the checkpoint `saving.1`.
+#[allow(clippy::too_many_arguments)]
 fn search_in_process(
     spec: &SearchSpec,
     sim: &Simulator,
     incremental: IncrementalSpec,
     threads: usize,
+    saving: (Option<&Saver>, Option<&Checkpoint>),
     interrupted: &Arc<AtomicBool>,
     started: Instant,
     view: &mut dyn RunView,
 ) -> Result<Outcome, SearchError> {
+    let (saver, from) = saving;
     let mut evaluator = ThreadedEvaluator::new(sim, threads, incremental);
     let wall = spec.stop.max_wall_seconds;
-    let mut history = Vec::new();
-    let mut first_success = None;
+    let history = std::cell::RefCell::new(from.map_or_else(Vec::new, |c| c.history.clone()));
+    let first_success = std::cell::Cell::new(from.and_then(|c| c.first_success));
+    let view = std::cell::RefCell::new(view);
     let mut first_generation = None;
-    let result = run_search(spec, &mut evaluator, &mut |p| {
-        first_generation.get_or_insert_with(Instant::now);
-        history.push(p.best_fitness);
-        if p.reached && first_success.is_none() {
-            first_success = Some((p.generation, p.evaluations));
-        }
-        view.lockstep(p);
-        if interrupted.load(Ordering::SeqCst) {
-            return Control::Stop(StopReason::Interrupted);
-        }
-        if wall.is_some_and(|w| started.elapsed().as_secs_f64() >= w) {
-            return Control::Stop(StopReason::WallTime);
-        }
-        Control::Continue
-    })?;
+    let start = match from {
+        Some(c) => Start::Saved(c.islands.clone()),
+        None => Start::Fresh,
+    };
+    let result = run_search_from(
+        spec,
+        start,
+        &mut evaluator,
+        &mut |p| {
+            first_generation.get_or_insert_with(Instant::now);
+            history.borrow_mut().push(p.best_fitness);
+            if p.reached && first_success.get().is_none() {
+                first_success.set(Some((p.generation, p.evaluations)));
+            }
+            view.borrow_mut().lockstep(p);
+            if interrupted.load(Ordering::SeqCst) {
+                return Control::Stop(StopReason::Interrupted);
+            }
+            if wall.is_some_and(|w| started.elapsed().as_secs_f64() >= w) {
+                return Control::Stop(StopReason::WallTime);
+            }
+            Control::Continue
+        },
+        &mut |g, islands| {
+            if let Some(s) = saver
+                && s.due(g)
+                && let Err(e) = s.save(
+                    g,
+                    islands,
+                    &history.borrow(),
+                    first_success.get(),
+                    started.elapsed().as_secs_f64(),
+                )
+            {
+                view.borrow_mut().note(&e);
+            }
+        },
+    )?;
     let decided = Some(Instant::now());
+    let view = view.into_inner();
     view.finish();
+    let history = history.into_inner();
+    let first_success = first_success.get();
     let improvements = result
         .islands
         .iter()
@@ -462,7 +620,7 @@ fn search_in_process(
         generations: result.generations,
         evaluations: result.evaluations,
         simulations: result.simulations,
-        modules: evaluator.modules,
+        modules: result.islands.iter().map(Island::modules).sum(),
         mode: "in-process".to_string(),
         workers: 0,
         run: None,

@@ -476,6 +476,48 @@ impl RunSupervisor {
         &self.latest
     }
 
+    /// A run resumed from the checkpoint of generation `g` with these islands (see
+    /// [`RunTracker::resume_from`]).
+    pub fn resume_from(
+        &mut self,
+        g: u64,
+        islands: &[selfplan_island::Island],
+        history: Vec<f64>,
+        first_success: Option<(u64, u64)>,
+    ) {
+        let states = islands
+            .iter()
+            .map(|i| {
+                let best = i.best().cloned();
+                let r = Reported {
+                    generation: g,
+                    evaluations: i.evaluations(),
+                    simulations: i.simulations(),
+                    modules: i.modules(),
+                    best_fitness: best.as_ref().map_or(f64::NEG_INFINITY, |b| b.eval.fitness),
+                    reached: best.as_ref().is_some_and(|b| b.eval.reached),
+                    stall: i.stall(),
+                };
+                (r, best)
+            })
+            .collect();
+        self.tracker.resume_from(g, states, history, first_success);
+    }
+
+    /// Whether the run is known to stop at or before generation `g` (no checkpoint of `g` is
+    /// then needed).
+    pub fn stops_by(&mut self, g: u64) -> bool {
+        if let Some((at, _)) = self.stop {
+            return at.is_none_or(|a| a <= g);
+        }
+        self.deterministic && self.tracker.stop_generation().is_some_and(|(s, _)| s <= g)
+    }
+
+    /// The best fitness after each generation up to `g`, and the first success.
+    pub fn history(&self, g: u64) -> (Vec<f64>, Option<(u64, u64)>) {
+        (self.tracker.best_history(g), self.tracker.first_success())
+    }
+
     /// Whether a [`Order::ShutDown`] was given.
     pub fn is_done(&self) -> bool {
         self.done
@@ -625,7 +667,8 @@ impl RunSupervisor {
                 self.store_bytes_max = self.store_bytes_max.max(r.store_bytes);
                 Ok(())
             }
-            ReportKind::IslandAlive => Ok(()),
+            // The coordinator's loop composes checkpoints from these.
+            ReportKind::IslandAlive | ReportKind::Saved => Ok(()),
         };
         if let Err(e) = res {
             orders.push(Order::Log(format!("bad report: {e}")));
@@ -853,7 +896,7 @@ impl RunSupervisor {
             workers: how.workers,
             run: how.run,
             history: t.best_history(generations),
-            first_success: t.first_reached().map(|g| (g, t.totals_at(Some(g)).0)),
+            first_success: t.first_success(),
             improvements,
             best,
             best_island,
@@ -990,7 +1033,10 @@ impl AgentSupervisor {
                 self.workers.alive(r.from);
                 Vec::new()
             }
-            AgentEvent::Report(ReportKind::Progress | ReportKind::IslandAlive, _) => Vec::new(),
+            AgentEvent::Report(
+                ReportKind::Progress | ReportKind::IslandAlive | ReportKind::Saved,
+                _,
+            ) => Vec::new(),
             AgentEvent::Control(c) => {
                 match c.kind_for(self.run) {
                     Some(ControlKind::Shutdown) => {

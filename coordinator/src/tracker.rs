@@ -73,6 +73,15 @@ pub struct RunTracker {
     deterministic: bool,
     checked: u64,
     decided: Option<(u64, StopReason)>,
+    /// A resumed run: what the checkpoint knew of the generations before its own.
+    before: Option<Before>,
+}
+
+/// What a checkpoint knew of a run up to its generation.
+#[derive(Clone, Debug)]
+struct Before {
+    history: Vec<f64>,
+    first_success: Option<(u64, u64)>,
 }
 
 impl RunTracker {
@@ -83,7 +92,40 @@ impl RunTracker {
             deterministic,
             checked: 0,
             decided: None,
+            before: None,
         }
+    }
+
+    /// A run resumed from a checkpoint of generation `g`: each island's state then (its report
+    /// and best plan), the best-fitness history up to `g` and the first success before it. The
+    /// rules are checked from generation `g + 1` on (the checkpoint was taken because none
+    /// held at `g`).
+    pub fn resume_from(
+        &mut self,
+        g: u64,
+        islands: Vec<(Reported, Option<Member>)>,
+        history: Vec<f64>,
+        first_success: Option<(u64, u64)>,
+    ) {
+        for (t, (r, best)) in self.tracks.iter_mut().zip(islands) {
+            t.reports.push(r);
+            if let Some(m) = best {
+                t.bests.push((g, m));
+            }
+        }
+        self.checked = g;
+        self.before = Some(Before {
+            history,
+            first_success,
+        });
+    }
+
+    /// (generation, evaluations) when a plan first reached the goal, if one did.
+    pub fn first_success(&self) -> Option<(u64, u64)> {
+        if let Some(s) = self.before.as_ref().and_then(|b| b.first_success) {
+            return Some(s);
+        }
+        self.first_reached().map(|g| (g, self.totals_at(Some(g)).0))
     }
 
     fn track(&mut self, island: u32) -> Result<&mut Track, TrackError> {
@@ -255,11 +297,15 @@ impl RunTracker {
 
     /// The best fitness over all islands after each generation 1..=`last`.
     pub fn best_history(&self, last: u64) -> Vec<f64> {
-        (1..=last)
-            .map(|g| {
+        let kept = self.before.as_ref().map_or(&[][..], |b| &b.history[..]);
+        let from = (kept.len() as u64).min(last);
+        kept.iter()
+            .take(from as usize)
+            .copied()
+            .chain((from + 1..=last).map(|g| {
                 self.best_at(Some(g))
                     .map_or(f64::NEG_INFINITY, |(_, m)| m.eval.fitness)
-            })
+            }))
             .collect()
     }
 

@@ -590,6 +590,7 @@ fn fuzz_spec_files() {
         crash_modulo: None,
         incremental: selfplan_sim::IncrementalSpec::default(),
         parent: 1,
+        prefix: Vec::new(),
     };
     let island = IslandSpec {
         layout,
@@ -600,12 +601,16 @@ fn fuzz_spec_files() {
             stop: p.sc.stop,
             migration: selfplan_island::MigrationPolicy::default(),
             genes: p.genes.clone(),
+            warm: Vec::new(),
         },
         deterministic: true,
         worker_deadline_ms: 1000,
         max_tries: 3,
         log_dir: None,
         parent: 1,
+        checkpoint_every: None,
+        resume: false,
+        state_dir: None,
     };
     let valid = postcard::to_stdvec(&selfplan_island::process::IslandProcessSpec {
         island,

@@ -226,6 +226,7 @@ fn small_search(sc: &Scenario) -> SearchSpec {
             ..MigrationPolicy::default()
         },
         genes: report.reduced.ids(),
+        warm: Vec::new(),
     }
 }
 

@@ -17,7 +17,7 @@ pub struct Member {
 }
 
 /// A plan of the coming generation; `known` when its evaluation follows from a parent's.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Pending {
     plan: Plan,
     known: Option<Evaluation>,
@@ -34,8 +34,9 @@ pub struct Improvement {
     pub new: Member,
 }
 
-/// One population.
-#[derive(Debug)]
+/// One population. Serialisable whole (its random streams at their positions), so a
+/// checkpoint taken between generations continues exactly ([`Island::encode`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Island {
     id: u32,
     params: GaParams,
@@ -46,6 +47,8 @@ pub struct Island {
     generation: u64,
     evaluations: u64,
     simulations: u64,
+    /// Modules simulated for the results it took (executed plus the one that stopped each).
+    modules: u64,
     best: Option<Member>,
     stall: u64,
     improvements: Vec<Improvement>,
@@ -93,6 +96,7 @@ impl Island {
             generation: 0,
             evaluations: 0,
             simulations: 0,
+            modules: 0,
             best: None,
             stall: 0,
             improvements: Vec::new(),
@@ -102,6 +106,66 @@ impl Island {
             lineage_stall: 0,
             restarted_at: 0,
         })
+    }
+
+    /// Seeds the first population with `warm` plans (re-planning: what is left of the old plan)
+    /// beside the random ones: each warm plan as it is, then mutants of them (one to three
+    /// changes each, a gene swapped, inserted or deleted anywhere in the plan), a quarter of the
+    /// population in all; the rest stays random. Genes outside this island's inventory are
+    /// swapped for genes of it and plans are cut or padded to the length bounds, so every seed
+    /// is a plan the island could have bred. Mutants are drawn from the island's own stream for
+    /// them (`Purpose::Warm`). Does nothing after the first generation or without warm plans.
+    pub fn warm_start(&mut self, master_seed: u64, warm: &[Plan]) {
+        let warm: Vec<&Plan> = warm.iter().filter(|w| !w.is_empty()).collect();
+        if self.generation != 0 || warm.is_empty() || self.pending.is_empty() {
+            return;
+        }
+        let p = self.params;
+        let mut rng = derive_rng(master_seed, self.id, Purpose::Warm);
+        let genes = &self.genes;
+        let fit = |plan: &Plan, rng: &mut ChaCha8Rng| -> Plan {
+            let mut plan: Plan = plan
+                .iter()
+                .map(|&g| {
+                    if genes.contains(&g) {
+                        g
+                    } else {
+                        genes[rng.random_range(0..genes.len())]
+                    }
+                })
+                .collect();
+            plan.truncate(p.max_length);
+            while plan.len() < p.min_length {
+                plan.push(genes[rng.random_range(0..genes.len())]);
+            }
+            plan
+        };
+        let warm: Vec<Plan> = warm.into_iter().map(|w| fit(w, &mut rng)).collect();
+        let room = (p.population / 4).max(warm.len()).min(self.pending.len());
+        for k in 0..room {
+            let mut plan = warm[k % warm.len()].clone();
+            if k >= warm.len() {
+                for _ in 0..rng.random_range(1..=3) {
+                    let last = plan.len().saturating_sub(1);
+                    match rng.random_range(0..3) {
+                        0 => {
+                            mutate(&mut plan, last, 0.0, genes, &mut rng);
+                        }
+                        1 => {
+                            insert_gene(&mut plan, last + 1, 0.0, genes, p.max_length, &mut rng);
+                        }
+                        _ => {
+                            delete_gene(&mut plan, last, 0.0, p.min_length, &mut rng);
+                        }
+                    }
+                }
+            }
+            self.pending[k] = Pending {
+                plan,
+                known: None,
+                head: None,
+            };
+        }
     }
 
     /// This island's number.
@@ -132,6 +196,11 @@ impl Island {
     /// Plans actually simulated.
     pub fn simulations(&self) -> u64 {
         self.simulations
+    }
+
+    /// Modules simulated for the results it took: executed, plus the one that stopped each.
+    pub fn modules(&self) -> u64 {
+        self.modules
     }
 
     /// The best plan so far.
@@ -191,9 +260,13 @@ impl Island {
         for p in pending {
             let eval = match p.known {
                 Some(e) => e,
-                None => results
-                    .next()
-                    .ok_or(GaError::BatchSize { expected, got: 0 })?,
+                None => {
+                    let e = results
+                        .next()
+                        .ok_or(GaError::BatchSize { expected, got: 0 })?;
+                    self.modules += e.modules_simulated();
+                    e
+                }
             };
             fresh.push(Member { plan: p.plan, eval });
         }

@@ -31,6 +31,7 @@ pub use params::{GaError, GaParams, StopReason, StopRules, StopState};
 pub use patterns::{Pattern, Ranked, rank_patterns, repeated_patterns};
 pub use rng::{Purpose, derive_rng};
 pub use search::{
-    BatchEvaluator, Control, Progress, SearchResult, SearchSpec, best_island, run_search,
+    BatchEvaluator, Control, Progress, SearchResult, SearchSpec, Start, best_island, fresh_islands,
+    run_search, run_search_from,
 };
 pub use spec::IslandSpec;

@@ -121,6 +121,9 @@ pub enum GaError {
     NoGenes,
     #[error("{got} evaluations for a batch of {expected} plans")]
     BatchSize { expected: usize, got: usize },
+    /// Saved islands that do not belong to this search (a checkpoint of another run).
+    #[error("saved islands do not fit the search: {0}")]
+    Saved(String),
 }
 
 impl GaParams {

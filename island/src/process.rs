@@ -55,6 +55,36 @@ pub enum IslandError {
         path: std::path::PathBuf,
         source: std::io::Error,
     },
+    #[error("cannot resume from {path}: {why}")]
+    Resume {
+        path: std::path::PathBuf,
+        why: String,
+    },
+}
+
+/// The saved state island `id` resumes from (the coordinator wrote it from a checkpoint).
+fn load_resume(spec: &IslandSpec, id: u32) -> Result<Island, IslandError> {
+    let dir = spec
+        .state_dir
+        .as_deref()
+        .unwrap_or(std::path::Path::new("."));
+    let path = crate::spec::resume_file(dir, id);
+    let bad = |why: String| IslandError::Resume {
+        path: path.clone(),
+        why,
+    };
+    let bytes = std::fs::read(&path).map_err(|e| bad(e.to_string()))?;
+    let island: Island = postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()))?;
+    if island.id() != id
+        || *island.params() != spec.search.ga
+        || island.genes() != spec.search.genes
+    {
+        return Err(bad(format!(
+            "the state of island {} with other settings, for island {id}",
+            island.id()
+        )));
+    }
+    Ok(island)
 }
 
 /// The process's entry, with its command line (`args[0]` is the program name).
@@ -174,7 +204,16 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
     };
     let listener: WakeListener = layout.wake(&node, Wake::Island(id))?.listener()?;
     let ga = spec.search.ga;
-    let island = Island::new(id, spec.search.seed, ga, spec.search.genes.clone())?;
+    let island = if spec.resume {
+        // Saved between generations: it breeds its next one first, as it would have.
+        let mut island = load_resume(&spec, id)?;
+        island.breed();
+        island
+    } else {
+        let mut island = Island::new(id, spec.search.seed, ga, spec.search.genes.clone())?;
+        island.warm_start(spec.search.seed, &spec.search.warm);
+        island
+    };
     let rules = spec.plan_rules();
     let log_path = spec
         .log_dir
@@ -225,8 +264,15 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
         reported: Instant::now(),
     };
     let parent = p.spec.parent;
+    let g0 = p.island.generation();
+    if g0 > 0 {
+        // Resumed: the counters go on from the saved state, and the coordinator learns the
+        // best plan so far (its record of bests starts now).
+        p.modules = p.island.modules();
+        p.report_best(g0);
+    }
     p.batch = p.island.batch();
-    p.dispatch.start(0, &p.batch);
+    p.dispatch.start(g0, &p.batch);
     loop {
         if term.load(Ordering::SeqCst) {
             tracing::info!(island = id, "terminated by signal");
@@ -669,6 +715,13 @@ impl Proc {
             self.finish()?;
             return Ok(());
         }
+        if self
+            .spec
+            .checkpoint_every
+            .is_some_and(|k| k > 0 && g.is_multiple_of(k))
+        {
+            self.save(g);
+        }
         let members: std::collections::HashSet<u64> = self
             .island
             .members()
@@ -688,6 +741,33 @@ impl Proc {
         self.dispatch.prefer(&prefer);
         self.phase = Phase::Evaluating;
         Ok(())
+    }
+
+    /// Writes the island's state after generation `g` (before it breeds) for the coordinator's
+    /// checkpoint, beside and renamed into place, and says so. A failure is logged: the
+    /// coordinator keeps its previous checkpoint and the search goes on.
+    fn save(&mut self, g: u64) {
+        let Some(dir) = self.spec.state_dir.clone() else {
+            return;
+        };
+        let path = crate::spec::saved_state_file(&dir, self.id, g);
+        let tmp = path.with_extension("tmp");
+        let written = postcard::to_stdvec(&self.island)
+            .map_err(|e| e.to_string())
+            .and_then(|bytes| {
+                std::fs::write(&tmp, bytes)
+                    .and_then(|()| std::fs::rename(&tmp, &path))
+                    .map_err(|e| e.to_string())
+            });
+        match written {
+            Ok(()) => self.report(ReportKind::Saved, g),
+            Err(e) => tracing::error!(
+                island = self.id,
+                generation = g,
+                "state not saved for the checkpoint ({}): {e}",
+                path.display()
+            ),
+        }
     }
 
     fn finish(&mut self) -> Result<(), IslandError> {

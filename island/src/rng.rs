@@ -15,6 +15,8 @@ pub enum Purpose {
     /// The baseline planners of `compare` (random plans, hill climbers), one stream per
     /// climber in place of the island.
     Baseline = 3,
+    /// The mutants of warm-start plans ([`crate::Island::warm_start`]).
+    Warm = 4,
 }
 
 /// The stream for `island` and `purpose` under `master`.

@@ -56,6 +56,19 @@ pub struct SearchSpec {
     pub stop: StopRules,
     pub migration: MigrationPolicy,
     pub genes: Vec<ModuleId>,
+    /// Plans that seed every island's first population beside random ones, with mutants of
+    /// them ([`Island::warm_start`]): the old plan's remaining modules when re-planning.
+    pub warm: Vec<selfplan_proto::Plan>,
+}
+
+/// Where a search starts.
+#[derive(Debug)]
+pub enum Start {
+    /// New islands (random plans, and the warm plans if any).
+    Fresh,
+    /// Islands saved between generations (a checkpoint): they breed their next generation
+    /// first, as they would have had the run gone on.
+    Saved(Vec<Island>),
 }
 
 /// Runs the search until a stopping rule holds or `control` says stop.
@@ -64,10 +77,44 @@ pub fn run_search(
     evaluator: &mut dyn BatchEvaluator,
     control: &mut dyn FnMut(&Progress) -> Control,
 ) -> Result<SearchResult, GaError> {
-    let mut islands = (0..spec.islands.max(1))
-        .map(|id| Island::new(id, spec.seed, spec.ga, spec.genes.clone()))
-        .collect::<Result<Vec<_>, _>>()?;
+    run_search_from(spec, Start::Fresh, evaluator, control, &mut |_, _| {})
+}
+
+/// Fresh islands of `spec`, warm-started.
+pub fn fresh_islands(spec: &SearchSpec) -> Result<Vec<Island>, GaError> {
+    (0..spec.islands.max(1))
+        .map(|id| {
+            let mut island = Island::new(id, spec.seed, spec.ga, spec.genes.clone())?;
+            island.warm_start(spec.seed, &spec.warm);
+            Ok(island)
+        })
+        .collect()
+}
+
+/// [`run_search`] from `start`; `saved(generation, islands)` sees the islands after every
+/// generation that the stopping rules and `control` let the search go on from, before they
+/// breed: what a checkpoint keeps ([`Start::Saved`] continues from it exactly).
+pub fn run_search_from(
+    spec: &SearchSpec,
+    start: Start,
+    evaluator: &mut dyn BatchEvaluator,
+    control: &mut dyn FnMut(&Progress) -> Control,
+    saved: &mut dyn FnMut(u64, &[Island]),
+) -> Result<SearchResult, GaError> {
+    let (mut islands, mut breed_first) = match start {
+        Start::Fresh => (fresh_islands(spec)?, false),
+        Start::Saved(islands) => {
+            check_saved(spec, &islands)?;
+            (islands, true)
+        }
+    };
     let reason = loop {
+        if breed_first {
+            for island in &mut islands {
+                island.breed();
+            }
+        }
+        breed_first = true;
         // One generation of every island, evaluated as one batch.
         let mut sizes = Vec::with_capacity(islands.len());
         let mut all: Vec<Plan> = Vec::new();
@@ -105,9 +152,7 @@ pub fn run_search(
         if let Some(r) = stop_reason(&islands, &spec.stop) {
             break r;
         }
-        for island in &mut islands {
-            island.breed();
-        }
+        saved(generation, &islands);
     };
     let (best_island, best) = match best_island(&islands) {
         Some((i, m)) => (Some(i), Some(m.clone())),
@@ -122,6 +167,35 @@ pub fn run_search(
         best_island,
         reason,
     })
+}
+
+/// Saved islands must be this search's: one per island in order, at one generation past the
+/// first, with its settings and genes.
+fn check_saved(spec: &SearchSpec, islands: &[Island]) -> Result<(), GaError> {
+    let bad = |why: String| Err(GaError::Saved(why));
+    if islands.len() != spec.islands.max(1) as usize {
+        return bad(format!(
+            "{} islands, the search has {}",
+            islands.len(),
+            spec.islands
+        ));
+    }
+    let g = islands[0].generation();
+    for (k, i) in islands.iter().enumerate() {
+        if i.id() as usize != k {
+            return bad(format!("island {} in place {k}", i.id()));
+        }
+        if i.generation() != g || g == 0 {
+            return bad(format!(
+                "island {k} at generation {}, island 0 at {g}",
+                i.generation()
+            ));
+        }
+        if *i.params() != spec.ga || i.genes() != spec.genes.as_slice() {
+            return bad(format!("island {k} has other GA settings or genes"));
+        }
+    }
+    Ok(())
 }
 
 /// The best member over all islands; ties go to the lowest island id.

@@ -22,6 +22,23 @@ pub struct IslandSpec {
     pub log_dir: Option<PathBuf>,
     /// The coordinator's process id: the island exits when its parent is no longer this.
     pub parent: u32,
+    /// Save the island's state every this many generations (into `state_dir`, as
+    /// `island-<n>-<generation>.state`), for the coordinator's checkpoint.
+    pub checkpoint_every: Option<u64>,
+    /// Start from the state in `state_dir/island-<n>.resume` (a checkpoint's), not afresh.
+    pub resume: bool,
+    /// The run's private directory (set by the coordinator when it writes the spec).
+    pub state_dir: Option<PathBuf>,
+}
+
+/// The file island `id`'s state after generation `g` is saved in.
+pub fn saved_state_file(dir: &std::path::Path, id: u32, g: u64) -> PathBuf {
+    dir.join(format!("island-{id}-{g}.state"))
+}
+
+/// The file island `id` resumes from.
+pub fn resume_file(dir: &std::path::Path, id: u32) -> PathBuf {
+    dir.join(format!("island-{id}.resume"))
 }
 
 impl IslandSpec {

@@ -4,8 +4,9 @@ use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use selfplan_island::{
-    BatchEvaluator, Control, GaParams, Island, LengthBounds, MigrationPolicy, SearchSpec,
-    StopRules, crossover, delete_gene, draw_site, insert_gene, mutate, run_search,
+    BatchEvaluator, Control, GaError, GaParams, Island, LengthBounds, MigrationPolicy, SearchSpec,
+    Start, StopRules, crossover, delete_gene, draw_site, insert_gene, mutate, run_search,
+    run_search_from,
 };
 use selfplan_proto::{Evaluation, ModuleId, Plan};
 
@@ -180,7 +181,65 @@ fn spec(seed: u64, islands: u32) -> SearchSpec {
         },
         migration: MigrationPolicy::default(),
         genes: ids(&(1..=20).collect::<Vec<_>>()),
+        warm: Vec::new(),
     }
+}
+
+/// Levenshtein distance: swaps, insertions and deletions from `a` to `b`.
+fn edits(a: &[ModuleId], b: &[ModuleId]) -> usize {
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, x) in a.iter().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, y) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(x != y)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+#[test]
+fn a_warm_start_seeds_a_quarter_of_the_first_population_with_the_plan_and_its_mutants() {
+    let sp = spec(3, 1);
+    let warm: Plan = ids(&[5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 999, 17]);
+    let mut island = Island::new(0, 3, sp.ga, sp.genes.clone()).expect("island");
+    let random = island.batch();
+    island.warm_start(3, std::slice::from_ref(&warm));
+    let batch = island.batch();
+    assert_eq!(batch.len(), random.len());
+    // The plan itself, its unknown gene 999 swapped for a known one.
+    let first = &batch[0];
+    assert_eq!(first.len(), warm.len());
+    assert_eq!(first[..12], warm[..12]);
+    assert_eq!(first[13], warm[13]);
+    assert!(sp.genes.contains(&first[12]));
+    // Mutants of it: a quarter of the population, each one to three changes away.
+    let quarter = sp.ga.population / 4;
+    for m in &batch[1..quarter] {
+        assert_ne!(m, first);
+        assert!(m.len().abs_diff(first.len()) <= 3, "{m:?}");
+        assert!(edits(m, first) <= 3, "{m:?} is not near {first:?}");
+    }
+    // The rest is the random population, untouched.
+    assert_eq!(batch[quarter..], random[quarter..]);
+    for p in &batch {
+        assert!((sp.ga.min_length..=sp.ga.max_length).contains(&p.len()));
+        assert!(p.iter().all(|g| sp.genes.contains(g)));
+    }
+    // Repeatable from the seed; a different island draws other mutants.
+    let mut again = Island::new(0, 3, sp.ga, sp.genes.clone()).expect("island");
+    again.warm_start(3, std::slice::from_ref(&warm));
+    assert_eq!(again.batch(), batch);
+    let mut other = Island::new(1, 3, sp.ga, sp.genes.clone()).expect("island");
+    other.warm_start(3, std::slice::from_ref(&warm));
+    assert_eq!(other.batch()[0][..12], batch[0][..12]);
+    assert_ne!(other.batch()[1..quarter], batch[1..quarter]);
+    // No warm plans (or only empty ones): the random population stays.
+    let mut cold = Island::new(0, 3, sp.ga, sp.genes.clone()).expect("island");
+    cold.warm_start(3, &[Vec::new()]);
+    assert_eq!(cold.batch(), random);
 }
 
 #[test]
@@ -204,6 +263,98 @@ fn the_same_seed_gives_the_same_bits() {
         .expect("runs");
         assert!(c.best.is_some());
     }
+}
+
+#[test]
+fn a_search_resumed_from_saved_islands_ends_as_the_uninterrupted_one() {
+    for islands in [1, 3] {
+        let mut s = spec(5, islands);
+        s.stop.stop_on_goal = false;
+        s.stop.max_generations = Some(70);
+        let whole = run_search(&s, &mut Ascending, &mut |_| Control::Continue).expect("runs");
+        // The islands as a checkpoint keeps them at generation 30, through their encoding.
+        let mut at30: Option<Vec<u8>> = None;
+        let mut stop_at_40 = |p: &selfplan_island::Progress| {
+            if p.generation >= 40 {
+                Control::Stop(selfplan_island::StopReason::Interrupted)
+            } else {
+                Control::Continue
+            }
+        };
+        run_search_from(
+            &s,
+            Start::Fresh,
+            &mut Ascending,
+            &mut stop_at_40,
+            &mut |g, isl| {
+                if g == 30 {
+                    at30 = Some(postcard::to_stdvec(isl).expect("encodes"));
+                }
+            },
+        )
+        .expect("runs");
+        let saved: Vec<Island> =
+            postcard::from_bytes(&at30.expect("saved at 30")).expect("decodes");
+        let resumed = run_search_from(
+            &s,
+            Start::Saved(saved),
+            &mut Ascending,
+            &mut |_| Control::Continue,
+            &mut |_, _| {},
+        )
+        .expect("resumes");
+        assert_eq!(resumed.generations, whole.generations);
+        assert_eq!(resumed.evaluations, whole.evaluations);
+        assert_eq!(resumed.simulations, whole.simulations);
+        assert_eq!(resumed.best, whole.best);
+        assert_eq!(resumed.best_island, whole.best_island);
+        assert_eq!(
+            resumed.islands, whole.islands,
+            "every island's state, streams included"
+        );
+    }
+}
+
+#[test]
+fn saved_islands_of_another_search_are_refused() {
+    let s = spec(5, 2);
+    let mut at: Option<Vec<Island>> = None;
+    run_search_from(
+        &s,
+        Start::Fresh,
+        &mut Ascending,
+        &mut |_| Control::Continue,
+        &mut |g, isl| {
+            if g == 3 {
+                at = Some(isl.to_vec());
+            }
+        },
+    )
+    .expect("runs");
+    let saved = at.expect("saved");
+    let three = spec(5, 3);
+    assert!(matches!(
+        run_search_from(
+            &three,
+            Start::Saved(saved.clone()),
+            &mut Ascending,
+            &mut |_| Control::Continue,
+            &mut |_, _| {}
+        ),
+        Err(GaError::Saved(_))
+    ));
+    let mut other = s.clone();
+    other.ga.population += 2;
+    assert!(matches!(
+        run_search_from(
+            &other,
+            Start::Saved(saved),
+            &mut Ascending,
+            &mut |_| Control::Continue,
+            &mut |_, _| {}
+        ),
+        Err(GaError::Saved(_))
+    ));
 }
 
 #[test]

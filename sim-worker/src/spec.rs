@@ -26,12 +26,16 @@ pub struct WorkerSpec {
     pub incremental: crate::IncrementalSpec,
     /// The coordinator's process id: the worker exits when its parent is no longer this.
     pub parent: u32,
+    /// Modules the robot has executed already (`selfplan replan`): plans run from the state
+    /// they leave it in ([`Simulator::started_after`]). Empty for a search from the start.
+    pub prefix: Vec<selfplan_proto::ModuleId>,
 }
 
 impl WorkerSpec {
-    /// The simulator this spec describes, on the paper's inventory and the run's macros.
+    /// The simulator this spec describes, on the paper's inventory and the run's macros, with
+    /// the robot where the executed prefix leaves it.
     pub fn simulator(&self) -> Result<Simulator, SimError> {
         let inv = Inventory::with_macros(&self.macros).map_err(SimError::Macro)?;
-        Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)
+        Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)?.started_after(&self.prefix)
     }
 }

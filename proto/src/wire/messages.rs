@@ -105,6 +105,9 @@ pub enum ReportKind {
     /// A worker is alive (sent every half second, between plans), `from` its slot: a worker
     /// silent past the deadline is hung, and is killed and restarted.
     WorkerAlive = 5,
+    /// An island wrote its state after `generation` (before breeding the next) into the run
+    /// directory, for the coordinator's checkpoint.
+    Saved = 6,
 }
 
 /// The coordinator's orders. Fixed size.
@@ -183,6 +186,7 @@ impl Report {
             3 => ReportKind::WorkerReady,
             4 => ReportKind::IslandAlive,
             5 => ReportKind::WorkerAlive,
+            6 => ReportKind::Saved,
             _ => return None,
         })
     }

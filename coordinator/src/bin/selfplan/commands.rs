@@ -8,7 +8,8 @@ use selfplan_coordinator::files;
 use selfplan_coordinator::planfile::{ScenarioRef, Timing};
 use selfplan_coordinator::search::{self as lib, RunView as _};
 use selfplan_coordinator::{
-    Outcome, PlanFile, Prepared, Scenario, SearchError, SearchFlags, apply_filters, read_plan,
+    Outcome, PlanFile, Prepared, ReplannedFrom, Scenario, SearchError, SearchFlags, apply_filters,
+    read_plan,
 };
 use selfplan_island::StopReason;
 use selfplan_proto::{Evaluation, Exit, Inventory, ModuleId};
@@ -125,8 +126,19 @@ pub fn search(
     seed: u64,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Outcome, Failure> {
+    search_resumable(flags, p, seed, &lib::Resumable::default(), interrupted)
+}
+
+/// [`search`] saving checkpoints (as `flags` say) and continuing `res.from`.
+pub fn search_resumable(
+    flags: &SearchFlags,
+    p: &Prepared,
+    seed: u64,
+    res: &lib::Resumable,
+    interrupted: &Arc<AtomicBool>,
+) -> Result<Outcome, Failure> {
     let mut view = TerminalView::new(flags.quiet, p.sc.stop.max_generations);
-    let out = lib::search(flags, p, seed, interrupted, &mut view);
+    let out = lib::search_resumable(flags, p, seed, res, interrupted, &mut view);
     view.finish();
     Ok(out?)
 }
@@ -178,20 +190,183 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         None => Scenario::builtin().map_err(bad_input)?,
     };
     check_writable(&args.out)?;
+    let p = prepare(sc)?;
+    let res = lib::Resumable {
+        out: args.out.clone(),
+        ..lib::Resumable::default()
+    };
+    search_and_write(p, args.seed, &args.flags, started, res)
+}
+
+/// `selfplan resume`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct ResumeArgs {
+    /// A checkpoint written by `selfplan plan --checkpoint FILE` (or `replan`).
+    checkpoint: PathBuf,
+    /// Where to write the plan; default: where the interrupted run was to write it.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run in this process (the saved run's mode otherwise): the same plan either way.
+    #[arg(long)]
+    in_process: bool,
+    /// Evaluation threads in process (the saved run's otherwise).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Sim-worker processes (the saved run's otherwise): the same plan whatever the count.
+    #[arg(long)]
+    workers: Option<u32>,
+    /// No progress display.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Continues a checkpointed search: exit 2 when the checkpoint is damaged, of another format
+/// version, or its scenario file changed since.
+pub fn resume(args: &ResumeArgs) -> Result<Exit, Failure> {
+    let started = Instant::now();
+    let ck =
+        selfplan_coordinator::checkpoint::Checkpoint::load(&args.checkpoint).map_err(bad_input)?;
+    let sc = load(&ck.scenario)?;
+    ck.check_scenario(&args.checkpoint, &sc.sha256)
+        .map_err(bad_input)?;
+    let out = args.out.clone().unwrap_or_else(|| ck.out.clone());
+    check_writable(&out)?;
+    let mut flags = ck.flags.clone();
+    flags.run = None;
+    flags.quiet = args.quiet;
+    flags.in_process |= args.in_process;
+    if args.threads.is_some() {
+        flags.threads = args.threads;
+    }
+    if args.workers.is_some() {
+        flags.workers = args.workers;
+    }
+    let p =
+        selfplan_coordinator::search::prepare_after(sc, ck.prefix.clone(), ck.search.warm.clone())?;
+    let (seed, replanned_from) = (ck.seed, ck.replanned_from.clone());
+    let res = lib::Resumable {
+        out,
+        replanned_from,
+        from: Some(ck),
+    };
+    search_and_write(p, seed, &flags, started, res)
+}
+
+/// `selfplan replan`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct ReplanArgs {
+    /// The scenario as the robot now knows it (the terrain it found).
+    scenario: PathBuf,
+    /// The plan the robot has been executing (a plan file).
+    old_plan: PathBuf,
+    /// Modules of the old plan the robot has executed: they are kept, and the search plans
+    /// what follows them from where they leave the robot on the new terrain.
+    #[arg(long, value_name = "K")]
+    executed: usize,
+    /// Master seed; every random stream derives from it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where to write the new plan (the executed modules first, then the new ones).
+    #[arg(long, default_value = "plan.json")]
+    out: PathBuf,
+    #[command(flatten)]
+    flags: SearchFlags,
+}
+
+/// Re-plans from where the executed modules of an old plan leave the robot on a new scenario:
+/// exit 2 if the old plan or `--executed` does not fit, or a module the robot executed cannot
+/// run on the new terrain (the robot cannot be where the plan says).
+pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
+    let started = Instant::now();
+    let sc = load(&args.scenario)?;
+    check_writable(&args.out)?;
+    let old = read_plan(&args.old_plan, &sc.inventory()).map_err(bad_input)?;
+    let k = args.executed;
+    if k > old.ids.len() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--executed {k}: {} has {} modules",
+            args.old_plan.display(),
+            old.ids.len()
+        )));
+    }
+    let (done, rest) = old.ids.split_at(k);
+    let at_goal = build_sim(&sc, &sc.inventory())?.evaluate(done);
+    if at_goal.reached && (at_goal.executed as usize) < k {
+        return Err(bad_input(anyhow::anyhow!(
+            "--executed {k}: on {} the robot reaches the goal after module #{} of {}: nothing is left to plan",
+            args.scenario.display(),
+            at_goal.executed,
+            args.old_plan.display()
+        )));
+    }
+    let warm = if rest.is_empty() {
+        Vec::new()
+    } else {
+        vec![rest.to_vec()]
+    };
+    let p = selfplan_coordinator::search::prepare_after(sc, done.to_vec(), warm).map_err(|e| {
+        if let SearchError::Simulator {
+            source: selfplan_sim::SimError::PrefixStops { .. },
+            ..
+        } = &e
+        {
+            let why = format!(
+                "{} --executed {k}: the robot cannot be where the plan says",
+                args.old_plan.display()
+            );
+            bad_input(anyhow::Error::new(e).context(why))
+        } else {
+            Failure::from(e)
+        }
+    })?;
+    let res = lib::Resumable {
+        out: args.out.clone(),
+        replanned_from: Some(ReplannedFrom {
+            plan: args.old_plan.display().to_string(),
+            sha256: old.file_sha256.clone(),
+            executed: k,
+        }),
+        from: None,
+    };
+    search_and_write(p, args.seed, &args.flags, started, res)
+}
+
+/// Searches on `p` (after its executed prefix, if any), verifies the whole plan (prefix and
+/// what the search found) by a simulation from the start, prints it and writes the plan file.
+fn search_and_write(
+    p: Prepared,
+    seed: u64,
+    flags: &SearchFlags,
+    started: Instant,
+    res: lib::Resumable,
+) -> Result<Exit, Failure> {
     let interrupted = Arc::new(AtomicBool::new(false));
     install_interrupt(&interrupted);
-    let p = prepare(sc)?;
-    let outcome = search(&args.flags, &p, args.seed, &interrupted)?;
-    let Prepared { sc, sim, genes, .. } = p;
+    let outcome = search_resumable(flags, &p, seed, &res, &interrupted)?;
+    let lib::Resumable {
+        out,
+        replanned_from,
+        ..
+    } = res;
+    let out = out.as_path();
+    let Prepared {
+        sc,
+        genes,
+        inv,
+        prefix,
+        ..
+    } = p;
     let islands = outcome.islands;
     let wall_seconds = started.elapsed().as_secs_f64();
     let Some(best) = outcome.best else {
         return Err(internal(anyhow::anyhow!("the search produced no plan")));
     };
-    // Never trust a fitness we did not just compute: re-simulate the best plan.
-    let check = sim.evaluate(&best.plan);
-    let verified = same_bits(&check, &best.eval);
-    print_table(&best.plan, check.executed);
+    // Never trust a fitness we did not just compute: re-simulate the whole plan from the start
+    // (the executed prefix first, when re-planning).
+    let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
+    let check = build_sim(&sc, &inv)?.evaluate(&whole);
+    let verified = same_bits_after(&check, &best.eval, prefix.len());
+    print_table(&whole, check.executed);
     print_figures(&check);
     println!(
         "search: {:?} after {} generations, {} evaluations ({} simulated) on {} island(s), {} ({} sim-workers), {:.1} s; re-simulation {}",
@@ -237,12 +412,12 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
             path: sc.path.display().to_string(),
             sha256: sc.sha256.clone(),
         },
-        seed: args.seed,
+        seed,
         finished: outcome.reason != StopReason::Interrupted,
         stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
         islands,
         reduced_inventory: genes.iter().map(|g| g.get()).collect(),
-        plan: best.plan.iter().map(|g| g.get()).collect(),
+        plan: whole.iter().map(|g| g.get()).collect(),
         executed: check.executed,
         fitness: check.fitness,
         reached: check.reached,
@@ -262,9 +437,10 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         faults: outcome.faults,
         incremental: outcome.incremental,
         timing,
+        replanned_from,
     };
-    write_json(&args.out, &file)?;
-    println!("wrote {}", args.out.display());
+    write_json(out, &file)?;
+    println!("wrote {}", out.display());
     Ok(reached(check.reached && verified))
 }
 
@@ -345,10 +521,17 @@ pub fn verify(
 }
 
 pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
-    a.fitness.to_bits() == b.fitness.to_bits()
-        && a.executed == b.executed
-        && a.reached == b.reached
-        && a.energy.to_bits() == b.energy.to_bits()
+    same_bits_after(a, b, 0)
+}
+
+/// Whether `whole` (a plan run from the start) has the figures of `rest` (what follows its
+/// first `k` modules, run from where they leave the robot): `rest` counts its executed modules
+/// from the end of the prefix.
+pub fn same_bits_after(whole: &Evaluation, rest: &Evaluation, k: usize) -> bool {
+    whole.fitness.to_bits() == rest.fitness.to_bits()
+        && whole.executed as usize == rest.executed as usize + k
+        && whole.reached == rest.reached
+        && whole.energy.to_bits() == rest.energy.to_bits()
 }
 
 pub fn print_figures(e: &Evaluation) {

@@ -43,6 +43,11 @@ enum Command {
     Filters { scenario: PathBuf },
     /// Search for a plan, verify it by re-simulation and write it as JSON.
     Plan(commands::PlanArgs),
+    /// Re-plan from where the executed modules of an old plan leave the robot on a new
+    /// scenario (the terrain it found), warm-started from the rest of the old plan.
+    Replan(commands::ReplanArgs),
+    /// Continue a search from its checkpoint (`plan --checkpoint FILE`).
+    Resume(commands::ResumeArgs),
     /// The look-ahead horizon: the size of every improvement of an island's best plan, as CSV
     /// and a histogram (the paper's Figure 7).
     Horizon(study::HorizonArgs),
@@ -96,6 +101,8 @@ fn main() -> ExitCode {
         Command::Inventory => commands::inventory(),
         Command::Filters { scenario } => commands::filters(&scenario),
         Command::Plan(args) => commands::plan(&args),
+        Command::Replan(args) => commands::replan(&args),
+        Command::Resume(args) => commands::resume(&args),
         Command::Horizon(a) => study::horizon(&a),
         Command::Learn(a) => study::learn(&a),
         Command::Show(a) => study::show(&a),

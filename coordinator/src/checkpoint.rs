@@ -1,0 +1,256 @@
+//! Checkpoints of a search (`selfplan plan --checkpoint FILE`, `selfplan resume FILE`): the
+//! whole search state at a barrier generation (every island's population, results, random
+//! streams and counters; the best-fitness history), with what the run was made of (the
+//! scenario's path and SHA-256, the seed, the search settings, the flags, the executed prefix of
+//! a re-planning) so that a resumed run continues exactly where the saved one was.
+//!
+//! No migration buffers are kept: a checkpoint is taken after the barrier's exchange, and any
+//! migrant sent after it is sent again by the resumed islands. The stop rules need nothing but
+//! the islands' state (evaluations, goal, stall), so they are not kept either.
+//!
+//! The file is `MAGIC`, the format version (u32, little endian), the SHA-256 of the body and the
+//! body (postcard). A file of another format version, a damaged one (any byte changed) or one
+//! that is not a checkpoint is refused with the reason ([`CheckpointError`]). Encoding and
+//! decoding are pure; writing is [`crate::files::write_atomically`] (write, fsync, rename).
+
+use crate::planfile::ReplannedFrom;
+use crate::search::SearchFlags;
+use selfplan_island::{Island, SearchSpec};
+use selfplan_proto::ModuleId;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// The first bytes of every checkpoint file.
+pub const MAGIC: &[u8; 8] = b"selfplCK";
+/// The format version this build writes and reads.
+pub const CHECKPOINT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 32;
+
+/// A search saved at a barrier generation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The scenario file, as given, and its SHA-256 then.
+    pub scenario: PathBuf,
+    pub scenario_sha256: String,
+    pub seed: u64,
+    /// Where the plan was to be written.
+    pub out: PathBuf,
+    /// The search as it ran (islands, GA, stop rules, migration, genes, warm plans).
+    pub search: SearchSpec,
+    /// How it ran (processes or in process, workers, migration mode, incremental evaluation,
+    /// the checkpoint's own file and interval).
+    pub flags: SearchFlags,
+    /// Modules the robot had executed (a re-planning), and the plan they came from.
+    pub prefix: Vec<ModuleId>,
+    pub replanned_from: Option<ReplannedFrom>,
+    /// The generation every island completed (and exchanged migrants at).
+    pub generation: u64,
+    /// The islands after `generation`, before they breed the next.
+    pub islands: Vec<Island>,
+    /// Best fitness over all islands after each generation up to `generation`.
+    pub history: Vec<f64>,
+    /// (generation, evaluations) when a plan first reached the goal, if one did.
+    pub first_success: Option<(u64, u64)>,
+    /// Wall time the run had taken, seconds.
+    pub elapsed_s: f64,
+}
+
+/// Why a checkpoint cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot read {}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: not a selfplan checkpoint (it does not start with {MAGIC:?})", path.display())]
+    NotACheckpoint { path: PathBuf },
+    #[error(
+        "{}: checkpoint format version {got}; this selfplan reads version {CHECKPOINT_VERSION}",
+        path.display()
+    )]
+    Version { path: PathBuf, got: u32 },
+    #[error("{}: damaged: {why}", path.display())]
+    Damaged { path: PathBuf, why: String },
+    #[error(
+        "{}: saved for scenario {} with SHA-256 {want}; that file now has SHA-256 {got}",
+        path.display(),
+        scenario.display()
+    )]
+    Scenario {
+        path: PathBuf,
+        scenario: PathBuf,
+        want: String,
+        got: String,
+    },
+    #[error("{}: {why}", path.display())]
+    Mismatch { path: PathBuf, why: String },
+    #[error("cannot encode the checkpoint: {0}")]
+    Encode(String),
+}
+
+impl Checkpoint {
+    /// The file's bytes.
+    pub fn encode(&self) -> Result<Vec<u8>, CheckpointError> {
+        let body = postcard::to_stdvec(self).map_err(|e| CheckpointError::Encode(e.to_string()))?;
+        let mut out = Vec::with_capacity(HEADER + body.len());
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+        out.extend_from_slice(&Sha256::digest(&body));
+        out.extend_from_slice(&body);
+        Ok(out)
+    }
+
+    /// Reads a checkpoint from `bytes` (read from `path`, named in errors): the magic, the
+    /// version, the checksum and the body, in that order.
+    pub fn decode(path: &Path, bytes: &[u8]) -> Result<Checkpoint, CheckpointError> {
+        let path = path.to_path_buf();
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(CheckpointError::NotACheckpoint { path });
+        }
+        if bytes.len() < HEADER {
+            return Err(CheckpointError::Damaged {
+                path,
+                why: format!("{} bytes, shorter than its header", bytes.len()),
+            });
+        }
+        let mut v = [0u8; 4];
+        v.copy_from_slice(&bytes[8..12]);
+        let got = u32::from_le_bytes(v);
+        if got != CHECKPOINT_VERSION {
+            return Err(CheckpointError::Version { path, got });
+        }
+        let body = &bytes[HEADER..];
+        if Sha256::digest(body).as_slice() != &bytes[12..HEADER] {
+            return Err(CheckpointError::Damaged {
+                path,
+                why: "its checksum does not match its contents".into(),
+            });
+        }
+        let ck: Checkpoint = postcard::from_bytes(body).map_err(|e| CheckpointError::Damaged {
+            path: path.clone(),
+            why: format!("cannot decode it: {e}"),
+        })?;
+        ck.check(&path)?;
+        Ok(ck)
+    }
+
+    /// Reads and decodes the checkpoint at `path`.
+    pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Checkpoint::decode(path, &bytes)
+    }
+
+    /// What a well-formed checkpoint holds together: one island per island of the search, all
+    /// at its generation, a history of that length.
+    fn check(&self, path: &Path) -> Result<(), CheckpointError> {
+        let bad = |why: String| {
+            Err(CheckpointError::Mismatch {
+                path: path.to_path_buf(),
+                why,
+            })
+        };
+        if self.islands.len() != self.search.islands.max(1) as usize {
+            return bad(format!(
+                "{} islands saved for a search of {}",
+                self.islands.len(),
+                self.search.islands
+            ));
+        }
+        if let Some((k, i)) = self
+            .islands
+            .iter()
+            .enumerate()
+            .find(|(k, i)| i.id() as usize != *k || i.generation() != self.generation)
+        {
+            return bad(format!(
+                "island {} in place {k} is at generation {}, the checkpoint at {}",
+                i.id(),
+                i.generation(),
+                self.generation
+            ));
+        }
+        if self.history.len() as u64 != self.generation {
+            return bad(format!(
+                "{} generations of history for generation {}",
+                self.history.len(),
+                self.generation
+            ));
+        }
+        Ok(())
+    }
+
+    /// Refuses a scenario whose file is not the one the checkpoint was saved for.
+    pub fn check_scenario(&self, path: &Path, sha256: &str) -> Result<(), CheckpointError> {
+        if sha256 != self.scenario_sha256 {
+            return Err(CheckpointError::Scenario {
+                path: path.to_path_buf(),
+                scenario: self.scenario.clone(),
+                want: self.scenario_sha256.clone(),
+                got: sha256.to_string(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Where and how often a search saves itself, and what its checkpoints hold beside the state.
+#[derive(Clone, Debug)]
+pub struct Saver {
+    pub path: PathBuf,
+    /// Generations between checkpoints.
+    pub every: u64,
+    /// Everything but the state.
+    pub base: Checkpoint,
+    /// Wall time spent before this process (a resumed run's), seconds.
+    pub before: f64,
+}
+
+impl Saver {
+    /// Whether generation `g` is checkpointed.
+    pub fn due(&self, g: u64) -> bool {
+        self.every > 0 && g > 0 && g.is_multiple_of(self.every)
+    }
+
+    /// The checkpoint of generation `g`.
+    pub fn checkpoint(
+        &self,
+        g: u64,
+        islands: &[Island],
+        history: &[f64],
+        first_success: Option<(u64, u64)>,
+        elapsed_s: f64,
+    ) -> Checkpoint {
+        Checkpoint {
+            generation: g,
+            islands: islands.to_vec(),
+            history: history.iter().take(g as usize).copied().collect(),
+            first_success,
+            elapsed_s: self.before + elapsed_s,
+            ..self.base.clone()
+        }
+    }
+
+    /// Writes the checkpoint of generation `g` atomically (write, fsync, rename); the error
+    /// says why not (the previous checkpoint stays whole).
+    pub fn save(
+        &self,
+        g: u64,
+        islands: &[Island],
+        history: &[f64],
+        first_success: Option<(u64, u64)>,
+        elapsed_s: f64,
+    ) -> Result<(), String> {
+        let ck = self.checkpoint(g, islands, history, first_success, elapsed_s);
+        ck.encode()
+            .map_err(|e| e.to_string())
+            .and_then(|bytes| {
+                crate::files::write_atomically(&self.path, &bytes).map_err(|e| e.to_string())
+            })
+            .map_err(|e| format!("checkpoint of generation {g} not written: {e}"))
+    }
+}
