@@ -254,3 +254,101 @@ impl Saver {
             .map_err(|e| format!("checkpoint of generation {g} not written: {e}"))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use selfplan_island::{GaParams, MigrationPolicy, StopRules, fresh_islands};
+
+    fn sample() -> Checkpoint {
+        let search = SearchSpec {
+            seed: 9,
+            islands: 2,
+            ga: GaParams {
+                population: 6,
+                ..GaParams::default()
+            },
+            stop: StopRules::default(),
+            migration: MigrationPolicy::default(),
+            genes: (1..=12).map(ModuleId).collect(),
+            warm: vec![vec![ModuleId(3), ModuleId(4)]],
+        };
+        Checkpoint {
+            scenario: "/s/scenario.toml".into(),
+            scenario_sha256: "ab".repeat(32),
+            seed: 9,
+            out: "/s/plan.json".into(),
+            islands: fresh_islands(&search).expect("islands"),
+            search,
+            flags: SearchFlags::default(),
+            prefix: vec![ModuleId(1)],
+            replanned_from: None,
+            generation: 0,
+            history: Vec::new(),
+            first_success: None,
+            elapsed_s: 1.5,
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_decodes_to_what_was_encoded() {
+        let ck = sample();
+        let bytes = ck.encode().expect("encodes");
+        assert_eq!(&bytes[..8], MAGIC);
+        let back = Checkpoint::decode(Path::new("x"), &bytes).expect("decodes");
+        assert_eq!(back, ck);
+    }
+
+    #[test]
+    fn another_version_a_short_file_and_a_stranger_are_refused_by_name() {
+        let bytes = sample().encode().expect("encodes");
+        let mut v = bytes.clone();
+        v[8..12].copy_from_slice(&7u32.to_le_bytes());
+        let e = Checkpoint::decode(Path::new("x"), &v).expect_err("version");
+        assert!(matches!(e, CheckpointError::Version { got: 7, .. }), "{e}");
+        let e = Checkpoint::decode(Path::new("x"), &bytes[..30]).expect_err("short");
+        assert!(matches!(e, CheckpointError::Damaged { .. }), "{e}");
+        let e = Checkpoint::decode(Path::new("x"), b"{}").expect_err("stranger");
+        assert!(matches!(e, CheckpointError::NotACheckpoint { .. }), "{e}");
+        let ck = sample();
+        let e = ck
+            .check_scenario(Path::new("x"), "cd")
+            .expect_err("scenario");
+        assert!(e.to_string().contains("SHA-256"), "{e}");
+    }
+
+    #[test]
+    fn parts_that_do_not_hold_together_are_refused() {
+        let mut ck = sample();
+        ck.islands.pop();
+        let bytes = ck.encode().expect("encodes");
+        let e = Checkpoint::decode(Path::new("x"), &bytes).expect_err("one island short");
+        assert!(matches!(e, CheckpointError::Mismatch { .. }), "{e}");
+        let mut ck = sample();
+        ck.history.push(1.0);
+        let bytes = ck.encode().expect("encodes");
+        assert!(Checkpoint::decode(Path::new("x"), &bytes).is_err());
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Any changed byte is refused (the magic, the version or the checksum says so), never
+        /// a panic; and any bytes at all decode to an error or a checkpoint, never a panic.
+        #[test]
+        fn a_changed_byte_is_refused(at in any::<prop::sample::Index>(), flip in 1u8..=255) {
+            let mut bytes = sample().encode().expect("encodes");
+            let i = at.index(bytes.len());
+            bytes[i] ^= flip;
+            prop_assert!(Checkpoint::decode(Path::new("x"), &bytes).is_err());
+        }
+
+        #[test]
+        fn random_bytes_do_not_panic(mut bytes in prop::collection::vec(any::<u8>(), 0..400), magic in any::<bool>()) {
+            if magic && bytes.len() >= 8 {
+                bytes[..8].copy_from_slice(MAGIC);
+            }
+            let _ = Checkpoint::decode(Path::new("x"), &bytes);
+        }
+    }
+}

@@ -465,16 +465,25 @@ pub fn search_resumable(
             ck.search.seed, ck.search.islands
         )));
     }
+    // Paths absolute, so `resume` works from any directory.
+    let absolute = |p: &std::path::Path| {
+        std::fs::canonicalize(p).unwrap_or_else(|_| {
+            std::env::current_dir().map_or_else(|_| p.to_path_buf(), |d| d.join(p))
+        })
+    };
     let saver = flags.checkpoint.as_ref().map(|path| Saver {
-        path: path.clone(),
+        path: absolute(path),
         every: flags.checkpoint_every,
         base: Checkpoint {
-            scenario: sc.path.clone(),
+            scenario: absolute(&sc.path),
             scenario_sha256: sc.sha256.clone(),
             seed,
-            out: res.out.clone(),
+            out: absolute(&res.out),
             search: spec.clone(),
-            flags: flags.clone(),
+            flags: SearchFlags {
+                checkpoint: Some(absolute(path)),
+                ..flags.clone()
+            },
             prefix: p.prefix.clone(),
             replanned_from: res.replanned_from.clone(),
             generation: 0,
