@@ -29,6 +29,13 @@ pub enum ScenarioError {
         value: String,
         reason: String,
     },
+    /// A scenario given as text names a file outside the directory it may read.
+    #[error("{key} = {value:?}: outside the allowed directory {}", dir.display())]
+    Outside {
+        key: &'static str,
+        value: String,
+        dir: PathBuf,
+    },
 }
 
 /// The `[task]` table.
@@ -221,6 +228,62 @@ impl Scenario {
         })?;
         Scenario::from_bytes(&bytes, path, &|rel| {
             let rp = path.parent().unwrap_or(Path::new(".")).join(rel);
+            load_robot(&rp).map(|r| (r, Some(rp)))
+        })
+    }
+
+    /// A scenario given as text (a planning service's request), read as if it were the file
+    /// `dir/name` (`name` relative, within `dir`): the robot and inventory files it names must
+    /// resolve inside `dir` (after following `..` and symbolic links); any other is refused
+    /// naming the key.
+    pub fn from_text_within(text: &str, dir: &Path, name: &str) -> Result<Scenario, ScenarioError> {
+        let root = std::fs::canonicalize(dir).map_err(|source| ScenarioError::Read {
+            path: dir.into(),
+            source,
+        })?;
+        let plain = |rel: &str| {
+            !rel.is_empty()
+                && Path::new(rel).components().all(|c| {
+                    matches!(
+                        c,
+                        std::path::Component::Normal(_) | std::path::Component::CurDir
+                    )
+                })
+        };
+        if !plain(name) {
+            return Err(ScenarioError::Outside {
+                key: "path",
+                value: name.to_string(),
+                dir: root,
+            });
+        }
+        let path = root.join(name);
+        let base = path.parent().unwrap_or(&root).to_path_buf();
+        let parsed: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        for key in ["robot", "inventory"] {
+            let Some(v) = parsed.get(key) else { continue };
+            let value = v.as_str().map_or_else(|| v.to_string(), str::to_string);
+            // A file that does not exist is read (and not found) only if its name stays
+            // inside lexically: nothing is said about files elsewhere.
+            let inside =
+                v.as_str()
+                    .is_some_and(|rel| match std::fs::canonicalize(base.join(rel)) {
+                        Ok(p) => p.starts_with(&root),
+                        Err(_) => plain(rel),
+                    });
+            if !inside {
+                return Err(ScenarioError::Outside {
+                    key,
+                    value,
+                    dir: root.clone(),
+                });
+            }
+        }
+        Scenario::from_bytes(text.as_bytes(), &path, &|rel| {
+            let rp = base.join(rel);
             load_robot(&rp).map(|r| (r, Some(rp)))
         })
     }

@@ -289,36 +289,7 @@ pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
             old.ids.len()
         )));
     }
-    let (done, rest) = old.ids.split_at(k);
-    let at_goal = build_sim(&sc, &sc.inventory())?.evaluate(done);
-    if at_goal.reached && (at_goal.executed as usize) < k {
-        return Err(bad_input(anyhow::anyhow!(
-            "--executed {k}: on {} the robot reaches the goal after module #{} of {}: nothing is left to plan",
-            args.scenario.display(),
-            at_goal.executed,
-            args.old_plan.display()
-        )));
-    }
-    let warm = if rest.is_empty() {
-        Vec::new()
-    } else {
-        vec![rest.to_vec()]
-    };
-    let p = selfplan_coordinator::search::prepare_after(sc, done.to_vec(), warm).map_err(|e| {
-        if let SearchError::Simulator {
-            source: selfplan_sim::SimError::PrefixStops { .. },
-            ..
-        } = &e
-        {
-            let why = format!(
-                "{} --executed {k}: the robot cannot be where the plan says",
-                args.old_plan.display()
-            );
-            bad_input(anyhow::Error::new(e).context(why))
-        } else {
-            Failure::from(e)
-        }
-    })?;
+    let p = prepare_replan(sc, &old.ids, k, &args.old_plan.display().to_string())?;
     let res = lib::Resumable {
         out: args.out.clone(),
         replanned_from: Some(ReplannedFrom {
@@ -329,6 +300,49 @@ pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
         from: None,
     };
     search_and_write(p, args.seed, &args.flags, started, res)
+}
+
+/// A re-planning on `sc` after the first `k` modules of `old` (named `label` in messages):
+/// exit 2 if `k` is past its end, if those modules reach the goal before their end, or if one of
+/// them cannot run on `sc`'s terrain.
+pub fn prepare_replan(
+    sc: Scenario,
+    old: &[ModuleId],
+    k: usize,
+    label: &str,
+) -> Result<Prepared, Failure> {
+    if k > old.len() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--executed {k}: {label} has {} modules",
+            old.len()
+        )));
+    }
+    let (done, rest) = old.split_at(k);
+    let at_goal = build_sim(&sc, &sc.inventory())?.evaluate(done);
+    if at_goal.reached && (at_goal.executed as usize) < k {
+        return Err(bad_input(anyhow::anyhow!(
+            "--executed {k}: on {} the robot reaches the goal after module #{} of {label}: nothing is left to plan",
+            sc.path.display(),
+            at_goal.executed,
+        )));
+    }
+    let warm = if rest.is_empty() {
+        Vec::new()
+    } else {
+        vec![rest.to_vec()]
+    };
+    selfplan_coordinator::search::prepare_after(sc, done.to_vec(), warm).map_err(|e| {
+        if let SearchError::Simulator {
+            source: selfplan_sim::SimError::PrefixStops { .. },
+            ..
+        } = &e
+        {
+            let why = format!("{label} --executed {k}: the robot cannot be where the plan says");
+            bad_input(anyhow::Error::new(e).context(why))
+        } else {
+            Failure::from(e)
+        }
+    })
 }
 
 /// Searches on `p` (after its executed prefix, if any), verifies the whole plan (prefix and
@@ -348,7 +362,65 @@ fn search_and_write(
         replanned_from,
         ..
     } = res;
-    let out = out.as_path();
+    let faults = outcome.faults.clone();
+    let file = plan_file(p, seed, outcome, started, replanned_from)?;
+    let whole: Vec<ModuleId> = file.plan.iter().copied().map(ModuleId).collect();
+    print_table(&whole, file.executed);
+    print_figures(&Evaluation {
+        fitness: file.fitness,
+        executed: file.executed,
+        reached: file.reached,
+        energy: file.energy,
+        distance: file.distance,
+        stop: file.stop.clone(),
+    });
+    println!(
+        "search: {} after {} generations, {} evaluations ({} simulated) on {} island(s), {} ({} sim-workers), {:.1} s; re-simulation {}",
+        file.stop_reason,
+        file.generations,
+        file.evaluations,
+        file.simulations,
+        file.islands,
+        file.mode,
+        file.workers,
+        file.wall_seconds,
+        if file.verified { "matches" } else { "DIFFERS" }
+    );
+    if let Some(f) = &faults {
+        println!(
+            "migrants: {} sent, {} accepted, {} refused; faults: {} worker restart(s), {} plan(s) resent, {} quarantined, {} late result(s) dropped, {} undelivered, islands lost {:?}",
+            f.migrants_sent,
+            f.migrants_accepted,
+            f.migrants_refused,
+            f.workers_restarted,
+            f.plans_retried,
+            f.plans_quarantined,
+            f.late_results,
+            f.undelivered,
+            f.islands_lost
+        );
+    }
+    let t = &file.timing;
+    println!(
+        "timing: first generation at {:.3} s, stop decided at {:.3} s, plan ready {:.3} s later",
+        t.first_generation_s.unwrap_or(f64::NAN),
+        t.decided_s.unwrap_or(f64::NAN),
+        t.decided_to_plan_s.unwrap_or(f64::NAN)
+    );
+    write_json(&out, &file)?;
+    println!("wrote {}", out.display());
+    Ok(reached(file.reached && file.verified))
+}
+
+/// The plan file of a search's outcome on `p`: the whole plan (the executed prefix first, when
+/// re-planning) simulated again from the start, its figures and the search's.
+pub fn plan_file(
+    p: Prepared,
+    seed: u64,
+    outcome: Outcome,
+    started: Instant,
+    replanned_from: Option<ReplannedFrom>,
+) -> Result<PlanFile, Failure> {
     let Prepared {
         sc,
         genes,
@@ -366,47 +438,13 @@ fn search_and_write(
     let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
     let check = build_sim(&sc, &inv)?.evaluate(&whole);
     let verified = same_bits_after(&check, &best.eval, prefix.len());
-    print_table(&whole, check.executed);
-    print_figures(&check);
-    println!(
-        "search: {:?} after {} generations, {} evaluations ({} simulated) on {} island(s), {} ({} sim-workers), {:.1} s; re-simulation {}",
-        outcome.reason,
-        outcome.generations,
-        outcome.evaluations,
-        outcome.simulations,
-        islands,
-        outcome.mode,
-        outcome.workers,
-        wall_seconds,
-        if verified { "matches" } else { "DIFFERS" }
-    );
-    if let Some(f) = &outcome.faults {
-        println!(
-            "migrants: {} sent, {} accepted, {} refused; faults: {} worker restart(s), {} plan(s) resent, {} quarantined, {} late result(s) dropped, {} undelivered, islands lost {:?}",
-            f.migrants_sent,
-            f.migrants_accepted,
-            f.migrants_refused,
-            f.workers_restarted,
-            f.plans_retried,
-            f.plans_quarantined,
-            f.late_results,
-            f.undelivered,
-            f.islands_lost
-        );
-    }
     let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
     let timing = Timing {
         first_generation_s: since(outcome.first_generation),
         decided_s: since(outcome.decided),
         decided_to_plan_s: outcome.decided.map(|t| t.elapsed().as_secs_f64()),
     };
-    println!(
-        "timing: first generation at {:.3} s, stop decided at {:.3} s, plan ready {:.3} s later",
-        timing.first_generation_s.unwrap_or(f64::NAN),
-        timing.decided_s.unwrap_or(f64::NAN),
-        timing.decided_to_plan_s.unwrap_or(f64::NAN)
-    );
-    let file = PlanFile {
+    Ok(PlanFile {
         scenario: ScenarioRef {
             name: sc.name.clone(),
             path: sc.path.display().to_string(),
@@ -438,10 +476,7 @@ fn search_and_write(
         incremental: outcome.incremental,
         timing,
         replanned_from,
-    };
-    write_json(out, &file)?;
-    println!("wrote {}", out.display());
-    Ok(reached(check.reached && verified))
+    })
 }
 
 pub fn verify(

@@ -21,6 +21,7 @@ use std::sync::atomic::AtomicBool;
 
 mod commands;
 mod compare;
+mod serve;
 mod study;
 mod view;
 
@@ -48,6 +49,8 @@ enum Command {
     Replan(commands::ReplanArgs),
     /// Continue a search from its checkpoint (`plan --checkpoint FILE`).
     Resume(commands::ResumeArgs),
+    /// A planning service over Zenoh: answers `selfplan/plan` and `selfplan/replan` queries.
+    Serve(serve::ServeArgs),
     /// The look-ahead horizon: the size of every improvement of an island's best plan, as CSV
     /// and a histogram (the paper's Figure 7).
     Horizon(study::HorizonArgs),
@@ -103,6 +106,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => commands::plan(&args),
         Command::Replan(args) => commands::replan(&args),
         Command::Resume(args) => commands::resume(&args),
+        Command::Serve(args) => serve::serve(&args),
         Command::Horizon(a) => study::horizon(&a),
         Command::Learn(a) => study::learn(&a),
         Command::Show(a) => study::show(&a),

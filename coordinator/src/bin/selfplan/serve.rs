@@ -1,0 +1,534 @@
+//! `selfplan serve`: a planning service over Zenoh. A rover's software or a ground tool (in any
+//! language Zenoh has) asks for plans with queries:
+//!
+//! - `selfplan/plan`, payload JSON `{"scenario": "<TOML text>", "seed": 1, ...plan options}`;
+//! - `selfplan/replan`, the same with `"plan": [ids]` and `"executed": K`.
+//!
+//! Each accepted request is a job: its first reply says `{"job", "status": "queued" | "running",
+//! "place"}`, its last is the plan file's JSON (the document `plan --out` writes) or an error
+//! naming the problem (the messages `plan` gives with exit 2). Progress goes to
+//! `selfplan/progress/<job>`; a put on `selfplan/cancel/<job>` cancels a job (a queued one is
+//! answered with an error, a running one with its best plan so far, `"finished": false`). More
+//! than `--max-jobs` jobs at once wait in a queue. SIGINT/SIGTERM: queued jobs are refused,
+//! running ones stopped and answered with their best plans, then the service exits 0.
+//!
+//! Plain TCP only on loopback addresses; any other endpoint is QUIC or TLS with the mutual TLS of
+//! a run file's first host (`--cluster`). Inline scenarios may name robot and inventory files only
+//! inside `--allow-dir`.
+
+use crate::commands::{self, Failure};
+use selfplan_coordinator::hostlinks as net;
+use selfplan_coordinator::search::{self as lib, Prepared, RunView};
+use selfplan_coordinator::{RunFile, Scenario, SearchFlags};
+use selfplan_island::Progress;
+use selfplan_proto::wire::Report;
+use selfplan_proto::{Exit, ModuleId};
+use serde::Deserialize;
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait as _;
+
+/// `selfplan serve`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// Zenoh endpoint to listen on. Plain `tcp/` only on a loopback address; another address
+    /// needs `quic/` or `tls/` with the mutual TLS of --cluster's first host.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    listen: String,
+    /// Run file whose first host's TLS (CA, certificate, key) secures a non-loopback endpoint.
+    #[arg(long, value_name = "RUN.toml")]
+    cluster: Option<PathBuf>,
+    /// Jobs run at once; more wait in a queue.
+    #[arg(long, default_value_t = 1)]
+    max_jobs: usize,
+    /// The directory inline scenarios may name files in (robot, inventory).
+    #[arg(long, default_value = ".")]
+    allow_dir: PathBuf,
+}
+
+/// A request's options beside the scenario: the flags of `plan` a caller may set.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Request {
+    scenario: String,
+    /// Where the scenario is read as if it were a file, relative to the allowed directory (its
+    /// robot and inventory paths are relative to it): `scenarios/near.toml`, say.
+    #[serde(default = "request_toml")]
+    path: String,
+    #[serde(default = "one")]
+    seed: u64,
+    /// Replan: the old plan and the modules of it executed.
+    #[serde(default)]
+    plan: Option<Vec<u16>>,
+    #[serde(default)]
+    executed: Option<usize>,
+    #[serde(default)]
+    islands: Option<u32>,
+    #[serde(default)]
+    workers: Option<u32>,
+    #[serde(default)]
+    in_process: bool,
+    #[serde(default)]
+    threads: Option<usize>,
+    #[serde(default, rename = "async")]
+    asynchronous: bool,
+    #[serde(default)]
+    topology: Option<String>,
+    #[serde(default)]
+    migration_interval: Option<u64>,
+    #[serde(default)]
+    migrants: Option<usize>,
+    #[serde(default)]
+    full_simulation: bool,
+}
+
+fn one() -> u64 {
+    1
+}
+
+fn request_toml() -> String {
+    "request.toml".into()
+}
+
+/// An accepted request, prepared.
+struct Job {
+    id: String,
+    query: zenoh::query::Query,
+    prepared: Prepared,
+    seed: u64,
+    flags: SearchFlags,
+    replanned_from: Option<selfplan_coordinator::ReplannedFrom>,
+    cancel: Arc<AtomicBool>,
+}
+
+#[derive(Default)]
+struct Jobs {
+    queue: VecDeque<Job>,
+    /// Running jobs' cancel flags.
+    running: Vec<(String, Arc<AtomicBool>)>,
+    stopping: bool,
+}
+
+type Shared = Arc<(Mutex<Jobs>, Condvar)>;
+
+fn lock(s: &Shared) -> std::sync::MutexGuard<'_, Jobs> {
+    s.0.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Whether plain `tcp/` (or `udp/`) on this endpoint stays on the machine.
+fn loopback(endpoint: &str) -> bool {
+    let Some((_, addr)) = endpoint.split_once('/') else {
+        return false;
+    };
+    let addr = addr.split('#').next().unwrap_or(addr);
+    let host = match addr.rsplit_once(':') {
+        Some((h, _)) => h.trim_start_matches('[').trim_end_matches(']'),
+        None => addr,
+    };
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The service's Zenoh configuration: peer mode, no scouting, listening on `listen`.
+fn config(args: &ServeArgs) -> Result<zenoh::Config, Failure> {
+    let proto = args.listen.split('/').next().unwrap_or_default();
+    let tls = match proto {
+        "tcp" | "udp" if loopback(&args.listen) => None,
+        "tcp" | "udp" => {
+            return Err(commands::bad_input(anyhow::anyhow!(
+                "--listen {}: plain {proto} only on a loopback address; for another address use quic/ or tls/ with --cluster RUN.toml (its mutual TLS)",
+                args.listen
+            )));
+        }
+        "quic" | "tls" => {
+            let Some(path) = &args.cluster else {
+                return Err(commands::bad_input(anyhow::anyhow!(
+                    "--listen {}: needs --cluster RUN.toml for its mutual TLS",
+                    args.listen
+                )));
+            };
+            let rf = RunFile::load(path).map_err(commands::bad_input)?;
+            let Some(tls) = rf.hosts.first().and_then(|h| h.tls.clone()) else {
+                return Err(commands::bad_input(anyhow::anyhow!(
+                    "--cluster {}: its first host has no TLS settings",
+                    path.display()
+                )));
+            };
+            Some(tls)
+        }
+        other => {
+            return Err(commands::bad_input(anyhow::anyhow!(
+                "--listen {}: protocol {other:?}: use tcp/ on loopback, or quic/ or tls/",
+                args.listen
+            )));
+        }
+    };
+    net::zenoh_config_for(&args.listen, &[], tls.as_ref(), 10_000, false).map_err(Failure::from)
+}
+
+pub fn serve(args: &ServeArgs) -> Result<Exit, Failure> {
+    if !(1..=64).contains(&args.max_jobs) {
+        return Err(commands::bad_input(anyhow::anyhow!(
+            "--max-jobs {}: must be within [1, 64]",
+            args.max_jobs
+        )));
+    }
+    if !args.allow_dir.is_dir() {
+        return Err(commands::bad_input(anyhow::anyhow!(
+            "--allow-dir {}: not a directory",
+            args.allow_dir.display()
+        )));
+    }
+    let session = net::open(config(args)?)?;
+    let zerr = |what: &'static str| {
+        move |e: zenoh::Error| commands::internal(anyhow::anyhow!("{what}: {e}"))
+    };
+    let plans = session
+        .declare_queryable("selfplan/plan")
+        .wait()
+        .map_err(zerr("queryable selfplan/plan"))?;
+    let replans = session
+        .declare_queryable("selfplan/replan")
+        .wait()
+        .map_err(zerr("queryable selfplan/replan"))?;
+    let cancels = session
+        .declare_subscriber("selfplan/cancel/*")
+        .wait()
+        .map_err(zerr("subscriber selfplan/cancel/*"))?;
+    // The same as a query, answered with what was done.
+    let cancel_queries = session
+        .declare_queryable("selfplan/cancel/*")
+        .wait()
+        .map_err(zerr("queryable selfplan/cancel/*"))?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    commands::install_interrupt(&interrupted);
+    let shared: Shared = Arc::new((Mutex::new(Jobs::default()), Condvar::new()));
+    let runners: Vec<_> = (0..args.max_jobs)
+        .map(|_| {
+            let (shared, session) = (Arc::clone(&shared), session.clone());
+            std::thread::spawn(move || run_jobs(&shared, &session))
+        })
+        .collect();
+    eprintln!(
+        "selfplan serve: listening on {} (selfplan/plan, selfplan/replan; {} job(s) at once)",
+        args.listen, args.max_jobs
+    );
+    let counter = AtomicU64::new(0);
+    while !interrupted.load(Ordering::SeqCst) {
+        let mut idle = true;
+        for (q, replan) in [(&plans, false), (&replans, true)] {
+            while let Ok(Some(query)) = q.try_recv() {
+                idle = false;
+                accept(query, replan, args, &shared, &counter);
+            }
+        }
+        while let Ok(Some(sample)) = cancels.try_recv() {
+            idle = false;
+            let key = sample.key_expr().as_str();
+            if let Some(id) = key.strip_prefix("selfplan/cancel/") {
+                cancel(&shared, id);
+            }
+        }
+        while let Ok(Some(q)) = cancel_queries.try_recv() {
+            idle = false;
+            let id = q
+                .key_expr()
+                .as_str()
+                .strip_prefix("selfplan/cancel/")
+                .unwrap_or_default()
+                .to_string();
+            let _ = match cancel(&shared, &id) {
+                Some(what) => q.reply(q.key_expr().clone(), what).wait(),
+                None => q.reply_err(format!("no job {id}")).wait(),
+            };
+        }
+        if idle {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    eprintln!(
+        "selfplan serve: stopping: queued jobs refused, running jobs answered with their best plans"
+    );
+    {
+        let mut jobs = lock(&shared);
+        jobs.stopping = true;
+        for job in jobs.queue.drain(..) {
+            let _ = job
+                .query
+                .reply_err(format!(
+                    "job {}: the service is stopping; not started",
+                    job.id
+                ))
+                .wait();
+        }
+        for (_, flag) in &jobs.running {
+            flag.store(true, Ordering::SeqCst);
+        }
+    }
+    shared.1.notify_all();
+    for r in runners {
+        let _ = r.join();
+    }
+    let _ = session.close().wait();
+    Ok(Exit::Success)
+}
+
+/// Checks and prepares a request: an error reply naming the problem, or a job queued (its
+/// first reply says where).
+fn accept(
+    query: zenoh::query::Query,
+    replan: bool,
+    args: &ServeArgs,
+    shared: &Shared,
+    counter: &AtomicU64,
+) {
+    let n = counter.fetch_add(1, Ordering::Relaxed) + 1;
+    let id = format!("{}-{n}", std::process::id());
+    let bytes = query
+        .payload()
+        .map(|p| p.to_bytes().to_vec())
+        .unwrap_or_default();
+    let job = match prepare(&bytes, replan, args) {
+        Ok((prepared, seed, flags, replanned_from)) => Job {
+            id: id.clone(),
+            query,
+            prepared,
+            seed,
+            flags,
+            replanned_from,
+            cancel: Arc::new(AtomicBool::new(false)),
+        },
+        Err(e) => {
+            let _ = query.reply_err(format!("{:#}", e.error)).wait();
+            return;
+        }
+    };
+    let mut jobs = lock(shared);
+    // Runners free for it, after the jobs already waiting.
+    let free = args.max_jobs.saturating_sub(jobs.running.len());
+    let ahead = jobs.queue.len();
+    let status = if ahead < free {
+        serde_json::json!({"job": id, "status": "running", "place": 0})
+    } else {
+        serde_json::json!({"job": id, "status": "queued", "place": ahead - free + 1})
+    };
+    let key = job.query.key_expr().clone();
+    let _ = job.query.reply(key, status.to_string()).wait();
+    jobs.queue.push_back(job);
+    drop(jobs);
+    shared.1.notify_one();
+}
+
+/// The request's scenario (files only inside the allowed directory), options and, for a
+/// re-plan, the robot's state after the executed modules.
+#[allow(clippy::type_complexity)]
+fn prepare(
+    bytes: &[u8],
+    replan: bool,
+    args: &ServeArgs,
+) -> Result<
+    (
+        Prepared,
+        u64,
+        SearchFlags,
+        Option<selfplan_coordinator::ReplannedFrom>,
+    ),
+    Failure,
+> {
+    let r: Request = serde_json::from_slice(bytes)
+        .map_err(|e| commands::bad_input(anyhow::anyhow!("request: {e}")))?;
+    let sc = Scenario::from_text_within(&r.scenario, &args.allow_dir, &r.path)
+        .map_err(commands::bad_input)?;
+    let flags = SearchFlags {
+        islands: r.islands,
+        workers: r.workers,
+        in_process: r.in_process,
+        threads: r.threads,
+        asynchronous: r.asynchronous,
+        topology: r.topology,
+        migration_interval: r.migration_interval,
+        migrants: r.migrants,
+        full_simulation: r.full_simulation,
+        quiet: true,
+        ..SearchFlags::default()
+    };
+    flags.check(sc.ga.population).map_err(Failure::from)?;
+    match (replan, r.plan, r.executed) {
+        (false, None, None) => Ok((commands::prepare(sc)?, r.seed, flags, None)),
+        (false, _, _) => Err(commands::bad_input(anyhow::anyhow!(
+            "request: \"plan\" and \"executed\" belong to selfplan/replan"
+        ))),
+        (true, Some(plan), Some(k)) => {
+            let inv = sc.inventory();
+            let ids: Vec<ModuleId> = plan.iter().copied().map(ModuleId).collect();
+            if let Some((i, id)) = ids.iter().enumerate().find(|(_, id)| !inv.contains(**id)) {
+                return Err(commands::bad_input(anyhow::anyhow!(
+                    "request: plan[{i}] = {}: not a module id of the inventory",
+                    id.get()
+                )));
+            }
+            let text: String = plan.iter().map(|g| format!("{g},")).collect();
+            let from = selfplan_coordinator::ReplannedFrom {
+                plan: "request".into(),
+                sha256: selfplan_coordinator::scenario::sha256_hex(text.as_bytes()),
+                executed: k,
+            };
+            let p = commands::prepare_replan(sc, &ids, k, "the request's plan")?;
+            Ok((p, r.seed, flags, Some(from)))
+        }
+        (true, _, _) => Err(commands::bad_input(anyhow::anyhow!(
+            "request: selfplan/replan needs \"plan\" (module ids) and \"executed\" (K)"
+        ))),
+    }
+}
+
+/// A runner: takes queued jobs one at a time until the service stops.
+fn run_jobs(shared: &Shared, session: &zenoh::Session) {
+    loop {
+        let job = {
+            let mut jobs = lock(shared);
+            loop {
+                if jobs.stopping {
+                    return;
+                }
+                if let Some(job) = jobs.queue.pop_front() {
+                    jobs.running.push((job.id.clone(), Arc::clone(&job.cancel)));
+                    break job;
+                }
+                jobs = shared
+                    .1
+                    .wait(jobs)
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+            }
+        };
+        let id = job.id.clone();
+        run_job(job, session);
+        lock(shared).running.retain(|(j, _)| *j != id);
+    }
+}
+
+fn run_job(job: Job, session: &zenoh::Session) {
+    let started = Instant::now();
+    let mut view = ProgressView {
+        session: session.clone(),
+        key: format!("selfplan/progress/{}", job.id),
+        job: job.id.clone(),
+        last: None,
+    };
+    view.publish(serde_json::json!({"job": job.id, "status": "running"}));
+    let res = lib::Resumable {
+        out: PathBuf::from(format!("{}.json", job.id)),
+        replanned_from: job.replanned_from.clone(),
+        from: None,
+    };
+    let outcome = lib::search_resumable(
+        &job.flags,
+        &job.prepared,
+        job.seed,
+        &res,
+        &job.cancel,
+        &mut view,
+    );
+    let answer = outcome
+        .map_err(Failure::from)
+        .and_then(|o| commands::plan_file(job.prepared, job.seed, o, started, res.replanned_from))
+        .and_then(|file| serde_json::to_string(&file).map_err(commands::internal));
+    let key = job.query.key_expr().clone();
+    let done = match answer {
+        Ok(text) => {
+            let _ = job.query.reply(key, text).wait();
+            "done"
+        }
+        Err(e) => {
+            let _ = job.query.reply_err(format!("{:#}", e.error)).wait();
+            "failed"
+        }
+    };
+    view.publish(serde_json::json!({"job": job.id, "status": done}));
+}
+
+/// Marks job `id` cancelled: a queued one is answered at once, a running one stops at its next
+/// generation and answers with its best plan so far. Says which, or `None` for no such job.
+fn cancel(shared: &Shared, id: &str) -> Option<&'static str> {
+    let mut jobs = lock(shared);
+    if let Some(i) = jobs.queue.iter().position(|j| j.id == id) {
+        if let Some(job) = jobs.queue.remove(i) {
+            let _ = job
+                .query
+                .reply_err(format!("job {id}: cancelled before it started"))
+                .wait();
+        }
+        return Some("cancelled before it started");
+    }
+    let (_, flag) = jobs.running.iter().find(|(j, _)| j == id)?;
+    flag.store(true, Ordering::SeqCst);
+    Some("cancelled: it answers with its best plan so far")
+}
+
+/// Publishes a job's progress on `selfplan/progress/<job>`, at most four times a second.
+struct ProgressView {
+    session: zenoh::Session,
+    key: String,
+    job: String,
+    last: Option<Instant>,
+}
+
+impl ProgressView {
+    fn publish(&self, v: serde_json::Value) {
+        if let Err(e) = self.session.put(&self.key, v.to_string()).wait() {
+            tracing::warn!(job = self.job, "cannot publish progress: {e}");
+        }
+    }
+
+    fn due(&mut self) -> bool {
+        if self
+            .last
+            .is_some_and(|t| t.elapsed() < Duration::from_millis(250))
+        {
+            return false;
+        }
+        self.last = Some(Instant::now());
+        true
+    }
+}
+
+impl RunView for ProgressView {
+    fn note(&mut self, msg: &str) {
+        self.publish(serde_json::json!({"job": self.job, "note": msg}));
+    }
+
+    fn islands(&mut self, latest: &[Option<Report>]) {
+        if !self.due() {
+            return;
+        }
+        let reports: Vec<&Report> = latest.iter().flatten().collect();
+        let generation = reports.iter().map(|r| r.generation).min().unwrap_or(0);
+        let evaluations: u64 = reports.iter().map(|r| r.evaluations).sum();
+        let best = reports
+            .iter()
+            .map(|r| r.best_fitness)
+            .fold(f64::NEG_INFINITY, f64::max);
+        self.publish(serde_json::json!({
+            "job": self.job, "generation": generation, "evaluations": evaluations,
+            "best_fitness": if best.is_finite() { serde_json::json!(best) } else { serde_json::Value::Null },
+        }));
+    }
+
+    fn lockstep(&mut self, p: &Progress) {
+        if !self.due() {
+            return;
+        }
+        self.publish(serde_json::json!({
+            "job": self.job, "generation": p.generation, "evaluations": p.evaluations,
+            "best_fitness": if p.best_fitness.is_finite() { serde_json::json!(p.best_fitness) } else { serde_json::Value::Null },
+        }));
+    }
+
+    fn finish(&mut self) {}
+}
