@@ -343,3 +343,65 @@ fn an_augmented_inventory_is_loaded_checked_and_round_trips() {
     let missing = variant("macros-missing", with("nope.toml"), |r| r);
     assert!(load_err(&missing).contains("nope.toml"));
 }
+
+#[test]
+fn an_inline_scenario_reads_files_only_inside_its_allowed_directory() {
+    let dir = scratch("within");
+    let allowed = dir.join("allowed");
+    std::fs::create_dir_all(allowed.join("scenarios")).expect("dir");
+    std::fs::create_dir_all(allowed.join("robots")).expect("dir");
+    std::fs::copy(
+        root().join("robots/paper-robot.toml"),
+        allowed.join("robots/paper-robot.toml"),
+    )
+    .expect("robot");
+    std::fs::copy(
+        root().join("robots/paper-robot.toml"),
+        dir.join("secret.toml"),
+    )
+    .expect("copy");
+    let text = std::fs::read_to_string(root().join("scenarios/step-5in.toml")).expect("scenario");
+    // As shipped: `../robots/...` from `scenarios/`, inside.
+    let sc = Scenario::from_text_within(&text, &allowed, "scenarios/step-5in.toml").expect("loads");
+    assert_eq!(sc.name, "step-5in");
+    // Read as if at the top, the same `..` leaves the directory: refused, naming the key.
+    let e = Scenario::from_text_within(&text, &allowed, "request.toml").expect_err("outside");
+    assert!(
+        matches!(e, ScenarioError::Outside { key: "robot", .. }),
+        "{e}"
+    );
+    // Absolute paths, `..` to an existing file and a link out are refused alike.
+    std::os::unix::fs::symlink(dir.join("secret.toml"), allowed.join("link.toml")).expect("link");
+    for robot in [
+        dir.join("secret.toml").display().to_string(),
+        "../secret.toml".to_string(),
+        "link.toml".to_string(),
+        "../../../../../../etc/passwd".to_string(),
+    ] {
+        let t = text.replace("../robots/paper-robot.toml", &robot);
+        let e = Scenario::from_text_within(&t, &allowed, "request.toml").expect_err(&robot);
+        assert!(
+            e.to_string().contains("outside the allowed directory"),
+            "{robot}: {e}"
+        );
+    }
+    let t = text.replace("robot = ", "inventory = \"../../x.toml\"\nrobot = ");
+    let e = Scenario::from_text_within(&t, &allowed, "scenarios/a.toml").expect_err("inventory");
+    assert!(
+        matches!(
+            e,
+            ScenarioError::Outside {
+                key: "inventory",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    for name in ["../x.toml", "/etc/x.toml", ""] {
+        let e = Scenario::from_text_within(&text, &allowed, name).expect_err(name);
+        assert!(
+            matches!(e, ScenarioError::Outside { key: "path", .. }),
+            "{name}: {e}"
+        );
+    }
+}
