@@ -41,6 +41,8 @@ pub struct StartRun {
     /// The specs of this host's islands and workers (their layout has this host's workers).
     pub island: IslandSpec,
     pub worker: WorkerSpec,
+    /// A resumed run: the saved states of this host's islands.
+    pub resume: Vec<selfplan_island::Island>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -176,6 +178,7 @@ fn serve(
         map,
         mut island,
         worker,
+        resume,
         ..
     } = start;
     let layout = island.layout.clone();
@@ -186,19 +189,18 @@ fn serve(
     let coordinator = map.coordinator;
     let worker_deadline = Duration::from_millis(island.worker_deadline_ms).as_secs_f64();
     let (net, inbox) = Net::join(session.clone(), map.clone(), me, key.clone())?;
+    let run_dir = format!("{}-{name}", layout.run);
     let bridge = Bridge::start(
-        BridgeSpec::for_host(&island, &map, me, Side::Agent),
+        BridgeSpec {
+            state_dir: Some(crate::rundir::RunDir::path_of(&run_dir)?),
+            ..BridgeSpec::for_host(&island, &map, me, Side::Agent)
+        },
         Arc::clone(&net),
         inbox.envelopes,
     )?;
     let islands = map.islands_of(me);
-    let mut host = HostProcs::new(
-        layout.clone(),
-        &format!("{}-{name}", layout.run),
-        islands.clone(),
-        island,
-        worker,
-    )?;
+    let mut host = HostProcs::new(layout.clone(), &run_dir, islands.clone(), island, worker)?;
+    host.write_resume(&resume)?;
     let stash: RefCell<Vec<Local>> = RefCell::new(Vec::new());
     let started = host.start(
         || {

@@ -20,6 +20,7 @@ use selfplan_proto::wire::envelope::{Body, Envelope, Inbound};
 use selfplan_proto::wire::{Control, ControlKind, Report, ReportKind};
 use selfplan_proto::{Layout, PlanHeader, PlanRules, Wake};
 use std::collections::{BTreeSet, VecDeque};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
@@ -65,6 +66,9 @@ pub struct BridgeSpec {
     pub rules: PlanRules,
     /// Remote islands that some island of this host sends migrants to.
     pub remote_destinations: Vec<u32>,
+    /// This host's run directory: where its islands save their states for a checkpoint (an
+    /// agent sends them on), or where the coordinator's host puts the states it receives.
+    pub state_dir: Option<PathBuf>,
 }
 
 impl BridgeSpec {
@@ -88,6 +92,7 @@ impl BridgeSpec {
             me,
             role,
             remote_destinations,
+            state_dir: None,
         }
     }
 }
@@ -258,8 +263,32 @@ fn outbound(
                             Some(ReportKind::Progress | ReportKind::IslandAlive) => {
                                 net.send(coordinator, Body::Report(r));
                             }
-                            // Runs across hosts are not checkpointed: their islands save nothing.
-                            Some(ReportKind::Saved) => {}
+                            // The state goes first, on the same ordered stream: when the report
+                            // reaches the coordinator, the state is there.
+                            Some(ReportKind::Saved) => {
+                                let path = spec.state_dir.as_ref().map(|d| {
+                                    selfplan_island::spec::saved_state_file(d, r.from, r.generation)
+                                });
+                                match path.map(|p| (std::fs::read(&p), p)) {
+                                    Some((Ok(bytes), _)) => {
+                                        net.send(
+                                            coordinator,
+                                            Body::State {
+                                                island: r.from,
+                                                generation: r.generation,
+                                                bytes,
+                                            },
+                                        );
+                                        net.send(coordinator, Body::Report(r));
+                                    }
+                                    Some((Err(e), p)) => tracing::error!(
+                                        "bridge: island {} state {} not sent: {e}",
+                                        r.from,
+                                        p.display()
+                                    ),
+                                    None => {}
+                                }
+                            }
                             None => tracing::warn!("bridge: ignored a report of another run"),
                         }
                     }
@@ -514,6 +543,25 @@ fn inbound(
                         });
                     }
                     Ok(Body::Ack { .. }) => {}
+                    Ok(Body::State {
+                        island,
+                        generation,
+                        bytes,
+                    }) => {
+                        if let Some(dir) = &spec.state_dir {
+                            let path =
+                                selfplan_island::spec::saved_state_file(dir, island, generation);
+                            let tmp = path.with_extension("tmp");
+                            if let Err(e) = std::fs::write(&tmp, &bytes)
+                                .and_then(|()| std::fs::rename(&tmp, &path))
+                            {
+                                tracing::error!(
+                                    "bridge: island {island}'s state not kept at {}: {e}",
+                                    path.display()
+                                );
+                            }
+                        }
+                    }
                 }
             }
         }

@@ -108,8 +108,8 @@ impl Cluster {
 fn start_remote(
     rf: &RunFile,
     layout: &Layout,
-    island_spec: &IslandSpec,
-    worker_spec: &WorkerSpec,
+    (island_spec, worker_spec): (&IslandSpec, &WorkerSpec),
+    resume: Option<&crate::checkpoint::Checkpoint>,
     view: &mut dyn RunView,
 ) -> Result<Remote, RunError> {
     let me = &rf.hosts[0];
@@ -118,7 +118,10 @@ fn start_remote(
     let key = rf.load_key()?;
     let (net, inbox) = Net::join(session.clone(), map.clone(), 0, key.clone())?;
     let bridge = Bridge::start(
-        BridgeSpec::for_host(island_spec, &map, 0, Side::Coordinator),
+        BridgeSpec {
+            state_dir: Some(crate::rundir::RunDir::path_of(&layout.run)?),
+            ..BridgeSpec::for_host(island_spec, &map, 0, Side::Coordinator)
+        },
         Arc::clone(&net),
         inbox.envelopes,
     )?;
@@ -146,6 +149,14 @@ fn start_remote(
                 layout: host_layout,
                 ..worker_spec.clone()
             },
+            resume: resume.map_or_else(Vec::new, |ck| {
+                let mine = map.islands_of(k as u32);
+                ck.islands
+                    .iter()
+                    .filter(|i| mine.contains(&i.id()))
+                    .cloned()
+                    .collect()
+            }),
         };
         let bytes = postcard::to_stdvec(&start).map_err(|source| RunError::Encode {
             what: "the start order",
@@ -238,7 +249,13 @@ pub fn run_cluster(
         remote: None,
     };
     if let Some(rf) = &opts.cluster {
-        c.remote = Some(start_remote(rf, &layout, &island_spec, &worker_spec, view)?);
+        c.remote = Some(start_remote(
+            rf,
+            &layout,
+            (&island_spec, &worker_spec),
+            opts.resume.as_ref(),
+            view,
+        )?);
     }
     if let Some(ck) = &opts.resume {
         c.host.write_resume(&ck.islands)?;

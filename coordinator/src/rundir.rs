@@ -158,6 +158,11 @@ impl RunDir {
     pub fn path(&self) -> &Path {
         &self.path
     }
+
+    /// Where [`RunDir::create`] makes run `name`'s directory.
+    pub fn path_of(name: &str) -> Result<PathBuf, RunDirError> {
+        Ok(user_root()?.join(format!("run-{name}")))
+    }
 }
 
 impl Drop for RunDir {

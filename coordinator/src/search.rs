@@ -449,12 +449,6 @@ pub fn search_resumable(
                 flags.checkpoint_every, spec.migration.interval
             )));
         }
-        if flags.cluster.is_some() {
-            return Err(bad(format!(
-                "--checkpoint {} with --cluster: a run across hosts cannot be checkpointed yet",
-                path.display()
-            )));
-        }
         crate::files::check_writable(path).map_err(|e| bad(format!("--checkpoint: {e}")))?;
     }
     if let Some(ck) = &res.from

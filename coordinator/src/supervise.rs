@@ -1195,12 +1195,17 @@ impl Admission {
                 });
             }
             Body::Exited { island, .. } => self.owned(*island, from, "exit report")?,
+            Body::State { island, .. } => self.owned(*island, from, "island state")?,
             Body::Control(_) | Body::Health { .. } | Body::Ack { .. } => {}
         }
         // What each side takes: a coordinator takes no orders, an agent no bests or reports.
         let for_coordinator = matches!(
             body,
-            Body::Best { .. } | Body::Report(_) | Body::Exited { .. } | Body::Health { .. }
+            Body::Best { .. }
+                | Body::Report(_)
+                | Body::Exited { .. }
+                | Body::Health { .. }
+                | Body::State { .. }
         );
         let wrong_side = match self.side {
             Side::Coordinator => matches!(body, Body::Control(_)),

@@ -715,3 +715,72 @@ fn agents_stop_their_processes_when_the_coordinators_host_is_lost() {
         "processes left on host b after its agent exited"
     );
 }
+
+#[test]
+fn a_run_across_hosts_resumes_from_its_checkpoint_to_the_uninterrupted_plan() {
+    let _g = serial();
+    let Some(Two {
+        dir,
+        hosts,
+        runfile,
+        log,
+    }) = two_hosts("resume", 2, 500, 2.0)
+    else {
+        return;
+    };
+    let scenario = step(&dir, long(120));
+    let expected = reference(&dir, &scenario, "7", &[]);
+    let (mut agent, mut coordinator) = start_run(
+        &hosts,
+        &dir,
+        &scenario,
+        &runfile,
+        &[
+            "--seed",
+            "7",
+            "--log",
+            "log",
+            "--checkpoint",
+            "run.ck",
+            "--checkpoint-every",
+            "20",
+        ],
+    );
+    let ck = dir.join("run.ck");
+    assert!(
+        wait_until(LIMIT, || ck.exists()),
+        "no checkpoint: {}",
+        text(&dir.join("coordinator.err"))
+    );
+    assert!(
+        generation(&log, 0) < 120,
+        "the run ended before it was stopped"
+    );
+    // The coordinator's host goes down; b's agent gives up on it.
+    hosts.kill(0);
+    let _ = wait_for(&mut coordinator, Duration::from_secs(10));
+    let _ = wait_for(&mut agent, Duration::from_secs(60));
+    assert!(!dir.join("p.json").exists(), "stopped before its end");
+    // The run again, from the checkpoint: b's agent waits for it, a resumes.
+    let bin = binary("selfplan");
+    let rf = runfile.to_str().expect("utf-8");
+    let agent = hosts.start(
+        1,
+        &bin,
+        &["agent", rf, "--host", "b", "--wait", "120"],
+        &dir,
+        "agent",
+    );
+    let resumed = hosts.start(
+        0,
+        &bin,
+        &["resume", "run.ck", "--out", "resumed.json", "--quiet"],
+        &dir,
+        "coordinator",
+    );
+    finish(agent, resumed, &dir);
+    let got = json(&dir.join("resumed.json"));
+    for key in ["plan", "evaluations", "generations", "fitness"] {
+        assert_eq!(got[key], expected[key], "{key}");
+    }
+}

@@ -45,6 +45,13 @@ pub enum Body {
     /// The sender of this message has received the receiver's stream up to, not including,
     /// `next`. Not sequenced (its `seq` is ignored): a newer ack supersedes an older one.
     Ack { next: u64 },
+    /// An island's state after `generation` (its encoding, as saved for a checkpoint), for
+    /// the coordinator, which composes the checkpoint; the island's `Saved` report follows.
+    State {
+        island: u32,
+        generation: u64,
+        bytes: Vec<u8>,
+    },
 }
 
 impl Body {
@@ -58,6 +65,7 @@ impl Body {
             Body::Exited { .. } => "exited",
             Body::Health { .. } => "health",
             Body::Ack { .. } => "ack",
+            Body::State { .. } => "state",
         }
     }
 }
@@ -175,7 +183,7 @@ pub fn decode(bytes: &[u8], run: u64, me: u32, hosts: u32) -> Result<Envelope, N
         }
         Body::Report(r) => inner("report", r.version, r.run)?,
         Body::Control(c) => inner("control", c.version, c.run)?,
-        Body::Exited { .. } | Body::Health { .. } | Body::Ack { .. } => {}
+        Body::Exited { .. } | Body::Health { .. } | Body::Ack { .. } | Body::State { .. } => {}
     }
     Ok(e)
 }
