@@ -1,7 +1,8 @@
 //! `selfplan serve` driven by the example client of Zenoh's Python API
 //! (`examples/plan_client.py`, eclipse-zenoh 1.10): a plan and a re-plan round trip, bad
 //! requests answered with the reason, two jobs at once with one runner (the second queued), a
-//! cancel, and SIGTERM answering the running job with its best plan. The client's virtual
+//! cancel, SIGTERM answering the running job with its best plan, two jobs at once on two runners,
+//! and plain TCP refused off loopback. The client's virtual
 //! environment is `target/py-venv`; it is made (pip, from PyPI) when missing.
 
 use selfplan_e2e::{
@@ -128,7 +129,22 @@ fn plans_and_replans_round_trip_and_bad_requests_get_the_reason() {
     let _s = serial();
     let dir = scratch("serve-plan");
     scenario(&dir, short_walk);
-    let svc = serve(&dir, port(0), &[]);
+    // Plain TCP elsewhere than on loopback, or an unknown protocol: refused before serving.
+    for listen in [
+        "tcp/0.0.0.0:7447",
+        "tcp/192.0.2.1:7447",
+        "ws/127.0.0.1:7447",
+    ] {
+        let r = selfplan_e2e::run(
+            &binary("selfplan"),
+            &["serve", "--listen", listen],
+            &dir,
+            LIMIT,
+        );
+        assert_eq!(r.code, Some(2), "{listen}: {}", r.stderr);
+        assert!(r.stderr.contains("--listen"), "{listen}: {}", r.stderr);
+    }
+    let svc = serve(&dir, port(0), &["--max-jobs", "2"]);
     let (code, err) = client(
         &dir,
         &svc,
@@ -242,6 +258,29 @@ fn plans_and_replans_round_trip_and_bad_requests_get_the_reason() {
         ],
     );
     assert_eq!(code, Some(0), "still serving after bad requests: {err}");
+    // Two jobs at once on two runners: both run, both answer with their plans.
+    let mut both: Vec<_> = ["4", "5"]
+        .iter()
+        .map(|seed| {
+            let out = format!("both-{seed}.json");
+            let args = ["plan", "scenario.toml", "--seed", seed, "--out", &out];
+            (
+                seed,
+                client_started(&dir, &svc, &args, &format!("both-{seed}")),
+            )
+        })
+        .collect();
+    for (seed, child) in &mut both {
+        assert_eq!(
+            wait_for(child, LIMIT).and_then(|s| s.code()),
+            Some(0),
+            "seed {seed}"
+        );
+        let err = std::fs::read_to_string(dir.join(format!("both-{seed}.err"))).unwrap_or_default();
+        assert!(err.contains("running (place 0)"), "seed {seed}: {err}");
+        let v = json(&dir.join(format!("both-{seed}.json")));
+        assert_eq!(v["seed"].as_u64(), seed.parse::<u64>().ok());
+    }
 }
 
 #[test]
