@@ -376,7 +376,8 @@ pub fn run_cluster(
                 view.note(&e);
             }
         }
-        view.islands(sup.latest());
+        let summary = sup.summary();
+        view.islands(sup.latest(), &summary);
         if !sup.is_done() {
             ipc::wait_for_wake(&listener, TICK)?;
         }

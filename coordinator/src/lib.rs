@@ -19,6 +19,7 @@ pub mod pictures;
 pub mod planfile;
 pub mod planners;
 pub mod probe;
+pub mod progress;
 pub mod run_error;
 pub mod rundir;
 pub mod runfile;

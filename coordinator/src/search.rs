@@ -99,6 +99,11 @@ pub struct SearchFlags {
     /// interval (checkpoints are taken at migration barriers).
     #[arg(long, value_name = "G", default_value_t = 100)]
     pub checkpoint_every: u64,
+    /// Write the search's progress as JSON lines to FILE (`-`: standard output): a start
+    /// event, progress at a fixed interval and at each improvement, migration counts, faults,
+    /// and an end event with the plan file's figures.
+    #[arg(long, value_name = "FILE")]
+    pub progress: Option<PathBuf>,
 }
 
 /// Why a search could not run.
@@ -164,6 +169,7 @@ impl Default for SearchFlags {
             cluster: None,
             checkpoint: None,
             checkpoint_every: 100,
+            progress: None,
         }
     }
 }
@@ -235,8 +241,9 @@ impl SearchFlags {
 pub trait RunView {
     /// A line for the operator (a fault, a host lost, a start-up step).
     fn note(&mut self, msg: &str);
-    /// Island processes: each island's latest report.
-    fn islands(&mut self, latest: &[Option<Report>]);
+    /// Island processes: each island's latest report, and what the coordinator knows as of the
+    /// generation every island has completed.
+    fn islands(&mut self, latest: &[Option<Report>], summary: &crate::progress::Summary);
     /// In process: the lockstep search finished a generation.
     fn lockstep(&mut self, progress: &Progress);
     /// The search is over: clear what was drawn.
@@ -251,7 +258,7 @@ impl RunView for QuietView {
     fn note(&mut self, msg: &str) {
         eprintln!("selfplan: {msg}");
     }
-    fn islands(&mut self, _: &[Option<Report>]) {}
+    fn islands(&mut self, _: &[Option<Report>], _: &crate::progress::Summary) {}
     fn lockstep(&mut self, _: &Progress) {}
     fn finish(&mut self) {}
 }

@@ -504,6 +504,25 @@ impl RunSupervisor {
         self.tracker.resume_from(g, states, history, first_success);
     }
 
+    /// What the coordinator knows as of the generation every live island has completed: its
+    /// number, the evaluations then, the best plan then, and whether the stop is decided.
+    pub fn summary(&mut self) -> crate::progress::Summary {
+        let decided =
+            self.stop.is_some() || (self.deterministic && self.tracker.stop_generation().is_some());
+        let g = (0..self.islands)
+            .filter(|&i| !self.tracker.is_lost(i))
+            .map(|i| self.tracker.latest(i).map_or(0, |r| r.generation))
+            .min()
+            .unwrap_or(0);
+        let (evaluations, _) = self.tracker.totals_at(Some(g));
+        crate::progress::Summary {
+            generation: g,
+            evaluations,
+            best: self.tracker.best_at(Some(g)).map(|(i, m)| (i, m.clone())),
+            decided,
+        }
+    }
+
     /// Whether the run is known to stop at or before generation `g` (no checkpoint of `g` is
     /// then needed).
     pub fn stops_by(&mut self, g: u64) -> bool {

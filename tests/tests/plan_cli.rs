@@ -239,3 +239,70 @@ fn incremental_evaluation_gives_the_plan_of_full_simulation_on_processes() {
     let bound = inc["store_bound"].as_u64().expect("bound");
     assert!(inc["store_bytes_max"].as_u64() <= Some(bound), "{inc}");
 }
+
+#[test]
+fn progress_events_run_from_start_to_end_and_match_the_plan_file() {
+    let dir = scratch("progress");
+    let sc = scenario(&dir, |s| {
+        s.replace("goal_x = 0.6096            # 24 in", "goal_x = 0.2032")
+            .replace("count = 4", "count = 2")
+    });
+    for extra in [&[][..], &["--in-process"][..]] {
+        let mut args = vec![
+            "--seed",
+            "1",
+            "--out",
+            "plan.json",
+            "--progress",
+            "events.jsonl",
+        ];
+        args.extend_from_slice(extra);
+        // stderr is a pipe here, not a terminal: no escape codes on it.
+        let r = selfplan(&dir, "plan", &sc, &args);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        assert!(
+            !r.stderr.contains('\x1b'),
+            "escape codes on a pipe: {:?}",
+            r.stderr
+        );
+        let plan = json(&dir.join("plan.json"));
+        let events: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("events.jsonl"))
+            .expect("events")
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a JSON line"))
+            .collect();
+        let kinds: Vec<&str> = events.iter().filter_map(|e| e["event"].as_str()).collect();
+        assert_eq!(kinds.first(), Some(&"start"), "{extra:?}");
+        assert_eq!(kinds.last(), Some(&"end"), "{extra:?}");
+        assert_eq!(
+            kinds
+                .iter()
+                .filter(|k| **k == "start" || **k == "end")
+                .count(),
+            2
+        );
+        assert!(kinds.contains(&"progress"), "{kinds:?}");
+        let n: Vec<u64> = events
+            .iter()
+            .filter_map(|e| e["evaluations"].as_u64())
+            .collect();
+        assert_eq!(n.len(), events.len(), "every event has its evaluations");
+        assert!(
+            n.windows(2).all(|w| w[0] <= w[1]),
+            "evaluations decrease: {n:?}"
+        );
+        let end = events.last().expect("end");
+        for key in [
+            "evaluations",
+            "generations",
+            "reached",
+            "fitness",
+            "executed",
+        ] {
+            assert_eq!(end[key], plan[key], "{extra:?}: {key}");
+        }
+        assert_eq!(events[0]["seed"], 1);
+        assert_eq!(events[0]["islands"], 2);
+        assert_eq!(events[0]["budget"], 320000);
+    }
+}

@@ -2,10 +2,11 @@
 //! the printing of a plan in the form of the paper's Table 2; the search as the commands run it
 //! (with the terminal view); files written atomically; errors with their exit code.
 
-use crate::view::TerminalView;
+use crate::view::{EventView, TerminalView};
 use anyhow::Context as _;
 use selfplan_coordinator::files;
 use selfplan_coordinator::planfile::{ScenarioRef, Timing};
+use selfplan_coordinator::progress::Event;
 use selfplan_coordinator::search::{self as lib, RunView as _};
 use selfplan_coordinator::{
     Outcome, PlanFile, Prepared, ReplannedFrom, Scenario, SearchError, SearchFlags, apply_filters,
@@ -356,7 +357,40 @@ fn search_and_write(
 ) -> Result<Exit, Failure> {
     let interrupted = Arc::new(AtomicBool::new(false));
     install_interrupt(&interrupted);
-    let outcome = search_resumable(flags, &p, seed, &res, &interrupted)?;
+    // `--progress -`: the events own standard output; the human summary goes to stderr.
+    let to_stdout = flags.progress.as_deref() == Some(Path::new("-"));
+    let events: Option<Box<dyn std::io::Write>> = match &flags.progress {
+        None => None,
+        Some(_) if to_stdout => Some(Box::new(std::io::stdout())),
+        Some(path) => {
+            files::check_writable(path)
+                .context("--progress")
+                .map_err(bad_input)?;
+            let f = std::fs::File::create(path)
+                .with_context(|| format!("--progress {}", path.display()))
+                .map_err(bad_input)?;
+            Some(Box::new(f))
+        }
+    };
+    let mut term = TerminalView::new(flags.quiet, p.sc.stop.max_generations);
+    let mut view = EventView::new(&mut term, events, started);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u32);
+    view.emit(&Event::Start {
+        scenario: p.sc.name.clone(),
+        seed,
+        budget: p.sc.stop.max_evaluations,
+        max_generations: p.sc.stop.max_generations,
+        islands: flags.islands.unwrap_or(p.sc.islands.count),
+        workers: if flags.in_process {
+            0
+        } else {
+            flags.workers.unwrap_or(cores)
+        },
+        evaluations: 0,
+    });
+    let outcome = lib::search_resumable(flags, &p, seed, &res, &interrupted, &mut view);
+    view.finish();
+    let outcome = outcome?;
     let lib::Resumable {
         out,
         replanned_from,
@@ -364,6 +398,19 @@ fn search_and_write(
     } = res;
     let faults = outcome.faults.clone();
     let file = plan_file(p, seed, outcome, started, replanned_from)?;
+    view.emit(&selfplan_coordinator::progress::end_of(&file));
+    drop(view);
+    if to_stdout {
+        write_json(&out, &file)?;
+        eprintln!(
+            "selfplan: reached {}, {} modules executed, {} evaluations; wrote {}",
+            file.reached,
+            file.executed,
+            file.evaluations,
+            out.display()
+        );
+        return Ok(reached(file.reached && file.verified));
+    }
     let whole: Vec<ModuleId> = file.plan.iter().copied().map(ModuleId).collect();
     print_table(&whole, file.executed);
     print_figures(&Evaluation {

@@ -503,7 +503,7 @@ impl RunView for ProgressView {
         self.publish(serde_json::json!({"job": self.job, "note": msg}));
     }
 
-    fn islands(&mut self, latest: &[Option<Report>]) {
+    fn islands(&mut self, latest: &[Option<Report>], _: &selfplan_coordinator::progress::Summary) {
         if !self.due() {
             return;
         }

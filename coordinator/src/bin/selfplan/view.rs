@@ -1,15 +1,21 @@
 //! The live view on the terminal: one line per island for island processes (generation, best
-//! fitness, evaluations per second, migrants), one line for the lockstep search in process, and
-//! operator notes above them. `--quiet` leaves the notes only.
+//! fitness, evaluations per second over the last seconds, migrants), one line for the lockstep
+//! search in process, and operator notes above them. `--quiet` leaves the notes only; with
+//! stderr not a terminal, one plain line every few seconds instead (no escape codes).
+//! [`EventView`] adds the `--progress` events, made from the same reports.
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use selfplan_coordinator::RunView;
+use selfplan_coordinator::progress::{Event, Progressor, Rates, Summary};
 use selfplan_island::Progress;
 use selfplan_proto::wire::Report;
+use std::io::{IsTerminal as _, Write};
 use std::time::{Duration, Instant};
 
 /// How often the lines are redrawn.
 const REDRAW: Duration = Duration::from_millis(250);
+/// How often a plain line is written when stderr is not a terminal.
+const PLAIN_EVERY: Duration = Duration::from_secs(5);
 
 /// The terminal view of one search.
 pub struct TerminalView {
@@ -18,9 +24,13 @@ pub struct TerminalView {
     bars: Vec<ProgressBar>,
     /// The generation limit, shown as each line's length.
     generations: Option<u64>,
-    /// Per line: when its rate was last measured, and the evaluations then.
-    last: Vec<(Instant, u64)>,
+    /// Evaluations per second of each line over the last seconds.
+    rates: Rates,
+    started: Instant,
     shown: Instant,
+    /// stderr is not a terminal: plain lines every few seconds.
+    plain: bool,
+    plain_shown: Option<Instant>,
 }
 
 impl TerminalView {
@@ -36,8 +46,11 @@ impl TerminalView {
             quiet,
             bars: Vec::new(),
             generations,
-            last: Vec::new(),
+            rates: Rates::new(3.0),
+            started: Instant::now(),
             shown: Instant::now(),
+            plain: !std::io::stderr().is_terminal(),
+            plain_shown: None,
         }
     }
 
@@ -52,20 +65,26 @@ impl TerminalView {
             b.set_style(style.clone());
             b.set_prefix(prefix(self.bars.len()));
             self.bars.push(b);
-            self.last.push((Instant::now(), 0));
         }
     }
 
-    /// Evaluations per second of line `i` since its last measurement.
+    /// Evaluations per second of line `i` over the last seconds (never 0 while it works).
     fn rate(&mut self, i: usize, now: Instant, evaluations: u64) -> f64 {
-        let (t, e) = self.last[i];
-        let dt = now.duration_since(t).as_secs_f64();
-        self.last[i] = (now, evaluations);
-        if dt > 0.0 {
-            evaluations.saturating_sub(e) as f64 / dt
-        } else {
-            0.0
+        let t = now.duration_since(self.started).as_secs_f64();
+        self.rates.add(i, t, evaluations);
+        self.rates.rate(i, t)
+    }
+
+    /// With stderr not a terminal: whether a plain line is due now.
+    fn plain_due(&mut self) -> bool {
+        if !self.plain || self.quiet {
+            return false;
         }
+        if self.plain_shown.is_some_and(|t| t.elapsed() < PLAIN_EVERY) {
+            return false;
+        }
+        self.plain_shown = Some(Instant::now());
+        true
     }
 
     fn due(&mut self) -> Option<Instant> {
@@ -87,8 +106,18 @@ impl RunView for TerminalView {
         }
     }
 
-    fn islands(&mut self, latest: &[Option<Report>]) {
+    fn islands(&mut self, latest: &[Option<Report>], summary: &Summary) {
         let Some(now) = self.due() else { return };
+        if self.plain_due() {
+            let best = summary.best.as_ref().map(|(i, m)| (*i, m.eval.fitness));
+            eprintln!(
+                "selfplan: {:.1} s: generation {} of every island, {} evaluations, best {}",
+                self.started.elapsed().as_secs_f64(),
+                summary.generation,
+                summary.evaluations,
+                best.map_or("-".to_string(), |(i, f)| format!("{f:.3} (island {i})"))
+            );
+        }
         self.lines(latest.len(), "{prefix} {pos:>6}/{len} {wide_msg}", |i| {
             format!("island {i:>2} generation")
         });
@@ -111,6 +140,15 @@ impl RunView for TerminalView {
 
     fn lockstep(&mut self, p: &Progress) {
         let Some(now) = self.due() else { return };
+        if self.plain_due() {
+            eprintln!(
+                "selfplan: {:.1} s: generation {}, {} evaluations, best {:.3}",
+                self.started.elapsed().as_secs_f64(),
+                p.generation,
+                p.evaluations,
+                p.best_fitness
+            );
+        }
         self.lines(
             1,
             "{elapsed_precise} generation {pos}/{len} {wide_msg}",
@@ -129,5 +167,68 @@ impl RunView for TerminalView {
         for b in &self.bars {
             b.finish_and_clear();
         }
+    }
+}
+
+/// The terminal view and the `--progress` events of one search, from the same reports.
+pub struct EventView<'a> {
+    term: &'a mut TerminalView,
+    progress: Progressor,
+    out: Option<Box<dyn Write>>,
+    started: Instant,
+}
+
+impl<'a> EventView<'a> {
+    /// Events to `out` (none: the terminal view alone), timed from `started`.
+    pub fn new(term: &'a mut TerminalView, out: Option<Box<dyn Write>>, started: Instant) -> Self {
+        EventView {
+            term,
+            progress: Progressor::new(1.0),
+            out,
+            started,
+        }
+    }
+
+    /// Writes one event as a JSON line; a write that fails is said once and events stop.
+    pub fn emit(&mut self, e: &Event) {
+        let Some(out) = &mut self.out else { return };
+        let line = serde_json::to_string(e).unwrap_or_default();
+        if let Err(err) = writeln!(out, "{line}").and_then(|()| out.flush()) {
+            self.out = None;
+            self.term
+                .note(&format!("--progress: cannot write events any more: {err}"));
+        }
+    }
+
+    fn now(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+}
+
+impl RunView for EventView<'_> {
+    fn note(&mut self, msg: &str) {
+        self.term.note(msg);
+        let e = self.progress.fault(msg);
+        self.emit(&e);
+    }
+
+    fn islands(&mut self, latest: &[Option<Report>], summary: &Summary) {
+        self.term.islands(latest, summary);
+        let t = self.now();
+        for e in self.progress.on_reports(t, latest, summary) {
+            self.emit(&e);
+        }
+    }
+
+    fn lockstep(&mut self, p: &Progress) {
+        self.term.lockstep(p);
+        let t = self.now();
+        for e in self.progress.on_lockstep(t, p) {
+            self.emit(&e);
+        }
+    }
+
+    fn finish(&mut self) {
+        self.term.finish();
     }
 }
