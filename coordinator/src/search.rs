@@ -104,6 +104,10 @@ pub struct SearchFlags {
     /// and an end event with the plan file's figures.
     #[arg(long, value_name = "FILE")]
     pub progress: Option<PathBuf>,
+    /// One line per island in the live view however many there are (more than 8 fold into a
+    /// min / median / max summary otherwise).
+    #[arg(long)]
+    pub islands_view: bool,
 }
 
 /// Why a search could not run.
@@ -170,6 +174,7 @@ impl Default for SearchFlags {
             checkpoint: None,
             checkpoint_every: 100,
             progress: None,
+            islands_view: false,
         }
     }
 }

@@ -2,7 +2,7 @@
 //! the printing of a plan in the form of the paper's Table 2; the search as the commands run it
 //! (with the terminal view); files written atomically; errors with their exit code.
 
-use crate::view::{EventView, TerminalView};
+use crate::view::{EventView, TerminalView, ViewOf};
 use anyhow::Context as _;
 use selfplan_coordinator::files;
 use selfplan_coordinator::planfile::{ScenarioRef, Timing};
@@ -130,6 +130,22 @@ pub fn search(
     search_resumable(flags, p, seed, &lib::Resumable::default(), interrupted)
 }
 
+/// What the live view of a search on `p` shows beside its reports.
+fn view_of(flags: &SearchFlags, p: &Prepared) -> ViewOf {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u32);
+    ViewOf {
+        quiet: flags.quiet,
+        generations: p.sc.stop.max_generations,
+        budget: p.sc.stop.max_evaluations,
+        workers: if flags.in_process {
+            0
+        } else {
+            flags.workers.unwrap_or(cores)
+        },
+        every_island: flags.islands_view,
+    }
+}
+
 /// [`search`] saving checkpoints (as `flags` say) and continuing `res.from`.
 pub fn search_resumable(
     flags: &SearchFlags,
@@ -138,7 +154,7 @@ pub fn search_resumable(
     res: &lib::Resumable,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Outcome, Failure> {
-    let mut view = TerminalView::new(flags.quiet, p.sc.stop.max_generations);
+    let mut view = TerminalView::new(view_of(flags, p));
     let out = lib::search_resumable(flags, p, seed, res, interrupted, &mut view);
     view.finish();
     Ok(out?)
@@ -372,7 +388,7 @@ fn search_and_write(
             Some(Box::new(f))
         }
     };
-    let mut term = TerminalView::new(flags.quiet, p.sc.stop.max_generations);
+    let mut term = TerminalView::new(view_of(flags, &p));
     let mut view = EventView::new(&mut term, events, started);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u32);
     view.emit(&Event::Start {

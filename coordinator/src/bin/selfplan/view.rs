@@ -16,68 +16,100 @@ use std::time::{Duration, Instant};
 const REDRAW: Duration = Duration::from_millis(250);
 /// How often a plain line is written when stderr is not a terminal.
 const PLAIN_EVERY: Duration = Duration::from_secs(5);
+/// Islands shown one line each; more fold into a min / median / max summary.
+const FOLD_OVER: usize = 8;
 
-/// The terminal view of one search.
+/// What the view knows of the search before it starts.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ViewOf {
+    pub quiet: bool,
+    /// The generation limit, shown as each island line's length.
+    pub generations: Option<u64>,
+    /// The evaluation budget: the overall bar's length.
+    pub budget: Option<u64>,
+    /// Sim-worker processes (0 in process).
+    pub workers: u32,
+    /// One line per island however many there are (`--islands-view`).
+    pub every_island: bool,
+}
+
+/// The terminal view of one search: an overall line (the budget spent as a bar, elapsed time,
+/// ETA, the best plan), then a line per island (or a folded summary of many).
 pub struct TerminalView {
     multi: MultiProgress,
-    quiet: bool,
+    of: ViewOf,
+    top: Option<ProgressBar>,
     bars: Vec<ProgressBar>,
-    /// The generation limit, shown as each line's length.
-    generations: Option<u64>,
-    /// Evaluations per second of each line over the last seconds.
+    /// Evaluations per second of each island over the last seconds.
     rates: Rates,
     started: Instant,
     shown: Instant,
-    /// stderr is not a terminal: plain lines every few seconds.
+    /// stderr is not a terminal: plain lines every few seconds, no escape codes.
     plain: bool,
     plain_shown: Option<Instant>,
+    color: bool,
 }
 
 impl TerminalView {
-    /// A view of a search whose generations stop at `generations`.
-    pub fn new(quiet: bool, generations: Option<u64>) -> TerminalView {
-        let multi = MultiProgress::with_draw_target(if quiet {
+    pub fn new(of: ViewOf) -> TerminalView {
+        let plain = !std::io::stderr().is_terminal();
+        let multi = MultiProgress::with_draw_target(if of.quiet || plain {
             ProgressDrawTarget::hidden()
         } else {
             ProgressDrawTarget::stderr()
         });
         TerminalView {
             multi,
-            quiet,
+            of,
+            top: None,
             bars: Vec::new(),
-            generations,
             rates: Rates::new(3.0),
             started: Instant::now(),
             shown: Instant::now(),
-            plain: !std::io::stderr().is_terminal(),
+            plain,
             plain_shown: None,
+            color: std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty()),
         }
     }
 
-    /// Makes sure there are `n` lines drawn with `template`, each with `prefix(i)`.
-    fn lines(&mut self, n: usize, template: &str, prefix: impl Fn(usize) -> String) {
-        let style =
-            ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar());
-        while self.bars.len() < n {
+    fn style(&self, template: &str) -> ProgressStyle {
+        let t = if self.color {
+            template.replace("{bar:30}", "{bar:30.cyan/blue}")
+        } else {
+            template.to_string()
+        };
+        ProgressStyle::with_template(&t).unwrap_or_else(|_| ProgressStyle::default_bar())
+    }
+
+    /// The overall line, then `n` lines below it.
+    fn lines(&mut self, n: usize, len: u64) {
+        if self.top.is_none() {
             let b = self
                 .multi
-                .add(ProgressBar::new(self.generations.unwrap_or(0)));
+                .add(ProgressBar::new(self.of.budget.unwrap_or(0)));
+            b.set_style(self.style("{bar:30} {percent:>3}% {wide_msg}"));
+            self.top = Some(b);
+        }
+        let style = self.style("{prefix} {pos:>6}/{len} {wide_msg}");
+        while self.bars.len() < n {
+            let b = self.multi.add(ProgressBar::new(len));
             b.set_style(style.clone());
-            b.set_prefix(prefix(self.bars.len()));
             self.bars.push(b);
         }
     }
 
-    /// Evaluations per second of line `i` over the last seconds (never 0 while it works).
-    fn rate(&mut self, i: usize, now: Instant, evaluations: u64) -> f64 {
-        let t = now.duration_since(self.started).as_secs_f64();
-        self.rates.add(i, t, evaluations);
-        self.rates.rate(i, t)
+    fn due(&mut self) -> Option<f64> {
+        let now = Instant::now();
+        if now.duration_since(self.shown) < REDRAW {
+            return None;
+        }
+        self.shown = now;
+        Some(now.duration_since(self.started).as_secs_f64())
     }
 
     /// With stderr not a terminal: whether a plain line is due now.
     fn plain_due(&mut self) -> bool {
-        if !self.plain || self.quiet {
+        if !self.plain || self.of.quiet {
             return false;
         }
         if self.plain_shown.is_some_and(|t| t.elapsed() < PLAIN_EVERY) {
@@ -87,19 +119,49 @@ impl TerminalView {
         true
     }
 
-    fn due(&mut self) -> Option<Instant> {
-        let now = Instant::now();
-        if now.duration_since(self.shown) < REDRAW {
-            return None;
-        }
-        self.shown = now;
-        Some(now)
+    /// The overall line's text: elapsed, ETA from the budget, the best plan, busy workers.
+    fn overall(
+        &self,
+        t: f64,
+        evaluations: u64,
+        rate: f64,
+        best: Option<(u32, f64, bool, u32, f64)>,
+    ) -> String {
+        let reached = best.is_some_and(|b| b.2);
+        let eta = match (reached, self.of.budget) {
+            (true, _) => "goal reached".to_string(),
+            (false, Some(b)) if rate > 0.0 => {
+                format!(
+                    "ETA {:.0} s (budget)",
+                    b.saturating_sub(evaluations) as f64 / rate
+                )
+            }
+            _ => "ETA -".to_string(),
+        };
+        let best = best.map_or("best -".to_string(), |(i, f, _, executed, d)| {
+            format!("best {f:.3} (island {i}), {executed} modules, {d:.3} m to the goal")
+        });
+        let workers = match self.of.workers {
+            0 => "in process".to_string(),
+            w => format!("{w} sim-workers"),
+        };
+        format!("{evaluations} evaluations | {t:.1} s | {eta} | {best} | {workers}")
     }
+}
+
+/// min / median / max of a column.
+fn spread(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return (0.0, 0.0, 0.0);
+    }
+    (v[0], v[n / 2], v[n - 1])
 }
 
 impl RunView for TerminalView {
     fn note(&mut self, msg: &str) {
-        if self.quiet {
+        if self.of.quiet || self.plain {
             eprintln!("selfplan: {msg}");
         } else {
             let _ = self.multi.println(format!("selfplan: {msg}"));
@@ -107,30 +169,73 @@ impl RunView for TerminalView {
     }
 
     fn islands(&mut self, latest: &[Option<Report>], summary: &Summary) {
-        let Some(now) = self.due() else { return };
+        let Some(t) = self.due() else { return };
+        for (i, r) in latest.iter().enumerate() {
+            if let Some(r) = r {
+                self.rates.add(i, t, r.evaluations);
+            }
+        }
+        let rate: f64 = (0..latest.len()).map(|i| self.rates.rate(i, t)).sum();
+        let best = summary.best.as_ref().map(|(i, m)| {
+            (
+                *i,
+                m.eval.fitness,
+                m.eval.reached,
+                m.eval.executed,
+                m.eval.distance,
+            )
+        });
         if self.plain_due() {
-            let best = summary.best.as_ref().map(|(i, m)| (*i, m.eval.fitness));
             eprintln!(
-                "selfplan: {:.1} s: generation {} of every island, {} evaluations, best {}",
-                self.started.elapsed().as_secs_f64(),
-                summary.generation,
-                summary.evaluations,
-                best.map_or("-".to_string(), |(i, f)| format!("{f:.3} (island {i})"))
+                "selfplan: {}",
+                self.overall(t, summary.evaluations, rate, best)
             );
         }
-        self.lines(latest.len(), "{prefix} {pos:>6}/{len} {wide_msg}", |i| {
-            format!("island {i:>2} generation")
-        });
+        if self.plain || self.of.quiet {
+            return;
+        }
+        let fold = latest.len() > FOLD_OVER && !self.of.every_island;
+        let shown = if fold { 3 } else { latest.len() };
+        self.lines(shown, self.of.generations.unwrap_or(0));
+        let text = self.overall(t, summary.evaluations, rate, best);
+        if let Some(top) = &self.top {
+            top.set_position(summary.evaluations);
+            top.set_message(text);
+        }
+        if fold {
+            let col = |f: &dyn Fn(usize, &Report) -> f64| -> Vec<f64> {
+                latest
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, r)| r.as_ref().map(|r| f(i, r)))
+                    .collect()
+            };
+            let columns: [(&str, Vec<f64>); 3] = [
+                ("generation", col(&|_, r| r.generation as f64)),
+                ("best", col(&|_, r| r.best_fitness)),
+                ("evals/s", col(&|i, _| self.rates.rate(i, t))),
+            ];
+            let style = self.style("{prefix} {wide_msg}");
+            for (b, (name, v)) in self.bars.iter().zip(columns) {
+                let (lo, mid, hi) = spread(v);
+                b.set_style(style.clone());
+                b.set_prefix(format!("{} islands, {name:>10}:", latest.len()));
+                b.set_message(format!("min {lo:>9.1}  median {mid:>9.1}  max {hi:>9.1}"));
+            }
+            return;
+        }
         for (i, r) in latest.iter().enumerate() {
             let Some(r) = r else { continue };
-            let rate = self.rate(i, now, r.evaluations);
             let b = &self.bars[i];
+            b.set_prefix(format!("island {i:>2} generation"));
             b.set_position(r.generation);
             b.set_message(format!(
-                "best {:>9.3}{}  {:>6.0} evals/s  migrants sent {} accepted {} refused {}",
+                "best {:>9.3}{}  {:>6.0} evals/s  {} since better  {} restarts  migrants sent {} accepted {} refused {}",
                 r.best_fitness,
                 if r.reached != 0 { " (goal)" } else { "" },
-                rate,
+                self.rates.rate(i, t),
+                r.stall,
+                r.restarts,
                 r.migrants_sent,
                 r.migrants_accepted,
                 r.migrants_refused
@@ -139,31 +244,49 @@ impl RunView for TerminalView {
     }
 
     fn lockstep(&mut self, p: &Progress) {
-        let Some(now) = self.due() else { return };
+        let Some(t) = self.due() else { return };
+        for i in p.islands {
+            self.rates.add(i.id() as usize, t, i.evaluations());
+        }
+        let rate: f64 = (0..p.islands.len()).map(|i| self.rates.rate(i, t)).sum();
+        let best = selfplan_island::best_island(p.islands).map(|(i, m)| {
+            (
+                i,
+                m.eval.fitness,
+                m.eval.reached,
+                m.eval.executed,
+                m.eval.distance,
+            )
+        });
         if self.plain_due() {
             eprintln!(
-                "selfplan: {:.1} s: generation {}, {} evaluations, best {:.3}",
-                self.started.elapsed().as_secs_f64(),
+                "selfplan: generation {}: {}",
                 p.generation,
-                p.evaluations,
-                p.best_fitness
+                self.overall(t, p.evaluations, rate, best)
             );
         }
-        self.lines(
-            1,
-            "{elapsed_precise} generation {pos}/{len} {wide_msg}",
-            |_| String::new(),
-        );
-        let rate = self.rate(0, now, p.evaluations);
+        if self.plain || self.of.quiet {
+            return;
+        }
+        self.lines(1, self.of.generations.unwrap_or(0));
+        let text = self.overall(t, p.evaluations, rate, best);
+        if let Some(top) = &self.top {
+            top.set_position(p.evaluations);
+            top.set_message(text);
+        }
         let b = &self.bars[0];
-        b.set_position(p.generation);
-        b.set_message(format!(
-            "best {:.3}  evaluations {}  {:.0} evals/s",
-            p.best_fitness, p.evaluations, rate
+        b.set_prefix(format!(
+            "{} islands in process, generation",
+            p.islands.len()
         ));
+        b.set_position(p.generation);
+        b.set_message(format!("{rate:.0} evals/s"));
     }
 
     fn finish(&mut self) {
+        if let Some(top) = &self.top {
+            top.finish_and_clear();
+        }
         for b in &self.bars {
             b.finish_and_clear();
         }
