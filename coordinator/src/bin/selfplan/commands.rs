@@ -121,13 +121,80 @@ pub fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, Failure> {
 }
 
 /// One search as the commands run it: the library's, drawn on the terminal.
+/// The studies' searches (`horizon`, `learn`): with `--progress FILE`, each seed's events are
+/// appended to FILE (start .. end, the end from the search's figures: `verified` false, as a
+/// study does not write a plan file).
 pub fn search(
     flags: &SearchFlags,
     p: &Prepared,
     seed: u64,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Outcome, Failure> {
-    search_resumable(flags, p, seed, &lib::Resumable::default(), interrupted)
+    let started = Instant::now();
+    // The first search of this command starts the file; the others add to it.
+    static OPENED: AtomicBool = AtomicBool::new(false);
+    let events = open_progress(flags, OPENED.swap(true, Ordering::SeqCst))?;
+    let mut term = TerminalView::new(view_of(flags, p));
+    let mut view = EventView::new(&mut term, events, started);
+    view.emit(&start_event(flags, p, seed));
+    let res = lib::Resumable::default();
+    let out = lib::search_resumable(flags, p, seed, &res, interrupted, &mut view);
+    view.finish();
+    let out = out?;
+    let best = out.best.as_ref().map(|b| &b.eval);
+    view.emit(&Event::End {
+        evaluations: out.evaluations,
+        generations: out.generations,
+        reached: best.is_some_and(|e| e.reached),
+        verified: false,
+        finished: out.reason != StopReason::Interrupted,
+        stop_reason: format!("{:?}", out.reason).to_lowercase(),
+        fitness: best.map_or(f64::NEG_INFINITY, |e| e.fitness),
+        executed: best.map_or(0, |e| e.executed),
+        distance: best.map_or(f64::NAN, |e| e.distance),
+        wall_s: started.elapsed().as_secs_f64(),
+    });
+    Ok(out)
+}
+
+/// Where `--progress` events go: none, standard output (`-`), or a file (`append`: after the
+/// events of earlier searches of the same command).
+fn open_progress(
+    flags: &SearchFlags,
+    append: bool,
+) -> Result<Option<Box<dyn std::io::Write>>, Failure> {
+    match &flags.progress {
+        None => Ok(None),
+        Some(path) if path.as_os_str() == "-" => Ok(Some(Box::new(std::io::stdout()))),
+        Some(path) => {
+            files::check_writable(path)
+                .context("--progress")
+                .map_err(bad_input)?;
+            let f = std::fs::OpenOptions::new()
+                .create(true)
+                .write(true)
+                .append(append)
+                .truncate(!append)
+                .open(path)
+                .with_context(|| format!("--progress {}", path.display()))
+                .map_err(bad_input)?;
+            Ok(Some(Box::new(f)))
+        }
+    }
+}
+
+/// The `start` event of a search on `p` with `seed`.
+fn start_event(flags: &SearchFlags, p: &Prepared, seed: u64) -> Event {
+    let v = view_of(flags, p);
+    Event::Start {
+        scenario: p.sc.name.clone(),
+        seed,
+        budget: p.sc.stop.max_evaluations,
+        max_generations: p.sc.stop.max_generations,
+        islands: flags.islands.unwrap_or(p.sc.islands.count),
+        workers: v.workers,
+        evaluations: 0,
+    }
 }
 
 /// What the live view of a search on `p` shows beside its reports.
@@ -144,20 +211,6 @@ fn view_of(flags: &SearchFlags, p: &Prepared) -> ViewOf {
         },
         every_island: flags.islands_view,
     }
-}
-
-/// [`search`] saving checkpoints (as `flags` say) and continuing `res.from`.
-pub fn search_resumable(
-    flags: &SearchFlags,
-    p: &Prepared,
-    seed: u64,
-    res: &lib::Resumable,
-    interrupted: &Arc<AtomicBool>,
-) -> Result<Outcome, Failure> {
-    let mut view = TerminalView::new(view_of(flags, p));
-    let out = lib::search_resumable(flags, p, seed, res, interrupted, &mut view);
-    view.finish();
-    Ok(out?)
 }
 
 pub fn filters(path: &Path) -> Result<Exit, Failure> {
@@ -375,35 +428,10 @@ fn search_and_write(
     install_interrupt(&interrupted);
     // `--progress -`: the events own standard output; the human summary goes to stderr.
     let to_stdout = flags.progress.as_deref() == Some(Path::new("-"));
-    let events: Option<Box<dyn std::io::Write>> = match &flags.progress {
-        None => None,
-        Some(_) if to_stdout => Some(Box::new(std::io::stdout())),
-        Some(path) => {
-            files::check_writable(path)
-                .context("--progress")
-                .map_err(bad_input)?;
-            let f = std::fs::File::create(path)
-                .with_context(|| format!("--progress {}", path.display()))
-                .map_err(bad_input)?;
-            Some(Box::new(f))
-        }
-    };
+    let events = open_progress(flags, false)?;
     let mut term = TerminalView::new(view_of(flags, &p));
     let mut view = EventView::new(&mut term, events, started);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u32);
-    view.emit(&Event::Start {
-        scenario: p.sc.name.clone(),
-        seed,
-        budget: p.sc.stop.max_evaluations,
-        max_generations: p.sc.stop.max_generations,
-        islands: flags.islands.unwrap_or(p.sc.islands.count),
-        workers: if flags.in_process {
-            0
-        } else {
-            flags.workers.unwrap_or(cores)
-        },
-        evaluations: 0,
-    });
+    view.emit(&start_event(flags, &p, seed));
     let outcome = lib::search_resumable(flags, &p, seed, &res, &interrupted, &mut view);
     view.finish();
     let outcome = outcome?;

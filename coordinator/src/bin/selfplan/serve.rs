@@ -18,6 +18,7 @@
 
 use crate::commands::{self, Failure};
 use selfplan_coordinator::hostlinks as net;
+use selfplan_coordinator::progress::{Event, Progressor, Summary};
 use selfplan_coordinator::search::{self as lib, Prepared, RunView};
 use selfplan_coordinator::{RunFile, Scenario, SearchFlags};
 use selfplan_island::Progress;
@@ -419,7 +420,8 @@ fn run_job(job: Job, session: &zenoh::Session) {
         session: session.clone(),
         key: format!("selfplan/progress/{}", job.id),
         job: job.id.clone(),
-        last: None,
+        progress: Progressor::new(1.0),
+        started,
     };
     view.publish(serde_json::json!({"job": job.id, "status": "running"}));
     let res = lib::Resumable {
@@ -438,7 +440,10 @@ fn run_job(job: Job, session: &zenoh::Session) {
     let answer = outcome
         .map_err(Failure::from)
         .and_then(|o| commands::plan_file(job.prepared, job.seed, o, started, res.replanned_from))
-        .and_then(|file| serde_json::to_string(&file).map_err(commands::internal));
+        .and_then(|file| {
+            view.event(&selfplan_coordinator::progress::end_of(&file));
+            serde_json::to_string(&file).map_err(commands::internal)
+        });
     let key = job.query.key_expr().clone();
     let done = match answer {
         Ok(text) => {
@@ -471,12 +476,14 @@ fn cancel(shared: &Shared, id: &str) -> Option<&'static str> {
     Some("cancelled: it answers with its best plan so far")
 }
 
-/// Publishes a job's progress on `selfplan/progress/<job>`, at most four times a second.
+/// Publishes a job's progress on `selfplan/progress/<job>`: the same events as `--progress`
+/// writes (`selfplan_coordinator::progress`), each with the job's id.
 struct ProgressView {
     session: zenoh::Session,
     key: String,
     job: String,
-    last: Option<Instant>,
+    progress: Progressor,
+    started: Instant,
 }
 
 impl ProgressView {
@@ -486,48 +493,32 @@ impl ProgressView {
         }
     }
 
-    fn due(&mut self) -> bool {
-        if self
-            .last
-            .is_some_and(|t| t.elapsed() < Duration::from_millis(250))
-        {
-            return false;
+    fn event(&self, e: &Event) {
+        let mut v = serde_json::to_value(e).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            m.insert("job".into(), self.job.clone().into());
         }
-        self.last = Some(Instant::now());
-        true
+        self.publish(v);
     }
 }
 
 impl RunView for ProgressView {
     fn note(&mut self, msg: &str) {
-        self.publish(serde_json::json!({"job": self.job, "note": msg}));
+        self.event(&self.progress.fault(msg));
     }
 
-    fn islands(&mut self, latest: &[Option<Report>], _: &selfplan_coordinator::progress::Summary) {
-        if !self.due() {
-            return;
+    fn islands(&mut self, latest: &[Option<Report>], summary: &Summary) {
+        let t = self.started.elapsed().as_secs_f64();
+        for e in self.progress.on_reports(t, latest, summary) {
+            self.event(&e);
         }
-        let reports: Vec<&Report> = latest.iter().flatten().collect();
-        let generation = reports.iter().map(|r| r.generation).min().unwrap_or(0);
-        let evaluations: u64 = reports.iter().map(|r| r.evaluations).sum();
-        let best = reports
-            .iter()
-            .map(|r| r.best_fitness)
-            .fold(f64::NEG_INFINITY, f64::max);
-        self.publish(serde_json::json!({
-            "job": self.job, "generation": generation, "evaluations": evaluations,
-            "best_fitness": if best.is_finite() { serde_json::json!(best) } else { serde_json::Value::Null },
-        }));
     }
 
     fn lockstep(&mut self, p: &Progress) {
-        if !self.due() {
-            return;
+        let t = self.started.elapsed().as_secs_f64();
+        for e in self.progress.on_lockstep(t, p) {
+            self.event(&e);
         }
-        self.publish(serde_json::json!({
-            "job": self.job, "generation": p.generation, "evaluations": p.evaluations,
-            "best_fitness": if p.best_fitness.is_finite() { serde_json::json!(p.best_fitness) } else { serde_json::Value::Null },
-        }));
     }
 
     fn finish(&mut self) {}
