@@ -89,6 +89,8 @@ pub struct Summary {
     pub best: Option<(u32, Member)>,
     /// Whether the stop is decided (no progress is reported after it).
     pub decided: bool,
+    /// This host's sim-workers that simulated plans since their previous heartbeat.
+    pub workers_busy: Option<u32>,
 }
 
 /// Evaluations per second over a sliding window, per island: never 0 while an island works
@@ -366,6 +368,7 @@ mod tests {
                 },
             )),
             decided: false,
+            workers_busy: None,
         };
         let latest = [Some(report(1, 40, 1.0))];
         assert_eq!(p.on_reports(0.0, &latest, &summary(40, 1.0)).len(), 1);

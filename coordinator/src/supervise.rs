@@ -406,6 +406,8 @@ pub struct RunSupervisor {
     latest: Vec<Option<Report>>,
     /// The most bytes a worker said its state store held.
     store_bytes_max: u64,
+    /// Per worker slot: plans simulated as of its last two heartbeats.
+    worker_plans: Vec<(u64, u64)>,
     stop: Option<(Option<u64>, StopReason)>,
     stopped_at: Option<f64>,
     /// Whether each island's process is (as far as we know) running.
@@ -453,6 +455,7 @@ impl RunSupervisor {
             hosts,
             latest: vec![None; islands as usize],
             store_bytes_max: 0,
+            worker_plans: vec![(0, 0); workers as usize],
             stop: None,
             stopped_at: None,
             running: vec![true; islands as usize],
@@ -520,6 +523,12 @@ impl RunSupervisor {
             evaluations,
             best: self.tracker.best_at(Some(g)).map(|(i, m)| (i, m.clone())),
             decided,
+            workers_busy: Some(
+                self.worker_plans
+                    .iter()
+                    .filter(|(before, now)| now > before)
+                    .count() as u32,
+            ),
         }
     }
 
@@ -684,6 +693,9 @@ impl RunSupervisor {
             ReportKind::WorkerAlive => {
                 self.workers.alive(r.from);
                 self.store_bytes_max = self.store_bytes_max.max(r.store_bytes);
+                if let Some(w) = self.worker_plans.get_mut(r.from as usize) {
+                    *w = (w.1, r.simulations);
+                }
                 Ok(())
             }
             // The coordinator's loop composes checkpoints from these.

@@ -126,6 +126,7 @@ impl TerminalView {
         evaluations: u64,
         rate: f64,
         best: Option<(u32, f64, bool, u32, f64)>,
+        busy: Option<u32>,
     ) -> String {
         let reached = best.is_some_and(|b| b.2);
         let eta = match (reached, self.of.budget) {
@@ -139,11 +140,12 @@ impl TerminalView {
             _ => "ETA -".to_string(),
         };
         let best = best.map_or("best -".to_string(), |(i, f, _, executed, d)| {
-            format!("best {f:.3} (island {i}), {executed} modules, {d:.3} m to the goal")
+            format!("best {f:.3} (island {i}), {executed} modules, {d:.3} m to go")
         });
-        let workers = match self.of.workers {
-            0 => "in process".to_string(),
-            w => format!("{w} sim-workers"),
+        let workers = match (self.of.workers, busy) {
+            (0, _) => "in process".to_string(),
+            (w, Some(b)) => format!("{b}/{w} workers busy"),
+            (w, None) => format!("{w} sim-workers"),
         };
         format!("{evaluations} evaluations | {t:.1} s | {eta} | {best} | {workers}")
     }
@@ -188,7 +190,7 @@ impl RunView for TerminalView {
         if self.plain_due() {
             eprintln!(
                 "selfplan: {}",
-                self.overall(t, summary.evaluations, rate, best)
+                self.overall(t, summary.evaluations, rate, best, summary.workers_busy)
             );
         }
         if self.plain || self.of.quiet {
@@ -197,7 +199,7 @@ impl RunView for TerminalView {
         let fold = latest.len() > FOLD_OVER && !self.of.every_island;
         let shown = if fold { 3 } else { latest.len() };
         self.lines(shown, self.of.generations.unwrap_or(0));
-        let text = self.overall(t, summary.evaluations, rate, best);
+        let text = self.overall(t, summary.evaluations, rate, best, summary.workers_busy);
         if let Some(top) = &self.top {
             top.set_position(summary.evaluations);
             top.set_message(text);
@@ -262,14 +264,14 @@ impl RunView for TerminalView {
             eprintln!(
                 "selfplan: generation {}: {}",
                 p.generation,
-                self.overall(t, p.evaluations, rate, best)
+                self.overall(t, p.evaluations, rate, best, None)
             );
         }
         if self.plain || self.of.quiet {
             return;
         }
         self.lines(1, self.of.generations.unwrap_or(0));
-        let text = self.overall(t, p.evaluations, rate, best);
+        let text = self.overall(t, p.evaluations, rate, best, None);
         if let Some(top) = &self.top {
             top.set_position(p.evaluations);
             top.set_message(text);
