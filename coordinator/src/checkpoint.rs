@@ -216,27 +216,9 @@ impl Saver {
         self.every > 0 && g > 0 && g.is_multiple_of(self.every)
     }
 
-    /// The checkpoint of generation `g`.
-    pub fn checkpoint(
-        &self,
-        g: u64,
-        islands: &[Island],
-        history: &[f64],
-        first_success: Option<(u64, u64)>,
-        elapsed_s: f64,
-    ) -> Checkpoint {
-        Checkpoint {
-            generation: g,
-            islands: islands.to_vec(),
-            history: history.iter().take(g as usize).copied().collect(),
-            first_success,
-            elapsed_s: self.before + elapsed_s,
-            ..self.base.clone()
-        }
-    }
-
-    /// Writes the checkpoint of generation `g` atomically (write, fsync, rename); the error
-    /// says why not (the previous checkpoint stays whole).
+    /// Writes the checkpoint of generation `g` (these islands, the best-fitness history up to
+    /// `g`, the first success, `elapsed_s` of this process) atomically (write, fsync, rename);
+    /// the error says why not (the previous checkpoint stays whole).
     pub fn save(
         &self,
         g: u64,
@@ -245,7 +227,14 @@ impl Saver {
         first_success: Option<(u64, u64)>,
         elapsed_s: f64,
     ) -> Result<(), String> {
-        let ck = self.checkpoint(g, islands, history, first_success, elapsed_s);
+        let ck = Checkpoint {
+            generation: g,
+            islands: islands.to_vec(),
+            history: history.iter().take(g as usize).copied().collect(),
+            first_success,
+            elapsed_s: self.before + elapsed_s,
+            ..self.base.clone()
+        };
         ck.encode()
             .map_err(|e| e.to_string())
             .and_then(|bytes| {

@@ -80,13 +80,42 @@ pub struct IslandLine {
     pub restarts: u64,
 }
 
+/// The figures of the best plan shown while a search runs (the plan itself is not copied).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Best {
+    pub island: u32,
+    pub fitness: f64,
+    pub reached: bool,
+    pub executed: u32,
+    /// Distance to the goal, metres.
+    pub distance: f64,
+}
+
+impl Best {
+    /// The figures of `m`, the best plan of island `island`.
+    pub fn of(island: u32, m: &Member) -> Best {
+        Best {
+            island,
+            fitness: m.eval.fitness,
+            reached: m.eval.reached,
+            executed: m.eval.executed,
+            distance: m.eval.distance,
+        }
+    }
+
+    /// The best of the lockstep search's islands (ties to the lowest island).
+    pub fn of_islands(islands: &[selfplan_island::Island]) -> Option<Best> {
+        selfplan_island::best_island(islands).map(|(i, m)| Best::of(i, m))
+    }
+}
+
 /// What the coordinator knows beside the latest reports: the generation every island has
 /// completed, the evaluations as of it, and the best plan as of it.
 #[derive(Clone, Debug, Default)]
 pub struct Summary {
     pub generation: u64,
     pub evaluations: u64,
-    pub best: Option<(u32, Member)>,
+    pub best: Option<Best>,
     /// Whether the stop is decided (no progress is reported after it).
     pub decided: bool,
     /// This host's sim-workers that simulated plans since their previous heartbeat.
@@ -198,11 +227,9 @@ impl Progressor {
         if s.decided {
             return Vec::new();
         }
-        let best = s.best.as_ref().map(|(_, m)| m.eval.fitness);
-        if !self.due(t, best) {
+        if !self.due(t, s.best.map(|b| b.fitness)) {
             return Vec::new();
         }
-        self.evaluations = self.evaluations.max(s.evaluations);
         let islands = latest
             .iter()
             .enumerate()
@@ -218,17 +245,7 @@ impl Progressor {
                 })
             })
             .collect();
-        let mut out = vec![Event::Progress {
-            evaluations: self.evaluations,
-            elapsed_s: t,
-            generation: s.generation,
-            best_fitness: best,
-            best_island: s.best.as_ref().map(|(i, _)| *i),
-            reached: s.best.as_ref().is_some_and(|(_, m)| m.eval.reached),
-            executed: s.best.as_ref().map(|(_, m)| m.eval.executed),
-            distance: s.best.as_ref().map(|(_, m)| m.eval.distance),
-            islands,
-        }];
+        let mut out = vec![self.progress(t, s.evaluations, s.generation, s.best, islands)];
         let m = latest.iter().flatten().fold((0, 0, 0), |(a, b, c), r| {
             (
                 a + r.migrants_sent,
@@ -253,12 +270,10 @@ impl Progressor {
         for i in p.islands {
             self.rates.add(i.id() as usize, t, i.evaluations());
         }
-        let best = selfplan_island::best_island(p.islands);
-        let fitness = best.map(|(_, m)| m.eval.fitness);
-        if !self.due(t, fitness) {
+        let best = Best::of_islands(p.islands);
+        if !self.due(t, best.map(|b| b.fitness)) {
             return Vec::new();
         }
-        self.evaluations = self.evaluations.max(p.evaluations);
         let islands = p
             .islands
             .iter()
@@ -272,17 +287,30 @@ impl Progressor {
                 restarts: i.restarts(),
             })
             .collect();
-        vec![Event::Progress {
+        vec![self.progress(t, p.evaluations, p.generation, best, islands)]
+    }
+
+    /// A progress event at time `t` (evaluations never below those said before).
+    fn progress(
+        &mut self,
+        t: f64,
+        evaluations: u64,
+        generation: u64,
+        best: Option<Best>,
+        islands: Vec<IslandLine>,
+    ) -> Event {
+        self.evaluations = self.evaluations.max(evaluations);
+        Event::Progress {
             evaluations: self.evaluations,
             elapsed_s: t,
-            generation: p.generation,
-            best_fitness: fitness,
-            best_island: best.map(|(i, _)| i),
-            reached: best.is_some_and(|(_, m)| m.eval.reached),
-            executed: best.map(|(_, m)| m.eval.executed),
-            distance: best.map(|(_, m)| m.eval.distance),
+            generation,
+            best_fitness: best.map(|b| b.fitness),
+            best_island: best.map(|b| b.island),
+            reached: best.is_some_and(|b| b.reached),
+            executed: best.map(|b| b.executed),
+            distance: best.map(|b| b.distance),
             islands,
-        }]
+        }
     }
 
     /// A fault or note.
@@ -353,20 +381,13 @@ mod tests {
         let summary = |e: u64, best: f64| Summary {
             generation: 1,
             evaluations: e,
-            best: Some((
-                0,
-                Member {
-                    plan: Vec::new(),
-                    eval: selfplan_proto::Evaluation {
-                        fitness: best,
-                        executed: 3,
-                        reached: false,
-                        energy: 0.0,
-                        distance: 0.5,
-                        stop: None,
-                    },
-                },
-            )),
+            best: Some(Best {
+                island: 0,
+                fitness: best,
+                reached: false,
+                executed: 3,
+                distance: 0.5,
+            }),
             decided: false,
             workers_busy: None,
         };

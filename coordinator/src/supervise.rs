@@ -521,7 +521,10 @@ impl RunSupervisor {
         crate::progress::Summary {
             generation: g,
             evaluations,
-            best: self.tracker.best_at(Some(g)).map(|(i, m)| (i, m.clone())),
+            best: self
+                .tracker
+                .best_at(Some(g))
+                .map(|(i, m)| crate::progress::Best::of(i, m)),
             decided,
             workers_busy: Some(
                 self.worker_plans

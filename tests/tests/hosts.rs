@@ -116,13 +116,7 @@ fn start_run(
 ) -> (Child, Child) {
     let bin = binary("selfplan");
     let rf = runfile.to_str().expect("utf-8");
-    let agent = hosts.start(
-        1,
-        &bin,
-        &["agent", rf, "--host", "b", "--wait", "120"],
-        dir,
-        "agent",
-    );
+    let agent = start_agent(hosts, dir, runfile);
     let mut args = vec![
         "plan",
         scenario.to_str().expect("utf-8"),
@@ -135,6 +129,18 @@ fn start_run(
     args.extend_from_slice(extra);
     let coordinator = hosts.start(0, &bin, &args, dir, "coordinator");
     (agent, coordinator)
+}
+
+/// Starts host b's agent, waiting up to 2 minutes for its coordinator.
+fn start_agent(hosts: &SimHosts, dir: &Path, runfile: &Path) -> Child {
+    let rf = runfile.to_str().expect("utf-8");
+    hosts.start(
+        1,
+        &binary("selfplan"),
+        &["agent", rf, "--host", "b", "--wait", "120"],
+        dir,
+        "agent",
+    )
 }
 
 fn finish(mut agent: Child, mut coordinator: Child, dir: &Path) -> i32 {
@@ -762,18 +768,10 @@ fn a_run_across_hosts_resumes_from_its_checkpoint_to_the_uninterrupted_plan() {
     let _ = wait_for(&mut agent, Duration::from_secs(60));
     assert!(!dir.join("p.json").exists(), "stopped before its end");
     // The run again, from the checkpoint: b's agent waits for it, a resumes.
-    let bin = binary("selfplan");
-    let rf = runfile.to_str().expect("utf-8");
-    let agent = hosts.start(
-        1,
-        &bin,
-        &["agent", rf, "--host", "b", "--wait", "120"],
-        &dir,
-        "agent",
-    );
+    let agent = start_agent(&hosts, &dir, &runfile);
     let resumed = hosts.start(
         0,
-        &bin,
+        &binary("selfplan"),
         &["resume", "run.ck", "--out", "resumed.json", "--quiet"],
         &dir,
         "coordinator",

@@ -76,13 +76,19 @@ fn port(offset: u16) -> u16 {
     20_000 + (std::process::id() % 20_000) as u16 + offset
 }
 
-/// Runs the example client in `dir`; (exit code, stderr).
-fn client(dir: &Path, s: &Service, args: &[&str]) -> (Option<i32>, String) {
-    let out = Command::new(python())
-        .arg(root().join("examples/plan_client.py"))
+/// The example client's command in `dir`, talking to `s`.
+fn client_command(dir: &Path, s: &Service, args: &[&str]) -> Command {
+    let mut c = Command::new(python());
+    c.arg(root().join("examples/plan_client.py"))
         .args(["--endpoint", &s.endpoint, "--timeout", "240"])
         .args(args)
-        .current_dir(dir)
+        .current_dir(dir);
+    c
+}
+
+/// Runs the example client in `dir`; (exit code, stderr).
+fn client(dir: &Path, s: &Service, args: &[&str]) -> (Option<i32>, String) {
+    let out = client_command(dir, s, args)
         .output()
         .expect("run the client");
     (
@@ -94,11 +100,7 @@ fn client(dir: &Path, s: &Service, args: &[&str]) -> (Option<i32>, String) {
 /// Starts the example client in `dir` without waiting; its stderr goes to `dir/<log>.err`.
 fn client_started(dir: &Path, s: &Service, args: &[&str], log: &str) -> std::process::Child {
     let err = std::fs::File::create(dir.join(format!("{log}.err"))).expect("log");
-    Command::new(python())
-        .arg(root().join("examples/plan_client.py"))
-        .args(["--endpoint", &s.endpoint, "--timeout", "240"])
-        .args(args)
-        .current_dir(dir)
+    client_command(dir, s, args)
         .stderr(err)
         .stdout(std::process::Stdio::null())
         .spawn()

@@ -6,7 +6,7 @@
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use selfplan_coordinator::RunView;
-use selfplan_coordinator::progress::{Event, Progressor, Rates, Summary};
+use selfplan_coordinator::progress::{Best, Event, Progressor, Rates, Summary};
 use selfplan_island::Progress;
 use selfplan_proto::wire::Report;
 use std::io::{IsTerminal as _, Write};
@@ -125,10 +125,10 @@ impl TerminalView {
         t: f64,
         evaluations: u64,
         rate: f64,
-        best: Option<(u32, f64, bool, u32, f64)>,
+        best: Option<Best>,
         busy: Option<u32>,
     ) -> String {
-        let reached = best.is_some_and(|b| b.2);
+        let reached = best.is_some_and(|b| b.reached);
         let eta = match (reached, self.of.budget) {
             (true, _) => "goal reached".to_string(),
             (false, Some(b)) if rate > 0.0 => {
@@ -139,8 +139,11 @@ impl TerminalView {
             }
             _ => "ETA -".to_string(),
         };
-        let best = best.map_or("best -".to_string(), |(i, f, _, executed, d)| {
-            format!("best {f:.3} (island {i}), {executed} modules, {d:.3} m to go")
+        let best = best.map_or("best -".to_string(), |b| {
+            format!(
+                "best {:.3} (island {}), {} modules, {:.3} m to go",
+                b.fitness, b.island, b.executed, b.distance
+            )
         });
         let workers = match (self.of.workers, busy) {
             (0, _) => "in process".to_string(),
@@ -178,15 +181,7 @@ impl RunView for TerminalView {
             }
         }
         let rate: f64 = (0..latest.len()).map(|i| self.rates.rate(i, t)).sum();
-        let best = summary.best.as_ref().map(|(i, m)| {
-            (
-                *i,
-                m.eval.fitness,
-                m.eval.reached,
-                m.eval.executed,
-                m.eval.distance,
-            )
-        });
+        let best = summary.best;
         if self.plain_due() {
             eprintln!(
                 "selfplan: {}",
@@ -251,15 +246,7 @@ impl RunView for TerminalView {
             self.rates.add(i.id() as usize, t, i.evaluations());
         }
         let rate: f64 = (0..p.islands.len()).map(|i| self.rates.rate(i, t)).sum();
-        let best = selfplan_island::best_island(p.islands).map(|(i, m)| {
-            (
-                i,
-                m.eval.fitness,
-                m.eval.reached,
-                m.eval.executed,
-                m.eval.distance,
-            )
-        });
+        let best = Best::of_islands(p.islands);
         if self.plain_due() {
             eprintln!(
                 "selfplan: generation {}: {}",
