@@ -24,6 +24,23 @@ pub enum OutputError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("{}: cannot create the directory (its parent must exist): {source}", path.display())]
+    MakeDirectory {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Makes an output directory: used if it exists, made if its parent exists (as `mkdir`, not
+/// `mkdir -p`), then checked for writing (a probe file, removed at once).
+pub fn make_out_dir(dir: &Path) -> Result<(), OutputError> {
+    if !dir.is_dir() {
+        std::fs::create_dir(dir).map_err(|source| OutputError::MakeDirectory {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    check_writable(&dir.join("probe"))
 }
 
 fn dir_of(path: &Path) -> &Path {

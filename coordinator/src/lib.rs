@@ -3,12 +3,15 @@
 //! checked pose and the pictures; the search every command runs ([`search`]); and the processes
 //! of a run: the supervisor's pure state machines ([`supervise`]), one host's processes
 //! ([`host`]), the coordinator process ([`cluster`]), the agent of another host ([`agent`]), the
-//! bridge between hosts ([`bridge`]) and the Zenoh links it uses ([`hostlinks`]).
+//! bridge between hosts ([`bridge`]) and the Zenoh links it uses ([`hostlinks`]); what a user
+//! sees and asks for beside a search: the live view ([`view`]), the comparison with other
+//! planners ([`compare`]) and the planning service ([`serve`]).
 
 pub mod agent;
 pub mod bridge;
 pub mod checkpoint;
 pub mod cluster;
+pub mod compare;
 pub mod evaluate;
 pub mod files;
 pub mod filters;
@@ -26,10 +29,12 @@ pub mod runfile;
 pub mod runkey;
 pub mod scenario;
 pub mod search;
+pub mod serve;
 pub mod stats;
 pub mod supervise;
 pub mod trace;
 pub mod tracker;
+pub mod view;
 
 pub use evaluate::ThreadedEvaluator;
 pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
@@ -41,3 +46,16 @@ pub use runfile::{HostEntry, HostMap, HostTls, RunFile, RunFileError};
 pub use scenario::{Scenario, ScenarioError, TaskSpec, load_macros, load_robot, write_macros};
 pub use search::{Outcome, Prepared, RunView, SearchError, SearchFlags, prepare, search};
 pub use tracker::{Reported, RunTracker, TrackError};
+
+/// An error and its sources, outermost first, joined by ": " (as `anyhow` shows `{:#}`): what
+/// a reply or a log line says of an error.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut next = e.source();
+    while let Some(cause) = next {
+        s.push_str(": ");
+        s.push_str(&cause.to_string());
+        next = cause.source();
+    }
+    s
+}

@@ -1,8 +1,11 @@
 //! The JSON plan file `selfplan plan` writes and `selfplan verify` reads.
 
-use selfplan_proto::{Inventory, ModuleId, Stop};
+use crate::search::{Outcome, Prepared, SearchError, build_sim};
+use selfplan_island::StopReason;
+use selfplan_proto::{Evaluation, Inventory, ModuleId, Stop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// What `selfplan plan` writes.
 #[derive(Clone, Debug, Serialize)]
@@ -215,4 +218,88 @@ pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFil
         scenario_sha256: doc.scenario.and_then(|s| s.sha256),
         file_sha256: crate::scenario::sha256_hex(text.as_bytes()),
     })
+}
+
+impl PlanFile {
+    /// The plan file of a search's outcome on `p` (started at `started`): the whole plan (the
+    /// executed prefix first, when re-planning) simulated again from the start, its figures and
+    /// the search's; `verified` says whether the re-simulation gave the search's bits.
+    pub fn of_search(
+        p: Prepared,
+        seed: u64,
+        outcome: Outcome,
+        started: Instant,
+        replanned_from: Option<ReplannedFrom>,
+    ) -> Result<PlanFile, SearchError> {
+        let Prepared {
+            sc,
+            genes,
+            inv,
+            prefix,
+            ..
+        } = p;
+        let wall_seconds = started.elapsed().as_secs_f64();
+        let Some(best) = outcome.best else {
+            return Err(SearchError::NoPlan);
+        };
+        // Never trust a fitness we did not just compute: re-simulate the whole plan from the
+        // start (the executed prefix first, when re-planning).
+        let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
+        let check = build_sim(&sc, &inv)?.evaluate(&whole);
+        let verified = same_bits_after(&check, &best.eval, prefix.len());
+        let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
+        let timing = Timing {
+            first_generation_s: since(outcome.first_generation),
+            decided_s: since(outcome.decided),
+            decided_to_plan_s: outcome.decided.map(|t| t.elapsed().as_secs_f64()),
+        };
+        Ok(PlanFile {
+            scenario: ScenarioRef {
+                name: sc.name.clone(),
+                path: sc.path.display().to_string(),
+                sha256: sc.sha256.clone(),
+            },
+            seed,
+            finished: outcome.reason != StopReason::Interrupted,
+            stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
+            islands: outcome.islands,
+            reduced_inventory: genes.iter().map(|g| g.get()).collect(),
+            plan: whole.iter().map(|g| g.get()).collect(),
+            executed: check.executed,
+            fitness: check.fitness,
+            reached: check.reached,
+            energy: check.energy,
+            distance: check.distance,
+            stop: check.stop.clone(),
+            evaluations: outcome.evaluations,
+            simulations: outcome.simulations,
+            modules_simulated: outcome.modules,
+            generations: outcome.generations,
+            wall_seconds,
+            verified,
+            mode: outcome.mode,
+            workers: outcome.workers,
+            run: outcome.run,
+            best_island: outcome.best_island,
+            faults: outcome.faults,
+            incremental: outcome.incremental,
+            timing,
+            replanned_from,
+        })
+    }
+}
+
+/// Whether two evaluations of a plan have the same bits (fitness, executed, goal, energy).
+pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
+    same_bits_after(a, b, 0)
+}
+
+/// Whether `whole` (a plan run from the start) has the figures of `rest` (what follows its
+/// first `k` modules, run from where they leave the robot): `rest` counts its executed modules
+/// from the end of the prefix.
+pub fn same_bits_after(whole: &Evaluation, rest: &Evaluation, k: usize) -> bool {
+    whole.fitness.to_bits() == rest.fitness.to_bits()
+        && whole.executed as usize == rest.executed as usize + k
+        && whole.reached == rest.reached
+        && whole.energy.to_bits() == rest.energy.to_bits()
 }

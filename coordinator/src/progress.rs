@@ -338,6 +338,24 @@ pub fn end_of(file: &PlanFile) -> Event {
     }
 }
 
+/// The end event of a search that writes no plan file (a study's): its own figures, `verified`
+/// false.
+pub fn end_of_outcome(out: &crate::Outcome, wall_s: f64) -> Event {
+    let best = out.best.as_ref().map(|b| &b.eval);
+    Event::End {
+        evaluations: out.evaluations,
+        generations: out.generations,
+        reached: best.is_some_and(|e| e.reached),
+        verified: false,
+        finished: out.reason != selfplan_island::StopReason::Interrupted,
+        stop_reason: format!("{:?}", out.reason).to_lowercase(),
+        fitness: best.map_or(f64::NEG_INFINITY, |e| e.fitness),
+        executed: best.map_or(0, |e| e.executed),
+        distance: best.map_or(f64::NAN, |e| e.distance),
+        wall_s,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

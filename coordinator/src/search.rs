@@ -128,16 +128,28 @@ pub enum SearchError {
     Ga(#[from] GaError),
     #[error(transparent)]
     Run(#[from] RunError),
+    /// A re-planning whose executed modules cannot run on the new scenario (exit 2).
+    #[error("{label} --executed {k}: the robot cannot be where the plan says")]
+    CannotBeThere {
+        label: String,
+        k: usize,
+        #[source]
+        source: SimError,
+    },
+    /// The search ended without a plan (exit 3).
+    #[error("the search produced no plan")]
+    NoPlan,
 }
 
 impl SearchError {
     /// The exit code this error means.
     pub fn exit(&self) -> Exit {
         match self {
-            SearchError::BadInput(_) | SearchError::Simulator { .. } | SearchError::RunFile(_) => {
-                Exit::BadInput
-            }
-            SearchError::Ga(_) => Exit::Internal,
+            SearchError::BadInput(_)
+            | SearchError::Simulator { .. }
+            | SearchError::RunFile(_)
+            | SearchError::CannotBeThere { .. } => Exit::BadInput,
+            SearchError::Ga(_) | SearchError::NoPlan => Exit::Internal,
             SearchError::Run(e) => e.exit(),
         }
     }
@@ -321,6 +333,48 @@ pub fn prepare_after(
         inv,
         prefix,
         warm,
+    })
+}
+
+/// A re-planning on `sc` after the first `k` modules of `old` (named `label` in messages):
+/// refused (exit 2) if `k` is past its end, if those modules reach the goal before their end, or
+/// if one of them cannot run on `sc`'s terrain. The rest of `old` warm-starts the search.
+pub fn prepare_replan(
+    sc: Scenario,
+    old: &[ModuleId],
+    k: usize,
+    label: &str,
+) -> Result<Prepared, SearchError> {
+    if k > old.len() {
+        return Err(bad(format!(
+            "--executed {k}: {label} has {} modules",
+            old.len()
+        )));
+    }
+    let (done, rest) = old.split_at(k);
+    let at_goal = build_sim(&sc, &sc.inventory())?.evaluate(done);
+    if at_goal.reached && (at_goal.executed as usize) < k {
+        return Err(bad(format!(
+            "--executed {k}: on {} the robot reaches the goal after module #{} of {label}: nothing is left to plan",
+            sc.path.display(),
+            at_goal.executed,
+        )));
+    }
+    let warm = if rest.is_empty() {
+        Vec::new()
+    } else {
+        vec![rest.to_vec()]
+    };
+    prepare_after(sc, done.to_vec(), warm).map_err(|e| match e {
+        SearchError::Simulator {
+            source: source @ SimError::PrefixStops { .. },
+            ..
+        } => SearchError::CannotBeThere {
+            label: label.to_string(),
+            k,
+            source,
+        },
+        other => other,
     })
 }
 

@@ -2,17 +2,14 @@
 //! the printing of a plan in the form of the paper's Table 2; the search as the commands run it
 //! (with the terminal view); files written atomically; errors with their exit code.
 
-use crate::view::{EventView, TerminalView, ViewOf};
 use anyhow::Context as _;
 use selfplan_coordinator::files;
-use selfplan_coordinator::planfile::{ScenarioRef, Timing};
-use selfplan_coordinator::progress::Event;
 use selfplan_coordinator::search::{self as lib, RunView as _};
+use selfplan_coordinator::view::EventView;
 use selfplan_coordinator::{
     Outcome, PlanFile, Prepared, ReplannedFrom, Scenario, SearchError, SearchFlags, apply_filters,
     read_plan,
 };
-use selfplan_island::StopReason;
 use selfplan_proto::{Evaluation, Exit, Inventory, ModuleId};
 use selfplan_sim::Simulator;
 use std::path::{Path, PathBuf};
@@ -66,6 +63,24 @@ impl From<SearchError> for Failure {
 
 impl From<selfplan_coordinator::RunError> for Failure {
     fn from(e: selfplan_coordinator::RunError) -> Self {
+        Failure {
+            exit: e.exit(),
+            error: e.into(),
+        }
+    }
+}
+
+impl From<selfplan_coordinator::compare::CompareError> for Failure {
+    fn from(e: selfplan_coordinator::compare::CompareError) -> Self {
+        Failure {
+            exit: e.exit(),
+            error: e.into(),
+        }
+    }
+}
+
+impl From<selfplan_coordinator::serve::ServeError> for Failure {
+    fn from(e: selfplan_coordinator::serve::ServeError) -> Self {
         Failure {
             exit: e.exit(),
             error: e.into(),
@@ -133,84 +148,19 @@ pub fn search(
     let started = Instant::now();
     // The first search of this command starts the file; the others add to it.
     static OPENED: AtomicBool = AtomicBool::new(false);
-    let events = open_progress(flags, OPENED.swap(true, Ordering::SeqCst))?;
-    let mut term = TerminalView::new(view_of(flags, p));
-    let mut view = EventView::new(&mut term, events, started);
-    view.emit(&start_event(flags, p, seed));
+    let append = OPENED.swap(true, Ordering::SeqCst);
+    let mut view = EventView::start(flags, p, seed, append, started)
+        .context("--progress")
+        .map_err(bad_input)?;
     let res = lib::Resumable::default();
     let out = lib::search_resumable(flags, p, seed, &res, interrupted, &mut view);
     view.finish();
     let out = out?;
-    let best = out.best.as_ref().map(|b| &b.eval);
-    view.emit(&Event::End {
-        evaluations: out.evaluations,
-        generations: out.generations,
-        reached: best.is_some_and(|e| e.reached),
-        verified: false,
-        finished: out.reason != StopReason::Interrupted,
-        stop_reason: format!("{:?}", out.reason).to_lowercase(),
-        fitness: best.map_or(f64::NEG_INFINITY, |e| e.fitness),
-        executed: best.map_or(0, |e| e.executed),
-        distance: best.map_or(f64::NAN, |e| e.distance),
-        wall_s: started.elapsed().as_secs_f64(),
-    });
+    view.emit(&selfplan_coordinator::progress::end_of_outcome(
+        &out,
+        started.elapsed().as_secs_f64(),
+    ));
     Ok(out)
-}
-
-/// Where `--progress` events go: none, standard output (`-`), or a file (`append`: after the
-/// events of earlier searches of the same command).
-fn open_progress(
-    flags: &SearchFlags,
-    append: bool,
-) -> Result<Option<Box<dyn std::io::Write>>, Failure> {
-    match &flags.progress {
-        None => Ok(None),
-        Some(path) if path.as_os_str() == "-" => Ok(Some(Box::new(std::io::stdout()))),
-        Some(path) => {
-            files::check_writable(path)
-                .context("--progress")
-                .map_err(bad_input)?;
-            let f = std::fs::OpenOptions::new()
-                .create(true)
-                .write(true)
-                .append(append)
-                .truncate(!append)
-                .open(path)
-                .with_context(|| format!("--progress {}", path.display()))
-                .map_err(bad_input)?;
-            Ok(Some(Box::new(f)))
-        }
-    }
-}
-
-/// The `start` event of a search on `p` with `seed`.
-fn start_event(flags: &SearchFlags, p: &Prepared, seed: u64) -> Event {
-    let v = view_of(flags, p);
-    Event::Start {
-        scenario: p.sc.name.clone(),
-        seed,
-        budget: p.sc.stop.max_evaluations,
-        max_generations: p.sc.stop.max_generations,
-        islands: flags.islands.unwrap_or(p.sc.islands.count),
-        workers: v.workers,
-        evaluations: 0,
-    }
-}
-
-/// What the live view of a search on `p` shows beside its reports.
-fn view_of(flags: &SearchFlags, p: &Prepared) -> ViewOf {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u32);
-    ViewOf {
-        quiet: flags.quiet,
-        generations: p.sc.stop.max_generations,
-        budget: p.sc.stop.max_evaluations,
-        workers: if flags.in_process {
-            0
-        } else {
-            flags.workers.unwrap_or(cores)
-        },
-        every_island: flags.islands_view,
-    }
 }
 
 pub fn filters(path: &Path) -> Result<Exit, Failure> {
@@ -359,7 +309,7 @@ pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
             old.ids.len()
         )));
     }
-    let p = prepare_replan(sc, &old.ids, k, &args.old_plan.display().to_string())?;
+    let p = lib::prepare_replan(sc, &old.ids, k, &args.old_plan.display().to_string())?;
     let res = lib::Resumable {
         out: args.out.clone(),
         replanned_from: Some(ReplannedFrom {
@@ -372,49 +322,6 @@ pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
     search_and_write(p, args.seed, &args.flags, started, res)
 }
 
-/// A re-planning on `sc` after the first `k` modules of `old` (named `label` in messages):
-/// exit 2 if `k` is past its end, if those modules reach the goal before their end, or if one of
-/// them cannot run on `sc`'s terrain.
-pub fn prepare_replan(
-    sc: Scenario,
-    old: &[ModuleId],
-    k: usize,
-    label: &str,
-) -> Result<Prepared, Failure> {
-    if k > old.len() {
-        return Err(bad_input(anyhow::anyhow!(
-            "--executed {k}: {label} has {} modules",
-            old.len()
-        )));
-    }
-    let (done, rest) = old.split_at(k);
-    let at_goal = build_sim(&sc, &sc.inventory())?.evaluate(done);
-    if at_goal.reached && (at_goal.executed as usize) < k {
-        return Err(bad_input(anyhow::anyhow!(
-            "--executed {k}: on {} the robot reaches the goal after module #{} of {label}: nothing is left to plan",
-            sc.path.display(),
-            at_goal.executed,
-        )));
-    }
-    let warm = if rest.is_empty() {
-        Vec::new()
-    } else {
-        vec![rest.to_vec()]
-    };
-    selfplan_coordinator::search::prepare_after(sc, done.to_vec(), warm).map_err(|e| {
-        if let SearchError::Simulator {
-            source: selfplan_sim::SimError::PrefixStops { .. },
-            ..
-        } = &e
-        {
-            let why = format!("{label} --executed {k}: the robot cannot be where the plan says");
-            bad_input(anyhow::Error::new(e).context(why))
-        } else {
-            Failure::from(e)
-        }
-    })
-}
-
 /// Searches on `p` (after its executed prefix, if any), verifies the whole plan (prefix and
 /// what the search found) by a simulation from the start, prints it and writes the plan file.
 fn search_and_write(
@@ -424,14 +331,12 @@ fn search_and_write(
     started: Instant,
     res: lib::Resumable,
 ) -> Result<Exit, Failure> {
-    let interrupted = Arc::new(AtomicBool::new(false));
-    install_interrupt(&interrupted);
+    let interrupted = interrupt();
     // `--progress -`: the events own standard output; the human summary goes to stderr.
     let to_stdout = flags.progress.as_deref() == Some(Path::new("-"));
-    let events = open_progress(flags, false)?;
-    let mut term = TerminalView::new(view_of(flags, &p));
-    let mut view = EventView::new(&mut term, events, started);
-    view.emit(&start_event(flags, &p, seed));
+    let mut view = EventView::start(flags, &p, seed, false, started)
+        .context("--progress")
+        .map_err(bad_input)?;
     let outcome = lib::search_resumable(flags, &p, seed, &res, &interrupted, &mut view);
     view.finish();
     let outcome = outcome?;
@@ -441,7 +346,7 @@ fn search_and_write(
         ..
     } = res;
     let faults = outcome.faults.clone();
-    let file = plan_file(p, seed, outcome, started, replanned_from)?;
+    let file = PlanFile::of_search(p, seed, outcome, started, replanned_from)?;
     view.emit(&selfplan_coordinator::progress::end_of(&file));
     drop(view);
     if to_stdout {
@@ -503,73 +408,6 @@ fn search_and_write(
     Ok(reached(file.reached && file.verified))
 }
 
-/// The plan file of a search's outcome on `p`: the whole plan (the executed prefix first, when
-/// re-planning) simulated again from the start, its figures and the search's.
-pub fn plan_file(
-    p: Prepared,
-    seed: u64,
-    outcome: Outcome,
-    started: Instant,
-    replanned_from: Option<ReplannedFrom>,
-) -> Result<PlanFile, Failure> {
-    let Prepared {
-        sc,
-        genes,
-        inv,
-        prefix,
-        ..
-    } = p;
-    let islands = outcome.islands;
-    let wall_seconds = started.elapsed().as_secs_f64();
-    let Some(best) = outcome.best else {
-        return Err(internal(anyhow::anyhow!("the search produced no plan")));
-    };
-    // Never trust a fitness we did not just compute: re-simulate the whole plan from the start
-    // (the executed prefix first, when re-planning).
-    let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
-    let check = build_sim(&sc, &inv)?.evaluate(&whole);
-    let verified = same_bits_after(&check, &best.eval, prefix.len());
-    let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
-    let timing = Timing {
-        first_generation_s: since(outcome.first_generation),
-        decided_s: since(outcome.decided),
-        decided_to_plan_s: outcome.decided.map(|t| t.elapsed().as_secs_f64()),
-    };
-    Ok(PlanFile {
-        scenario: ScenarioRef {
-            name: sc.name.clone(),
-            path: sc.path.display().to_string(),
-            sha256: sc.sha256.clone(),
-        },
-        seed,
-        finished: outcome.reason != StopReason::Interrupted,
-        stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
-        islands,
-        reduced_inventory: genes.iter().map(|g| g.get()).collect(),
-        plan: whole.iter().map(|g| g.get()).collect(),
-        executed: check.executed,
-        fitness: check.fitness,
-        reached: check.reached,
-        energy: check.energy,
-        distance: check.distance,
-        stop: check.stop.clone(),
-        evaluations: outcome.evaluations,
-        simulations: outcome.simulations,
-        modules_simulated: outcome.modules,
-        generations: outcome.generations,
-        wall_seconds,
-        verified,
-        mode: outcome.mode,
-        workers: outcome.workers,
-        run: outcome.run,
-        best_island: outcome.best_island,
-        faults: outcome.faults,
-        incremental: outcome.incremental,
-        timing,
-        replanned_from,
-    })
-}
-
 pub fn verify(
     scenario: &Path,
     plan_path: &Path,
@@ -609,7 +447,7 @@ pub fn verify(
     let e = sim.evaluate(&plan);
     if let Some(out) = trace {
         let (lines, traced) = selfplan_coordinator::trace::trace_plan(&sim, &plan);
-        if !same_bits(&traced, &e) {
+        if !selfplan_coordinator::planfile::same_bits(&traced, &e) {
             return Err(internal(anyhow::anyhow!(
                 "the traced run differs from the evaluation"
             )));
@@ -644,20 +482,6 @@ pub fn verify(
         }
     }
     Ok(reached(e.reached))
-}
-
-pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
-    same_bits_after(a, b, 0)
-}
-
-/// Whether `whole` (a plan run from the start) has the figures of `rest` (what follows its
-/// first `k` modules, run from where they leave the robot): `rest` counts its executed modules
-/// from the end of the prefix.
-pub fn same_bits_after(whole: &Evaluation, rest: &Evaluation, k: usize) -> bool {
-    whole.fitness.to_bits() == rest.fitness.to_bits()
-        && whole.executed as usize == rest.executed as usize + k
-        && whole.reached == rest.reached
-        && whole.energy.to_bits() == rest.energy.to_bits()
 }
 
 pub fn print_figures(e: &Evaluation) {
@@ -732,9 +556,12 @@ pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
     files::write_atomically(out, bytes).map_err(bad_input)
 }
 
-pub fn install_interrupt(flag: &Arc<AtomicBool>) {
-    let f = Arc::clone(flag);
+/// A flag SIGINT and SIGTERM raise (a warning if they cannot be handled).
+pub fn interrupt() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = Arc::clone(&flag);
     if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
         eprintln!("selfplan: warning: cannot handle SIGINT/SIGTERM: {e}");
     }
+    flag
 }

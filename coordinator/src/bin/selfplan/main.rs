@@ -1,5 +1,5 @@
 //! `selfplan`: the command line. Parses the arguments and dispatches to the commands
-//! (`commands.rs`, `study.rs`) and to the library; draws on the terminal (`view.rs`).
+//! (`commands.rs`, `study.rs`) and to the library (`compare`, `serve`, `agent`, `probe`).
 //!
 //! Run under the name `selfplan-island` or `selfplan-sim-worker` (its `argv[0]`), the executable
 //! is that process instead ([`selfplan_island::process`], [`selfplan_sim::process`]).
@@ -11,19 +11,15 @@
 use clap::{Parser, Subcommand};
 use selfplan_coordinator::agent::{self, AgentArgs};
 use selfplan_coordinator::probe::{self, ProbeArgs};
+use selfplan_coordinator::{compare, serve};
 use selfplan_island::process::ISLAND_NAME;
 use selfplan_proto::Exit;
 use selfplan_sim::process::WORKER_NAME;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
 mod commands;
-mod compare;
-mod serve;
 mod study;
-mod view;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -106,18 +102,14 @@ fn main() -> ExitCode {
         Command::Plan(args) => commands::plan(&args),
         Command::Replan(args) => commands::replan(&args),
         Command::Resume(args) => commands::resume(&args),
-        Command::Serve(args) => serve::serve(&args),
+        Command::Serve(args) => serve::serve(&args, &commands::interrupt()).map_err(Into::into),
         Command::Horizon(a) => study::horizon(&a),
         Command::Learn(a) => study::learn(&a),
         Command::Show(a) => study::show(&a),
-        Command::Compare(a) => compare::compare(&a),
-        Command::Agent(a) => {
-            let interrupted = Arc::new(AtomicBool::new(false));
-            commands::install_interrupt(&interrupted);
-            agent::agent(&a, &interrupted)
-                .map(|()| Exit::Success)
-                .map_err(Into::into)
-        }
+        Command::Compare(a) => compare::compare(&a, &commands::interrupt()).map_err(Into::into),
+        Command::Agent(a) => agent::agent(&a, &commands::interrupt())
+            .map(|()| Exit::Success)
+            .map_err(Into::into),
         Command::Probe(a) => probe::probe(&a).map(|()| Exit::Success).map_err(Into::into),
         Command::Verify {
             scenario,

@@ -4,9 +4,7 @@
 //! plan). Each runs its searches on the island system with the flags of `plan` and writes its
 //! files under `--out DIR`.
 
-use crate::commands::{
-    Failure, bad_input, build_sim, install_interrupt, internal, load, prepare, search,
-};
+use crate::commands::{Failure, bad_input, build_sim, internal, interrupt, load, prepare, search};
 use anyhow::Context as _;
 use selfplan_coordinator::pictures::{self, Band};
 use selfplan_coordinator::{Outcome, Prepared, SearchFlags};
@@ -142,8 +140,7 @@ pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
     check_seeds(args.seeds)?;
     let p = prepare(load(&args.scenario)?)?;
     make_dir(&args.out)?;
-    let interrupted = Arc::new(AtomicBool::new(false));
-    install_interrupt(&interrupted);
+    let interrupted = interrupt();
     let outcomes = run_seeds(&p, &args.flags, args.seeds, "horizon", &interrupted)?;
     let mut csv = String::from(
         "seed,island,generation,old_fitness,new_fitness,first_difference,executed,size\n",
@@ -335,8 +332,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     check_seeds(args.seeds)?;
     let base = prepare(load(&args.scenario)?)?;
     make_dir(&args.out)?;
-    let interrupted = Arc::new(AtomicBool::new(false));
-    install_interrupt(&interrupted);
+    let interrupted = interrupt();
     // 1. Search with the scenario's inventory.
     let before = run_seeds(&base, &args.flags, args.seeds, "before", &interrupted)?;
     // 2. Mine the best plan of all seeds (ties to the lower seed).

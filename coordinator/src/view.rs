@@ -4,9 +4,10 @@
 //! stderr not a terminal, one plain line every few seconds instead (no escape codes).
 //! [`EventView`] adds the `--progress` events, made from the same reports.
 
+use crate::files::{self, OutputError};
+use crate::progress::{Best, Event, Progressor, Rates, Summary};
+use crate::{Prepared, RunView, SearchFlags};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
-use selfplan_coordinator::RunView;
-use selfplan_coordinator::progress::{Best, Event, Progressor, Rates, Summary};
 use selfplan_island::Progress;
 use selfplan_proto::wire::Report;
 use std::io::{IsTerminal as _, Write};
@@ -33,6 +34,24 @@ pub struct ViewOf {
     pub every_island: bool,
 }
 
+impl ViewOf {
+    /// What the live view of a search on `p` with `flags` shows beside its reports.
+    pub fn of(flags: &SearchFlags, p: &Prepared) -> ViewOf {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get() as u32);
+        ViewOf {
+            quiet: flags.quiet,
+            generations: p.sc.stop.max_generations,
+            budget: p.sc.stop.max_evaluations,
+            workers: if flags.in_process {
+                0
+            } else {
+                flags.workers.unwrap_or(cores)
+            },
+            every_island: flags.islands_view,
+        }
+    }
+}
+
 /// The terminal view of one search: an overall line (the budget spent as a bar, elapsed time,
 /// ETA, the best plan), then a line per island (or a folded summary of many).
 pub struct TerminalView {
@@ -48,6 +67,15 @@ pub struct TerminalView {
     plain: bool,
     plain_shown: Option<Instant>,
     color: bool,
+}
+
+impl std::fmt::Debug for TerminalView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TerminalView")
+            .field("of", &self.of)
+            .field("plain", &self.plain)
+            .finish_non_exhaustive()
+    }
 }
 
 impl TerminalView {
@@ -283,22 +311,73 @@ impl RunView for TerminalView {
 }
 
 /// The terminal view and the `--progress` events of one search, from the same reports.
-pub struct EventView<'a> {
-    term: &'a mut TerminalView,
+pub struct EventView {
+    term: TerminalView,
     progress: Progressor,
     out: Option<Box<dyn Write>>,
     started: Instant,
 }
 
-impl<'a> EventView<'a> {
+impl std::fmt::Debug for EventView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EventView")
+            .field("term", &self.term)
+            .field("events", &self.out.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl EventView {
     /// Events to `out` (none: the terminal view alone), timed from `started`.
-    pub fn new(term: &'a mut TerminalView, out: Option<Box<dyn Write>>, started: Instant) -> Self {
+    pub fn new(term: TerminalView, out: Option<Box<dyn Write>>, started: Instant) -> Self {
         EventView {
             term,
             progress: Progressor::new(1.0),
             out,
             started,
         }
+    }
+
+    /// The view of a search on `p` with `seed` as the commands show it, begun with its `start`
+    /// event: the terminal view and `--progress` events (standard output for `-`; a file, after
+    /// the events of earlier searches of the same command when `append`).
+    pub fn start(
+        flags: &SearchFlags,
+        p: &Prepared,
+        seed: u64,
+        append: bool,
+        started: Instant,
+    ) -> Result<EventView, OutputError> {
+        let out: Option<Box<dyn Write>> = match &flags.progress {
+            None => None,
+            Some(path) if path.as_os_str() == "-" => Some(Box::new(std::io::stdout())),
+            Some(path) => {
+                files::check_writable(path)?;
+                let f = std::fs::OpenOptions::new()
+                    .create(true)
+                    .write(true)
+                    .append(append)
+                    .truncate(!append)
+                    .open(path)
+                    .map_err(|source| OutputError::Write {
+                        path: path.clone(),
+                        source,
+                    })?;
+                Some(Box::new(f))
+            }
+        };
+        let of = ViewOf::of(flags, p);
+        let mut view = EventView::new(TerminalView::new(of), out, started);
+        view.emit(&Event::Start {
+            scenario: p.sc.name.clone(),
+            seed,
+            budget: p.sc.stop.max_evaluations,
+            max_generations: p.sc.stop.max_generations,
+            islands: flags.islands.unwrap_or(p.sc.islands.count),
+            workers: of.workers,
+            evaluations: 0,
+        });
+        Ok(view)
     }
 
     /// Writes one event as a JSON line; a write that fails is said once and events stop.
@@ -317,7 +396,7 @@ impl<'a> EventView<'a> {
     }
 }
 
-impl RunView for EventView<'_> {
+impl RunView for EventView {
     fn note(&mut self, msg: &str) {
         self.term.note(msg);
         let e = self.progress.fault(msg);

@@ -4,16 +4,13 @@
 //! intervals, medians with bootstrap intervals, paired Wilcoxon tests against the default) and
 //! `compare.svg`/`.png`.
 
-use crate::commands::{Failure, bad_input, install_interrupt, internal, load, prepare};
-use crate::study::{check_seeds, make_dir, write};
-use selfplan_coordinator::planners::{
-    BeamParams, PlannerRun, RmhcParams, beam, random_search, rmhc,
-};
-use selfplan_coordinator::stats::{
-    Z95, bootstrap_median, median, quantile, wilcoxon_signed_rank, wilson,
-};
-use selfplan_coordinator::{
-    Prepared, SearchFlags, ThreadedEvaluator, pictures, search as run_search,
+use crate::files::{self, OutputError};
+use crate::pictures::{self, PictureError};
+use crate::planners::{BeamParams, PlannerRun, RmhcParams, beam, random_search, rmhc};
+use crate::stats::{Z95, bootstrap_median, median, quantile, wilcoxon_signed_rank, wilson};
+use crate::{
+    Prepared, Scenario, ScenarioError, SearchError, SearchFlags, ThreadedEvaluator, prepare,
+    search as run_search,
 };
 use selfplan_proto::Exit;
 use std::fmt::Write as _;
@@ -27,6 +24,58 @@ pub const METHODS: [&str; 5] = ["random", "rmhc", "beam", "paper-ga", "islands"]
 /// The planner the others are tested against.
 const DEFAULT: &str = "islands";
 
+/// Why a comparison cannot run or be summarised.
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    /// A flag out of its range (exit 2).
+    #[error("{flag}: {why}")]
+    Flag { flag: &'static str, why: String },
+    /// A line of a compare.csv read back that does not parse (exit 2).
+    #[error("{} line {line}: {why}", path.display())]
+    Row {
+        path: PathBuf,
+        line: usize,
+        why: &'static str,
+    },
+    #[error("{}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("--out")]
+    Output(#[source] OutputError),
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Search(#[from] SearchError),
+    #[error(transparent)]
+    Picture(#[from] PictureError),
+}
+
+impl CompareError {
+    /// The exit code this error means.
+    pub fn exit(&self) -> Exit {
+        match self {
+            CompareError::Search(e) => e.exit(),
+            CompareError::Picture(_) => Exit::Internal,
+            _ => Exit::BadInput,
+        }
+    }
+}
+
+fn flag(flag: &'static str, why: impl Into<String>) -> CompareError {
+    CompareError::Flag {
+        flag,
+        why: why.into(),
+    }
+}
+
+fn write(path: &std::path::Path, text: &str) -> Result<(), CompareError> {
+    files::write_atomically(path, text.as_bytes()).map_err(CompareError::Output)
+}
+
+/// `selfplan compare`'s arguments.
 #[derive(clap::Args, Debug)]
 pub struct CompareArgs {
     scenario: PathBuf,
@@ -65,11 +114,16 @@ pub struct CompareArgs {
 }
 
 /// The rows of `scenario` in a compare.csv (as [`csv_rows`] writes it).
-fn read_rows(path: &std::path::Path, scenario: &str) -> Result<Vec<Row>, Failure> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
-    let bad =
-        |n: usize, why: &str| bad_input(anyhow::anyhow!("{} line {n}: {why}", path.display()));
+fn read_rows(path: &std::path::Path, scenario: &str) -> Result<Vec<Row>, CompareError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CompareError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |line: usize, why: &'static str| CompareError::Row {
+        path: path.to_path_buf(),
+        line,
+        why,
+    };
     let mut rows = Vec::new();
     for (n, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
@@ -79,10 +133,10 @@ fn read_rows(path: &std::path::Path, scenario: &str) -> Result<Vec<Row>, Failure
         if f[0] != scenario {
             continue;
         }
-        let num = |i: usize| -> Result<u64, Failure> {
+        let num = |i: usize| -> Result<u64, CompareError> {
             f[i].parse().map_err(|_| bad(n + 1, "not a number"))
         };
-        let real = |i: usize| -> Result<f64, Failure> {
+        let real = |i: usize| -> Result<f64, CompareError> {
             f[i].parse().map_err(|_| bad(n + 1, "not a number"))
         };
         let to_success = if f[4].is_empty() {
@@ -113,12 +167,12 @@ fn summarise(
     a: &CompareArgs,
     budget: u64,
     csv: &std::path::Path,
-) -> Result<(), Failure> {
+) -> Result<(), CompareError> {
     let (text, plot) = summary(name, methods, rows);
     write(&a.out.join("summary.csv"), &text)?;
     let seeds = rows.iter().map(|r| r.seed).max().unwrap_or(0);
     let title = format!("{name}: {seeds} seed(s), budget {budget} evaluations");
-    let files = pictures::comparison(&a.out.join("compare"), &title, &plot).map_err(internal)?;
+    let files = pictures::comparison(&a.out.join("compare"), &title, &plot)?;
     print!("{text}");
     println!(
         "wrote {}, {} and {}",
@@ -154,7 +208,7 @@ fn cores() -> usize {
 /// The paper's GA on the scenario, as `scenarios/step-5in-paper-ga.toml` sets it: one
 /// population, tournaments of 3, cuts and mutation sites uniform over the whole plan, no
 /// insertion, deletion or restarts.
-fn paper_ga(p: &Prepared) -> Result<Prepared, Failure> {
+fn paper_ga(p: &Prepared) -> Result<Prepared, SearchError> {
     let mut sc = p.sc.clone();
     sc.islands.count = 1;
     sc.ga.tournament = 3;
@@ -167,7 +221,7 @@ fn paper_ga(p: &Prepared) -> Result<Prepared, Failure> {
 }
 
 /// Leaves the scenario only the evaluation budget (and the goal) to stop it.
-fn budget_only(sc: &mut selfplan_coordinator::Scenario, budget: u64) {
+fn budget_only(sc: &mut Scenario, budget: u64) {
     sc.stop.max_evaluations = Some(budget);
     sc.stop.max_generations = None;
     sc.stop.stall_generations = None;
@@ -198,7 +252,7 @@ fn run_one(
     paper: &Prepared,
     budget: u64,
     interrupted: &Arc<AtomicBool>,
-) -> Result<Row, Failure> {
+) -> Result<Row, CompareError> {
     let threads = a.threads.unwrap_or_else(cores).max(1);
     let started = Instant::now();
     let flags = SearchFlags {
@@ -228,13 +282,7 @@ fn run_one(
         }
         "paper-ga" | "islands" => {
             let on = if method == "paper-ga" { paper } else { p };
-            let o = run_search(
-                &flags,
-                on,
-                seed,
-                interrupted,
-                &mut selfplan_coordinator::search::QuietView,
-            )?;
+            let o = run_search(&flags, on, seed, interrupted, &mut crate::search::QuietView)?;
             PlannerRun {
                 evaluations: o.evaluations,
                 modules: o.incremental.modules_applied,
@@ -244,7 +292,15 @@ fn run_one(
                 best: o.best,
             }
         }
-        other => return Err(internal(anyhow::anyhow!("unknown method {other}"))),
+        other => {
+            return Err(flag(
+                "--methods",
+                format!(
+                    "unknown planner {other:?}; the planners are {}",
+                    METHODS.join(", ")
+                ),
+            ));
+        }
     };
     Ok(row_of(method, seed, run, started.elapsed().as_secs_f64()))
 }
@@ -346,47 +402,49 @@ fn summary(
     (s, plot)
 }
 
-pub fn compare(a: &CompareArgs) -> Result<Exit, Failure> {
-    check_seeds(a.seeds)?;
+/// Runs the comparison `a` asks for (until `interrupted`), printing a line per run; exit 0, or 1
+/// when interrupted (the summary covers the runs that ended).
+pub fn compare(a: &CompareArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, CompareError> {
+    if a.seeds == 0 {
+        return Err(flag("--seeds 0", "at least one seed is needed"));
+    }
     let mut methods = Vec::new();
     for m in &a.methods {
         let m = m.trim();
         if !METHODS.contains(&m) {
-            return Err(bad_input(anyhow::anyhow!(
-                "--methods: unknown planner {m:?}; the planners are {}",
-                METHODS.join(", ")
-            )));
+            return Err(flag(
+                "--methods",
+                format!(
+                    "unknown planner {m:?}; the planners are {}",
+                    METHODS.join(", ")
+                ),
+            ));
         }
         if !methods.iter().any(|x: &String| x == m) {
             methods.push(m.to_string());
         }
     }
     if methods.is_empty() {
-        return Err(bad_input(anyhow::anyhow!("--methods: no planner given")));
+        return Err(flag("--methods", "no planner given"));
     }
     if a.budget == Some(0) {
-        return Err(bad_input(anyhow::anyhow!(
-            "--budget 0: at least one evaluation is needed"
-        )));
+        return Err(flag("--budget 0", "at least one evaluation is needed"));
     }
     if a.threads == Some(0) || a.threads.is_some_and(|t| t > 1024) {
-        return Err(bad_input(anyhow::anyhow!(
-            "--threads must be within 1..=1024"
-        )));
+        return Err(flag("--threads", "must be within 1..=1024"));
     }
     if a.beam_width == 0 || a.beam_width > 100_000 || a.climbers == 0 || a.climbers > 100_000 {
-        return Err(bad_input(anyhow::anyhow!(
-            "--beam-width and --climbers must be within 1..=100000"
-        )));
+        return Err(flag(
+            "--beam-width and --climbers",
+            "must be within 1..=100000",
+        ));
     }
-    let mut sc = load(&a.scenario)?;
+    let mut sc = Scenario::load(&a.scenario)?;
     let budget = a.budget.or(sc.stop.max_evaluations).unwrap_or(320_000);
-    make_dir(&a.out)?;
+    files::make_out_dir(&a.out).map_err(CompareError::Output)?;
     budget_only(&mut sc, budget);
     let p = prepare(sc)?;
     let paper = paper_ga(&p)?;
-    let interrupted = Arc::new(AtomicBool::new(false));
-    install_interrupt(&interrupted);
     let name = p.sc.name.clone();
     let csv = a.out.join("compare.csv");
     if a.summarise_only {
@@ -405,7 +463,7 @@ pub fn compare(a: &CompareArgs) -> Result<Exit, Failure> {
             if interrupted.load(Ordering::SeqCst) {
                 break 'runs;
             }
-            let r = run_one(a, m, seed, &p, &paper, budget, &interrupted)?;
+            let r = run_one(a, m, seed, &p, &paper, budget, interrupted)?;
             if interrupted.load(Ordering::SeqCst) {
                 // A run cut short is not a run of the budget: it is left out.
                 break 'runs;

@@ -16,11 +16,11 @@
 //! a run file's first host (`--cluster`). Inline scenarios may name robot and inventory files only
 //! inside `--allow-dir`.
 
-use crate::commands::{self, Failure};
-use selfplan_coordinator::hostlinks as net;
-use selfplan_coordinator::progress::{Event, Progressor, Summary};
-use selfplan_coordinator::search::{self as lib, Prepared, RunView};
-use selfplan_coordinator::{RunFile, Scenario, SearchFlags};
+use crate::hostlinks as net;
+use crate::planfile::{PlanFile, ReplannedFrom};
+use crate::progress::{Event, Progressor, Summary};
+use crate::search::{self as lib, Prepared, RunView, SearchError};
+use crate::{RunError, RunFile, RunFileError, Scenario, ScenarioError, SearchFlags, error_chain};
 use selfplan_island::Progress;
 use selfplan_proto::wire::Report;
 use selfplan_proto::{Exit, ModuleId};
@@ -31,6 +31,54 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::Wait as _;
+
+/// Why the service cannot start, or a request is refused (its error reply).
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// A flag that does not fit (exit 2).
+    #[error("{flag} {value}: {why}")]
+    Flag {
+        flag: &'static str,
+        value: String,
+        why: String,
+    },
+    /// A request that does not fit (its reply; exit 2 for the same input to `plan`).
+    #[error("request: {0}")]
+    Request(String),
+    #[error("--cluster")]
+    RunFile(#[from] RunFileError),
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Search(#[from] SearchError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// Zenoh refused to declare what the service answers on (exit 3).
+    #[error("Zenoh: cannot declare {what}: {detail}")]
+    Declare { what: &'static str, detail: String },
+    #[error("cannot encode the plan file: {0}")]
+    Encode(#[from] serde_json::Error),
+}
+
+impl ServeError {
+    /// The exit code this error means.
+    pub fn exit(&self) -> Exit {
+        match self {
+            ServeError::Search(e) => e.exit(),
+            ServeError::Run(e) => e.exit(),
+            ServeError::Declare { .. } | ServeError::Encode(_) => Exit::Internal,
+            _ => Exit::BadInput,
+        }
+    }
+}
+
+fn flag(flag: &'static str, value: &str, why: impl Into<String>) -> ServeError {
+    ServeError::Flag {
+        flag,
+        value: value.to_string(),
+        why: why.into(),
+    }
+}
 
 /// `selfplan serve`'s arguments.
 #[derive(clap::Args, Debug)]
@@ -101,7 +149,7 @@ struct Job {
     prepared: Prepared,
     seed: u64,
     flags: SearchFlags,
-    replanned_from: Option<selfplan_coordinator::ReplannedFrom>,
+    replanned_from: Option<ReplannedFrom>,
     cancel: Arc<AtomicBool>,
 }
 
@@ -137,58 +185,81 @@ fn loopback(endpoint: &str) -> bool {
 }
 
 /// The service's Zenoh configuration: peer mode, no scouting, listening on `listen`.
-fn config(args: &ServeArgs) -> Result<zenoh::Config, Failure> {
-    let proto = args.listen.split('/').next().unwrap_or_default();
+fn config(args: &ServeArgs) -> Result<zenoh::Config, ServeError> {
+    let listen = &args.listen;
+    let proto = listen.split('/').next().unwrap_or_default();
     let tls = match proto {
-        "tcp" | "udp" if loopback(&args.listen) => None,
+        "tcp" | "udp" if loopback(listen) => None,
         "tcp" | "udp" => {
-            return Err(commands::bad_input(anyhow::anyhow!(
-                "--listen {}: plain {proto} only on a loopback address; for another address use quic/ or tls/ with --cluster RUN.toml (its mutual TLS)",
-                args.listen
-            )));
+            return Err(flag(
+                "--listen",
+                listen,
+                format!(
+                    "plain {proto} only on a loopback address; for another address use quic/ or tls/ with --cluster RUN.toml (its mutual TLS)"
+                ),
+            ));
         }
         "quic" | "tls" => {
             let Some(path) = &args.cluster else {
-                return Err(commands::bad_input(anyhow::anyhow!(
-                    "--listen {}: needs --cluster RUN.toml for its mutual TLS",
-                    args.listen
-                )));
+                return Err(flag(
+                    "--listen",
+                    listen,
+                    "needs --cluster RUN.toml for its mutual TLS",
+                ));
             };
-            let rf = RunFile::load(path).map_err(commands::bad_input)?;
+            let rf = RunFile::load(path)?;
             let Some(tls) = rf.hosts.first().and_then(|h| h.tls.clone()) else {
-                return Err(commands::bad_input(anyhow::anyhow!(
-                    "--cluster {}: its first host has no TLS settings",
-                    path.display()
-                )));
+                return Err(flag(
+                    "--cluster",
+                    &path.display().to_string(),
+                    "its first host has no TLS settings",
+                ));
             };
             Some(tls)
         }
         other => {
-            return Err(commands::bad_input(anyhow::anyhow!(
-                "--listen {}: protocol {other:?}: use tcp/ on loopback, or quic/ or tls/",
-                args.listen
-            )));
+            return Err(flag(
+                "--listen",
+                listen,
+                format!("protocol {other:?}: use tcp/ on loopback, or quic/ or tls/"),
+            ));
         }
     };
-    net::zenoh_config_for(&args.listen, &[], tls.as_ref(), 10_000, false).map_err(Failure::from)
+    Ok(net::zenoh_config_for(
+        listen,
+        &[],
+        tls.as_ref(),
+        10_000,
+        false,
+    )?)
 }
 
-pub fn serve(args: &ServeArgs) -> Result<Exit, Failure> {
+/// Serves plans until `interrupted` (SIGINT/SIGTERM): exit 0 then, whatever the requests were.
+pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, ServeError> {
     if !(1..=64).contains(&args.max_jobs) {
-        return Err(commands::bad_input(anyhow::anyhow!(
-            "--max-jobs {}: must be within [1, 64]",
-            args.max_jobs
-        )));
+        return Err(flag(
+            "--max-jobs",
+            &args.max_jobs.to_string(),
+            "must be within [1, 64]",
+        ));
     }
     if !args.allow_dir.is_dir() {
-        return Err(commands::bad_input(anyhow::anyhow!(
-            "--allow-dir {}: not a directory",
-            args.allow_dir.display()
-        )));
+        return Err(flag(
+            "--allow-dir",
+            &args.allow_dir.display().to_string(),
+            "not a directory",
+        ));
     }
     let session = net::open(config(args)?)?;
     let zerr = |what: &'static str| {
-        move |e: zenoh::Error| commands::internal(anyhow::anyhow!("{what}: {e}"))
+        move |e: zenoh::Error| {
+            let e = ServeError::Declare {
+                what,
+                detail: e.to_string(),
+            };
+            tracing::error!("{e}");
+            e
+        }
     };
     let plans = session
         .declare_queryable("selfplan/plan")
@@ -207,8 +278,6 @@ pub fn serve(args: &ServeArgs) -> Result<Exit, Failure> {
         .declare_queryable("selfplan/cancel/*")
         .wait()
         .map_err(zerr("queryable selfplan/cancel/*"))?;
-    let interrupted = Arc::new(AtomicBool::new(false));
-    commands::install_interrupt(&interrupted);
     let shared: Shared = Arc::new((Mutex::new(Jobs::default()), Condvar::new()));
     let runners: Vec<_> = (0..args.max_jobs)
         .map(|_| {
@@ -306,7 +375,7 @@ fn accept(
             cancel: Arc::new(AtomicBool::new(false)),
         },
         Err(e) => {
-            let _ = query.reply_err(format!("{:#}", e.error)).wait();
+            let _ = query.reply_err(error_chain(&e)).wait();
             return;
         }
     };
@@ -328,24 +397,14 @@ fn accept(
 
 /// The request's scenario (files only inside the allowed directory), options and, for a
 /// re-plan, the robot's state after the executed modules.
-#[allow(clippy::type_complexity)]
 fn prepare(
     bytes: &[u8],
     replan: bool,
     args: &ServeArgs,
-) -> Result<
-    (
-        Prepared,
-        u64,
-        SearchFlags,
-        Option<selfplan_coordinator::ReplannedFrom>,
-    ),
-    Failure,
-> {
-    let r: Request = serde_json::from_slice(bytes)
-        .map_err(|e| commands::bad_input(anyhow::anyhow!("request: {e}")))?;
-    let sc = Scenario::from_text_within(&r.scenario, &args.allow_dir, &r.path)
-        .map_err(commands::bad_input)?;
+) -> Result<(Prepared, u64, SearchFlags, Option<ReplannedFrom>), ServeError> {
+    let r: Request =
+        serde_json::from_slice(bytes).map_err(|e| ServeError::Request(e.to_string()))?;
+    let sc = Scenario::from_text_within(&r.scenario, &args.allow_dir, &r.path)?;
     let flags = SearchFlags {
         islands: r.islands,
         workers: r.workers,
@@ -359,33 +418,33 @@ fn prepare(
         quiet: true,
         ..SearchFlags::default()
     };
-    flags.check(sc.ga.population).map_err(Failure::from)?;
+    flags.check(sc.ga.population)?;
     match (replan, r.plan, r.executed) {
-        (false, None, None) => Ok((commands::prepare(sc)?, r.seed, flags, None)),
-        (false, _, _) => Err(commands::bad_input(anyhow::anyhow!(
-            "request: \"plan\" and \"executed\" belong to selfplan/replan"
-        ))),
+        (false, None, None) => Ok((lib::prepare(sc)?, r.seed, flags, None)),
+        (false, _, _) => Err(ServeError::Request(
+            "\"plan\" and \"executed\" belong to selfplan/replan".into(),
+        )),
         (true, Some(plan), Some(k)) => {
             let inv = sc.inventory();
             let ids: Vec<ModuleId> = plan.iter().copied().map(ModuleId).collect();
             if let Some((i, id)) = ids.iter().enumerate().find(|(_, id)| !inv.contains(**id)) {
-                return Err(commands::bad_input(anyhow::anyhow!(
-                    "request: plan[{i}] = {}: not a module id of the inventory",
+                return Err(ServeError::Request(format!(
+                    "plan[{i}] = {}: not a module id of the inventory",
                     id.get()
                 )));
             }
             let text: String = plan.iter().map(|g| format!("{g},")).collect();
-            let from = selfplan_coordinator::ReplannedFrom {
+            let from = ReplannedFrom {
                 plan: "request".into(),
-                sha256: selfplan_coordinator::scenario::sha256_hex(text.as_bytes()),
+                sha256: crate::scenario::sha256_hex(text.as_bytes()),
                 executed: k,
             };
-            let p = commands::prepare_replan(sc, &ids, k, "the request's plan")?;
+            let p = lib::prepare_replan(sc, &ids, k, "the request's plan")?;
             Ok((p, r.seed, flags, Some(from)))
         }
-        (true, _, _) => Err(commands::bad_input(anyhow::anyhow!(
-            "request: selfplan/replan needs \"plan\" (module ids) and \"executed\" (K)"
-        ))),
+        (true, _, _) => Err(ServeError::Request(
+            "selfplan/replan needs \"plan\" (module ids) and \"executed\" (K)".into(),
+        )),
     }
 }
 
@@ -438,11 +497,11 @@ fn run_job(job: Job, session: &zenoh::Session) {
         &mut view,
     );
     let answer = outcome
-        .map_err(Failure::from)
-        .and_then(|o| commands::plan_file(job.prepared, job.seed, o, started, res.replanned_from))
+        .and_then(|o| PlanFile::of_search(job.prepared, job.seed, o, started, res.replanned_from))
+        .map_err(ServeError::from)
         .and_then(|file| {
-            view.event(&selfplan_coordinator::progress::end_of(&file));
-            serde_json::to_string(&file).map_err(commands::internal)
+            view.event(&crate::progress::end_of(&file));
+            Ok(serde_json::to_string(&file)?)
         });
     let key = job.query.key_expr().clone();
     let done = match answer {
@@ -451,7 +510,8 @@ fn run_job(job: Job, session: &zenoh::Session) {
             "done"
         }
         Err(e) => {
-            let _ = job.query.reply_err(format!("{:#}", e.error)).wait();
+            tracing::warn!(job = job.id, "{}", error_chain(&e));
+            let _ = job.query.reply_err(error_chain(&e)).wait();
             "failed"
         }
     };
@@ -477,7 +537,7 @@ fn cancel(shared: &Shared, id: &str) -> Option<&'static str> {
 }
 
 /// Publishes a job's progress on `selfplan/progress/<job>`: the same events as `--progress`
-/// writes (`selfplan_coordinator::progress`), each with the job's id.
+/// writes ([`crate::progress`]), each with the job's id.
 struct ProgressView {
     session: zenoh::Session,
     key: String,
