@@ -73,23 +73,13 @@ pub struct ShowArgs {
 
 /// Makes the output directory `--out DIR`: used if it exists, made if its parent exists (as
 /// `mkdir`, not `mkdir -p`), else refused (exit 2); then checked for writing.
-pub(crate) fn make_dir(dir: &Path) -> Result<(), Failure> {
-    if !dir.is_dir() {
-        std::fs::create_dir(dir)
-            .with_context(|| {
-                format!(
-                    "--out {}: cannot create the directory (its parent must exist)",
-                    dir.display()
-                )
-            })
-            .map_err(bad_input)?;
-    }
-    selfplan_coordinator::files::check_writable(&dir.join("probe"))
-        .with_context(|| format!("--out {}", dir.display()))
+fn make_dir(dir: &Path) -> Result<(), Failure> {
+    selfplan_coordinator::files::make_out_dir(dir)
+        .context("--out")
         .map_err(bad_input)
 }
 
-pub(crate) fn check_seeds(seeds: u64) -> Result<(), Failure> {
+fn check_seeds(seeds: u64) -> Result<(), Failure> {
     if seeds == 0 {
         return Err(bad_input(anyhow::anyhow!(
             "--seeds 0: at least one seed is needed"
@@ -98,7 +88,7 @@ pub(crate) fn check_seeds(seeds: u64) -> Result<(), Failure> {
     Ok(())
 }
 
-pub(crate) fn write(path: &Path, text: &str) -> Result<(), Failure> {
+fn write(path: &Path, text: &str) -> Result<(), Failure> {
     crate::commands::write_atomically(path, text.as_bytes())
 }
 
