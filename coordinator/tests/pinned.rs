@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 /// (plan hash, fitness bits, evaluations) of seed 7 after 40 generations.
-const PINNED: (u64, u64, u64) = (2_263_727_553_881_503_551, 4_614_931_301_822_234_400, 6088);
+const PINNED: (u64, u64, u64) = (3_828_551_794_116_651_986, 4_614_931_301_822_234_400, 6088);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {

@@ -546,7 +546,7 @@ impl Proc {
             let Some(plan) = self.batch.get(a.index as usize) else {
                 continue;
             };
-            let genes: Vec<u16> = plan.iter().map(|g| g.get()).collect();
+            // Length and hash are set by the send.
             let header = PlanHeader {
                 index: a.index,
                 attempt: a.attempt,
@@ -557,10 +557,10 @@ impl Proc {
                     generation,
                     0.0,
                     0,
-                    &genes,
+                    &[],
                 )
             };
-            match ipc::send_plan(&self.ports.work[a.worker as usize], header, &genes) {
+            match ipc::send_plan_ids(&self.ports.work[a.worker as usize], header, plan) {
                 Ok(0) => self.undelivered(a, "no subscriber"),
                 Ok(_) => woken[a.worker as usize] = true,
                 Err(e) => self.undelivered(a, &e),
@@ -853,6 +853,5 @@ impl Proc {
 
 /// The hash a plan is known by (as in its messages' headers).
 fn hash_of(plan: &selfplan_proto::Plan) -> u64 {
-    let genes: Vec<u16> = plan.iter().map(|g| g.get()).collect();
-    selfplan_proto::plan_hash(&genes)
+    selfplan_proto::plan_hash_ids(plan)
 }

@@ -26,4 +26,5 @@ pub use layout::{Layout, MIGRATION_LEAD, Wake, run_id};
 pub use module::{Axis, ModuleId, ModuleKind, Plan, Sign};
 pub use wire::{
     MessageKind, PROTOCOL_VERSION, PlanHeader, PlanRules, Refusal, check_plan, plan_hash,
+    plan_hash_ids,
 };

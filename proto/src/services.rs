@@ -284,6 +284,23 @@ pub fn send_plan(
     sample.send().map_err(|e| format!("send: {e:?}"))
 }
 
+/// [`send_plan`] of a plan's ids, written straight into the loaned sample (no copy of the plan
+/// on the way).
+pub fn send_plan_ids(
+    publisher: &PlanPublisher,
+    mut header: PlanHeader,
+    ids: &[crate::ModuleId],
+) -> Result<usize, String> {
+    header.len = u32::try_from(ids.len()).unwrap_or(u32::MAX);
+    header.plan_hash = crate::wire::plan_hash_ids(ids);
+    let mut sample = publisher
+        .loan_slice_uninit(ids.len())
+        .map_err(|e| format!("loan: {e:?}"))?;
+    *sample.user_header_mut() = header;
+    let sample = sample.write_from_fn(|i| ids[i].get());
+    sample.send().map_err(|e| format!("send: {e:?}"))
+}
+
 /// A fixed-size service, opened.
 #[derive(Debug)]
 pub struct FixedPorts<T: std::fmt::Debug + ZeroCopySend + 'static> {

@@ -11,5 +11,5 @@ pub mod plan;
 pub use messages::{Control, ControlKind, EvalResult, Report, ReportKind, result_is_for};
 pub use plan::{
     MessageKind, PROTOCOL_VERSION, PlanHeader, PlanRules, Refusal, check_plan, decode_stop,
-    encode_stop, plan_hash, wire_evaluation,
+    encode_stop, plan_hash, plan_hash_ids, wire_evaluation,
 };

@@ -176,16 +176,38 @@ impl PlanHeader {
     }
 }
 
-/// FNV-1a over the ids' little-endian bytes: a stable name for a plan in logs.
+/// A stable name for a plan in logs and the islands' affinity table: the ids taken four to a
+/// 64-bit word, each word mixed in by a rotate, xor and multiply (FxHash's step), the length
+/// first and a final avalanche (MurmurHash3's `fmix64`). Order-sensitive; about a cycle per id
+/// (a byte-wise FNV-1a, what this was, cost some 2 us for a long plan, and an island hashed each
+/// plan five times a generation).
 pub fn plan_hash(genes: &[u16]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for g in genes {
-        for b in g.to_le_bytes() {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
+    hash_ids(genes, |g| *g)
+}
+
+/// [`plan_hash`] of a plan's ids, without copying them.
+pub fn plan_hash_ids(ids: &[ModuleId]) -> u64 {
+    hash_ids(ids, |g| g.get())
+}
+
+fn hash_ids<T>(genes: &[T], id: impl Fn(&T) -> u16) -> u64 {
+    const K: u64 = 0x517c_c1b7_2722_0a95;
+    let mix = |h: u64, w: u64| (h.rotate_left(5) ^ w).wrapping_mul(K);
+    let word = |c: &[T]| c.iter().fold(0u64, |w, g| (w << 16) | u64::from(id(g)));
+    let mut h = mix(0xcbf2_9ce4_8422_2325, genes.len() as u64);
+    let chunks = genes.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        h = mix(h, word(c));
     }
-    h
+    if !rest.is_empty() {
+        h = mix(h, word(rest));
+    }
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    h ^ (h >> 33)
 }
 
 /// What a receiver accepts.
@@ -496,9 +518,15 @@ mod tests {
 
     #[test]
     fn the_plan_hash_is_stable_and_order_sensitive() {
-        assert_eq!(plan_hash(&[]), 0xcbf2_9ce4_8422_2325);
+        // Pinned: logs of one version name plans as another's do.
+        assert_eq!(plan_hash(&[]), 0x8c32_3f58_1a10_6ab4);
         assert_eq!(plan_hash(&[1, 2]), plan_hash(&[1, 2]));
         assert_ne!(plan_hash(&[1, 2]), plan_hash(&[2, 1]));
+        // The length is part of it: a leading zero id is not lost in the word.
+        assert_ne!(plan_hash(&[1]), plan_hash(&[0, 1]));
+        assert_ne!(plan_hash(&[1, 2, 3, 4]), plan_hash(&[1, 2, 3, 4, 0]));
+        let ids: Vec<ModuleId> = [3u16, 401, 210, 1, 5].into_iter().map(ModuleId).collect();
+        assert_eq!(plan_hash_ids(&ids), plan_hash(&[3, 401, 210, 1, 5]));
     }
 
     proptest! {
