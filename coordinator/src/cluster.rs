@@ -260,16 +260,22 @@ pub fn run_cluster(
     if let Some(ck) = &opts.resume {
         c.host.write_resume(&ck.islands)?;
     }
+    // The islands' reports that arrive while the workers start, for the run's first events.
+    let mut early: Vec<(ReportKind, Report)> = Vec::new();
     {
         let Cluster { host, reports, .. } = &mut c;
         let run = layout.run_id;
         host.start(
             || {
-                Ok(drain_reports(reports, run)?
-                    .into_iter()
-                    .filter(|(k, _)| *k == ReportKind::WorkerReady)
-                    .map(|(_, r)| r.from)
-                    .collect())
+                let mut up = Vec::new();
+                for (k, r) in drain_reports(reports, run)? {
+                    if k == ReportKind::WorkerReady {
+                        up.push(r.from);
+                    } else {
+                        early.push((k, r));
+                    }
+                }
+                Ok(up)
             },
             || Ok(ipc::wait_for_wake(&listener, START_TICK)?),
         )?;
@@ -304,8 +310,9 @@ pub fn run_cluster(
     let mut first_generation = None;
     let mut saved = Saved::default();
     while !sup.is_done() {
-        let mut events: Vec<RunEvent> = drain_reports(&mut c.reports, run)?
+        let mut events: Vec<RunEvent> = std::mem::take(&mut early)
             .into_iter()
+            .chain(drain_reports(&mut c.reports, run)?)
             .map(|(kind, r)| RunEvent::Report(kind, r))
             .collect();
         if first_generation.is_none()

@@ -197,8 +197,9 @@ impl HostProcs {
         Ok(())
     }
 
-    /// Starts every worker, waits until each reported ready (`ready` drains what arrived and
-    /// returns the slots; `wait` blocks briefly), then starts the islands.
+    /// Starts every worker and island, and waits until each worker reported ready (`ready`
+    /// drains what arrived and returns the slots, keeping the islands' reports for the run;
+    /// `wait` blocks briefly). A child that ends meanwhile fails the start.
     pub fn start(
         &mut self,
         mut ready: impl FnMut() -> Result<Vec<u32>, RunError>,
@@ -206,6 +207,11 @@ impl HostProcs {
     ) -> Result<(), RunError> {
         for w in 0..self.layout.workers {
             self.spawn(Role::Worker(w))?;
+        }
+        // The islands start beside the workers (their set-up overlaps the workers'); each
+        // sends its first plans once every worker has subscribed to its work.
+        for i in self.islands.clone() {
+            self.spawn(Role::Island(i))?;
         }
         let mut up = vec![false; self.layout.workers as usize];
         let until = Instant::now() + START_TIMEOUT;
@@ -227,9 +233,6 @@ impl HostProcs {
                 }
             }
             wait()?;
-        }
-        for i in self.islands.clone() {
-            self.spawn(Role::Island(i))?;
         }
         Ok(())
     }
@@ -313,9 +316,13 @@ impl HostProcs {
     pub fn stop_all(&mut self) {
         self.order_kind(ControlKind::Shutdown, 0);
         let until = Instant::now() + EXIT_TIMEOUT;
-        while !self.procs.is_empty() && Instant::now() < until {
+        while Instant::now() < until {
             self.reap();
-            std::thread::sleep(Duration::from_millis(20));
+            if self.procs.is_empty() {
+                break;
+            }
+            // Children exit within milliseconds of the order: look often.
+            std::thread::sleep(START_TICK);
         }
         for p in &mut self.procs {
             tracing::warn!("{:?} did not exit when told: killing it", p.role);

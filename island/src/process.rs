@@ -23,6 +23,8 @@ use std::time::{Duration, Instant};
 
 /// How often a waiting island looks at its deadlines and its parent.
 const TICK: Duration = Duration::from_millis(100);
+/// How often an island looks whether every sim-worker is up yet, at start-up.
+const START_TICK: Duration = Duration::from_millis(1);
 /// An island that has reported nothing for this long says it is alive.
 const ALIVE_EVERY: Duration = Duration::from_secs(1);
 
@@ -110,6 +112,8 @@ enum Phase {
 
 struct Ports {
     work: Vec<PlanPublisher>,
+    /// The workers' `work/<w>` services, to see at start-up when each worker has subscribed.
+    work_services: Vec<selfplan_proto::services::PlanPorts>,
     work_wake: Vec<WakeNotifier>,
     results: ResultSubscriber,
     inbox: PlanSubscriber,
@@ -176,9 +180,12 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
     let term = child::termination_flag()?;
     let node = ipc::create_node(&format!("selfplan-island-{id}"))?;
     let mut work = Vec::new();
+    let mut work_services = Vec::new();
     let mut work_wake = Vec::new();
     for w in 0..layout.workers {
-        work.push(layout.work(&node, w)?.publisher()?);
+        let service = layout.work(&node, w)?;
+        work.push(service.publisher()?);
+        work_services.push(service);
         work_wake.push(layout.wake(&node, Wake::Worker(w))?.notifier()?);
     }
     let topology = &spec.search.migration.topology;
@@ -193,6 +200,7 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
         .collect();
     let ports = Ports {
         work,
+        work_services,
         work_wake,
         results: layout.results(&node, id)?.subscriber()?,
         inbox: layout.inbox(&node, id)?.subscriber()?,
@@ -273,6 +281,9 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
     }
     p.batch = p.island.batch();
     p.dispatch.start(g0, &p.batch);
+    // Started beside the sim-workers: the first plans wait until every worker has subscribed
+    // to its work (a plan published before would reach nobody).
+    let mut workers_up = false;
     loop {
         if term.load(Ordering::SeqCst) {
             tracing::info!(island = id, "terminated by signal");
@@ -281,6 +292,16 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
         if child::parent_gone(parent) {
             tracing::warn!(island = id, "the coordinator is gone; exiting");
             break;
+        }
+        if !workers_up {
+            workers_up = p.ports.work_services.iter().all(|s| s.subscribers() > 0);
+            if !workers_up {
+                if p.drain_control()? == Flow::Exit {
+                    break;
+                }
+                std::thread::sleep(START_TICK);
+                continue;
+            }
         }
         if p.step()? == Flow::Exit {
             break;

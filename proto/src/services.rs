@@ -254,6 +254,11 @@ impl PlanPorts {
             .map_err(|e| fail(&self.full, "publisher", e))
     }
 
+    /// Subscribers connected now (a worker's `work/<w>` has one once the worker is up).
+    pub fn subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+
     pub fn subscriber(&self) -> Result<PlanSubscriber, IpcError> {
         self.factory
             .subscriber_builder()

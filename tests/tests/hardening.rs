@@ -131,12 +131,25 @@ fn a_run_name_in_use_is_refused_and_the_first_run_goes_on_unharmed() {
     let name = format!("t{}-name", std::process::id());
     let mut first = start(
         &binary("selfplan"),
-        &["plan", &sc, "--run", &name, "--quiet", "--out", "a.json"],
+        &[
+            "plan",
+            &sc,
+            "--run",
+            &name,
+            "--quiet",
+            "--out",
+            "a.json",
+            "--progress",
+            "events.jsonl",
+        ],
         &dir,
         "first",
     );
+    // Past its start-up (a worker lost then fails the start): it reports progress.
     assert!(
-        wait_until(Duration::from_secs(60), || children(first.id()).len() >= 4),
+        wait_until(Duration::from_secs(60), || {
+            text(&dir.join("events.jsonl")).contains("\"event\":\"progress\"")
+        }),
         "the first run did not start"
     );
     let spec_before = std::fs::read(run_dir(&name).join("worker.spec")).expect("its spec");
