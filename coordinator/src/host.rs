@@ -22,6 +22,9 @@ use std::time::{Duration, Instant};
 
 /// How long workers get to start, and processes to exit when told.
 pub const START_TIMEOUT: Duration = Duration::from_secs(60);
+/// Processes a core may start at once: up to this many per core, the islands start beside the
+/// workers (see [`HostProcs::start`]).
+const OVERLAP_PER_CORE: usize = 4;
 const EXIT_TIMEOUT: Duration = Duration::from_secs(5);
 /// How long the start-up waits at most between looks for workers' readiness. Short: a
 /// worker's report can land just after the wake-up that announced it was looked at (the
@@ -199,7 +202,8 @@ impl HostProcs {
 
     /// Starts every worker and island, and waits until each worker reported ready (`ready`
     /// drains what arrived and returns the slots, keeping the islands' reports for the run;
-    /// `wait` blocks briefly). A child that ends meanwhile fails the start.
+    /// `wait` blocks briefly): the islands beside the workers for a run of a few processes a
+    /// core, after them for a bigger one. A child that ends meanwhile fails the start.
     pub fn start(
         &mut self,
         mut ready: impl FnMut() -> Result<Vec<u32>, RunError>,
@@ -208,10 +212,17 @@ impl HostProcs {
         for w in 0..self.layout.workers {
             self.spawn(Role::Worker(w))?;
         }
-        // The islands start beside the workers (their set-up overlaps the workers'); each
-        // sends its first plans once every worker has subscribed to its work.
-        for i in self.islands.clone() {
-            self.spawn(Role::Island(i))?;
+        // A small run (a rover's few processes) starts its islands beside the workers: their
+        // set-up overlaps the workers', and each island sends its first plans once every worker
+        // has subscribed to its work. Many processes on few cores start the workers first:
+        // dozens of processes opening their services at once slow each other down so much that
+        // the workers are the later for it (64 islands and 32 workers on 2 cores: over a minute).
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let overlap = self.islands.len() + self.layout.workers as usize <= OVERLAP_PER_CORE * cores;
+        if overlap {
+            for i in self.islands.clone() {
+                self.spawn(Role::Island(i))?;
+            }
         }
         let mut up = vec![false; self.layout.workers as usize];
         let until = Instant::now() + START_TIMEOUT;
@@ -234,6 +245,14 @@ impl HostProcs {
             }
             wait()?;
         }
+        if overlap {
+            // Every worker is up: the islands waiting for them look now.
+            self.wake_all();
+        } else {
+            for i in self.islands.clone() {
+                self.spawn(Role::Island(i))?;
+            }
+        }
         Ok(())
     }
 
@@ -242,6 +261,10 @@ impl HostProcs {
         if let Err(e) = ipc::send_fixed(&self.control, c) {
             tracing::error!("cannot send {:?}: {e}", c.kind);
         }
+        self.wake_all();
+    }
+
+    fn wake_all(&self) {
         for n in &self.wakes {
             if let Err(e) = n.notify() {
                 tracing::warn!("cannot wake a process: {e:?}");

@@ -23,8 +23,10 @@ use std::time::{Duration, Instant};
 
 /// How often a waiting island looks at its deadlines and its parent.
 const TICK: Duration = Duration::from_millis(100);
-/// How often an island looks whether every sim-worker is up yet, at start-up.
+/// How soon an island looks again whether every sim-worker is up, at start-up (doubling up to
+/// [`START_TICK_MAX`]; the coordinator also wakes the islands once every worker is ready).
 const START_TICK: Duration = Duration::from_millis(1);
+const START_TICK_MAX: Duration = Duration::from_millis(20);
 /// An island that has reported nothing for this long says it is alive.
 const ALIVE_EVERY: Duration = Duration::from_secs(1);
 
@@ -284,6 +286,7 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
     // Started beside the sim-workers: the first plans wait until every worker has subscribed
     // to its work (a plan published before would reach nobody).
     let mut workers_up = false;
+    let mut look_again = START_TICK;
     loop {
         if term.load(Ordering::SeqCst) {
             tracing::info!(island = id, "terminated by signal");
@@ -299,7 +302,10 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
                 if p.drain_control()? == Flow::Exit {
                     break;
                 }
-                std::thread::sleep(START_TICK);
+                // Woken when the last worker is ready; meanwhile looking less and less often,
+                // so that many islands do not take the cores from the workers starting.
+                ipc::wait_for_wake(&listener, look_again)?;
+                look_again = (look_again * 2).min(START_TICK_MAX);
                 continue;
             }
         }
