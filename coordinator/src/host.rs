@@ -220,9 +220,7 @@ impl HostProcs {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let overlap = self.islands.len() + self.layout.workers as usize <= OVERLAP_PER_CORE * cores;
         if overlap {
-            for i in self.islands.clone() {
-                self.spawn(Role::Island(i))?;
-            }
+            self.spawn_islands()?;
         }
         let mut up = vec![false; self.layout.workers as usize];
         let until = Instant::now() + START_TIMEOUT;
@@ -249,9 +247,14 @@ impl HostProcs {
             // Every worker is up: the islands waiting for them look now.
             self.wake_all();
         } else {
-            for i in self.islands.clone() {
-                self.spawn(Role::Island(i))?;
-            }
+            self.spawn_islands()?;
+        }
+        Ok(())
+    }
+
+    fn spawn_islands(&mut self) -> Result<(), RunError> {
+        for i in self.islands.clone() {
+            self.spawn(Role::Island(i))?;
         }
         Ok(())
     }

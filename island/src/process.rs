@@ -9,6 +9,7 @@ use crate::{
     Arrivals, Assignment, Dispatch, GaError, Island, IslandSpec, Member, MigrantRefusal, Verdict,
 };
 use selfplan_proto::child::{self, SignalError};
+use selfplan_proto::plan_hash_ids;
 use selfplan_proto::services::{
     self as ipc, ControlSubscriber, IpcError, PlanPublisher, PlanSubscriber, ReportPublisher,
     ResultSubscriber, WakeListener, WakeNotifier,
@@ -497,7 +498,7 @@ impl Proc {
                 self.applied += u64::from(r.applied);
                 self.resumed += u64::from(r.resumed_at > 0);
                 if let Some(plan) = self.batch.get(r.index as usize) {
-                    self.simulated_by.insert(hash_of(plan), r.worker);
+                    self.simulated_by.insert(plan_hash_ids(plan), r.worker);
                 }
             } else {
                 tracing::debug!(
@@ -753,7 +754,7 @@ impl Proc {
             .island
             .members()
             .iter()
-            .map(|m| hash_of(&m.plan))
+            .map(|m| plan_hash_ids(&m.plan))
             .collect();
         self.simulated_by.retain(|h, _| members.contains(h));
         self.island.breed();
@@ -763,7 +764,7 @@ impl Proc {
             .island
             .batch_heads()
             .into_iter()
-            .map(|h| h.and_then(|p| self.simulated_by.get(&hash_of(p)).copied()))
+            .map(|h| h.and_then(|p| self.simulated_by.get(&plan_hash_ids(p)).copied()))
             .collect();
         self.dispatch.prefer(&prefer);
         self.phase = Phase::Evaluating;
@@ -876,9 +877,4 @@ impl Proc {
             tracing::warn!(island = self.id, "cannot wake the coordinator: {e:?}");
         }
     }
-}
-
-/// The hash a plan is known by (as in its messages' headers).
-fn hash_of(plan: &selfplan_proto::Plan) -> u64 {
-    selfplan_proto::plan_hash_ids(plan)
 }

@@ -276,33 +276,48 @@ impl PlanPorts {
 /// subscribers received it.
 pub fn send_plan(
     publisher: &PlanPublisher,
-    mut header: PlanHeader,
+    header: PlanHeader,
     genes: &[u16],
 ) -> Result<usize, String> {
-    header.len = u32::try_from(genes.len()).unwrap_or(u32::MAX);
-    header.plan_hash = crate::wire::plan_hash(genes);
-    let mut sample = publisher
-        .loan_slice_uninit(genes.len())
-        .map_err(|e| format!("loan: {e:?}"))?;
-    *sample.user_header_mut() = header;
-    let sample = sample.write_from_slice(genes);
-    sample.send().map_err(|e| format!("send: {e:?}"))
+    publish_plan(
+        publisher,
+        header,
+        genes,
+        crate::wire::plan_hash(genes),
+        |g| *g,
+    )
 }
 
 /// [`send_plan`] of a plan's ids, written straight into the loaned sample (no copy of the plan
 /// on the way).
 pub fn send_plan_ids(
     publisher: &PlanPublisher,
-    mut header: PlanHeader,
+    header: PlanHeader,
     ids: &[crate::ModuleId],
 ) -> Result<usize, String> {
-    header.len = u32::try_from(ids.len()).unwrap_or(u32::MAX);
-    header.plan_hash = crate::wire::plan_hash_ids(ids);
+    publish_plan(
+        publisher,
+        header,
+        ids,
+        crate::wire::plan_hash_ids(ids),
+        |g| g.get(),
+    )
+}
+
+fn publish_plan<T>(
+    publisher: &PlanPublisher,
+    mut header: PlanHeader,
+    genes: &[T],
+    plan_hash: u64,
+    id: impl Fn(&T) -> u16,
+) -> Result<usize, String> {
+    header.len = u32::try_from(genes.len()).unwrap_or(u32::MAX);
+    header.plan_hash = plan_hash;
     let mut sample = publisher
-        .loan_slice_uninit(ids.len())
+        .loan_slice_uninit(genes.len())
         .map_err(|e| format!("loan: {e:?}"))?;
     *sample.user_header_mut() = header;
-    let sample = sample.write_from_fn(|i| ids[i].get());
+    let sample = sample.write_from_fn(|i| id(&genes[i]));
     sample.send().map_err(|e| format!("send: {e:?}"))
 }
 

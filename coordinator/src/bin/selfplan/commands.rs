@@ -52,41 +52,26 @@ pub fn internal(e: impl Into<anyhow::Error>) -> Failure {
     }
 }
 
-impl From<SearchError> for Failure {
-    fn from(e: SearchError) -> Self {
-        Failure {
-            exit: e.exit(),
-            error: e.into(),
+/// A library error becomes a failure with the exit code it names.
+macro_rules! failure_from {
+    ($($error:ty),*) => {$(
+        impl From<$error> for Failure {
+            fn from(e: $error) -> Self {
+                Failure {
+                    exit: e.exit(),
+                    error: e.into(),
+                }
+            }
         }
-    }
+    )*};
 }
 
-impl From<selfplan_coordinator::RunError> for Failure {
-    fn from(e: selfplan_coordinator::RunError) -> Self {
-        Failure {
-            exit: e.exit(),
-            error: e.into(),
-        }
-    }
-}
-
-impl From<selfplan_coordinator::compare::CompareError> for Failure {
-    fn from(e: selfplan_coordinator::compare::CompareError) -> Self {
-        Failure {
-            exit: e.exit(),
-            error: e.into(),
-        }
-    }
-}
-
-impl From<selfplan_coordinator::serve::ServeError> for Failure {
-    fn from(e: selfplan_coordinator::serve::ServeError) -> Self {
-        Failure {
-            exit: e.exit(),
-            error: e.into(),
-        }
-    }
-}
+failure_from!(
+    SearchError,
+    selfplan_coordinator::RunError,
+    selfplan_coordinator::compare::CompareError,
+    selfplan_coordinator::serve::ServeError
+);
 
 /// Exit 0 if a verified plan reached the goal, else 1.
 pub fn reached(yes: bool) -> Exit {
