@@ -30,6 +30,11 @@ const START_TICK: Duration = Duration::from_millis(1);
 const START_TICK_MAX: Duration = Duration::from_millis(20);
 /// An island that has reported nothing for this long says it is alive.
 const ALIVE_EVERY: Duration = Duration::from_secs(1);
+/// A progress report that says nothing new (no better plan, goal not reached) wakes the
+/// coordinator at most this often; it is read at the next wake-up. Every other report wakes it
+/// at once. (A wake-up a generation per island cost the coordinator about 80 us each, and took
+/// a core from a worker on a small machine.)
+const PROGRESS_WAKE_EVERY: Duration = Duration::from_millis(20);
 
 /// What the island process's spec file holds: its island's orders, and the sim-workers' spec,
 /// from which it builds the simulator that checks every migrant it receives.
@@ -169,6 +174,10 @@ struct Proc {
     verifier: selfplan_sim::Evaluator,
     /// When this island last reported to the coordinator.
     reported: Instant,
+    /// When this island last woke the coordinator.
+    woke_coordinator: Option<Instant>,
+    /// A better plan went to the coordinator since it was last woken.
+    news: bool,
 }
 
 fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<(), IslandError> {
@@ -273,6 +282,8 @@ fn run(spec: IslandSpec, check: &selfplan_sim::WorkerSpec, id: u32) -> Result<()
             ..check.incremental
         }),
         reported: Instant::now(),
+        woke_coordinator: None,
+        news: false,
     };
     let parent = p.spec.parent;
     let g0 = p.island.generation();
@@ -809,20 +820,20 @@ impl Proc {
         let Some(best) = self.island.best() else {
             return;
         };
-        let genes: Vec<u16> = best.plan.iter().map(|x| x.get()).collect();
-        let key = (
-            best.eval.fitness.to_bits(),
-            selfplan_proto::plan_hash(&genes),
-        );
+        let key = (best.eval.fitness.to_bits(), plan_hash_ids(&best.plan));
         if self.last_best == Some(key) {
             return;
         }
+        let genes: Vec<u16> = best.plan.iter().map(|x| x.get()).collect();
         let mut header =
             PlanHeader::new(MessageKind::Best, self.run_id(), self.id, g, 0.0, 0, &genes);
         header.set_evaluation(&best.eval);
         header.evaluations = self.island.evaluations();
         match ipc::send_plan(&self.ports.best, header, &genes) {
-            Ok(n) if n > 0 => self.last_best = Some(key),
+            Ok(n) if n > 0 => {
+                self.last_best = Some(key);
+                self.news = true;
+            }
             other => {
                 self.counters.undelivered += 1;
                 tracing::error!(
@@ -873,8 +884,16 @@ impl Proc {
                 );
             }
         }
-        if let Err(e) = self.ports.coordinator.notify() {
-            tracing::warn!(island = self.id, "cannot wake the coordinator: {e:?}");
+        let reached = r.reached != 0;
+        let due = self
+            .woke_coordinator
+            .is_none_or(|t| t.elapsed() >= PROGRESS_WAKE_EVERY);
+        if kind != ReportKind::Progress || reached || self.news || due {
+            self.woke_coordinator = Some(Instant::now());
+            self.news = false;
+            if let Err(e) = self.ports.coordinator.notify() {
+                tracing::warn!(island = self.id, "cannot wake the coordinator: {e:?}");
+            }
         }
     }
 }
