@@ -30,7 +30,7 @@ const START_TICK: Duration = Duration::from_millis(1);
 const START_TICK_MAX: Duration = Duration::from_millis(20);
 /// An island that has reported nothing for this long says it is alive.
 const ALIVE_EVERY: Duration = Duration::from_secs(1);
-/// A progress report that says nothing new (no better plan, goal not reached) wakes the
+/// A progress report that says nothing new (no better plan since the last wake-up) wakes the
 /// coordinator at most this often; it is read at the next wake-up. Every other report wakes it
 /// at once. (A wake-up a generation per island cost the coordinator about 80 us each, and took
 /// a core from a worker on a small machine.)
@@ -824,12 +824,11 @@ impl Proc {
         if self.last_best == Some(key) {
             return;
         }
-        let genes: Vec<u16> = best.plan.iter().map(|x| x.get()).collect();
-        let mut header =
-            PlanHeader::new(MessageKind::Best, self.run_id(), self.id, g, 0.0, 0, &genes);
+        // Length and hash are set by the send.
+        let mut header = PlanHeader::new(MessageKind::Best, self.run_id(), self.id, g, 0.0, 0, &[]);
         header.set_evaluation(&best.eval);
         header.evaluations = self.island.evaluations();
-        match ipc::send_plan(&self.ports.best, header, &genes) {
+        match ipc::send_plan_ids(&self.ports.best, header, &best.plan) {
             Ok(n) if n > 0 => {
                 self.last_best = Some(key);
                 self.news = true;
@@ -884,11 +883,11 @@ impl Proc {
                 );
             }
         }
-        let reached = r.reached != 0;
+        // The goal reached comes with a better plan, so with news.
         let due = self
             .woke_coordinator
             .is_none_or(|t| t.elapsed() >= PROGRESS_WAKE_EVERY);
-        if kind != ReportKind::Progress || reached || self.news || due {
+        if kind != ReportKind::Progress || self.news || due {
             self.woke_coordinator = Some(Instant::now());
             self.news = false;
             if let Err(e) = self.ports.coordinator.notify() {
