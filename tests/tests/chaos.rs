@@ -145,10 +145,14 @@ fn workers_killed_and_stopped_at_random_change_nothing() {
     let _s = serial();
     let faults = env("SELFPLAN_CHAOS_FAULTS", 12);
     // Long enough for every fault at CI's pace: incremental evaluation made 800 generations
-    // too short (the run ended after 4 of 12 faults).
-    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 3000);
+    // too short (the run ended after 4 of 12 faults), and the faster islands the walk's
+    // 320,000 evaluations (11 of 12): the generations bound the run, not the evaluations.
+    let gens = env("SELFPLAN_CHAOS_GENERATIONS", 8000);
     let dir = scratch("chaos-workers");
-    let sc = scenario(&dir, fixed_walk(gens, 3));
+    let walk = fixed_walk(gens, 3);
+    let sc = scenario(&dir, move |s| {
+        walk(s).replace("max_evaluations = 320000", "max_evaluations = 100000000")
+    });
     let sc = sc.to_str().expect("utf-8");
     for d in ["ref", "chaos"] {
         std::fs::create_dir_all(dir.join(d)).expect("log dir");
