@@ -1,51 +1,47 @@
-//! selfplan's coordinator: scenario and robot files (loading, validation), the filter
-//! hierarchy, in-process batch evaluation, plan and run files, the trace of a plan's every
-//! checked pose and the pictures; the search every command runs ([`search`]); and the processes
-//! of a run: the supervisor's pure state machines ([`supervise`]), one host's processes
-//! ([`host`]), the coordinator process ([`cluster`]), the agent of another host ([`agent`]), the
-//! bridge between hosts ([`bridge`]) and the Zenoh links it uses ([`hostlinks`]); what a user
-//! sees and asks for beside a search: the live view ([`view`]), the comparison with other
-//! planners ([`compare`]) and the planning service ([`serve`]).
+//! selfplan's coordinator, in rooms. The ground floor ([`run`]) is the vocabulary every layer
+//! shares: the flags of a search and the plain settings they resolve to, a scenario prepared
+//! for search, what a search found and why it could not run. Above it: the file formats
+//! ([`formats`]), the pure decisions ([`decide`]: filters, the run tracker, the supervision
+//! state machines, progress events), the studies beside a search ([`study`]: baseline
+//! planners, statistics, the comparison), the search itself ([`search`]: the dispatcher and the
+//! in-process search) and what a user sees ([`view`], [`pictures`]). The process side
+//! ([`process`], feature `process`) runs the island and sim-worker processes, the agent of
+//! another host, the bridge between hosts and the planning service.
+//!
+//! Without its features (`process`, `pictures`) the crate builds without iceoryx2, Zenoh,
+//! tokio and plotters, and searches in process.
 
-pub mod agent;
-pub mod bridge;
-pub mod checkpoint;
-pub mod cluster;
-pub mod compare;
-pub mod evaluate;
-pub mod files;
-pub mod filters;
-pub mod host;
-pub mod hostlinks;
+pub mod decide;
+pub mod formats;
 pub mod limits;
+#[cfg(feature = "pictures")]
 pub mod pictures;
-pub mod planfile;
-pub mod planners;
-pub mod probe;
-pub mod progress;
-pub mod run_error;
-pub mod rundir;
-pub mod runfile;
-pub mod runkey;
-pub mod scenario;
+#[cfg(feature = "process")]
+pub mod process;
+pub mod run;
 pub mod search;
-pub mod serve;
-pub mod stats;
-pub mod supervise;
-pub mod trace;
-pub mod tracker;
+pub mod study;
 pub mod view;
 
-pub use evaluate::ThreadedEvaluator;
-pub use filters::{FilterLevel, FilterReport, Removal, apply_filters};
-pub use planfile::{
+pub use decide::filters::{FilterLevel, FilterReport, Removal, apply_filters};
+pub use decide::tracker::{Reported, RunTracker, TrackError};
+pub use formats::planfile::{
     Faults, NetFaults, PlanFile, PlanFileError, ReadPlan, ReplannedFrom, read_plan, read_plan_ids,
 };
-pub use run_error::RunError;
-pub use runfile::{HostEntry, HostMap, HostTls, RunFile, RunFileError};
-pub use scenario::{Scenario, ScenarioError, TaskSpec, load_macros, load_robot, write_macros};
-pub use search::{Outcome, Prepared, RunView, SearchError, SearchFlags, prepare, search};
-pub use tracker::{Reported, RunTracker, TrackError};
+pub use formats::runfile::{HostEntry, HostMap, HostTls, RunFile, RunFileError};
+pub use formats::scenario::{
+    Scenario, ScenarioError, TaskSpec, load_macros, load_robot, write_macros,
+};
+#[cfg(feature = "process")]
+pub use process::run_error::RunError;
+pub use run::error::SearchError;
+pub use run::flags::SearchFlags;
+pub use run::outcome::Outcome;
+pub use run::plan::{RunPlan, resolve};
+pub use run::prepared::{Prepared, build_sim, prepare, prepare_after, prepare_replan};
+pub use run::view::{QuietView, RunView};
+pub use search::evaluate::ThreadedEvaluator;
+pub use search::{Resumable, search, search_resumable};
 
 /// An error and its sources, outermost first, joined by ": " (as `anyhow` shows `{:#}`): what
 /// a reply or a log line says of an error.

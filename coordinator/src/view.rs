@@ -4,9 +4,11 @@
 //! stderr not a terminal, one plain line every few seconds instead (no escape codes).
 //! [`EventView`] adds the `--progress` events, made from the same reports.
 
-use crate::files::{self, OutputError};
-use crate::progress::{Best, Event, Progressor, Rates, Summary};
-use crate::{Prepared, RunView, SearchFlags};
+use crate::decide::progress::{Best, Event, Progressor, Rates, Summary};
+use crate::formats::files::{self, OutputError};
+use crate::run::flags::SearchFlags;
+use crate::run::prepared::Prepared;
+use crate::run::view::RunView;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use selfplan_island::Progress;
 use selfplan_proto::wire::Report;
@@ -270,11 +272,11 @@ impl RunView for TerminalView {
 
     fn lockstep(&mut self, p: &Progress) {
         let Some(t) = self.due() else { return };
-        for i in p.islands {
+        for i in &p.islands {
             self.rates.add(i.id() as usize, t, i.evaluations());
         }
         let rate: f64 = (0..p.islands.len()).map(|i| self.rates.rate(i, t)).sum();
-        let best = Best::of_islands(p.islands);
+        let best = Best::of_islands(&p.islands);
         if self.plain_due() {
             eprintln!(
                 "selfplan: generation {}: {}",

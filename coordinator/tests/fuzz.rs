@@ -16,8 +16,10 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
-use selfplan_coordinator::runkey::RunKey;
-use selfplan_coordinator::supervise::{Admission, Deadlines, RunEvent, RunSupervisor, Side};
+use selfplan_coordinator::decide::supervise::{
+    Admission, Deadlines, RunEvent, RunSupervisor, Side,
+};
+use selfplan_coordinator::formats::runkey::RunKey;
 use selfplan_coordinator::{HostMap, RunFile, Scenario, read_plan};
 use selfplan_island::{Arrivals, Dispatch, IslandSpec, StopRules};
 use selfplan_proto::wire::envelope::{self, Body, Envelope, Inbound};
@@ -531,7 +533,8 @@ fn fuzz_robot_files() {
         "robot.toml",
         |p| {
             let text = std::fs::read_to_string(p).map_err(|e| e.to_string())?;
-            selfplan_coordinator::scenario::parse_robot(&text, p).map_err(|e| e.to_string())
+            selfplan_coordinator::formats::scenario::parse_robot(&text, p)
+                .map_err(|e| e.to_string())
         },
     );
 }

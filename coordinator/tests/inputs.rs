@@ -307,9 +307,9 @@ fn an_augmented_inventory_is_loaded_checked_and_round_trips() {
     selfplan_coordinator::write_macros(&dir.join("aug.toml"), std::slice::from_ref(&m))
         .expect("write");
     let sc = Scenario::load(&good).expect("loads");
-    assert_eq!(sc.macros, vec![m]);
+    assert_eq!(sc.macros(), [m].as_slice());
     assert!(sc.inventory().contains(selfplan_proto::ModuleId(1001)));
-    let report = selfplan_coordinator::apply_filters(&sc.inventory(), &sc.task, &sc.robot);
+    let report = selfplan_coordinator::apply_filters(sc.inventory(), &sc.task, &sc.robot);
     assert!(
         report.reduced.contains(selfplan_proto::ModuleId(1001)),
         "its modules all stay"

@@ -30,7 +30,7 @@ fn a_short_fixed_seed_search_gives_the_pinned_plan() {
         &p,
         7,
         &Arc::new(AtomicBool::new(false)),
-        &mut selfplan_coordinator::search::QuietView,
+        &mut selfplan_coordinator::QuietView,
     )
     .expect("the search runs");
     let best = out.best.expect("a best plan");

@@ -2,7 +2,7 @@
 //! budget accounting of every planner, and determinism (the same seed, the same bits, whatever
 //! the threads).
 
-use selfplan_coordinator::planners::{
+use selfplan_coordinator::study::planners::{
     BeamParams, Node, RmhcParams, beam, expand, prune, random_search, rmhc,
 };
 use selfplan_coordinator::{Prepared, Scenario, ThreadedEvaluator, prepare};
@@ -152,8 +152,9 @@ fn hill_climbing_climbs() {
         2,
         &mut ThreadedEvaluator::new(&p.sim, 2, spec),
     );
-    let f =
-        |r: &selfplan_coordinator::planners::PlannerRun| r.best.as_ref().map(|b| b.eval.fitness);
+    let f = |r: &selfplan_coordinator::study::planners::PlannerRun| {
+        r.best.as_ref().map(|b| b.eval.fitness)
+    };
     assert!(
         f(&later) > f(&first),
         "{:?} then {:?}",

@@ -163,7 +163,7 @@ impl Arrivals {
                 let plan: Vec<ModuleId> = genes.iter().copied().map(ModuleId).collect();
                 let declared = header.evaluation();
                 let actual = simulate(&plan);
-                if !same_outcome(&declared, &actual) {
+                if !declared.same_bits(&actual) {
                     self.slots.insert(key, None);
                     return Err(MigrantRefusal::Fitness {
                         declared: declared.fitness,
@@ -233,14 +233,6 @@ impl Arrivals {
         self.passed = Some(self.passed.map_or(last, |p| p.max(last)));
         out
     }
-}
-
-/// Whether two evaluations of a plan agree bit for bit in what the search uses.
-fn same_outcome(a: &Evaluation, b: &Evaluation) -> bool {
-    a.fitness.to_bits() == b.fitness.to_bits()
-        && a.executed == b.executed
-        && a.reached == b.reached
-        && a.energy.to_bits() == b.energy.to_bits()
 }
 
 #[cfg(test)]

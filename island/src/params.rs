@@ -124,6 +124,9 @@ pub enum GaError {
     /// Saved islands that do not belong to this search (a checkpoint of another run).
     #[error("saved islands do not fit the search: {0}")]
     Saved(String),
+    /// The islands wait for something that will not come (a defect, never bad input).
+    #[error("{0}")]
+    Stalled(String),
 }
 
 impl GaParams {

@@ -3,9 +3,14 @@
 //! whatever the evaluator's parallelism, since results are matched to plans by position.
 
 use crate::island::{Island, Member, best_of};
-use crate::migration::{Delivery, MigrationPolicy, migrate};
-use crate::params::{GaError, GaParams, StopReason, StopRules, StopState};
-use selfplan_proto::{Evaluation, ModuleId, Plan};
+use crate::migration::Delivery;
+use crate::node::{Action, Event, IslandNode, Note};
+use crate::params::{GaError, StopReason, StopState};
+use crate::spec::IslandSpec;
+pub use crate::spec::SearchSpec;
+use selfplan_proto::wire::{Report, ReportKind};
+use selfplan_proto::{Evaluation, Layout, ModuleId, Plan, PlanHeader};
+use std::time::Duration;
 
 /// Evaluates batches of plans; the i-th result belongs to the i-th plan.
 pub trait BatchEvaluator {
@@ -15,7 +20,7 @@ pub trait BatchEvaluator {
 /// What the caller sees after each generation.
 #[derive(Debug)]
 pub struct Progress<'a> {
-    pub islands: &'a [Island],
+    pub islands: Vec<&'a Island>,
     pub generation: u64,
     pub evaluations: u64,
     pub simulations: u64,
@@ -47,20 +52,6 @@ pub struct SearchResult {
     pub simulations: u64,
 }
 
-/// Settings of a search.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SearchSpec {
-    pub seed: u64,
-    pub islands: u32,
-    pub ga: GaParams,
-    pub stop: StopRules,
-    pub migration: MigrationPolicy,
-    pub genes: Vec<ModuleId>,
-    /// Plans that seed every island's first population beside random ones, with mutants of
-    /// them ([`Island::warm_start`]): the old plan's remaining modules when re-planning.
-    pub warm: Vec<selfplan_proto::Plan>,
-}
-
 /// Where a search starts.
 #[derive(Debug)]
 pub enum Start {
@@ -77,7 +68,7 @@ pub fn run_search(
     evaluator: &mut dyn BatchEvaluator,
     control: &mut dyn FnMut(&Progress) -> Control,
 ) -> Result<SearchResult, GaError> {
-    run_search_from(spec, Start::Fresh, evaluator, control, &mut |_, _| {})
+    run_search_from(spec, Start::Fresh, evaluator, control, None)
 }
 
 /// Fresh islands of `spec`, warm-started.
@@ -91,84 +82,305 @@ pub fn fresh_islands(spec: &SearchSpec) -> Result<Vec<Island>, GaError> {
         .collect()
 }
 
-/// [`run_search`] from `start`; `saved(generation, islands)` sees the islands after every
-/// generation that the stopping rules and `control` let the search go on from, before they
-/// breed: what a checkpoint keeps ([`Start::Saved`] continues from it exactly).
+/// What a search saves: every `every` generations, `save(generation, islands)` sees the islands
+/// after that generation (the stopping rules and `control` let the search go on from it),
+/// before they breed: what a checkpoint keeps ([`Start::Saved`] continues from it exactly).
+pub struct Saving<'a> {
+    pub every: u64,
+    pub save: &'a mut dyn FnMut(u64, &[Island]),
+}
+
+impl std::fmt::Debug for Saving<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Saving")
+            .field("every", &self.every)
+            .finish()
+    }
+}
+
+/// The run id of the in-process search, in its nodes' messages.
+const IN_PROCESS: &str = "in-process";
+
+/// [`run_search`] from `start`, saving as `saving` says. The islands are [`IslandNode`]s, the
+/// nodes the island processes run, driven in lockstep over an in-memory transport: every
+/// node's plans of a generation are evaluated as one batch by `evaluator` (one virtual worker),
+/// migrants go straight to their destination (simulated again there by `evaluator`, as an
+/// island process does), and once every node has reported a generation the stop is decided
+/// on their reports, as the coordinator's tracker decides it.
 pub fn run_search_from(
     spec: &SearchSpec,
     start: Start,
     evaluator: &mut dyn BatchEvaluator,
     control: &mut dyn FnMut(&Progress) -> Control,
-    saved: &mut dyn FnMut(u64, &[Island]),
+    mut saving: Option<Saving<'_>>,
 ) -> Result<SearchResult, GaError> {
-    let (mut islands, mut breed_first) = match start {
-        Start::Fresh => (fresh_islands(spec)?, false),
+    let n = spec.islands.max(1);
+    let saved: Vec<Option<Island>> = match start {
+        Start::Fresh => (0..n).map(|_| None).collect(),
         Start::Saved(islands) => {
             check_saved(spec, &islands)?;
-            (islands, true)
+            islands.into_iter().map(Some).collect()
         }
     };
+    let node_spec = IslandSpec {
+        layout: Layout {
+            run: IN_PROCESS.into(),
+            run_id: selfplan_proto::run_id(IN_PROCESS),
+            islands: n,
+            workers: 1,
+            batch: u32::try_from(spec.ga.population).unwrap_or(u32::MAX),
+            max_len: u32::try_from(spec.ga.max_length).unwrap_or(u32::MAX),
+            migrants: u32::try_from(spec.migration.count).unwrap_or(u32::MAX),
+        },
+        search: spec.clone(),
+        deterministic: true,
+        worker_deadline_ms: u64::MAX,
+        max_tries: 1,
+        log_dir: None,
+        parent: 0,
+        checkpoint_every: saving.as_ref().map(|s| s.every),
+        resume: false,
+        state_dir: None,
+    };
+    let nodes = saved
+        .into_iter()
+        .zip(0..)
+        .map(|(s, id)| IslandNode::new(node_spec.clone(), id, s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut lockstep = Lockstep::new(nodes, evaluator);
+    for i in 0..lockstep.nodes.len() {
+        let actions = lockstep.nodes[i].start();
+        lockstep.absorb(i, actions);
+    }
+    let mut generation = lockstep.nodes[0].island().generation();
     let reason = loop {
-        if breed_first {
-            for island in &mut islands {
-                island.breed();
-            }
-        }
-        breed_first = true;
-        // One generation of every island, evaluated as one batch.
-        let mut sizes = Vec::with_capacity(islands.len());
-        let mut all: Vec<Plan> = Vec::new();
-        for island in &islands {
-            let batch = island.batch();
-            sizes.push(batch.len());
-            all.extend(batch);
-        }
-        let mut results = evaluator.evaluate_batch(&all).into_iter();
-        for (island, size) in islands.iter_mut().zip(sizes) {
-            let mine: Vec<Evaluation> = results.by_ref().take(size).collect();
-            island.complete(mine)?;
-        }
-        let generation = islands[0].generation();
-        let deliveries = if islands.len() > 1 && spec.migration.due(generation) {
-            migrate(&mut islands, &spec.migration)
-        } else {
-            Vec::new()
-        };
-        let evaluations: u64 = islands.iter().map(Island::evaluations).sum();
-        let simulations: u64 = islands.iter().map(Island::simulations).sum();
-        let best = best_island(&islands);
+        generation += 1;
+        lockstep.run_generation(generation)?;
+        let islands: Vec<&Island> = lockstep.nodes.iter().map(IslandNode::island).collect();
+        let reports: Vec<&Report> = lockstep.reports.iter().flatten().collect();
+        let best = reports
+            .iter()
+            .map(|r| r.best_fitness)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let deliveries = std::mem::take(&mut lockstep.deliveries);
         let progress = Progress {
-            islands: &islands,
+            islands,
             generation,
-            evaluations,
-            simulations,
-            best_fitness: best.map_or(f64::NEG_INFINITY, |(_, m)| m.eval.fitness),
-            reached: best.is_some_and(|(_, m)| m.eval.reached),
+            evaluations: reports.iter().map(|r| r.evaluations).sum(),
+            simulations: reports.iter().map(|r| r.simulations).sum(),
+            best_fitness: best,
+            reached: reports.iter().any(|r| r.reached != 0),
             deliveries: &deliveries,
         };
         if let Control::Stop(r) = control(&progress) {
             break r;
         }
-        if let Some(r) = stop_reason(&islands, &spec.stop) {
+        let states: Vec<StopState> = reports
+            .iter()
+            .map(|r| StopState {
+                evaluations: r.evaluations,
+                reached: r.reached != 0,
+                stall: r.stall,
+            })
+            .collect();
+        if let Some(r) = spec.stop.reason(generation, &states) {
             break r;
         }
-        saved(generation, &islands);
+        if let Some(s) = &mut saving
+            && let Some(islands) = lockstep.saves.remove(&generation)
+        {
+            let islands: Vec<Island> = islands.into_iter().flatten().collect();
+            if islands.len() == lockstep.nodes.len() {
+                (s.save)(generation, &islands);
+            }
+        }
+        lockstep.saves.retain(|&g, _| g > generation);
     };
-    let (best_island, best) = match best_island(&islands) {
+    let (best_island, best) = match best_island_of(lockstep.nodes.iter().map(IslandNode::island)) {
         Some((i, m)) => (Some(i), Some(m.clone())),
         None => (None, None),
     };
+    let reports: Vec<&Report> = lockstep.reports.iter().flatten().collect();
     Ok(SearchResult {
-        generations: islands[0].generation(),
-        evaluations: islands.iter().map(Island::evaluations).sum(),
-        simulations: islands.iter().map(Island::simulations).sum(),
-        islands,
+        generations: generation,
+        evaluations: reports.iter().map(|r| r.evaluations).sum(),
+        simulations: reports.iter().map(|r| r.simulations).sum(),
+        islands: lockstep
+            .nodes
+            .into_iter()
+            .map(IslandNode::into_island)
+            .collect(),
         best,
         best_island,
         reason,
     })
 }
 
+/// The nodes of an in-process search and what travels between them.
+struct Lockstep<'a> {
+    nodes: Vec<IslandNode>,
+    evaluator: &'a mut dyn BatchEvaluator,
+    /// Plans to evaluate: (node, generation, assignment).
+    evaluate: Vec<(usize, u64, crate::Assignment)>,
+    /// Migrants on their way.
+    migrants: std::collections::VecDeque<(PlanHeader, Vec<u16>)>,
+    /// Each node's latest progress report.
+    reports: Vec<Option<Report>>,
+    finished: Vec<bool>,
+    /// Each generation's saved islands, by node.
+    saves: std::collections::BTreeMap<u64, Vec<Option<Island>>>,
+    deliveries: Vec<Delivery>,
+}
+
+impl<'a> Lockstep<'a> {
+    fn new(nodes: Vec<IslandNode>, evaluator: &'a mut dyn BatchEvaluator) -> Lockstep<'a> {
+        let n = nodes.len();
+        Lockstep {
+            nodes,
+            evaluator,
+            evaluate: Vec::new(),
+            migrants: std::collections::VecDeque::new(),
+            reports: vec![None; n],
+            finished: vec![false; n],
+            saves: std::collections::BTreeMap::new(),
+            deliveries: Vec::new(),
+        }
+    }
+
+    /// Takes node `i`'s actions: what to evaluate, migrants, reports, saved states.
+    fn absorb(&mut self, i: usize, actions: Vec<Action>) {
+        for a in actions {
+            match a {
+                Action::Evaluate {
+                    generation,
+                    assignment,
+                } => self.evaluate.push((i, generation, assignment)),
+                Action::Migrate { header, genes } => self.migrants.push_back((header, genes)),
+                Action::Report(r) if r.kind == ReportKind::Progress as u16 => {
+                    self.reports[i] = Some(r);
+                }
+                Action::Report(r) if r.kind == ReportKind::Finished as u16 => {
+                    self.finished[i] = true;
+                }
+                Action::Save { generation, island } => {
+                    let n = self.nodes.len();
+                    self.saves
+                        .entry(generation)
+                        .or_insert_with(|| vec![None; n])[i] = Some(*island);
+                }
+                Action::Note(Note::Received {
+                    from,
+                    generation,
+                    plan_hash,
+                    fitness,
+                    accepted,
+                    reason,
+                    ..
+                }) => self.deliveries.push(Delivery {
+                    from,
+                    to: self.nodes[i].id(),
+                    generation,
+                    fitness,
+                    plan_hash,
+                    accepted,
+                    reason: reason.map(str::to_string),
+                }),
+                Action::Note(Note::Refused { header, why, .. }) => {
+                    self.deliveries.push(Delivery {
+                        from: header.island,
+                        to: self.nodes[i].id(),
+                        generation: header.generation,
+                        fitness: header.fitness,
+                        plan_hash: header.plan_hash,
+                        accepted: false,
+                        reason: Some(why.name().to_string()),
+                    });
+                }
+                Action::Report(_) | Action::Best { .. } | Action::Note(_) => {}
+            }
+        }
+    }
+
+    /// Whether every node has reported `g` (or finished).
+    fn reported(&self, g: u64) -> bool {
+        self.reports
+            .iter()
+            .zip(&self.finished)
+            .all(|(r, &f)| f || r.is_some_and(|r| r.generation == g))
+    }
+
+    /// Runs the nodes until every one has reported generation `g`.
+    fn run_generation(&mut self, g: u64) -> Result<(), GaError> {
+        while !self.reported(g) {
+            let mut moved = false;
+            while let Some((header, genes)) = self.migrants.pop_front() {
+                moved = true;
+                let Some(to) = self.nodes.iter().position(|n| n.id() == header.to) else {
+                    continue;
+                };
+                let evaluator = &mut *self.evaluator;
+                let simulate = &mut |plan: &[ModuleId]| {
+                    evaluator
+                        .evaluate_batch(&[plan.to_vec()])
+                        .pop()
+                        .unwrap_or_else(crate::quarantine_evaluation)
+                };
+                let actions = self.nodes[to].on(Event::Migrant {
+                    header: &header,
+                    genes: &genes,
+                    simulate,
+                })?;
+                self.absorb(to, actions);
+            }
+            let todo = std::mem::take(&mut self.evaluate);
+            if !todo.is_empty() {
+                moved = true;
+                let plans: Vec<Plan> = todo
+                    .iter()
+                    .map(|&(i, g, a)| {
+                        self.nodes[i]
+                            .batch_plan(g, a.index)
+                            .cloned()
+                            .unwrap_or_default()
+                    })
+                    .collect();
+                let results = self.evaluator.evaluate_batch(&plans);
+                if results.len() != plans.len() {
+                    return Err(GaError::BatchSize {
+                        expected: plans.len(),
+                        got: results.len(),
+                    });
+                }
+                for ((i, generation, a), eval) in todo.into_iter().zip(results) {
+                    let actions = self.nodes[i].on(Event::Result {
+                        generation,
+                        index: a.index,
+                        attempt: a.attempt,
+                        worker: a.worker,
+                        eval,
+                        applied: 0,
+                        resumed: false,
+                    })?;
+                    self.absorb(i, actions);
+                }
+            }
+            let before = (self.evaluate.len(), self.migrants.len());
+            for i in 0..self.nodes.len() {
+                let actions = self.nodes[i].on(Event::Tick {
+                    now: Duration::ZERO,
+                })?;
+                self.absorb(i, actions);
+            }
+            let after = (self.evaluate.len(), self.migrants.len());
+            if !moved && before == after && !self.reported(g) {
+                return Err(GaError::Stalled(format!(
+                    "the in-process search can go no further at generation {g}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
 /// Saved islands must be this search's: one per island in order, at one generation past the
 /// first, with its settings and genes.
 fn check_saved(spec: &SearchSpec, islands: &[Island]) -> Result<(), GaError> {
@@ -200,17 +412,10 @@ fn check_saved(spec: &SearchSpec, islands: &[Island]) -> Result<(), GaError> {
 
 /// The best member over all islands; ties go to the lowest island id.
 pub fn best_island(islands: &[Island]) -> Option<(u32, &Member)> {
-    best_of(islands.iter().filter_map(|i| i.best().map(|m| (i.id(), m))))
+    best_island_of(islands.iter())
 }
 
-fn stop_reason(islands: &[Island], rules: &StopRules) -> Option<StopReason> {
-    let states: Vec<StopState> = islands
-        .iter()
-        .map(|i| StopState {
-            evaluations: i.evaluations(),
-            reached: i.best().is_some_and(|b| b.eval.reached),
-            stall: i.stall(),
-        })
-        .collect();
-    rules.reason(islands[0].generation(), &states)
+/// [`best_island`] over any sequence of islands.
+pub fn best_island_of<'a>(islands: impl Iterator<Item = &'a Island>) -> Option<(u32, &'a Member)> {
+    best_of(islands.filter_map(|i| i.best().map(|m| (i.id(), m))))
 }

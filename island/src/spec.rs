@@ -2,10 +2,26 @@
 //! reduced inventory the island and its mutation draw from), the mode and the fault-handling
 //! bounds. Plain data, written by the coordinator as postcard and read once at start.
 
-use crate::search::SearchSpec;
+use crate::migration::MigrationPolicy;
+use crate::params::{GaParams, StopRules};
 use selfplan_proto::Layout;
+use selfplan_proto::ModuleId;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+
+/// Settings of a search.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SearchSpec {
+    pub seed: u64,
+    pub islands: u32,
+    pub ga: GaParams,
+    pub stop: StopRules,
+    pub migration: MigrationPolicy,
+    pub genes: Vec<ModuleId>,
+    /// Plans that seed every island's first population beside random ones, with mutants of
+    /// them ([`Island::warm_start`]): the old plan's remaining modules when re-planning.
+    pub warm: Vec<selfplan_proto::Plan>,
+}
 
 /// One island process's orders.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -286,11 +286,14 @@ fn a_search_resumed_from_saved_islands_ends_as_the_uninterrupted_one() {
             Start::Fresh,
             &mut Ascending,
             &mut stop_at_40,
-            &mut |g, isl| {
-                if g == 30 {
-                    at30 = Some(postcard::to_stdvec(isl).expect("encodes"));
-                }
-            },
+            Some(selfplan_island::Saving {
+                every: 1,
+                save: &mut |g, isl| {
+                    if g == 30 {
+                        at30 = Some(postcard::to_stdvec(isl).expect("encodes"));
+                    }
+                },
+            }),
         )
         .expect("runs");
         let saved: Vec<Island> =
@@ -300,7 +303,7 @@ fn a_search_resumed_from_saved_islands_ends_as_the_uninterrupted_one() {
             Start::Saved(saved),
             &mut Ascending,
             &mut |_| Control::Continue,
-            &mut |_, _| {},
+            None,
         )
         .expect("resumes");
         assert_eq!(resumed.generations, whole.generations);
@@ -324,11 +327,14 @@ fn saved_islands_of_another_search_are_refused() {
         Start::Fresh,
         &mut Ascending,
         &mut |_| Control::Continue,
-        &mut |g, isl| {
-            if g == 3 {
-                at = Some(isl.to_vec());
-            }
-        },
+        Some(selfplan_island::Saving {
+            every: 1,
+            save: &mut |g, isl| {
+                if g == 3 {
+                    at = Some(isl.to_vec());
+                }
+            },
+        }),
     )
     .expect("runs");
     let saved = at.expect("saved");
@@ -339,7 +345,7 @@ fn saved_islands_of_another_search_are_refused() {
             Start::Saved(saved.clone()),
             &mut Ascending,
             &mut |_| Control::Continue,
-            &mut |_, _| {}
+            None
         ),
         Err(GaError::Saved(_))
     ));
@@ -351,7 +357,7 @@ fn saved_islands_of_another_search_are_refused() {
             Start::Saved(saved),
             &mut Ascending,
             &mut |_| Control::Continue,
-            &mut |_, _| {}
+            None
         ),
         Err(GaError::Saved(_))
     ));

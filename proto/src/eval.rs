@@ -84,6 +84,31 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
+    /// Whether two evaluations of a plan are the same, bit for bit: fitness, energy and
+    /// distance by their bits, the executed count, the goal, and where the plan stopped
+    /// (constraint, module index, module). The one rule every check of a received or resumed
+    /// evaluation uses (migrants, best plans, the final plan, incremental evaluation); the
+    /// stop's wording is not compared (it is not carried between processes).
+    pub fn same_bits(&self, other: &Evaluation) -> bool {
+        self.same_bits_after(other, 0)
+    }
+
+    /// Whether `self`, a plan run from the start, is `rest`, what follows its first `k` modules
+    /// run from where they leave the robot (whose executed count and stop index are counted
+    /// from the end of the prefix), bit for bit as [`Evaluation::same_bits`] says.
+    pub fn same_bits_after(&self, rest: &Evaluation, k: usize) -> bool {
+        let stop = |s: &Option<Stop>, k: u64| {
+            s.as_ref()
+                .map(|s| (s.constraint, u64::from(s.module_index) + k, s.module))
+        };
+        self.fitness.to_bits() == rest.fitness.to_bits()
+            && u64::from(self.executed) == u64::from(rest.executed) + k as u64
+            && self.reached == rest.reached
+            && self.energy.to_bits() == rest.energy.to_bits()
+            && self.distance.to_bits() == rest.distance.to_bits()
+            && stop(&self.stop, 0) == stop(&rest.stop, k as u64)
+    }
+
     /// Modules the simulation applied: the executed ones and the one that stopped the plan. The
     /// measure of simulation work.
     pub fn modules_simulated(&self) -> u64 {

@@ -381,12 +381,9 @@ pub struct Mismatch {
     pub resumed_at: usize,
 }
 
-/// Whether two evaluations are the same bits.
+/// Whether two evaluations are the same bits: [`Evaluation::same_bits`], the one rule.
 pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
-    a == b
-        && a.fitness.to_bits() == b.fitness.to_bits()
-        && a.energy.to_bits() == b.energy.to_bits()
-        && a.distance.to_bits() == b.distance.to_bits()
+    a.same_bits(b)
 }
 
 /// One process's evaluator: its store per [`IncrementalSpec`] (with incremental evaluation off,

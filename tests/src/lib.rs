@@ -10,9 +10,12 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// A binary of the workspace, built by `cargo test --workspace` (the coordinator's own
-/// integration tests make Cargo build it) into the same target directory as this test.
+/// A binary of the workspace, in the same target directory as this test. `cargo test
+/// --workspace` builds them (the coordinator's own integration tests make Cargo build its
+/// binary); `cargo test -p selfplan-e2e` alone does not, so the first call builds them with the
+/// Cargo that builds this test, in its profile.
 pub fn binary(name: &str) -> PathBuf {
+    static BUILT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> -> target/<profile>/<name>
     let dir = exe
@@ -20,12 +23,43 @@ pub fn binary(name: &str) -> PathBuf {
         .and_then(Path::parent)
         .expect("target profile directory");
     let bin = dir.join(name);
+    if !bin.exists() {
+        let built = BUILT.get_or_init(|| {
+            let mut cargo = Command::new(env!("CARGO"));
+            cargo
+                .current_dir(root())
+                .args(["build", "--bins", "-p", "selfplan-coordinator"]);
+            if dir.file_name().is_some_and(|p| p == "release") {
+                cargo.arg("--release");
+            }
+            if let Some(target) = dir.parent() {
+                cargo.env("CARGO_TARGET_DIR", target);
+            }
+            match cargo.status() {
+                Ok(s) if s.success() => Ok(()),
+                other => Err(format!("cargo build --bins: {other:?}")),
+            }
+        });
+        if let Err(e) = built {
+            panic!("{} is not built and could not be: {e}", bin.display());
+        }
+    }
     assert!(
         bin.exists(),
         "{} is not built: run `cargo test --workspace` (or `cargo build --bins`)",
         bin.display()
     );
     bin
+}
+
+/// Where this user's runs keep their private directories, as the `selfplan` binary says.
+pub fn run_root() -> PathBuf {
+    let out = Command::new(binary("selfplan"))
+        .args(["probe", "run-root"])
+        .output()
+        .expect("selfplan probe run-root");
+    assert!(out.status.success(), "selfplan probe run-root: {out:?}");
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
 
 /// The result of a bounded run.

@@ -78,9 +78,7 @@ fn expect_2(dir: &Path, args: &[&str], mentions: &[&str]) {
 }
 
 fn run_dir(name: &str) -> std::path::PathBuf {
-    selfplan_coordinator::rundir::user_root()
-        .expect("the run root")
-        .join(format!("run-{name}"))
+    selfplan_e2e::run_root().join(format!("run-{name}"))
 }
 
 #[test]
@@ -373,6 +371,7 @@ fn regex_free_replace(text: &str, key: &str, line: &str) -> String {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_run_too_big_for_shared_memory_is_refused_naming_the_shortage() {
     let _s = serial();
     let dir = scratch("hard-shm");

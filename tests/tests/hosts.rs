@@ -221,6 +221,7 @@ fn assert_each_arrived_once(log: &Path, islands: u32) -> usize {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn two_hosts_give_the_plan_of_one_and_migrants_cross_hosts_exactly_once() {
     let _g = serial();
     let Some(Two {
@@ -315,6 +316,7 @@ fn probe(hosts: &SimHosts, k: usize, dir: &Path, args: &[&str]) -> serde_json::V
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_peer_without_the_runs_credentials_cannot_connect() {
     let _g = serial();
     let Some(Two {
@@ -398,6 +400,7 @@ fn a_peer_without_the_runs_credentials_cannot_connect() {
 /// CA (stolen, or of another run of the same CA) but without the run's key, it gets a link,
 /// yet nothing it sends is taken in: the agent refuses its start order and says why.
 #[test]
+#[ignore = "needs root"]
 fn an_impostor_at_the_coordinators_endpoint_is_not_believed() {
     let _g = serial();
     let Some(Two {
@@ -472,6 +475,7 @@ fn an_impostor_at_the_coordinators_endpoint_is_not_believed() {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_cut_link_holds_a_deterministic_run_which_then_gives_the_uncut_plan() {
     let _g = serial();
     let Some(Two {
@@ -559,6 +563,7 @@ fn a_cut_link_holds_a_deterministic_run_which_then_gives_the_uncut_plan() {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_cut_link_does_not_hold_an_asynchronous_run() {
     let _g = serial();
     let Some(Two {
@@ -628,6 +633,7 @@ fn a_cut_link_does_not_hold_an_asynchronous_run() {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_lost_host_is_reported_and_the_run_finishes_without_it() {
     let _g = serial();
     let Some(Two {
@@ -680,6 +686,7 @@ fn a_lost_host_is_reported_and_the_run_finishes_without_it() {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn agents_stop_their_processes_when_the_coordinators_host_is_lost() {
     let _g = serial();
     let Some(Two {
@@ -723,6 +730,7 @@ fn agents_stop_their_processes_when_the_coordinators_host_is_lost() {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_run_across_hosts_resumes_from_its_checkpoint_to_the_uninterrupted_plan() {
     let _g = serial();
     let Some(Two {

@@ -638,9 +638,7 @@ fn a_killed_coordinators_processes_exit_and_the_next_run_cleans_up() {
     let _ = wait_for(&mut child, LIMIT);
     let gone = wait_until(Duration::from_secs(20), || kids.iter().all(|&k| !alive(k)));
     assert!(gone, "islands and workers outlived their coordinator");
-    let run_dir = selfplan_coordinator::rundir::user_root()
-        .expect("the run root")
-        .join(format!("run-{name}"));
+    let run_dir = selfplan_e2e::run_root().join(format!("run-{name}"));
     assert!(run_dir.exists(), "a killed coordinator cannot clean up");
     // The next run starts normally and cleans the dead run's resources.
     let short = scratch("coordinator-kill-next");

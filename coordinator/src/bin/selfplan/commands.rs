@@ -3,9 +3,11 @@
 //! (with the terminal view); files written atomically; errors with their exit code.
 
 use anyhow::Context as _;
-use selfplan_coordinator::files;
-use selfplan_coordinator::search::{self as lib, RunView as _};
+use selfplan_coordinator::RunView as _;
+use selfplan_coordinator::formats::files;
+use selfplan_coordinator::run::plan::{Mode, RunPlan};
 use selfplan_coordinator::view::EventView;
+use selfplan_coordinator::{self as lib};
 use selfplan_coordinator::{
     Outcome, PlanFile, Prepared, ReplannedFrom, Scenario, SearchError, SearchFlags, apply_filters,
     read_plan,
@@ -69,8 +71,8 @@ macro_rules! failure_from {
 failure_from!(
     SearchError,
     selfplan_coordinator::RunError,
-    selfplan_coordinator::compare::CompareError,
-    selfplan_coordinator::serve::ServeError
+    selfplan_coordinator::study::compare::CompareError,
+    selfplan_coordinator::process::serve::ServeError
 );
 
 /// Exit 0 if a verified plan reached the goal, else 1.
@@ -141,7 +143,7 @@ pub fn search(
     let out = lib::search_resumable(flags, p, seed, &res, interrupted, &mut view);
     view.finish();
     let out = out?;
-    view.emit(&selfplan_coordinator::progress::end_of_outcome(
+    view.emit(&selfplan_coordinator::decide::progress::end_of_outcome(
         &out,
         started.elapsed().as_secs_f64(),
     ));
@@ -151,7 +153,7 @@ pub fn search(
 pub fn filters(path: &Path) -> Result<Exit, Failure> {
     let sc = load(path)?;
     let inv = sc.inventory();
-    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    let report = apply_filters(inv, &sc.task, &sc.robot);
     println!(
         "scenario {} ({}), robot {}",
         sc.name,
@@ -200,7 +202,7 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         out: args.out.clone(),
         ..lib::Resumable::default()
     };
-    search_and_write(p, args.seed, &args.flags, started, res)
+    search_and_write(p, args.seed, (&args.flags, None), started, res)
 }
 
 /// `selfplan resume`'s arguments.
@@ -229,32 +231,53 @@ pub struct ResumeArgs {
 /// version, or its scenario file changed since.
 pub fn resume(args: &ResumeArgs) -> Result<Exit, Failure> {
     let started = Instant::now();
-    let ck =
-        selfplan_coordinator::checkpoint::Checkpoint::load(&args.checkpoint).map_err(bad_input)?;
+    let ck = selfplan_coordinator::formats::checkpoint::Checkpoint::load(&args.checkpoint)
+        .map_err(bad_input)?;
     let sc = load(&ck.scenario)?;
     ck.check_scenario(&args.checkpoint, &sc.sha256)
         .map_err(bad_input)?;
     let out = args.out.clone().unwrap_or_else(|| ck.out.clone());
     check_writable(&out)?;
-    let mut flags = ck.flags.clone();
-    flags.run = None;
-    flags.quiet = args.quiet;
-    flags.in_process |= args.in_process;
-    if args.threads.is_some() {
-        flags.threads = args.threads;
+    // The saved run's settings, with the overrides asked for (a new run name: the old one's
+    // services may still be in use).
+    let mut plan = ck.plan.clone();
+    if args.in_process {
+        plan.mode = Mode::InProcess {
+            threads: args.threads,
+        };
     }
-    if args.workers.is_some() {
-        flags.workers = args.workers;
+    match &mut plan.mode {
+        Mode::InProcess { threads } => {
+            if args.threads.is_some() {
+                *threads = args.threads;
+            }
+        }
+        Mode::Processes(procs) => {
+            procs.run = None;
+            if args.workers.is_some() {
+                procs.workers = args.workers;
+            }
+        }
     }
-    let p =
-        selfplan_coordinator::search::prepare_after(sc, ck.prefix.clone(), ck.search.warm.clone())?;
+    // The view of the resumed search.
+    let flags = SearchFlags {
+        quiet: args.quiet,
+        islands: Some(plan.islands),
+        in_process: plan.in_process(),
+        workers: match &plan.mode {
+            Mode::Processes(procs) => procs.workers,
+            Mode::InProcess { .. } => None,
+        },
+        ..SearchFlags::default()
+    };
+    let p = lib::prepare_after(sc, ck.prefix.clone(), ck.search.warm.clone())?;
     let (seed, replanned_from) = (ck.seed, ck.replanned_from.clone());
     let res = lib::Resumable {
         out,
         replanned_from,
         from: Some(ck),
     };
-    search_and_write(p, seed, &flags, started, res)
+    search_and_write(p, seed, (&flags, Some(plan)), started, res)
 }
 
 /// `selfplan replan`'s arguments.
@@ -285,15 +308,8 @@ pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
     let started = Instant::now();
     let sc = load(&args.scenario)?;
     check_writable(&args.out)?;
-    let old = read_plan(&args.old_plan, &sc.inventory()).map_err(bad_input)?;
+    let old = read_plan(&args.old_plan, sc.inventory()).map_err(bad_input)?;
     let k = args.executed;
-    if k > old.ids.len() {
-        return Err(bad_input(anyhow::anyhow!(
-            "--executed {k}: {} has {} modules",
-            args.old_plan.display(),
-            old.ids.len()
-        )));
-    }
     let p = lib::prepare_replan(sc, &old.ids, k, &args.old_plan.display().to_string())?;
     let res = lib::Resumable {
         out: args.out.clone(),
@@ -304,25 +320,33 @@ pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
         }),
         from: None,
     };
-    search_and_write(p, args.seed, &args.flags, started, res)
+    search_and_write(p, args.seed, (&args.flags, None), started, res)
 }
 
 /// Searches on `p` (after its executed prefix, if any), verifies the whole plan (prefix and
 /// what the search found) by a simulation from the start, prints it and writes the plan file.
+/// The search runs as `how.0`, the flags, say, or by the plain settings `how.1` when given (a
+/// resumed checkpoint's; the flags then say only what the view shows).
 fn search_and_write(
     p: Prepared,
     seed: u64,
-    flags: &SearchFlags,
+    how: (&SearchFlags, Option<RunPlan>),
     started: Instant,
     res: lib::Resumable,
 ) -> Result<Exit, Failure> {
+    let (flags, plan) = how;
     let interrupted = interrupt();
     // `--progress -`: the events own standard output; the human summary goes to stderr.
     let to_stdout = flags.progress.as_deref() == Some(Path::new("-"));
     let mut view = EventView::start(flags, &p, seed, false, started)
         .context("--progress")
         .map_err(bad_input)?;
-    let outcome = lib::search_resumable(flags, &p, seed, &res, &interrupted, &mut view);
+    let outcome = match plan {
+        None => lib::search_resumable(flags, &p, seed, &res, &interrupted, &mut view),
+        Some(plan) => load_cluster(&plan).and_then(|cluster| {
+            lib::search::run_plan(&plan, cluster, &p, seed, &res, &interrupted, &mut view)
+        }),
+    };
     view.finish();
     let outcome = outcome?;
     let lib::Resumable {
@@ -332,7 +356,7 @@ fn search_and_write(
     } = res;
     let faults = outcome.faults.clone();
     let file = PlanFile::of_search(p, seed, outcome, started, replanned_from)?;
-    view.emit(&selfplan_coordinator::progress::end_of(&file));
+    view.emit(&selfplan_coordinator::decide::progress::end_of(&file));
     drop(view);
     if to_stdout {
         write_json(&out, &file)?;
@@ -401,7 +425,7 @@ pub fn verify(
 ) -> Result<Exit, Failure> {
     let sc = load(scenario)?;
     let inv = sc.inventory();
-    let read = read_plan(plan_path, &inv).map_err(bad_input)?;
+    let read = read_plan(plan_path, inv).map_err(bad_input)?;
     if let Some(made_for) = &read.scenario_sha256
         && *made_for != sc.sha256
     {
@@ -413,7 +437,7 @@ pub fn verify(
         );
     }
     let plan = read.ids;
-    let report = apply_filters(&inv, &sc.task, &sc.robot);
+    let report = apply_filters(inv, &sc.task, &sc.robot);
     let outside: Vec<String> = plan
         .iter()
         .filter(|id| !report.reduced.contains(**id))
@@ -425,14 +449,14 @@ pub fn verify(
             outside.join(" ")
         );
     }
-    let sim = build_sim(&sc, &inv)?;
+    let sim = build_sim(&sc, inv)?;
     if let Some(out) = trace {
         check_writable(out)?;
     }
     let e = sim.evaluate(&plan);
     if let Some(out) = trace {
-        let (lines, traced) = selfplan_coordinator::trace::trace_plan(&sim, &plan);
-        if !selfplan_coordinator::planfile::same_bits(&traced, &e) {
+        let (lines, traced) = selfplan_coordinator::formats::trace::trace_plan(&sim, &plan);
+        if !traced.same_bits(&e) {
             return Err(internal(anyhow::anyhow!(
                 "the traced run differs from the evaluation"
             )));
@@ -549,4 +573,15 @@ pub fn interrupt() -> Arc<AtomicBool> {
         eprintln!("selfplan: warning: cannot handle SIGINT/SIGTERM: {e}");
     }
     flag
+}
+
+/// The run file of `plan`'s processes across hosts, if it has one.
+fn load_cluster(plan: &RunPlan) -> Result<Option<lib::RunFile>, SearchError> {
+    match &plan.mode {
+        Mode::Processes(procs) => match &procs.cluster {
+            Some(path) => Ok(Some(lib::RunFile::load(path)?)),
+            None => Ok(None),
+        },
+        Mode::InProcess { .. } => Ok(None),
+    }
 }

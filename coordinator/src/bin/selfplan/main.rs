@@ -9,9 +9,10 @@
 //! file, flags, an output path that cannot be written); 3 an internal error.
 
 use clap::{Parser, Subcommand};
-use selfplan_coordinator::agent::{self, AgentArgs};
-use selfplan_coordinator::probe::{self, ProbeArgs};
-use selfplan_coordinator::{compare, serve};
+use selfplan_coordinator::process::agent::{self, AgentArgs};
+use selfplan_coordinator::process::probe::{self, ProbeArgs};
+use selfplan_coordinator::process::serve;
+use selfplan_coordinator::study::compare;
 use selfplan_island::process::ISLAND_NAME;
 use selfplan_proto::Exit;
 use selfplan_sim::process::WORKER_NAME;

@@ -74,7 +74,7 @@ pub struct ShowArgs {
 /// Makes the output directory `--out DIR`: used if it exists, made if its parent exists (as
 /// `mkdir`, not `mkdir -p`), else refused (exit 2); then checked for writing.
 fn make_dir(dir: &Path) -> Result<(), Failure> {
-    selfplan_coordinator::files::make_out_dir(dir)
+    selfplan_coordinator::formats::files::make_out_dir(dir)
         .context("--out")
         .map_err(bad_input)
 }
@@ -189,8 +189,8 @@ pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
 pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     let sc = load(&args.scenario)?;
     let inv = sc.inventory();
-    let plan = read_plan_ids(&args.plan, &inv).map_err(bad_input)?;
-    let sim = build_sim(&sc, &inv)?;
+    let plan = read_plan_ids(&args.plan, inv).map_err(bad_input)?;
+    let sim = build_sim(&sc, inv)?;
     make_dir(&args.out)?;
     let e = sim.evaluate(&plan);
     let every = args
@@ -367,7 +367,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         .map(|m| m.id.get() + 1)
         .max()
         .unwrap_or(FIRST_MACRO_ID + 1);
-    let mut macros: Vec<Macro> = base.sc.macros.clone();
+    let mut macros: Vec<Macro> = base.sc.macros().to_vec();
     let mut learned = Vec::new();
     for (k, r) in ranked.iter().take(args.macros).enumerate() {
         let id = ModuleId(first_free + k as u16);
@@ -398,7 +398,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     );
     // 3. Search again with the augmented inventory.
     let mut sc2 = base.sc.clone();
-    sc2.macros = macros.clone();
+    sc2.set_macros(macros.clone()).map_err(bad_input)?;
     let aug = prepare(sc2)?;
     let after = run_seeds(&aug, &args.flags, args.seeds, "after", &interrupted)?;
     // 4. Compare.
@@ -435,7 +435,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     for t in &args.transfer {
         let tb = prepare(load(t)?)?;
         let mut with = tb.sc.clone();
-        with.macros = macros.clone();
+        with.set_macros(macros.clone()).map_err(bad_input)?;
         let ta = prepare(with)?;
         let name = tb.sc.name.clone();
         let b = run_seeds(

@@ -10,12 +10,12 @@
 //! SIGTERM); 2 bad input (run file, host name, certificates); 3 an internal or network error.
 
 use crate::RunFile;
-use crate::bridge::{Bridge, BridgeSpec, Local};
-use crate::host::{HostProcs, Role};
-use crate::hostlinks::{self as net, Net, NetEvent};
-use crate::run_error::{RunError, zenoh};
-use crate::runfile::HostMap;
-use crate::supervise::{AgentEvent, AgentSupervisor, Order, Side};
+use crate::decide::supervise::{AgentEvent, AgentSupervisor, Order, Side};
+use crate::formats::runfile::HostMap;
+use crate::process::bridge::{Bridge, BridgeSpec, Local};
+use crate::process::host::{HostProcs, Role};
+use crate::process::hostlinks::{self as net, Net, NetEvent};
+use crate::process::run_error::{RunError, zenoh};
 use selfplan_island::IslandSpec;
 use selfplan_proto::wire::ReportKind;
 use selfplan_proto::wire::envelope::Body;
@@ -171,7 +171,7 @@ fn serve(
     me: u32,
     start: StartRun,
     query: zenoh::query::Query,
-    key: Option<Arc<crate::runkey::RunKey>>,
+    key: Option<Arc<crate::formats::runkey::RunKey>>,
     interrupted: &Arc<AtomicBool>,
 ) -> Result<(), RunError> {
     let StartRun {
@@ -192,7 +192,7 @@ fn serve(
     let run_dir = format!("{}-{name}", layout.run);
     let bridge = Bridge::start(
         BridgeSpec {
-            state_dir: Some(crate::rundir::RunDir::path_of(&run_dir)?),
+            state_dir: Some(crate::process::rundir::RunDir::path_of(&run_dir)?),
             ..BridgeSpec::for_host(&island, &map, me, Side::Agent)
         },
         Arc::clone(&net),
@@ -214,7 +214,7 @@ fn serve(
             Ok(up)
         },
         || {
-            std::thread::sleep(crate::host::START_TICK);
+            std::thread::sleep(crate::process::host::START_TICK);
             Ok(())
         },
     );

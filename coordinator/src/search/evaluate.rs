@@ -3,7 +3,7 @@
 //! on the number of threads. The threads share one state store (incremental evaluation), so a
 //! child resumes from its parent's states whichever thread simulated the parent.
 
-use crate::planfile::IncrementalFigures;
+use crate::run::outcome::IncrementalFigures;
 use selfplan_island::BatchEvaluator;
 use selfplan_proto::{Evaluation, Plan};
 use selfplan_sim::{Evaluator, IncrementalSpec, Simulator};

@@ -16,11 +16,18 @@
 //! a run file's first host (`--cluster`). Inline scenarios may name robot and inventory files only
 //! inside `--allow-dir`.
 
-use crate::hostlinks as net;
-use crate::planfile::{PlanFile, ReplannedFrom};
-use crate::progress::{Event, Progressor, Summary};
-use crate::search::{self as lib, Prepared, RunView, SearchError};
-use crate::{RunError, RunFile, RunFileError, Scenario, ScenarioError, SearchFlags, error_chain};
+use crate::decide::progress::{Event, Progressor, Summary};
+use crate::error_chain;
+use crate::formats::planfile::{PlanFile, ReplannedFrom};
+use crate::formats::runfile::{RunFile, RunFileError};
+use crate::formats::scenario::{Scenario, ScenarioError};
+use crate::process::hostlinks as net;
+use crate::process::run_error::RunError;
+use crate::run::error::SearchError;
+use crate::run::flags::SearchFlags;
+use crate::run::prepared::Prepared;
+use crate::run::view::RunView;
+use crate::search as lib;
 use selfplan_island::Progress;
 use selfplan_proto::wire::Report;
 use selfplan_proto::{Exit, ModuleId};
@@ -418,9 +425,9 @@ fn prepare(
         quiet: true,
         ..SearchFlags::default()
     };
-    flags.check(sc.ga.population)?;
+    crate::run::plan::resolve(&flags, &sc, None)?;
     match (replan, r.plan, r.executed) {
-        (false, None, None) => Ok((lib::prepare(sc)?, r.seed, flags, None)),
+        (false, None, None) => Ok((crate::run::prepared::prepare(sc)?, r.seed, flags, None)),
         (false, _, _) => Err(ServeError::Request(
             "\"plan\" and \"executed\" belong to selfplan/replan".into(),
         )),
@@ -436,10 +443,10 @@ fn prepare(
             let text: String = plan.iter().map(|g| format!("{g},")).collect();
             let from = ReplannedFrom {
                 plan: "request".into(),
-                sha256: crate::scenario::sha256_hex(text.as_bytes()),
+                sha256: crate::formats::scenario::sha256_hex(text.as_bytes()),
                 executed: k,
             };
-            let p = lib::prepare_replan(sc, &ids, k, "the request's plan")?;
+            let p = crate::run::prepared::prepare_replan(sc, &ids, k, "the request's plan")?;
             Ok((p, r.seed, flags, Some(from)))
         }
         (true, _, _) => Err(ServeError::Request(
@@ -500,7 +507,7 @@ fn run_job(job: Job, session: &zenoh::Session) {
         .and_then(|o| PlanFile::of_search(job.prepared, job.seed, o, started, res.replanned_from))
         .map_err(ServeError::from)
         .and_then(|file| {
-            view.event(&crate::progress::end_of(&file));
+            view.event(&crate::decide::progress::end_of(&file));
             Ok(serde_json::to_string(&file)?)
         });
     let key = job.query.key_expr().clone();
@@ -537,7 +544,7 @@ fn cancel(shared: &Shared, id: &str) -> Option<&'static str> {
 }
 
 /// Publishes a job's progress on `selfplan/progress/<job>`: the same events as `--progress`
-/// writes ([`crate::progress`]), each with the job's id.
+/// writes ([`crate::decide::progress`]), each with the job's id.
 struct ProgressView {
     session: zenoh::Session,
     key: String,

@@ -9,7 +9,7 @@
 //! the modules the simulator applied (a macro counts its constituents), the work itself.
 
 use crate::ThreadedEvaluator;
-use crate::evaluate::map_in_order;
+use crate::search::evaluate::map_in_order;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use selfplan_island::ops::{delete_gene, insert_gene, mutate, random_plan};

@@ -12,9 +12,9 @@
 //! - `probe ping RUN.toml --host NAME --to OTHER` measures round trips to OTHER's echo and prints
 //!   p50 and p99 of half the round trip, in microseconds, as one JSON line.
 
-use crate::hostlinks as net;
-use crate::run_error::{RunError, zenoh};
-use crate::{HostTls, RunFile};
+use crate::formats::runfile::{HostTls, RunFile};
+use crate::process::hostlinks as net;
+use crate::process::run_error::{RunError, zenoh};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -29,6 +29,8 @@ pub struct ProbeArgs {
 
 #[derive(clap::Subcommand, Debug)]
 pub enum ProbeKind {
+    /// Prints the directory the runs of this user keep their private directories in.
+    RunRoot,
     Outsider {
         /// The endpoint to try (a host of the run).
         #[arg(long, required_unless_present = "listen")]
@@ -73,6 +75,10 @@ pub enum ProbeKind {
 /// Runs the probe the arguments name.
 pub fn probe(args: &ProbeArgs) -> Result<(), RunError> {
     match &args.what {
+        ProbeKind::RunRoot => {
+            println!("{}", crate::process::rundir::user_root()?.display());
+            Ok(())
+        }
         ProbeKind::Outsider {
             connect,
             listen,
@@ -227,7 +233,7 @@ fn outsider(
         net::start_key(agent),
     ];
     // Its own key: what it sends is well formed and tagged, only not with the run's key.
-    let forger = crate::runkey::RunKey::new(&[0x5a; 32]);
+    let forger = crate::formats::runkey::RunKey::new(&[0x5a; 32]);
     let (mut answers, mut refusals) = (0u64, 0u64);
     let heard = Arc::new(AtomicU64::new(0));
     let h = Arc::clone(&heard);

@@ -71,7 +71,7 @@ fn default_grace_s() -> f64 {
 #[serde(deny_unknown_fields)]
 struct RawTls {
     ca: PathBuf,
-    /// The run's shared key (64 hex digits), see [`crate::runkey`].
+    /// The run's shared key (64 hex digits), see [`crate::formats::runkey`].
     run_key: Option<PathBuf>,
 }
 
@@ -122,7 +122,7 @@ pub struct RunFile {
     pub lease_ms: u64,
     pub grace_s: f64,
     pub hosts: Vec<HostEntry>,
-    /// The run's shared key file ([`crate::runkey`]); `None` only with `insecure = true`.
+    /// The run's shared key file ([`crate::formats::runkey`]); `None` only with `insecure = true`.
     pub run_key: Option<PathBuf>,
 }
 
@@ -303,10 +303,13 @@ impl RunFile {
     /// The run's key, loaded; `None` for an insecure run (no TLS, no key).
     pub fn load_key(
         &self,
-    ) -> Result<Option<std::sync::Arc<crate::runkey::RunKey>>, crate::runkey::RunKeyError> {
+    ) -> Result<
+        Option<std::sync::Arc<crate::formats::runkey::RunKey>>,
+        crate::formats::runkey::RunKeyError,
+    > {
         self.run_key
             .as_deref()
-            .map(|p| crate::runkey::RunKey::load(p).map(std::sync::Arc::new))
+            .map(|p| crate::formats::runkey::RunKey::load(p).map(std::sync::Arc::new))
             .transpose()
     }
 
@@ -475,7 +478,7 @@ key = "c.key"
 
     #[test]
     fn the_shipped_three_host_example_is_valid() {
-        let text = include_str!("../../deploy/example/run.toml");
+        let text = include_str!("../../../deploy/example/run.toml");
         let r = RunFile::parse(text, Path::new("/etc/selfplan/run.toml")).expect("valid");
         assert_eq!(r.hosts.len(), 3);
         assert_eq!(r.islands(), 40);

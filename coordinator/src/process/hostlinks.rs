@@ -8,10 +8,10 @@
 //! lease expires); an agent waiting for work holds `selfplan/agent/<host>` and answers queries on
 //! `selfplan/agent/<host>/start`.
 
-use crate::run_error::{RunError, zenoh};
-use crate::runfile::HostMap;
-use crate::runkey::RunKey;
-use crate::{HostEntry, RunFile};
+use crate::formats::runfile::HostMap;
+use crate::formats::runfile::{HostEntry, RunFile};
+use crate::formats::runkey::RunKey;
+use crate::process::run_error::{RunError, zenoh};
 use selfplan_proto::wire::envelope::{self as net, Body, Envelope, NetRefusal, Outbound};
 use serde::Serialize;
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -6,7 +6,7 @@
 //! together), so they never decrease and never pass the plan file's count (islands that run
 //! ahead of a deterministic stop are not counted, as in the plan file).
 
-use crate::planfile::PlanFile;
+use crate::formats::planfile::PlanFile;
 use selfplan_island::{Member, Progress};
 use selfplan_proto::wire::Report;
 use serde::Serialize;
@@ -104,8 +104,8 @@ impl Best {
     }
 
     /// The best of the lockstep search's islands (ties to the lowest island).
-    pub fn of_islands(islands: &[selfplan_island::Island]) -> Option<Best> {
-        selfplan_island::best_island(islands).map(|(i, m)| Best::of(i, m))
+    pub fn of_islands(islands: &[&selfplan_island::Island]) -> Option<Best> {
+        selfplan_island::best_island_of(islands.iter().copied()).map(|(i, m)| Best::of(i, m))
     }
 }
 
@@ -267,10 +267,10 @@ impl Progressor {
 
     /// Events from the lockstep search in process at time `t`.
     pub fn on_lockstep(&mut self, t: f64, p: &Progress) -> Vec<Event> {
-        for i in p.islands {
+        for i in &p.islands {
             self.rates.add(i.id() as usize, t, i.evaluations());
         }
-        let best = Best::of_islands(p.islands);
+        let best = Best::of_islands(&p.islands);
         if !self.due(t, best.map(|b| b.fitness)) {
             return Vec::new();
         }

@@ -2,7 +2,7 @@
 //! (what this robot has), then physics filters derived from the scenario (a planar task drops
 //! turning and sideways stepping). Pure: inventory, task and robot in, a report out.
 
-use crate::scenario::TaskSpec;
+use crate::formats::scenario::TaskSpec;
 use selfplan_proto::{Axis, Inventory, ModuleId, ModuleKind, Need, TaskKind, Uses};
 use selfplan_sim::{LimbRole, RobotModel};
 use serde::Serialize;

@@ -9,10 +9,10 @@
 //! What crosses: migrants, best plans and progress (agent → coordinator), control (coordinator →
 //! agents), island exits (agent → coordinator). Evaluation batches stay on their host.
 
-use crate::hostlinks::Net;
-use crate::run_error::RunError;
-use crate::runfile::HostMap;
-use crate::supervise::{Admission, Side};
+use crate::decide::supervise::{Admission, Side};
+use crate::formats::runfile::HostMap;
+use crate::process::hostlinks::Net;
+use crate::process::run_error::RunError;
 use iceoryx2::prelude::*;
 use selfplan_island::IslandSpec;
 use selfplan_proto::services as ipc;

@@ -4,15 +4,18 @@
 //! plan. The decisions are the pure [`RunSupervisor`]'s; this module is the processes and the
 //! transport around it: it turns what it sees into [`RunEvent`]s and carries out the orders.
 
-use crate::agent::StartRun;
-use crate::bridge::{Bridge, BridgeSpec, Local};
-use crate::host::{HostProcs, Role, START_TICK, START_TIMEOUT};
-use crate::hostlinks::{self as net, Net, NetEvent};
-use crate::run_error::RunError;
-use crate::runfile::HostMap;
-use crate::search::{Outcome, RunView};
-use crate::supervise::{Deadlines, Hosts, Order, RunEvent, RunInfo, RunSupervisor, Side};
-use crate::{NetFaults, Prepared, RunFile};
+use crate::decide::supervise::{Deadlines, Hosts, Order, RunEvent, RunSupervisor, Side};
+use crate::formats::runfile::HostMap;
+use crate::formats::runfile::RunFile;
+use crate::process::agent::StartRun;
+use crate::process::bridge::{Bridge, BridgeSpec, Local};
+use crate::process::host::{HostProcs, Role, START_TICK, START_TIMEOUT};
+use crate::process::hostlinks::{self as net, Net, NetEvent};
+use crate::process::run_error::RunError;
+use crate::run::outcome::Outcome;
+use crate::run::outcome::{Faults, IncrementalFigures, NetFaults};
+use crate::run::prepared::Prepared;
+use crate::run::view::RunView;
 use selfplan_island::{IslandSpec, Member, SearchSpec};
 use selfplan_proto::services::{self as ipc, IpcError, PlanSubscriber, ReportSubscriber};
 use selfplan_proto::wire::envelope::Body;
@@ -41,9 +44,9 @@ pub struct ClusterOptions {
     /// Across the hosts of this run file (this host is its first).
     pub cluster: Option<RunFile>,
     /// Checkpoints to write, composed of the islands' saved states.
-    pub checkpoint: Option<crate::checkpoint::Saver>,
+    pub checkpoint: Option<crate::formats::checkpoint::Saver>,
     /// The checkpoint this run continues.
-    pub resume: Option<crate::checkpoint::Checkpoint>,
+    pub resume: Option<crate::formats::checkpoint::Checkpoint>,
 }
 
 const TICK: Duration = Duration::from_millis(50);
@@ -109,7 +112,7 @@ fn start_remote(
     rf: &RunFile,
     layout: &Layout,
     (island_spec, worker_spec): (&IslandSpec, &WorkerSpec),
-    resume: Option<&crate::checkpoint::Checkpoint>,
+    resume: Option<&crate::formats::checkpoint::Checkpoint>,
     view: &mut dyn RunView,
 ) -> Result<Remote, RunError> {
     let me = &rf.hosts[0];
@@ -119,7 +122,7 @@ fn start_remote(
     let (net, inbox) = Net::join(session.clone(), map.clone(), 0, key.clone())?;
     let bridge = Bridge::start(
         BridgeSpec {
-            state_dir: Some(crate::rundir::RunDir::path_of(&layout.run)?),
+            state_dir: Some(crate::process::rundir::RunDir::path_of(&layout.run)?),
             ..BridgeSpec::for_host(island_spec, &map, 0, Side::Coordinator)
         },
         Arc::clone(&net),
@@ -228,7 +231,7 @@ pub fn run_cluster(
         robot: sc.robot.clone(),
         sim: sc.sim,
         steps: sc.steps.clone(),
-        macros: sc.macros.clone(),
+        macros: sc.macros().to_vec(),
         crash_modulo: opts.crash_modulo,
         incremental: opts.incremental,
         parent: 0,
@@ -402,7 +405,19 @@ pub fn run_cluster(
         resent: r.net.stats.resent.load(Ordering::Relaxed),
         duplicates: r.net.stats.duplicates.load(Ordering::Relaxed),
     });
-    let how = RunInfo {
+    let f = sup.figures();
+    Ok(Outcome {
+        islands,
+        history: f.history,
+        improvements: f.improvements,
+        first_success: f.first_success,
+        best: f.best,
+        best_island: f.best_island,
+        reason: f.reason,
+        generations: f.generations,
+        evaluations: f.evaluations,
+        simulations: f.simulations,
+        modules: f.modules,
         mode: if opts.deterministic {
             "deterministic"
         } else {
@@ -414,15 +429,24 @@ pub fn run_cluster(
             .as_ref()
             .map_or(opts.workers, |rf| rf.hosts.iter().map(|h| h.workers).sum()),
         run: Some(opts.run.clone()),
-    };
-    let mut outcome = sup.outcome(how, network);
-    outcome.first_generation = first_generation;
-    outcome.decided = decided;
-    outcome.incremental.enabled = opts.incremental.enabled;
-    if opts.incremental.enabled {
-        outcome.incremental.store_bound = opts.incremental.bound as u64;
-    }
-    Ok(outcome)
+        faults: Some(Faults {
+            network,
+            ..f.faults
+        }),
+        incremental: IncrementalFigures {
+            enabled: opts.incremental.enabled,
+            modules_applied: f.modules_applied,
+            plans_resumed: f.plans_resumed,
+            store_bytes_max: f.store_bytes_max,
+            store_bound: if opts.incremental.enabled {
+                opts.incremental.bound as u64
+            } else {
+                0
+            },
+        },
+        first_generation,
+        decided,
+    })
 }
 
 /// The islands' saved states of each generation, until every island's is in and the
@@ -444,7 +468,7 @@ impl Saved {
         island: u32,
         g: u64,
         islands: u32,
-        saver: &crate::checkpoint::Saver,
+        saver: &crate::formats::checkpoint::Saver,
         sup: &mut RunSupervisor,
         dir: &std::path::Path,
         started: Instant,
@@ -548,10 +572,7 @@ fn drain_bests(
         let claimed = h.evaluation();
         // Through the coordinator's own store: an island's successive bests share prefixes.
         let eval = verifier.evaluate(sim, &plan).0.evaluation;
-        if eval.fitness.to_bits() != claimed.fitness.to_bits()
-            || eval.executed != claimed.executed
-            || eval.reached != claimed.reached
-        {
+        if !eval.same_bits(&claimed) {
             tracing::warn!(
                 island = h.island,
                 reason = "fitness",

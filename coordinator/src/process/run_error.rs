@@ -44,9 +44,9 @@ pub enum RunError {
     #[error("{0}")]
     BadInput(String),
     #[error(transparent)]
-    RunDir(#[from] crate::rundir::RunDirError),
+    RunDir(#[from] crate::process::rundir::RunDirError),
     #[error(transparent)]
-    RunKey(#[from] crate::runkey::RunKeyError),
+    RunKey(#[from] crate::formats::runkey::RunKeyError),
     /// The run does not fit this machine.
     #[error(transparent)]
     Limit(#[from] crate::limits::LimitError),

@@ -1,7 +1,7 @@
 //! Checkpoints of a search (`selfplan plan --checkpoint FILE`, `selfplan resume FILE`): the
 //! whole search state at a barrier generation (every island's population, results, random
 //! streams and counters; the best-fitness history), with what the run was made of (the
-//! scenario's path and SHA-256, the seed, the search settings, the flags, the executed prefix of
+//! scenario's path and SHA-256, the seed, the search settings, how it ran, the executed prefix of
 //! a re-planning) so that a resumed run continues exactly where the saved one was.
 //!
 //! No migration buffers are kept: a checkpoint is taken after the barrier's exchange, and any
@@ -11,10 +11,10 @@
 //! The file is `MAGIC`, the format version (u32, little endian), the SHA-256 of the body and the
 //! body (postcard). A file of another format version, a damaged one (any byte changed) or one
 //! that is not a checkpoint is refused with the reason ([`CheckpointError`]). Encoding and
-//! decoding are pure; writing is [`crate::files::write_atomically`] (write, fsync, rename).
+//! decoding are pure; writing is [`crate::formats::files::write_atomically`] (write, fsync, rename).
 
-use crate::planfile::ReplannedFrom;
-use crate::search::SearchFlags;
+use crate::formats::planfile::ReplannedFrom;
+use crate::run::plan::RunPlan;
 use selfplan_island::{Island, SearchSpec};
 use selfplan_proto::ModuleId;
 use serde::{Deserialize, Serialize};
@@ -24,7 +24,8 @@ use std::path::{Path, PathBuf};
 /// The first bytes of every checkpoint file.
 pub const MAGIC: &[u8; 8] = b"selfplCK";
 /// The format version this build writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// Version 2: the run's plain settings ([`RunPlan`]) in place of the command line's flags.
+pub const CHECKPOINT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 32;
 
 /// A search saved at a barrier generation.
@@ -39,8 +40,8 @@ pub struct Checkpoint {
     /// The search as it ran (islands, GA, stop rules, migration, genes, warm plans).
     pub search: SearchSpec,
     /// How it ran (processes or in process, workers, migration mode, incremental evaluation,
-    /// the checkpoint's own file and interval).
-    pub flags: SearchFlags,
+    /// the checkpoint's own file and interval): plain settings, not the command line.
+    pub plan: RunPlan,
     /// Modules the robot had executed (a re-planning), and the plan they came from.
     pub prefix: Vec<ModuleId>,
     pub replanned_from: Option<ReplannedFrom>,
@@ -238,7 +239,8 @@ impl Saver {
         ck.encode()
             .map_err(|e| e.to_string())
             .and_then(|bytes| {
-                crate::files::write_atomically(&self.path, &bytes).map_err(|e| e.to_string())
+                crate::formats::files::write_atomically(&self.path, &bytes)
+                    .map_err(|e| e.to_string())
             })
             .map_err(|e| format!("checkpoint of generation {g} not written: {e}"))
     }
@@ -269,8 +271,14 @@ mod tests {
             seed: 9,
             out: "/s/plan.json".into(),
             islands: fresh_islands(&search).expect("islands"),
+            plan: crate::run::plan::RunPlan {
+                islands: search.islands,
+                migration: search.migration.clone(),
+                incremental: selfplan_sim::IncrementalSpec::default(),
+                mode: crate::run::plan::Mode::InProcess { threads: Some(2) },
+                checkpoint: None,
+            },
             search,
-            flags: SearchFlags::default(),
             prefix: vec![ModuleId(1)],
             replanned_from: None,
             generation: 0,

@@ -4,14 +4,16 @@
 //! intervals, medians with bootstrap intervals, paired Wilcoxon tests against the default) and
 //! `compare.svg`/`.png`.
 
-use crate::files::{self, OutputError};
+use crate::formats::files::{self, OutputError};
+use crate::formats::scenario::{Scenario, ScenarioError};
 use crate::pictures::{self, PictureError};
-use crate::planners::{BeamParams, PlannerRun, RmhcParams, beam, random_search, rmhc};
-use crate::stats::{Z95, bootstrap_median, median, quantile, wilcoxon_signed_rank, wilson};
-use crate::{
-    Prepared, Scenario, ScenarioError, SearchError, SearchFlags, ThreadedEvaluator, prepare,
-    search as run_search,
-};
+use crate::run::error::SearchError;
+use crate::run::flags::SearchFlags;
+use crate::run::prepared::{Prepared, prepare};
+use crate::search::evaluate::ThreadedEvaluator;
+use crate::search::search as run_search;
+use crate::study::planners::{BeamParams, PlannerRun, RmhcParams, beam, random_search, rmhc};
+use crate::study::stats::{Z95, bootstrap_median, median, quantile, wilcoxon_signed_rank, wilson};
 use selfplan_proto::Exit;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -282,7 +284,13 @@ fn run_one(
         }
         "paper-ga" | "islands" => {
             let on = if method == "paper-ga" { paper } else { p };
-            let o = run_search(&flags, on, seed, interrupted, &mut crate::search::QuietView)?;
+            let o = run_search(
+                &flags,
+                on,
+                seed,
+                interrupted,
+                &mut crate::run::view::QuietView,
+            )?;
             PlannerRun {
                 evaluations: o.evaluations,
                 modules: o.incremental.modules_applied,

@@ -3,10 +3,10 @@
 //! `control` service, reaps exits, and shuts everything down. The coordinator runs one for its own
 //! host; `selfplan agent` runs one on every other host.
 
+use crate::decide::supervise::ExitHow;
 use crate::limits::{Machine, RunSize};
-use crate::run_error::RunError;
-use crate::rundir::RunDir;
-use crate::supervise::ExitHow;
+use crate::process::run_error::RunError;
+use crate::process::rundir::RunDir;
 use iceoryx2::prelude::*;
 use selfplan_island::IslandSpec;
 use selfplan_island::process::{ISLAND_NAME, IslandProcessSpec};

@@ -1,8 +1,11 @@
 //! The JSON plan file `selfplan plan` writes and `selfplan verify` reads.
 
-use crate::search::{Outcome, Prepared, SearchError, build_sim};
+use crate::run::error::SearchError;
+use crate::run::outcome::Outcome;
+pub use crate::run::outcome::{Faults, IncrementalFigures, NetFaults};
+use crate::run::prepared::{Prepared, build_sim};
 use selfplan_island::StopReason;
-use selfplan_proto::{Evaluation, Inventory, ModuleId, Stop};
+use selfplan_proto::{Inventory, ModuleId, Stop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -78,54 +81,6 @@ pub struct Timing {
     pub decided_s: Option<f64>,
     /// From the decision to the plan ready to write: processes stopped, the plan simulated again.
     pub decided_to_plan_s: Option<f64>,
-}
-
-/// What incremental evaluation did in a run (see ARCHITECTURE.md, "Incremental evaluation").
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct IncrementalFigures {
-    /// Whether plans resumed from kept states (`false` with `--full-simulation`).
-    pub enabled: bool,
-    /// Modules the simulator applied (a macro counts its constituents); `modules_simulated`
-    /// counts every plan's modules as if simulated from the start. Depends on which worker got
-    /// which plan, so unlike `modules_simulated` it may differ between runs of a seed.
-    pub modules_applied: u64,
-    /// Plans that resumed from a kept state.
-    pub plans_resumed: u64,
-    /// The most bytes one process's state store held (as last reported).
-    pub store_bytes_max: u64,
-    /// The bound of one process's store, bytes.
-    pub store_bound: u64,
-}
-
-/// Counters of a run of island processes, summed over islands.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct Faults {
-    pub workers_restarted: u32,
-    pub islands_lost: Vec<u32>,
-    pub plans_retried: u64,
-    pub plans_quarantined: u64,
-    pub late_results: u64,
-    pub undelivered: u64,
-    pub migrants_sent: u64,
-    pub migrants_accepted: u64,
-    pub migrants_refused: u64,
-    /// Hosts given up after being unreachable past the run file's grace (multi-host runs).
-    pub hosts_lost: Vec<String>,
-    /// The coordinator's side of the network (multi-host runs).
-    pub network: Option<NetFaults>,
-}
-
-/// What the coordinator's host received from the network.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct NetFaults {
-    /// Messages received on its stream.
-    pub received: u64,
-    /// Refused: malformed, another protocol version or run, plans that fail their checks.
-    pub refused: u64,
-    /// Messages put again for hosts that came back.
-    pub resent: u64,
-    /// Repeats dropped after reconnections (each message is handed on once).
-    pub duplicates: u64,
 }
 
 /// The scenario a plan belongs to.
@@ -216,7 +171,7 @@ pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFil
     Ok(ReadPlan {
         ids,
         scenario_sha256: doc.scenario.and_then(|s| s.sha256),
-        file_sha256: crate::scenario::sha256_hex(text.as_bytes()),
+        file_sha256: crate::formats::scenario::sha256_hex(text.as_bytes()),
     })
 }
 
@@ -246,7 +201,7 @@ impl PlanFile {
         // start (the executed prefix first, when re-planning).
         let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
         let check = build_sim(&sc, &inv)?.evaluate(&whole);
-        let verified = same_bits_after(&check, &best.eval, prefix.len());
+        let verified = check.same_bits_after(&best.eval, prefix.len());
         let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
         let timing = Timing {
             first_generation_s: since(outcome.first_generation),
@@ -287,19 +242,4 @@ impl PlanFile {
             replanned_from,
         })
     }
-}
-
-/// Whether two evaluations of a plan have the same bits (fitness, executed, goal, energy).
-pub fn same_bits(a: &Evaluation, b: &Evaluation) -> bool {
-    same_bits_after(a, b, 0)
-}
-
-/// Whether `whole` (a plan run from the start) has the figures of `rest` (what follows its
-/// first `k` modules, run from where they leave the robot): `rest` counts its executed modules
-/// from the end of the prefix.
-pub fn same_bits_after(whole: &Evaluation, rest: &Evaluation, k: usize) -> bool {
-    whole.fitness.to_bits() == rest.fitness.to_bits()
-        && whole.executed as usize == rest.executed as usize + k
-        && whole.reached == rest.reached
-        && whole.energy.to_bits() == rest.energy.to_bits()
 }

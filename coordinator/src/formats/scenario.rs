@@ -2,7 +2,7 @@
 //! the key, the value and the allowed range. The only I/O of the libraries lives here.
 
 use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
-use selfplan_proto::{Inventory, Macro, ModuleId, TaskKind};
+use selfplan_proto::{Inventory, Macro, MacroError, ModuleId, TaskKind};
 use selfplan_sim::{
     EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
     StartPose, Step,
@@ -209,15 +209,29 @@ pub struct Scenario {
     pub stop: StopRules,
     pub islands: IslandsSpec,
     /// Macro modules of the augmented inventory the scenario names (`inventory = "FILE"`).
-    pub macros: Vec<Macro>,
+    macros: Vec<Macro>,
+    /// The paper's inventory with those macros, built when they were checked.
+    inventory: Inventory,
     pub inventory_path: Option<PathBuf>,
 }
 
 impl Scenario {
-    /// The paper's inventory with the scenario's macro modules (validated at load).
-    pub fn inventory(&self) -> Inventory {
-        // The macros were checked the same way when the scenario was loaded.
-        Inventory::with_macros(&self.macros).unwrap_or_else(|_| Inventory::paper())
+    /// The paper's inventory with the scenario's macro modules, built when they were checked.
+    pub fn inventory(&self) -> &Inventory {
+        &self.inventory
+    }
+
+    /// The scenario's macro modules.
+    pub fn macros(&self) -> &[Macro] {
+        &self.macros
+    }
+
+    /// The scenario with these macro modules in place of its own (learned macros tried on
+    /// it), refused as a whole when one does not fit the paper's inventory.
+    pub fn set_macros(&mut self, macros: Vec<Macro>) -> Result<(), MacroError> {
+        self.inventory = Inventory::with_macros(&macros)?;
+        self.macros = macros;
+        Ok(())
     }
 
     /// Reads and validates a scenario file and the robot file it names.
@@ -291,8 +305,8 @@ impl Scenario {
     /// The built-in default: the paper's 5 in step (`scenarios/step-5in.toml`) with the paper's
     /// robot, compiled into the binary.
     pub fn builtin() -> Result<Scenario, ScenarioError> {
-        const SCENARIO: &str = include_str!("../../scenarios/step-5in.toml");
-        const ROBOT: &str = include_str!("../../robots/paper-robot.toml");
+        const SCENARIO: &str = include_str!("../../../scenarios/step-5in.toml");
+        const ROBOT: &str = include_str!("../../../robots/paper-robot.toml");
         let label = Path::new("<built-in>/scenarios/step-5in.toml");
         Scenario::from_bytes(SCENARIO.as_bytes(), label, &|_| {
             let rp = Path::new("<built-in>/robots/paper-robot.toml");
@@ -326,6 +340,18 @@ impl Scenario {
             }
             None => (Vec::new(), None),
         };
+        // load_macros checked each macro against the same inventory.
+        let inventory = Inventory::with_macros(&macros).map_err(|e| {
+            v.err(
+                "inventory",
+                file.inventory
+                    .as_deref()
+                    .map(Path::display)
+                    .map(|d| d.to_string())
+                    .unwrap_or_default(),
+                e.to_string(),
+            )
+        })?;
         let (robot, robot_path) = match &file.robot {
             Some(rel) => robot(rel)?,
             None => (RobotModel::paper(), None),
@@ -359,6 +385,7 @@ impl Scenario {
             stop: file.stop,
             islands: file.islands,
             macros,
+            inventory,
             inventory_path,
         })
     }
