@@ -237,7 +237,7 @@ fn scaling_runs(tmp: &Path, seed: u64, modes: &[(&'static str, u64)]) {
         }
         for inches in [12u32, 24, 48, 96] {
             let name = format!("walk-{inches}in");
-            let goal = f64::from(inches) * 0.0254;
+            let goal = f64::from(inches) * selfplan_sim::INCH;
             let file = format!("{name}-{mode}");
             let p = variant(tmp, "scenarios/walk-24in.toml", &file, &|t| {
                 edit(t.replace(

@@ -21,6 +21,12 @@ pub const MAX_DEADLINE_S: f64 = 86_400.0;
 pub const MAX_TRIES: u32 = 1000;
 /// Memory for kept states per sim-worker (`--state-memory`), MiB.
 pub const MAX_STATE_MIB: u64 = 65_536;
+/// A run file's liveliness lease between hosts (`lease_ms`), milliseconds.
+pub const MIN_LEASE_MS: u64 = 100;
+pub const MAX_LEASE_MS: u64 = 600_000;
+/// Planners of `compare`: beam width and hill climbers.
+pub const MAX_BEAM_WIDTH: usize = 100_000;
+pub const MAX_CLIMBERS: usize = 100_000;
 
 /// What a run asks of one host.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

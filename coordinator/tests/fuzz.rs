@@ -586,14 +586,10 @@ fn fuzz_spec_files() {
     let worker = selfplan_sim::WorkerSpec {
         layout: layout.clone(),
         rules: rules(),
-        robot: p.sc.robot.clone(),
-        sim: p.sc.sim,
-        steps: p.sc.steps.clone(),
-        macros: Vec::new(),
+        recipe: p.recipe.clone(),
         crash_modulo: None,
         incremental: selfplan_sim::IncrementalSpec::default(),
         parent: 1,
-        prefix: Vec::new(),
     };
     let island = IslandSpec {
         layout,

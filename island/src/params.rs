@@ -115,7 +115,7 @@ pub enum GaError {
     Param {
         key: &'static str,
         value: String,
-        reason: &'static str,
+        reason: String,
     },
     #[error("the reduced inventory is empty: no module to build plans from")]
     NoGenes,
@@ -132,12 +132,18 @@ pub enum GaError {
 impl GaParams {
     /// Checks the settings' ranges.
     pub fn validate(&self) -> Result<(), GaError> {
-        let bad = |key, value: String, reason| Err(GaError::Param { key, value, reason });
+        let bad = |key, value: String, reason: &str| {
+            Err(GaError::Param {
+                key,
+                value,
+                reason: reason.to_string(),
+            })
+        };
         if !(2..=MAX_POPULATION).contains(&self.population) {
             return bad(
                 "population",
                 self.population.to_string(),
-                "must be within [2, 100000]",
+                &format!("must be within [2, {MAX_POPULATION}]"),
             );
         }
         if !(1..=self.population).contains(&self.tournament) {
@@ -254,5 +260,37 @@ impl StopRules {
             return Some(StopReason::Stall);
         }
         None
+    }
+
+    /// The stop clock, the one rule for the stops that do not wait for a generation: an
+    /// interrupt (SIGINT/SIGTERM) first, then the wall-time limit, after `elapsed` seconds.
+    /// Both kinds of search ask it (the coordinator's supervisor at every tick, the in-process
+    /// search after every generation); the clock itself is the caller's.
+    pub fn clock_reason(&self, elapsed: f64, interrupted: bool) -> Option<StopReason> {
+        if interrupted {
+            Some(StopReason::Interrupted)
+        } else if self.max_wall_seconds.is_some_and(|w| elapsed >= w) {
+            Some(StopReason::WallTime)
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stop_clock_hears_an_interrupt_first_then_the_wall_time() {
+        let rules = StopRules {
+            max_wall_seconds: Some(2.0),
+            ..StopRules::default()
+        };
+        assert_eq!(rules.clock_reason(1.0, false), None);
+        assert_eq!(rules.clock_reason(2.0, false), Some(StopReason::WallTime));
+        assert_eq!(rules.clock_reason(0.0, true), Some(StopReason::Interrupted));
+        assert_eq!(rules.clock_reason(9.0, true), Some(StopReason::Interrupted));
+        assert_eq!(StopRules::default().clock_reason(1e9, false), None);
     }
 }

@@ -3,7 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-const INCH: f64 = 0.0254;
+/// One inch, metres: the one conversion of the paper's inches (scenario and robot files are
+/// written in SI units; the paper's figures are converted with this).
+pub const INCH: f64 = 0.0254;
 
 /// The fixed size of each module's motion.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -17,11 +17,12 @@ pub mod spec;
 pub mod support;
 pub mod terrain;
 
+pub use config::INCH;
 pub use config::{EnergyModel, FeetGoal, FitnessWeights, Increments, SimConfig, StartPose};
 pub use incremental::{
     Evaluator, IncrementalSpec, Kept, Mismatch, StateStore, StoreStats, evaluate_kept, same_bits,
 };
 pub use robot::{BodyModel, Equipment, JointModel, LimbModel, LimbMount, LimbRole, RobotModel};
 pub use sim::{Figures, Outcome, Phase, Probe, Resume, SimError, Simulator, State, Violation};
-pub use spec::WorkerSpec;
+pub use spec::{SimRecipe, WorkerSpec};
 pub use terrain::{Step, Terrain, Tread};

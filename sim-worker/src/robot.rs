@@ -147,7 +147,7 @@ impl RobotModel {
     /// legs 1-4 (1 front left, 2 front right, 3 rear left, 4 rear right) and manipulators 5 and 6
     /// on top of the body's front, folded upright. Masses and limits are ours (the paper gives none).
     pub fn paper() -> RobotModel {
-        const IN: f64 = 0.0254;
+        const IN: f64 = crate::config::INCH;
         let joint = |min: f64, max: f64, torque: f64| JointModel { min, max, torque };
         let leg = |id: u8, x: f64, y: f64| LimbMount {
             id,

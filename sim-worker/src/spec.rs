@@ -14,11 +14,8 @@ pub struct WorkerSpec {
     /// What a plan request must satisfy (run, islands, reduced inventory, length bounds): the
     /// same check as every other received plan.
     pub rules: PlanRules,
-    pub robot: RobotModel,
-    pub sim: SimConfig,
-    pub steps: Vec<Step>,
-    /// Macro modules of the run's augmented inventory (checked by the coordinator).
-    pub macros: Vec<selfplan_proto::Macro>,
+    /// What the simulator is built from.
+    pub recipe: SimRecipe,
     /// Fault injection for tests of the fault handling: the worker aborts (as a crash would)
     /// on any plan whose hash is a multiple of this. Never set in a real run.
     pub crash_modulo: Option<u64>,
@@ -26,16 +23,42 @@ pub struct WorkerSpec {
     pub incremental: crate::IncrementalSpec,
     /// The coordinator's process id: the worker exits when its parent is no longer this.
     pub parent: u32,
+}
+
+impl WorkerSpec {
+    /// The simulator this spec describes.
+    pub fn simulator(&self) -> Result<Simulator, SimError> {
+        self.recipe.build()
+    }
+}
+
+/// Everything a run's simulator is built from, the one recipe: the coordinator's own
+/// simulator, every sim-worker's and every island's (which checks migrants) come from it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimRecipe {
+    pub robot: RobotModel,
+    pub sim: SimConfig,
+    pub steps: Vec<Step>,
+    /// Macro modules of the run's augmented inventory (checked by the coordinator).
+    pub macros: Vec<selfplan_proto::Macro>,
     /// Modules the robot has executed already (`selfplan replan`): plans run from the state
     /// they leave it in ([`Simulator::started_after`]). Empty for a search from the start.
     pub prefix: Vec<selfplan_proto::ModuleId>,
 }
 
-impl WorkerSpec {
-    /// The simulator this spec describes, on the paper's inventory and the run's macros, with
-    /// the robot where the executed prefix leaves it.
-    pub fn simulator(&self) -> Result<Simulator, SimError> {
+impl SimRecipe {
+    /// The simulator on the paper's inventory and the run's macros, with the robot where the
+    /// executed prefix leaves it.
+    pub fn build(&self) -> Result<Simulator, SimError> {
         let inv = Inventory::with_macros(&self.macros).map_err(SimError::Macro)?;
         Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)?.started_after(&self.prefix)
+    }
+
+    /// The same recipe from the start (no executed prefix).
+    pub fn from_start(&self) -> SimRecipe {
+        SimRecipe {
+            prefix: Vec::new(),
+            ..self.clone()
+        }
     }
 }

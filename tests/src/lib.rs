@@ -12,8 +12,9 @@ pub fn root() -> PathBuf {
 
 /// A binary of the workspace, in the same target directory as this test. `cargo test
 /// --workspace` builds them (the coordinator's own integration tests make Cargo build its
-/// binary); `cargo test -p selfplan-e2e` alone does not, so the first call builds them with the
-/// Cargo that builds this test, in its profile.
+/// binary); `cargo test -p selfplan-e2e` alone does not, so the first call of a test process
+/// has the Cargo that built this test build them, in its profile, when one is missing or older
+/// than a source file of the crates it is made of.
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     let exe = std::env::current_exe().expect("test executable path");
@@ -23,7 +24,7 @@ pub fn binary(name: &str) -> PathBuf {
         .and_then(Path::parent)
         .expect("target profile directory");
     let bin = dir.join(name);
-    if !bin.exists() {
+    if stale(&bin) {
         let built = BUILT.get_or_init(|| {
             let mut cargo = Command::new(env!("CARGO"));
             cargo
@@ -50,6 +51,36 @@ pub fn binary(name: &str) -> PathBuf {
         bin.display()
     );
     bin
+}
+
+/// Whether `bin` is missing or older than a source file of the crates it is built from.
+fn stale(bin: &Path) -> bool {
+    fn newest(dir: &Path, t: &mut std::time::SystemTime) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                newest(&p, t);
+            } else if let Ok(m) = e.metadata().and_then(|m| m.modified()) {
+                *t = (*t).max(m);
+            }
+        }
+    }
+    let Ok(built) = std::fs::metadata(bin).and_then(|m| m.modified()) else {
+        return true;
+    };
+    let mut t = std::time::SystemTime::UNIX_EPOCH;
+    for c in ["proto", "island", "sim-worker", "coordinator"] {
+        newest(&root().join(c).join("src"), &mut t);
+        if let Ok(m) =
+            std::fs::metadata(root().join(c).join("Cargo.toml")).and_then(|m| m.modified())
+        {
+            t = t.max(m);
+        }
+    }
+    t > built
 }
 
 /// Where this user's runs keep their private directories, as the `selfplan` binary says.

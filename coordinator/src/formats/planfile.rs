@@ -3,7 +3,7 @@
 use crate::run::error::SearchError;
 use crate::run::outcome::Outcome;
 pub use crate::run::outcome::{Faults, IncrementalFigures, NetFaults};
-use crate::run::prepared::{Prepared, build_sim};
+use crate::run::prepared::Prepared;
 use selfplan_island::StopReason;
 use selfplan_proto::{Inventory, ModuleId, Stop};
 use serde::Serialize;
@@ -187,12 +187,9 @@ impl PlanFile {
         replanned_from: Option<ReplannedFrom>,
     ) -> Result<PlanFile, SearchError> {
         let Prepared {
-            sc,
-            genes,
-            inv,
-            prefix,
-            ..
+            sc, genes, recipe, ..
         } = p;
+        let prefix = recipe.prefix.clone();
         let wall_seconds = started.elapsed().as_secs_f64();
         let Some(best) = outcome.best else {
             return Err(SearchError::NoPlan);
@@ -200,7 +197,14 @@ impl PlanFile {
         // Never trust a fitness we did not just compute: re-simulate the whole plan from the
         // start (the executed prefix first, when re-planning).
         let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
-        let check = build_sim(&sc, &inv)?.evaluate(&whole);
+        let check = recipe
+            .from_start()
+            .build()
+            .map_err(|source| SearchError::Simulator {
+                path: sc.path.clone(),
+                source,
+            })?
+            .evaluate(&whole);
         let verified = check.same_bits_after(&best.eval, prefix.len());
         let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
         let timing = Timing {

@@ -22,6 +22,7 @@
 //! Islands are numbered across hosts in file order: the first host's are 0, 1, ..., the next
 //! host's follow. The topology and migration settings are the scenario's (or the plan's flags).
 
+use crate::limits::{MAX_DEADLINE_S, MAX_ISLANDS, MAX_LEASE_MS, MAX_WORKERS, MIN_LEASE_MS};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -147,11 +148,19 @@ impl RunFile {
             value: value.to_string(),
             allowed: allowed.to_string(),
         };
-        if !(100..=600_000).contains(&raw.lease_ms) {
-            return Err(bad("lease_ms", &raw.lease_ms, "100 to 600000 milliseconds"));
+        if !(MIN_LEASE_MS..=MAX_LEASE_MS).contains(&raw.lease_ms) {
+            return Err(bad(
+                "lease_ms",
+                &raw.lease_ms,
+                &format!("{MIN_LEASE_MS} to {MAX_LEASE_MS} milliseconds"),
+            ));
         }
-        if !(raw.grace_s.is_finite() && raw.grace_s >= 0.0 && raw.grace_s <= 86_400.0) {
-            return Err(bad("grace_s", &raw.grace_s, "0 to 86400 seconds"));
+        if !(raw.grace_s.is_finite() && raw.grace_s >= 0.0 && raw.grace_s <= MAX_DEADLINE_S) {
+            return Err(bad(
+                "grace_s",
+                &raw.grace_s,
+                &format!("0 to {MAX_DEADLINE_S} seconds"),
+            ));
         }
         if raw.hosts.is_empty() {
             return Err(bad("host", &"(none)", "at least one [[host]]"));
@@ -228,8 +237,12 @@ impl RunFile {
                     "an endpoint no other host has",
                 ));
             }
-            if h.islands > crate::limits::MAX_ISLANDS {
-                return Err(bad(&key("islands"), &h.islands, "0 to 1024"));
+            if h.islands > MAX_ISLANDS {
+                return Err(bad(
+                    &key("islands"),
+                    &h.islands,
+                    &format!("0 to {MAX_ISLANDS}"),
+                ));
             }
             if k == 0 && h.islands == 0 && raw.hosts.len() == 1 {
                 return Err(bad(
@@ -238,11 +251,11 @@ impl RunFile {
                     "at least 1 island in the run",
                 ));
             }
-            if !(1..=crate::limits::MAX_WORKERS).contains(&h.workers) && h.islands > 0 {
+            if !(1..=MAX_WORKERS).contains(&h.workers) && h.islands > 0 {
                 return Err(bad(
                     &key("workers"),
                     &h.workers,
-                    "1 to 256 for a host with islands",
+                    &format!("1 to {MAX_WORKERS} for a host with islands"),
                 ));
             }
             let tls = match &raw.tls {
@@ -284,11 +297,11 @@ impl RunFile {
         if next_island == 0 {
             return Err(bad("host.islands", &0, "at least 1 island in the run"));
         }
-        if next_island > crate::limits::MAX_ISLANDS {
+        if next_island > MAX_ISLANDS {
             return Err(bad(
                 "host.islands",
                 &next_island,
-                "at most 1024 islands over all hosts",
+                &format!("at most {MAX_ISLANDS} islands over all hosts"),
             ));
         }
         Ok(RunFile {

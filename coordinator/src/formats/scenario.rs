@@ -5,7 +5,7 @@ use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
 use selfplan_proto::{Inventory, Macro, MacroError, ModuleId, TaskKind};
 use selfplan_sim::{
     EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
-    StartPose, Step,
+    SimRecipe, StartPose, Step,
 };
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -219,6 +219,18 @@ impl Scenario {
     /// The paper's inventory with the scenario's macro modules, built when they were checked.
     pub fn inventory(&self) -> &Inventory {
         &self.inventory
+    }
+
+    /// What this scenario's simulator is built from, with the robot where `prefix` (modules it
+    /// has executed) leaves it.
+    pub fn recipe(&self, prefix: Vec<ModuleId>) -> SimRecipe {
+        SimRecipe {
+            robot: self.robot.clone(),
+            sim: self.sim,
+            steps: self.steps.clone(),
+            macros: self.macros.clone(),
+            prefix,
+        }
     }
 
     /// The scenario's macro modules.
@@ -678,8 +690,12 @@ fn validate_scenario(
         }
         other => v.err("ga", "?", other.to_string()),
     })?;
-    if !(1..=1024).contains(&f.islands.count) {
-        return Err(v.err("islands.count", f.islands.count, "must be within [1, 1024]"));
+    if !(1..=crate::limits::MAX_ISLANDS).contains(&f.islands.count) {
+        return Err(v.err(
+            "islands.count",
+            f.islands.count,
+            format!("must be within [1, {}]", crate::limits::MAX_ISLANDS),
+        ));
     }
     f.islands
         .policy(f.islands.count)

@@ -190,7 +190,7 @@ pub fn run_cluster(
     view: &mut dyn RunView,
 ) -> Result<Outcome, RunError> {
     let started = Instant::now();
-    let (sc, sim) = (&p.sc, &p.sim);
+    let sim = &p.sim;
     let islands = search.islands;
     let (local_islands, workers): (Vec<u32>, u32) = match &opts.cluster {
         Some(rf) => (rf.hosts[0].island_ids().collect(), rf.hosts[0].workers),
@@ -228,14 +228,10 @@ pub fn run_cluster(
     let worker_spec = WorkerSpec {
         layout: layout.clone(),
         rules: rules.clone(),
-        robot: sc.robot.clone(),
-        sim: sc.sim,
-        steps: sc.steps.clone(),
-        macros: sc.macros().to_vec(),
+        recipe: p.recipe.clone(),
         crash_modulo: opts.crash_modulo,
         incremental: opts.incremental,
         parent: 0,
-        prefix: p.prefix.clone(),
     };
     let host = HostProcs::new(
         layout.clone(),

@@ -6,7 +6,7 @@ use crate::decide::filters::apply_filters;
 use crate::formats::scenario::Scenario;
 use crate::run::error::SearchError;
 use selfplan_proto::{Inventory, ModuleId, Plan};
-use selfplan_sim::{SimError, Simulator};
+use selfplan_sim::{SimError, SimRecipe, Simulator};
 
 fn bad(msg: String) -> SearchError {
     SearchError::BadInput(msg)
@@ -17,25 +17,33 @@ fn bad(msg: String) -> SearchError {
 #[derive(Debug)]
 pub struct Prepared {
     pub sc: Scenario,
-    /// The simulator, started after `prefix`.
+    /// What the run's simulators are built from (this one, the workers', the islands'), with
+    /// the modules the robot has executed already (`replan`: the search plans what follows).
+    pub recipe: SimRecipe,
+    /// The simulator of `recipe`.
     pub sim: Simulator,
     pub genes: Vec<ModuleId>,
     pub inv: Inventory,
-    /// Modules the robot has executed already (`replan`): the search plans what follows them.
-    pub prefix: Vec<ModuleId>,
     /// Plans that seed the first populations beside random ones (`replan`: the rest of the
     /// old plan).
     pub warm: Vec<Plan>,
 }
 
-/// The simulator of a scenario on `inv`.
-pub fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, SearchError> {
-    Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, inv).map_err(|source| {
-        SearchError::Simulator {
+impl Prepared {
+    /// Modules the robot has executed already (`replan`).
+    pub fn prefix(&self) -> &[ModuleId] {
+        &self.recipe.prefix
+    }
+}
+
+/// The simulator of a scenario from the start pose.
+pub fn build_sim(sc: &Scenario) -> Result<Simulator, SearchError> {
+    sc.recipe(Vec::new())
+        .build()
+        .map_err(|source| SearchError::Simulator {
             path: sc.path.clone(),
             source,
-        }
-    })
+        })
 }
 
 /// Builds the simulator and applies the filter hierarchy.
@@ -51,19 +59,18 @@ pub fn prepare_after(
     warm: Vec<Plan>,
 ) -> Result<Prepared, SearchError> {
     let inv = sc.inventory().clone();
-    let sim = build_sim(&sc, &inv)?
-        .started_after(&prefix)
-        .map_err(|source| SearchError::Simulator {
-            path: sc.path.clone(),
-            source,
-        })?;
+    let recipe = sc.recipe(prefix);
+    let sim = recipe.build().map_err(|source| SearchError::Simulator {
+        path: sc.path.clone(),
+        source,
+    })?;
     let genes = apply_filters(&inv, &sc.task, &sc.robot).reduced.ids();
     Ok(Prepared {
         sc,
+        recipe,
         sim,
         genes,
         inv,
-        prefix,
         warm,
     })
 }
@@ -84,7 +91,7 @@ pub fn prepare_replan(
         )));
     }
     let (done, rest) = old.split_at(k);
-    let at_goal = build_sim(&sc, sc.inventory())?.evaluate(done);
+    let at_goal = build_sim(&sc)?.evaluate(done);
     if at_goal.reached && (at_goal.executed as usize) < k {
         return Err(bad(format!(
             "--executed {k}: on {} the robot reaches the goal after module #{} of {label}: nothing is left to plan",

@@ -6,7 +6,7 @@ use crate::run::error::SearchError;
 use crate::run::outcome::Outcome;
 use crate::run::view::RunView;
 use crate::search::evaluate::ThreadedEvaluator;
-use selfplan_island::{Control, Island, Saving, SearchSpec, Start, StopReason, run_search_from};
+use selfplan_island::{Control, Island, Saving, SearchSpec, Start, run_search_from};
 use selfplan_sim::{IncrementalSpec, Simulator};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -27,7 +27,6 @@ pub fn search_in_process(
 ) -> Result<Outcome, SearchError> {
     let (saver, from) = saving;
     let mut evaluator = ThreadedEvaluator::new(sim, threads, incremental);
-    let wall = spec.stop.max_wall_seconds;
     let history = std::cell::RefCell::new(from.map_or_else(Vec::new, |c| c.history.clone()));
     let first_success = std::cell::Cell::new(from.and_then(|c| c.first_success));
     let view = std::cell::RefCell::new(view);
@@ -60,13 +59,14 @@ pub fn search_in_process(
                 first_success.set(Some((p.generation, p.evaluations)));
             }
             view.borrow_mut().lockstep(p);
-            if interrupted.load(Ordering::SeqCst) {
-                return Control::Stop(StopReason::Interrupted);
+            let elapsed = started.elapsed().as_secs_f64();
+            match spec
+                .stop
+                .clock_reason(elapsed, interrupted.load(Ordering::SeqCst))
+            {
+                Some(reason) => Control::Stop(reason),
+                None => Control::Continue,
             }
-            if wall.is_some_and(|w| started.elapsed().as_secs_f64() >= w) {
-                return Control::Stop(StopReason::WallTime);
-            }
-            Control::Continue
         },
         saver.map(|s| Saving {
             every: s.every,

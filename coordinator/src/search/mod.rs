@@ -113,7 +113,7 @@ pub fn run_plan(
                 out: absolute(&res.out),
                 search: spec.clone(),
                 plan: kept,
-                prefix: p.prefix.clone(),
+                prefix: p.prefix().to_vec(),
                 replanned_from: res.replanned_from.clone(),
                 generation: 0,
                 islands: Vec::new(),

@@ -6,6 +6,7 @@
 
 use crate::formats::files::{self, OutputError};
 use crate::formats::scenario::{Scenario, ScenarioError};
+use crate::limits::{MAX_BEAM_WIDTH, MAX_CLIMBERS, MAX_THREADS};
 use crate::pictures::{self, PictureError};
 use crate::run::error::SearchError;
 use crate::run::flags::SearchFlags;
@@ -438,13 +439,20 @@ pub fn compare(a: &CompareArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, C
     if a.budget == Some(0) {
         return Err(flag("--budget 0", "at least one evaluation is needed"));
     }
-    if a.threads == Some(0) || a.threads.is_some_and(|t| t > 1024) {
-        return Err(flag("--threads", "must be within 1..=1024"));
+    if a.threads == Some(0) || a.threads.is_some_and(|t| t > MAX_THREADS) {
+        return Err(flag(
+            "--threads",
+            format!("must be within 1..={MAX_THREADS}"),
+        ));
     }
-    if a.beam_width == 0 || a.beam_width > 100_000 || a.climbers == 0 || a.climbers > 100_000 {
+    if a.beam_width == 0
+        || a.beam_width > MAX_BEAM_WIDTH
+        || a.climbers == 0
+        || a.climbers > MAX_CLIMBERS
+    {
         return Err(flag(
             "--beam-width and --climbers",
-            "must be within 1..=100000",
+            format!("must be within 1..={MAX_BEAM_WIDTH} and 1..={MAX_CLIMBERS}"),
         ));
     }
     let mut sc = Scenario::load(&a.scenario)?;

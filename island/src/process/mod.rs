@@ -288,7 +288,13 @@ impl Proc {
                     self.ports.outgoing.push_back((header, genes));
                     migrants = true;
                 }
-                Action::Report(r) => self.report(r),
+                Action::Report(r) => {
+                    // A report counts the migrants sent before it.
+                    if std::mem::take(&mut migrants) {
+                        self.send_outgoing();
+                    }
+                    self.report(r);
+                }
                 Action::Best { header, plan } => {
                     match ipc::send_plan_ids(&self.ports.best, header, &plan) {
                         Ok(n) if n > 0 => self.news = true,

@@ -118,8 +118,8 @@ pub fn prepare(sc: Scenario) -> Result<Prepared, Failure> {
     Ok(lib::prepare(sc)?)
 }
 
-pub fn build_sim(sc: &Scenario, inv: &Inventory) -> Result<Simulator, Failure> {
-    Ok(lib::build_sim(sc, inv)?)
+pub fn build_sim(sc: &Scenario) -> Result<Simulator, Failure> {
+    Ok(lib::build_sim(sc)?)
 }
 
 /// One search as the commands run it: the library's, drawn on the terminal.
@@ -449,7 +449,7 @@ pub fn verify(
             outside.join(" ")
         );
     }
-    let sim = build_sim(&sc, inv)?;
+    let sim = build_sim(&sc)?;
     if let Some(out) = trace {
         check_writable(out)?;
     }

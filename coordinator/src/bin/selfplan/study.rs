@@ -7,13 +7,11 @@
 use crate::commands::{Failure, bad_input, build_sim, internal, interrupt, load, prepare, search};
 use anyhow::Context as _;
 use selfplan_coordinator::pictures::{self, Band};
+use selfplan_coordinator::study::learn;
 use selfplan_coordinator::{Outcome, Prepared, SearchFlags};
-use selfplan_coordinator::{Scenario, read_plan_ids, write_macros};
-use selfplan_island::best_of;
-use selfplan_island::{improvement_size, rank_patterns, repeated_patterns};
+use selfplan_coordinator::{read_plan_ids, write_macros};
+use selfplan_island::improvement_size;
 use selfplan_proto::Exit;
-use selfplan_proto::{FIRST_MACRO_ID, Inventory, Macro, ModuleId};
-use selfplan_sim::Simulator;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -190,7 +188,7 @@ pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     let sc = load(&args.scenario)?;
     let inv = sc.inventory();
     let plan = read_plan_ids(&args.plan, inv).map_err(bad_input)?;
-    let sim = build_sim(&sc, inv)?;
+    let sim = build_sim(&sc)?;
     make_dir(&args.out)?;
     let e = sim.evaluate(&plan);
     let every = args
@@ -221,101 +219,11 @@ pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     Ok(Exit::Success)
 }
 
-/// The step of the terrain the robot is at after `i` modules: the last riser the front of its
-/// body has passed (`None` before the first).
-fn step_features(sim: &Simulator, sc: &Scenario, plan: &[ModuleId]) -> Vec<Option<usize>> {
-    let front = sc.robot.body.length / 2.0;
-    let step = |x: f64| {
-        sc.steps
-            .iter()
-            .filter(|s| s.at <= x + front)
-            .count()
-            .checked_sub(1)
-    };
-    let mut at = Vec::with_capacity(plan.len());
-    at.push(step(sim.start().body_pos.x));
-    sim.run(plan, |_, st| at.push(step(st.body_pos.x)));
-    at
-}
-
-fn summary_row(csv: &mut String, variant: &str, seed: usize, o: &Outcome, inv: &Inventory) {
-    let (g, e) = o
-        .first_success
-        .map_or((String::new(), String::new()), |(g, e)| {
-            (g.to_string(), e.to_string())
-        });
-    let (fitness, length) = o.best.as_ref().map_or((f64::NAN, 0), |b| {
-        let prefix = &b.plan[..(b.eval.executed as usize).min(b.plan.len())];
-        (b.eval.fitness, inv.expand(prefix).len())
-    });
-    let _ = writeln!(
-        csv,
-        "{variant},{seed},{},{g},{e},{fitness},{length}",
-        o.first_success.is_some()
-    );
-}
-
-/// Median, min and max over runs at each generation; a run that stopped early keeps its last
-/// value (its best does not change after the goal).
 fn band(label: &str, outcomes: &[Outcome]) -> Band {
-    let len = outcomes.iter().map(|o| o.history.len()).max().unwrap_or(0);
-    let points = (0..len)
-        .map(|g| {
-            let mut v: Vec<f64> = outcomes
-                .iter()
-                .filter_map(|o| o.history.get(g).or(o.history.last()).copied())
-                .filter(|x| x.is_finite())
-                .collect();
-            let med = median(&mut v);
-            let lo = v.first().copied().unwrap_or(f64::NAN);
-            let hi = v.last().copied().unwrap_or(f64::NAN);
-            ((g + 1) as f64, med, lo, hi)
-        })
-        .filter(|p| p.1.is_finite())
-        .collect();
     Band {
         label: label.to_string(),
-        points,
+        points: learn::band_points(outcomes),
     }
-}
-
-/// The median (the mean of the middle two for an even count); NaN for none.
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => v[n / 2],
-        _ => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
-}
-
-fn report(variant: &str, outcomes: &[Outcome]) -> String {
-    let ok: Vec<&(u64, u64)> = outcomes
-        .iter()
-        .filter_map(|o| o.first_success.as_ref())
-        .collect();
-    let mut gens: Vec<f64> = ok.iter().map(|x| x.0 as f64).collect();
-    let mut evals: Vec<f64> = ok.iter().map(|x| x.1 as f64).collect();
-    let mut fit: Vec<f64> = outcomes
-        .iter()
-        .filter_map(|o| o.best.as_ref().map(|b| b.eval.fitness))
-        .collect();
-    let show = |x: f64| {
-        if x.is_nan() {
-            "-".to_string()
-        } else {
-            format!("{x:.0}")
-        }
-    };
-    format!(
-        "{variant}: {}/{} seeds reached the goal; median to the first success {} generations, {} evaluations; median final fitness {:.3}",
-        ok.len(),
-        outcomes.len(),
-        show(median(&mut gens)),
-        show(median(&mut evals)),
-        median(&mut fit)
-    )
 }
 
 pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
@@ -326,30 +234,20 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     // 1. Search with the scenario's inventory.
     let before = run_seeds(&base, &args.flags, args.seeds, "before", &interrupted)?;
     // 2. Mine the best plan of all seeds (ties to the lower seed).
-    let (_, best) = best_of(
-        before
-            .iter()
-            .enumerate()
-            .filter_map(|(k, o)| o.best.as_ref().map(|b| (k, b))),
-    )
-    .ok_or_else(|| internal(anyhow::anyhow!("no search produced a plan")))?;
-    let prefix = base
-        .inv
-        .expand(&best.plan[..(best.eval.executed as usize).min(best.plan.len())]);
-    let features = step_features(&base.sim, &base.sc, &prefix);
-    let found = repeated_patterns(&prefix, args.min_len, args.max_len);
-    let ranked = rank_patterns(found, base.sc.steps.len(), |i| {
-        features.get(i).copied().flatten()
-    });
+    let mined = learn::mine(&base, &before, (args.min_len, args.max_len), args.macros);
+    let mined = mined.map_err(|e| Failure {
+        exit: e.exit(),
+        error: e.into(),
+    })?;
     println!(
         "best plan: {} modules executed (fitness {:.3}); {} repeated patterns of {}..={} modules",
-        prefix.len(),
-        best.eval.fitness,
-        ranked.len(),
+        mined.executed.len(),
+        mined.fitness,
+        mined.ranked.len(),
         args.min_len,
         args.max_len
     );
-    for r in ranked.iter().take(5) {
+    for r in mined.ranked.iter().take(5) {
         let ids: Vec<String> = r.pattern.genes.iter().map(ToString::to_string).collect();
         println!(
             "  {} modules x {} at {:?} (steps {}), score {:.0}: {}",
@@ -361,34 +259,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
             ids.join(" ")
         );
     }
-    let first_free = base
-        .inv
-        .macros()
-        .map(|m| m.id.get() + 1)
-        .max()
-        .unwrap_or(FIRST_MACRO_ID + 1);
-    let mut macros: Vec<Macro> = base.sc.macros().to_vec();
-    let mut learned = Vec::new();
-    for (k, r) in ranked.iter().take(args.macros).enumerate() {
-        let id = ModuleId(first_free + k as u16);
-        let m = Macro {
-            id,
-            name: format!("learned-{}-{}", base.sc.name, k + 1),
-            modules: r.pattern.genes.clone(),
-        };
-        learned.push(m.clone());
-        macros.push(m);
-    }
-    if learned.is_empty() {
-        return Err(Failure {
-            exit: Exit::NotReached,
-            error: anyhow::anyhow!(
-                "the best plan repeats no pattern of {}..={} modules",
-                args.min_len,
-                args.max_len
-            ),
-        });
-    }
+    let (macros, learned) = (mined.macros, mined.learned);
     let inv_path = args.out.join("augmented-inventory.toml");
     write_macros(&inv_path, &macros).map_err(bad_input)?;
     println!(
@@ -403,15 +274,13 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     let after = run_seeds(&aug, &args.flags, args.seeds, "after", &interrupted)?;
     // 4. Compare.
     let mut conv = String::from("variant,seed,generation,best_fitness\n");
-    let mut summary = String::from(
-        "variant,seed,reached,generations_to_success,evaluations_to_success,final_fitness,executed_primitive_modules\n",
-    );
+    let mut summary = format!("{}\n", learn::SUMMARY_HEADER);
     for (variant, outs, inv) in [("before", &before, &base.inv), ("after", &after, &aug.inv)] {
         for (k, o) in outs.iter().enumerate() {
             for (g, f) in o.history.iter().enumerate() {
                 let _ = writeln!(conv, "{variant},{},{},{f}", k + 1, g + 1);
             }
-            summary_row(&mut summary, variant, k + 1, o, inv);
+            learn::summary_row(&mut summary, variant, k + 1, o, inv);
         }
     }
     write(&args.out.join("convergence.csv"), &conv)?;
@@ -429,8 +298,8 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         &bands,
     )
     .map_err(picture_failure)?;
-    println!("{}", report("before", &before));
-    println!("{}", report("after", &after));
+    println!("{}", learn::report("before", &before));
+    println!("{}", learn::report("after", &after));
     // 5. Transfer to other terrain.
     for t in &args.transfer {
         let tb = prepare(load(t)?)?;
@@ -452,19 +321,17 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
             &format!("{name} after"),
             &interrupted,
         )?;
-        let mut s = String::from(
-            "variant,seed,reached,generations_to_success,evaluations_to_success,final_fitness,executed_primitive_modules\n",
-        );
+        let mut s = format!("{}\n", learn::SUMMARY_HEADER);
         for (k, o) in b.iter().enumerate() {
-            summary_row(&mut s, "before", k + 1, o, &tb.inv);
+            learn::summary_row(&mut s, "before", k + 1, o, &tb.inv);
         }
         for (k, o) in a.iter().enumerate() {
-            summary_row(&mut s, "after", k + 1, o, &ta.inv);
+            learn::summary_row(&mut s, "after", k + 1, o, &ta.inv);
         }
         write(&args.out.join(format!("transfer-{name}.csv")), &s)?;
         println!("transfer to {name}:");
-        println!("  {}", report("before", &b));
-        println!("  {}", report("after", &a));
+        println!("  {}", learn::report("before", &b));
+        println!("  {}", learn::report("after", &a));
     }
     for f in ["convergence.csv", "summary.csv"] {
         println!("wrote {}", args.out.join(f).display());

@@ -91,7 +91,9 @@ pub struct RunSupervisor {
     tracker: RunTracker,
     islands: u32,
     deterministic: bool,
-    wall_seconds: Option<f64>,
+    /// The run's stopping rules (the clock's: interrupt and wall time; the tracker holds them
+    /// too for the generation rules).
+    rules: StopRules,
     /// Whether this host runs islands (a coordinator without workers' islands never stalls on
     /// them).
     local_islands: bool,
@@ -127,7 +129,7 @@ pub struct RunSupervisor {
 
 impl RunSupervisor {
     /// A run of `islands` islands (`local_islands` of them on this host) with this host's
-    /// `workers`, stopping by `rules` (and `wall_seconds`), across `hosts` if given, with the
+    /// `workers`, stopping by `rules` (their wall time included), across `hosts` if given, with the
     /// `deadlines` of silent processes.
     pub fn new(
         islands: u32,
@@ -143,7 +145,7 @@ impl RunSupervisor {
             tracker: RunTracker::new(islands, rules, deterministic),
             islands,
             deterministic,
-            wall_seconds: rules.max_wall_seconds,
+            rules,
             local_islands,
             hosts,
             latest: vec![None; islands as usize],
@@ -471,10 +473,8 @@ impl RunSupervisor {
             }
         }
         if self.stop.is_none() {
-            if interrupted {
-                self.stop_now(StopReason::Interrupted, orders);
-            } else if self.wall_seconds.is_some_and(|w| elapsed >= w) {
-                self.stop_now(StopReason::WallTime, orders);
+            if let Some(reason) = self.rules.clock_reason(elapsed, interrupted) {
+                self.stop_now(reason, orders);
             } else if self.deterministic {
                 if let Some((g, reason)) = self.tracker.stop_generation() {
                     self.stop = Some((Some(g), reason));
