@@ -3,7 +3,7 @@
 //! the wire formats (`wire`), the exit codes ([`Exit`]).
 //!
 //! Pure by default. The `ipc` feature adds the transport of one host: the iceoryx2 services
-//! (`services`) and the child-process contract (`child`).
+//! (`services`).
 
 pub mod eval;
 pub mod exit;
@@ -12,8 +12,6 @@ pub mod layout;
 pub mod module;
 pub mod wire;
 
-#[cfg(feature = "ipc")]
-pub mod child;
 #[cfg(feature = "ipc")]
 pub mod services;
 

@@ -2,10 +2,10 @@
 //! simulator and answers each with one result, over iceoryx2. Started by `selfplan plan`, not by
 //! hand: the coordinator runs its own executable under the name [`WORKER_NAME`], and the
 //! `selfplan-sim-worker` binary is this code on its own. Exit codes: those of
-//! [`selfplan_proto::child`].
+//! [`selfplan_child`].
 
 use crate::{SimError, WorkerSpec};
-use selfplan_proto::child::{self, SignalError};
+use selfplan_child::{self as child, SignalError};
 use selfplan_proto::services::{self as ipc, IpcError, ResultPublisher, WakeNotifier};
 use selfplan_proto::wire::{ControlKind, EvalResult, Report, ReportKind};
 use selfplan_proto::{MessageKind, ModuleId, PROTOCOL_VERSION, Wake, check_plan};

@@ -5,7 +5,7 @@ use crate::run::outcome::Outcome;
 pub use crate::run::outcome::{Faults, IncrementalFigures, NetFaults};
 use crate::run::prepared::Prepared;
 use selfplan_island::StopReason;
-use selfplan_proto::{Inventory, ModuleId, Stop};
+use selfplan_proto::{Evaluation, Inventory, ModuleId, Stop};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -175,10 +175,55 @@ pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFil
     })
 }
 
+/// The whole plan of a search (the executed prefix first, when re-planning) simulated again
+/// from the start: the plan file's figures, never the search's claim.
+#[derive(Debug, Clone)]
+pub struct Checked {
+    pub whole: Vec<ModuleId>,
+    pub check: Evaluation,
+    /// Whether the re-simulation gave the search's bits.
+    pub verified: bool,
+}
+
+/// When a plan's milestones were reached, for its figures.
+#[derive(Debug, Clone, Copy)]
+pub struct Times {
+    /// The command started.
+    pub started: Instant,
+    /// The search ended (its outcome in hand).
+    pub searched: Instant,
+    /// The plan was checked and ready to write.
+    pub ready: Instant,
+}
+
+/// Re-simulates the best plan of `outcome` on `p` from the start (never trust a fitness we did
+/// not just compute) and compares it bit for bit with the search's figures.
+pub fn check_best(p: &Prepared, outcome: &Outcome) -> Result<Checked, SearchError> {
+    let Some(best) = &outcome.best else {
+        return Err(SearchError::NoPlan);
+    };
+    let prefix = &p.recipe.prefix;
+    let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
+    let check = p
+        .recipe
+        .from_start()
+        .build()
+        .map_err(|source| SearchError::Simulator {
+            path: p.sc.path.clone(),
+            source,
+        })?
+        .evaluate(&whole);
+    let verified = check.same_bits_after(&best.eval, prefix.len());
+    Ok(Checked {
+        whole,
+        check,
+        verified,
+    })
+}
+
 impl PlanFile {
-    /// The plan file of a search's outcome on `p` (started at `started`): the whole plan (the
-    /// executed prefix first, when re-planning) simulated again from the start, its figures and
-    /// the search's; `verified` says whether the re-simulation gave the search's bits.
+    /// The plan file of a search's outcome on `p` (started at `started`), its best plan
+    /// checked by [`check_best`], as of now.
     pub fn of_search(
         p: Prepared,
         seed: u64,
@@ -186,33 +231,47 @@ impl PlanFile {
         started: Instant,
         replanned_from: Option<ReplannedFrom>,
     ) -> Result<PlanFile, SearchError> {
-        let Prepared {
-            sc, genes, recipe, ..
-        } = p;
-        let prefix = recipe.prefix.clone();
-        let wall_seconds = started.elapsed().as_secs_f64();
-        let Some(best) = outcome.best else {
-            return Err(SearchError::NoPlan);
+        let searched = Instant::now();
+        let checked = check_best(&p, &outcome)?;
+        let times = Times {
+            started,
+            searched,
+            ready: Instant::now(),
         };
-        // Never trust a fitness we did not just compute: re-simulate the whole plan from the
-        // start (the executed prefix first, when re-planning).
-        let whole: Vec<ModuleId> = prefix.iter().chain(&best.plan).copied().collect();
-        let check = recipe
-            .from_start()
-            .build()
-            .map_err(|source| SearchError::Simulator {
-                path: sc.path.clone(),
-                source,
-            })?
-            .evaluate(&whole);
-        let verified = check.same_bits_after(&best.eval, prefix.len());
-        let since = |t: Option<Instant>| t.map(|t| t.duration_since(started).as_secs_f64());
+        Ok(PlanFile::of(
+            &p,
+            seed,
+            outcome,
+            checked,
+            times,
+            replanned_from,
+        ))
+    }
+
+    /// The plan file of a search's outcome on `p` with its checked best plan: a pure mapping.
+    pub fn of(
+        p: &Prepared,
+        seed: u64,
+        outcome: Outcome,
+        checked: Checked,
+        times: Times,
+        replanned_from: Option<ReplannedFrom>,
+    ) -> PlanFile {
+        let sc = &p.sc;
+        let Checked {
+            whole,
+            check,
+            verified,
+        } = checked;
+        let since = |t: Instant| t.saturating_duration_since(times.started).as_secs_f64();
         let timing = Timing {
-            first_generation_s: since(outcome.first_generation),
-            decided_s: since(outcome.decided),
-            decided_to_plan_s: outcome.decided.map(|t| t.elapsed().as_secs_f64()),
+            first_generation_s: outcome.first_generation.map(since),
+            decided_s: outcome.decided.map(since),
+            decided_to_plan_s: outcome
+                .decided
+                .map(|t| times.ready.saturating_duration_since(t).as_secs_f64()),
         };
-        Ok(PlanFile {
+        PlanFile {
             scenario: ScenarioRef {
                 name: sc.name.clone(),
                 path: sc.path.display().to_string(),
@@ -222,7 +281,7 @@ impl PlanFile {
             finished: outcome.reason != StopReason::Interrupted,
             stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
             islands: outcome.islands,
-            reduced_inventory: genes.iter().map(|g| g.get()).collect(),
+            reduced_inventory: p.genes.iter().map(|g| g.get()).collect(),
             plan: whole.iter().map(|g| g.get()).collect(),
             executed: check.executed,
             fitness: check.fitness,
@@ -234,7 +293,7 @@ impl PlanFile {
             simulations: outcome.simulations,
             modules_simulated: outcome.modules,
             generations: outcome.generations,
-            wall_seconds,
+            wall_seconds: since(times.searched),
             verified,
             mode: outcome.mode,
             workers: outcome.workers,
@@ -244,6 +303,87 @@ impl PlanFile {
             incremental: outcome.incremental,
             timing,
             replanned_from,
-        })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::outcome::IncrementalFigures;
+    use selfplan_island::Member;
+    use std::time::Duration;
+
+    fn step() -> Prepared {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/step-5in.toml");
+        let sc = crate::formats::scenario::Scenario::load(Path::new(path)).expect("scenario");
+        crate::run::prepared::prepare(sc).expect("prepared")
+    }
+
+    fn outcome(best: Member) -> Outcome {
+        Outcome {
+            islands: 1,
+            history: vec![best.eval.fitness],
+            improvements: Vec::new(),
+            first_success: None,
+            best: Some(best),
+            best_island: Some(0),
+            reason: StopReason::Generations,
+            generations: 1,
+            evaluations: 40,
+            simulations: 40,
+            modules: 80,
+            mode: "in-process".into(),
+            workers: 0,
+            run: None,
+            faults: None,
+            incremental: IncrementalFigures::default(),
+            first_generation: None,
+            decided: None,
+        }
+    }
+
+    #[test]
+    fn the_best_plan_is_checked_bit_for_bit_and_the_file_is_a_pure_mapping() {
+        let p = step();
+        let plan: Vec<ModuleId> = [1, 401, 301, 2, 201, 101].map(ModuleId).to_vec();
+        let eval = p.sim.evaluate(&plan);
+        let honest = outcome(Member {
+            plan: plan.clone(),
+            eval: eval.clone(),
+        });
+        let checked = check_best(&p, &honest).expect("checked");
+        assert!(checked.verified);
+        let mut claim = eval.clone();
+        claim.fitness = f64::from_bits(claim.fitness.to_bits() + 1);
+        let lying = outcome(Member { plan, eval: claim });
+        assert!(!check_best(&p, &lying).expect("checked").verified);
+        let t0 = Instant::now();
+        let times = Times {
+            started: t0,
+            searched: t0 + Duration::from_millis(1500),
+            ready: t0 + Duration::from_millis(1600),
+        };
+        let a = PlanFile::of(&p, 3, honest.clone(), checked.clone(), times, None);
+        let b = PlanFile::of(&p, 3, honest, checked, times, None);
+        assert_eq!(
+            format!("{a:?}"),
+            format!("{b:?}"),
+            "the same inputs, the same file"
+        );
+        assert_eq!(a.wall_seconds, 1.5);
+        assert_eq!(a.fitness.to_bits(), eval.fitness.to_bits());
+        assert!(a.verified && a.finished);
+    }
+
+    #[test]
+    fn an_outcome_without_a_plan_has_no_plan_file() {
+        let p = step();
+        let mut o = outcome(Member {
+            plan: vec![ModuleId(1)],
+            eval: p.sim.evaluate(&[ModuleId(1)]),
+        });
+        o.best = None;
+        assert!(matches!(check_best(&p, &o), Err(SearchError::NoPlan)));
     }
 }

@@ -220,7 +220,7 @@ fn serve(
     );
     if let Err(e) = started {
         let _ = query
-            .reply_err(format!("host {name}: {}", selfplan_proto::child::chain(&e)))
+            .reply_err(format!("host {name}: {}", selfplan_child::chain(&e)))
             .wait();
         return Err(e);
     }

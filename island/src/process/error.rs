@@ -1,7 +1,7 @@
 //! [`IslandError`]: why an island process stopped with an error.
 
 use crate::GaError;
-use selfplan_proto::child::SignalError;
+use selfplan_child::SignalError;
 use selfplan_proto::services::IpcError;
 
 /// Why an island process stopped with an error.

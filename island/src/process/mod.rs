@@ -5,7 +5,7 @@
 //! coordinator, saved states into the run directory, lines into the JSON-lines log). Started by
 //! `selfplan plan`, not by hand: the coordinator runs its own executable under the name
 //! [`ISLAND_NAME`], and the `selfplan-island` binary is this code on its own. Exit codes: those
-//! of [`selfplan_proto::child`].
+//! of [`selfplan_child`].
 
 mod error;
 mod log;
@@ -17,7 +17,7 @@ use ports::Ports;
 
 use crate::node::{Action, Event, IslandNode, Note};
 use crate::{Island, IslandSpec};
-use selfplan_proto::child;
+use selfplan_child as child;
 use selfplan_proto::services::{self as ipc, IpcError};
 use selfplan_proto::wire::{ControlKind, Report, ReportKind};
 use serde_json::json;

@@ -2,6 +2,6 @@
 //! code the `selfplan` executable runs under this name.
 
 fn main() -> std::process::ExitCode {
-    selfplan_proto::child::init_logging();
+    selfplan_child::init_logging();
     selfplan_sim::process::main(std::env::args_os().collect())
 }

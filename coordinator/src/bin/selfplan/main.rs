@@ -81,7 +81,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    selfplan_proto::child::init_logging();
+    selfplan_child::init_logging();
     let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
     let called = args
         .first()
@@ -95,7 +95,7 @@ fn main() -> ExitCode {
     }
     let cli = match Cli::try_parse_from(args) {
         Ok(c) => c,
-        Err(e) => return selfplan_proto::child::parse_failed(&e).into(),
+        Err(e) => return selfplan_child::parse_failed(&e).into(),
     };
     let result = match cli.command {
         Command::Inventory => commands::inventory(),

@@ -1,4 +1,5 @@
-//! The contract between the coordinator and a child process it starts (feature `ipc`): the
+//! selfplan's child-process runtime: the contract between the coordinator and a child process
+//! it starts (the island and sim-worker processes). The
 //! command line (`--spec FILE` and the child's number), the spec the coordinator wrote
 //! (postcard), the exit codes ([`Exit`]), the SIGINT/SIGTERM flag, the parent check and the
 //! diagnostics every process writes to stderr.
@@ -7,7 +8,7 @@
 //! [`Exit::BadInput`] for bad arguments or spec (the coordinator does not restart it: the same
 //! spec would fail again), [`Exit::Internal`] for an iceoryx2 or internal error.
 
-use crate::exit::Exit;
+use selfplan_proto::Exit;
 use serde::de::DeserializeOwned;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
