@@ -76,9 +76,10 @@ pub struct Deadlines {
 }
 
 impl Default for Deadlines {
+    /// The command line's defaults.
     fn default() -> Self {
         Deadlines {
-            worker: 10.0,
+            worker: crate::run::flags::DEFAULT_WORKER_DEADLINE_S,
             island: None,
         }
     }
