@@ -371,3 +371,84 @@ fn a_node_saves_its_state_before_it_breeds() {
     };
     assert_eq!(batch(&resumed), batch(&went_on));
 }
+
+/// Takes node `i`'s actions into the pending results and migrants; whether it reported `until`.
+fn absorb(
+    i: usize,
+    actions: &[Action],
+    until: u64,
+    asks: &mut Vec<(usize, (u64, u32, u32, u32))>,
+    mail: &mut Vec<(PlanHeader, Vec<u16>)>,
+) -> bool {
+    for a in asked(actions) {
+        asks.push((i, a));
+    }
+    mail.extend(migrants(actions));
+    reports(actions, ReportKind::Progress).contains(&until)
+}
+
+/// Two nodes in a ring run to generation `until` under a schedule: `pick(n)` chooses which of
+/// `n` pending things happens next (a result answered, a migrant delivered, a node ticked). A
+/// node that has reported `until` is left alone.
+fn run_pair(until: u64, pick: &mut dyn FnMut(usize) -> usize) -> (IslandNode, IslandNode) {
+    let mut nodes = [
+        IslandNode::new(spec(2, 2, 2, 2), 0, None).expect("node 0"),
+        IslandNode::new(spec(2, 2, 2, 2), 1, None).expect("node 1"),
+    ];
+    let mut asks: Vec<(usize, (u64, u32, u32, u32))> = Vec::new();
+    let mut mail: Vec<(PlanHeader, Vec<u16>)> = Vec::new();
+    let mut done = [false, false];
+    for _ in 0..100_000 {
+        if done == [true, true] {
+            break;
+        }
+        asks.retain(|(i, _)| !done[*i]);
+        mail.retain(|(h, _)| !done[h.to as usize]);
+        // Choices: every pending result, every migrant, a tick of either node.
+        let n = asks.len() + mail.len() + 2;
+        let k = pick(n);
+        let (i, actions) = if k < asks.len() {
+            let (i, a) = asks.swap_remove(k);
+            (i, answer(&mut nodes[i], &[a]))
+        } else if k < asks.len() + mail.len() {
+            let m = mail.swap_remove(k - asks.len());
+            let i = m.0.to as usize;
+            (i, offer(&mut nodes[i], &m))
+        } else {
+            let i = k - asks.len() - mail.len();
+            if done[i] {
+                continue;
+            }
+            (i, tick(&mut nodes[i], 0))
+        };
+        done[i] |= absorb(i, &actions, until, &mut asks, &mut mail);
+    }
+    assert_eq!(done, [true, true], "both nodes reach generation {until}");
+    let [a, b] = nodes;
+    (a, b)
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(32))]
+
+    /// Whatever the order results and migrants arrive in, the barrier makes the same islands:
+    /// the one barrier implementation is deterministic.
+    #[test]
+    fn any_arrival_order_gives_the_same_islands(
+        choices in proptest::collection::vec(proptest::prelude::any::<u32>(), 1..4000),
+    ) {
+        // The reference: the pending things taken round in turn.
+        let mut c = 0;
+        let (r0, r1) = run_pair(6, &mut |n| {
+            c += 1;
+            c % n
+        });
+        let mut k = 0;
+        let (a0, a1) = run_pair(6, &mut |n| {
+            k += 1;
+            choices[k % choices.len()] as usize % n
+        });
+        proptest::prop_assert_eq!(r0.into_island(), a0.into_island());
+        proptest::prop_assert_eq!(r1.into_island(), a1.into_island());
+    }
+}
