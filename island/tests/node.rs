@@ -80,7 +80,7 @@ fn tick(node: &mut IslandNode, ms: u64) -> Vec<Action> {
 }
 
 /// (generation, index, attempt, worker) of every evaluation asked for.
-fn asked(actions: &[Action]) -> Vec<(u64, u32, u32, u32)> {
+fn asked(actions: &[Action]) -> Vec<Ask> {
     actions
         .iter()
         .filter_map(|a| match a {
@@ -119,7 +119,7 @@ fn migrants(actions: &[Action]) -> Vec<(PlanHeader, Vec<u16>)> {
 }
 
 /// Answers every asked evaluation (in the order given) and returns the node's actions.
-fn answer(node: &mut IslandNode, asks: &[(u64, u32, u32, u32)]) -> Vec<Action> {
+fn answer(node: &mut IslandNode, asks: &[Ask]) -> Vec<Action> {
     let mut out = Vec::new();
     for &(generation, index, attempt, worker) in asks {
         let plan: Plan = node
@@ -372,12 +372,15 @@ fn a_node_saves_its_state_before_it_breeds() {
     assert_eq!(batch(&resumed), batch(&went_on));
 }
 
+/// An evaluation asked for: (generation, index, attempt, worker).
+type Ask = (u64, u32, u32, u32);
+
 /// Takes node `i`'s actions into the pending results and migrants; whether it reported `until`.
 fn absorb(
     i: usize,
     actions: &[Action],
     until: u64,
-    asks: &mut Vec<(usize, (u64, u32, u32, u32))>,
+    asks: &mut Vec<(usize, Ask)>,
     mail: &mut Vec<(PlanHeader, Vec<u16>)>,
 ) -> bool {
     for a in asked(actions) {
@@ -395,7 +398,7 @@ fn run_pair(until: u64, pick: &mut dyn FnMut(usize) -> usize) -> (IslandNode, Is
         IslandNode::new(spec(2, 2, 2, 2), 0, None).expect("node 0"),
         IslandNode::new(spec(2, 2, 2, 2), 1, None).expect("node 1"),
     ];
-    let mut asks: Vec<(usize, (u64, u32, u32, u32))> = Vec::new();
+    let mut asks: Vec<(usize, Ask)> = Vec::new();
     let mut mail: Vec<(PlanHeader, Vec<u16>)> = Vec::new();
     let mut done = [false, false];
     for _ in 0..100_000 {
