@@ -14,6 +14,8 @@ use std::path::{Path, PathBuf};
 pub enum PictureError {
     #[error("cannot draw {path}: {detail}")]
     Draw { path: PathBuf, detail: String },
+    #[error(transparent)]
+    Write(#[from] crate::formats::files::OutputError),
 }
 
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -41,12 +43,26 @@ fn both(
             path: path.clone(),
             detail,
         };
-        let backend = if ext == "svg" {
-            Backend::Svg(path.clone())
-        } else {
-            Backend::Png(path.clone())
-        };
-        draw(backend).map_err(fail)?;
+        // Drawn into a fresh temporary file beside it, then renamed: the one way outputs are
+        // written (plotters opens the temporary path itself).
+        let mut drawn = Ok(());
+        crate::formats::files::write_with(&path, |tmp, _| {
+            let tmp = tmp.to_path_buf();
+            drawn = draw(if ext == "svg" {
+                Backend::Svg(tmp)
+            } else {
+                Backend::Png(tmp)
+            });
+            // A drawing that failed leaves the old picture in place.
+            drawn.clone().map_err(|detail| crate::formats::files::OutputError::Write {
+                path: path.clone(),
+                source: std::io::Error::other(detail),
+            })
+        })
+        .map_err(|e| match drawn.clone() {
+            Err(detail) => fail(detail),
+            Ok(()) => PictureError::Write(e),
+        })?;
         out.push(path);
     }
     Ok(out)

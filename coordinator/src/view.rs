@@ -354,18 +354,7 @@ impl EventView {
             None => None,
             Some(path) if path.as_os_str() == "-" => Some(Box::new(std::io::stdout())),
             Some(path) => {
-                files::check_writable(path)?;
-                let f = std::fs::OpenOptions::new()
-                    .create(true)
-                    .write(true)
-                    .append(append)
-                    .truncate(!append)
-                    .open(path)
-                    .map_err(|source| OutputError::Write {
-                        path: path.clone(),
-                        source,
-                    })?;
-                Some(Box::new(f))
+                Some(Box::new(files::open_stream(path, append)?))
             }
         };
         let of = ViewOf::of(flags, p);

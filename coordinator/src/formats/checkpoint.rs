@@ -11,7 +11,7 @@
 //! The file is `MAGIC`, the format version (u32, little endian), the SHA-256 of the body and the
 //! body (postcard). A file of another format version, a damaged one (any byte changed) or one
 //! that is not a checkpoint is refused with the reason ([`CheckpointError`]). Encoding and
-//! decoding are pure; writing is [`crate::formats::files::write_atomically`] (write, fsync, rename).
+//! decoding are pure; writing is [`crate::formats::files::write_file`] (a fresh temporary file, fsync, rename).
 
 use crate::formats::planfile::ReplannedFrom;
 use crate::run::plan::RunPlan;
@@ -63,7 +63,7 @@ pub enum CheckpointError {
     #[error("cannot read {}", path.display())]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        source: crate::formats::files::InputError,
     },
     #[error("{}: not a selfplan checkpoint (it does not start with {MAGIC:?})", path.display())]
     NotACheckpoint { path: PathBuf },
@@ -139,7 +139,7 @@ impl Checkpoint {
 
     /// Reads and decodes the checkpoint at `path`.
     pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        let bytes = crate::formats::files::read_input(path, crate::formats::files::FileKind::Checkpoint).map_err(|source| CheckpointError::Read {
             path: path.to_path_buf(),
             source,
         })?;
@@ -239,7 +239,7 @@ impl Saver {
         ck.encode()
             .map_err(|e| e.to_string())
             .and_then(|bytes| {
-                crate::formats::files::write_atomically(&self.path, &bytes)
+                crate::formats::files::write_file(&self.path, &bytes)
                     .map_err(|e| e.to_string())
             })
             .map_err(|e| format!("checkpoint of generation {g} not written: {e}"))

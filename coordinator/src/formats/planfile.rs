@@ -97,7 +97,7 @@ pub enum PlanFileError {
     #[error("cannot read {path}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        source: crate::formats::files::InputError,
     },
     #[error("{path}: not JSON: {message}")]
     Json { path: PathBuf, message: String },
@@ -142,7 +142,7 @@ pub fn read_plan_ids(path: &Path, inventory: &Inventory) -> Result<Vec<ModuleId>
 /// Reads a plan file: its `plan` array, every id checked against `inventory`, and the hash of
 /// the scenario it was made for.
 pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PlanFileError::Read {
+    let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::Plan).map_err(|source| PlanFileError::Read {
         path: path.into(),
         source,
     })?;

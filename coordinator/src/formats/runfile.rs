@@ -32,7 +32,7 @@ pub enum RunFileError {
     #[error("cannot read run file {path}: {source}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        source: crate::formats::files::InputError,
     },
     #[error("run file {path}: {detail}")]
     Parse { path: PathBuf, detail: String },
@@ -129,7 +129,7 @@ pub struct RunFile {
 
 impl RunFile {
     pub fn load(path: &Path) -> Result<RunFile, RunFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RunFileError::Read {
+        let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::RunFile).map_err(|source| RunFileError::Read {
             path: path.to_path_buf(),
             source,
         })?;

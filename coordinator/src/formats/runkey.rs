@@ -22,7 +22,7 @@ pub enum RunKeyError {
     #[error("run key {}: {source}", path.display())]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        source: crate::formats::files::InputError,
     },
     #[error(
         "run key {}: must be 64 hexadecimal digits (32 bytes; deploy/make-certs.sh writes one)",
@@ -48,7 +48,7 @@ impl RunKey {
 
     /// Reads a key file: 64 hexadecimal digits (surrounding white space ignored).
     pub fn load(path: &Path) -> Result<RunKey, RunKeyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RunKeyError::Read {
+        let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::RunKey).map_err(|source| RunKeyError::Read {
             path: path.to_path_buf(),
             source,
         })?;

@@ -7,6 +7,7 @@ use selfplan_sim::{
     EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
     SimRecipe, StartPose, Step,
 };
+use crate::formats::files::{FileKind, InputError, read_input, read_input_text};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
@@ -18,7 +19,12 @@ pub enum ScenarioError {
     #[error("cannot read {path}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        source: crate::formats::files::InputError,
+    },
+    #[error("cannot write {path}")]
+    Write {
+        path: PathBuf,
+        source: crate::formats::files::OutputError,
     },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -248,7 +254,7 @@ impl Scenario {
 
     /// Reads and validates a scenario file and the robot file it names.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let bytes = std::fs::read(path).map_err(|source| ScenarioError::Read {
+        let bytes = read_input(path, FileKind::Scenario).map_err(|source| ScenarioError::Read {
             path: path.into(),
             source,
         })?;
@@ -265,7 +271,7 @@ impl Scenario {
     pub fn from_text_within(text: &str, dir: &Path, name: &str) -> Result<Scenario, ScenarioError> {
         let root = std::fs::canonicalize(dir).map_err(|source| ScenarioError::Read {
             path: dir.into(),
-            source,
+            source: InputError::Open { source },
         })?;
         let plain = |rel: &str| {
             !rel.is_empty()
@@ -422,7 +428,7 @@ struct MacroEntry {
 /// Reads an augmented inventory file (`[[macro]]` entries: `id`, `name`, `modules`), checking
 /// each macro against the paper's inventory.
 pub fn load_macros(path: &Path) -> Result<Vec<Macro>, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+    let text = read_input_text(path, FileKind::Inventory).map_err(|source| ScenarioError::Read {
         path: path.into(),
         source,
     })?;
@@ -463,7 +469,7 @@ pub fn write_macros(path: &Path, macros: &[Macro]) -> Result<(), ScenarioError> 
         message: e.to_string(),
     })?;
     let header = "# selfplan augmented inventory: macro modules over the paper's Table 1.\n";
-    std::fs::write(path, format!("{header}{text}")).map_err(|source| ScenarioError::Read {
+    crate::formats::files::write_file(path, format!("{header}{text}").as_bytes()).map_err(|source| ScenarioError::Write {
         path: path.into(),
         source,
     })
@@ -471,7 +477,7 @@ pub fn write_macros(path: &Path, macros: &[Macro]) -> Result<(), ScenarioError> 
 
 /// Reads and validates a robot file.
 pub fn load_robot(path: &Path) -> Result<RobotModel, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+    let text = read_input_text(path, FileKind::Robot).map_err(|source| ScenarioError::Read {
         path: path.into(),
         source,
     })?;

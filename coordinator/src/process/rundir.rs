@@ -27,6 +27,16 @@ pub enum RunDirError {
         path: PathBuf,
         pid: Option<u32>,
     },
+    /// A directory of this name is there, without a lock a live selfplan holds, too young to
+    /// be a dead run's: a selfplan starting now, or something else made it (exit 2).
+    #[error(
+        "run name {name:?} is taken: {} exists without the lock of a running selfplan (one may be starting now, or something else made it); choose another --run, or remove it",
+        path.display()
+    )]
+    Taken { name: String, path: PathBuf },
+    /// The temporary directory (TMPDIR) the run files would go in is not a directory (exit 2).
+    #[error("TMPDIR={}: not a directory; set TMPDIR to one (or XDG_RUNTIME_DIR) for the run's files", dir.display())]
+    NoTempDir { dir: PathBuf },
     /// The per-user root is not what it must be (exit 2).
     #[error("{}: {why}; refusing to use it for run files (remove it, or set XDG_RUNTIME_DIR)", path.display())]
     Unsafe { path: PathBuf, why: String },
@@ -41,7 +51,13 @@ pub enum RunDirError {
 impl RunDirError {
     /// Whether the user can fix it (exit 2) rather than an internal failure.
     pub fn is_bad_input(&self) -> bool {
-        matches!(self, RunDirError::InUse { .. } | RunDirError::Unsafe { .. })
+        matches!(
+            self,
+            RunDirError::InUse { .. }
+                | RunDirError::Taken { .. }
+                | RunDirError::NoTempDir { .. }
+                | RunDirError::Unsafe { .. }
+        )
     }
 }
 
@@ -56,7 +72,13 @@ pub fn user_root() -> Result<PathBuf, RunDirError> {
     let uid = rustix::process::getuid().as_raw();
     let root = match std::env::var_os("XDG_RUNTIME_DIR") {
         Some(x) if !x.is_empty() && Path::new(&x).is_absolute() => Path::new(&x).join("selfplan"),
-        _ => std::env::temp_dir().join(format!("selfplan-{uid}")),
+        _ => {
+            let tmp = std::env::temp_dir();
+            if !tmp.is_dir() {
+                return Err(RunDirError::NoTempDir { dir: tmp });
+            }
+            tmp.join(format!("selfplan-{uid}"))
+        }
     };
     match std::fs::DirBuilder::new().mode(0o700).create(&root) {
         Ok(()) => {}
@@ -114,6 +136,12 @@ impl RunDir {
                                 name: name.to_string(),
                                 path,
                                 pid,
+                            });
+                        }
+                        Lock::Young => {
+                            return Err(RunDirError::Taken {
+                                name: name.to_string(),
+                                path,
                             });
                         }
                         Lock::Free | Lock::Missing => {
@@ -185,6 +213,8 @@ fn create_new(path: &Path) -> Result<File, RunDirError> {
 enum Lock {
     /// Another process holds it (its pid, as written).
     Held(Option<u32>),
+    /// No lock yet, and the directory under 10 s old: a run starting now, or not a run's.
+    Young,
     Free,
     Missing,
 }
@@ -205,7 +235,7 @@ fn try_lock(path: &Path) -> Lock {
             .and_then(|t| t.elapsed().ok())
             .is_none_or(|age| age.as_secs() < 10);
         return if young {
-            Lock::Held(None)
+            Lock::Young
         } else {
             Lock::Missing
         };

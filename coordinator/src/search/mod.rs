@@ -94,7 +94,7 @@ pub fn run_plan(
         )));
     }
     if let Some(at) = &plan.checkpoint {
-        crate::formats::files::check_writable(&at.path)
+        crate::formats::files::check_output(&at.path)
             .map_err(|e| bad(format!("--checkpoint: {e}")))?;
     }
     let saver = plan.checkpoint.as_ref().map(|at| {
@@ -137,10 +137,14 @@ pub fn run_plan(
             view,
         ),
         Mode::Processes(procs) => {
-            if let Some(dir) = &procs.log_dir
-                && !dir.is_dir()
-            {
-                return Err(bad(format!("--log {}: not a directory", dir.display())));
+            if let Some(dir) = &procs.log_dir {
+                if !dir.is_dir() {
+                    return Err(bad(format!("--log {}: not a directory", dir.display())));
+                }
+                // The islands write island-<n>.jsonl there: a directory that takes no file is
+                // the user's to fix (exit 2), not a fault of the run.
+                crate::formats::files::check_output(&dir.join("island-0.jsonl"))
+                    .map_err(|e| bad(format!("--log {}: {e}", dir.display())))?;
             }
             on_processes(
                 plan,

@@ -44,7 +44,7 @@ pub enum CompareError {
     Read {
         path: PathBuf,
         #[source]
-        source: std::io::Error,
+        source: crate::formats::files::InputError,
     },
     #[error("--out")]
     Output(#[source] OutputError),
@@ -75,7 +75,7 @@ fn flag(flag: &'static str, why: impl Into<String>) -> CompareError {
 }
 
 fn write(path: &std::path::Path, text: &str) -> Result<(), CompareError> {
-    files::write_atomically(path, text.as_bytes()).map_err(CompareError::Output)
+    files::write_file(path, text.as_bytes()).map_err(CompareError::Output)
 }
 
 /// `selfplan compare`'s arguments.
@@ -118,7 +118,7 @@ pub struct CompareArgs {
 
 /// The rows of `scenario` in a compare.csv (as [`csv_rows`] writes it).
 fn read_rows(path: &std::path::Path, scenario: &str) -> Result<Vec<Row>, CompareError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CompareError::Read {
+    let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::Runs).map_err(|source| CompareError::Read {
         path: path.to_path_buf(),
         source,
     })?;

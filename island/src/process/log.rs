@@ -17,6 +17,25 @@ pub(super) struct LogFile {
     out: Option<std::io::BufWriter<std::fs::File>>,
 }
 
+/// Opens (and empties) a log file as every output is opened: never through a link (a planted
+/// `island-<n>.jsonl` link is refused), never a FIFO or device (checked on the open file), never
+/// blocking.
+fn open_log(path: &std::path::Path) -> std::io::Result<std::fs::File> {
+    use rustix::fs::OFlags;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .custom_flags((OFlags::NOFOLLOW | OFlags::NONBLOCK | OFlags::CLOEXEC).bits() as i32)
+        .open(path)?;
+    if !f.metadata()?.file_type().is_file() {
+        return Err(std::io::Error::other("not a regular file"));
+    }
+    f.set_len(0)?;
+    Ok(f)
+}
+
 impl LogFile {
     /// Island `id`'s log in the run's log directory, if it has one.
     pub fn open(spec: &IslandSpec, id: u32) -> Result<LogFile, IslandError> {
@@ -28,7 +47,7 @@ impl LogFile {
             });
         };
         let path = dir.join(format!("island-{id}.jsonl"));
-        let f = std::fs::File::create(&path).map_err(|source| IslandError::Log {
+        let f = open_log(&path).map_err(|source| IslandError::Log {
             path: path.clone(),
             source,
         })?;

@@ -136,6 +136,18 @@ pub fn parent_gone(parent: u32) -> bool {
     std::os::unix::process::parent_id() != parent
 }
 
+/// Makes a file-size limit (`ulimit -f`) an error rather than death: SIGXFSZ is caught (a
+/// flag nobody reads), so a write past the limit fails with `EFBIG`, which the writers handle
+/// like a full disk (the plan saved elsewhere, the message says where). Warns if it cannot.
+pub fn survive_file_size_limit() {
+    let caught = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGXFSZ, caught) {
+        eprintln!(
+            "selfplan: warning: cannot catch SIGXFSZ (a write past ulimit -f would end the process): {e}"
+        );
+    }
+}
+
 /// Installs the diagnostics of every selfplan process: `tracing` to stderr, level from
 /// `RUST_LOG` (default `warn`, and `error` for Zenoh, whose warnings are about settings chosen on
 /// purpose: gossip off, peers accepted by certificate rather than by name). Call once, first

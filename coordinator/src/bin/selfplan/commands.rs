@@ -196,7 +196,7 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         Some(path) => load(path)?,
         None => Scenario::builtin().map_err(bad_input)?,
     };
-    check_writable(&args.out)?;
+    check_search_outputs(&args.out, &args.flags, &[])?;
     let p = prepare(sc)?;
     let res = lib::Resumable {
         out: args.out.clone(),
@@ -237,7 +237,7 @@ pub fn resume(args: &ResumeArgs) -> Result<Exit, Failure> {
     ck.check_scenario(&args.checkpoint, &sc.sha256)
         .map_err(bad_input)?;
     let out = args.out.clone().unwrap_or_else(|| ck.out.clone());
-    check_writable(&out)?;
+    check_search_outputs(&out, &SearchFlags::default(), &[&args.checkpoint])?;
     // The saved run's settings, with the overrides asked for (a new run name: the old one's
     // services may still be in use).
     let mut plan = ck.plan.clone();
@@ -307,7 +307,7 @@ pub struct ReplanArgs {
 pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
     let started = Instant::now();
     let sc = load(&args.scenario)?;
-    check_writable(&args.out)?;
+    check_search_outputs(&args.out, &args.flags, &[])?;
     let old = read_plan(&args.old_plan, sc.inventory()).map_err(bad_input)?;
     let k = args.executed;
     let p = lib::prepare_replan(sc, &old.ids, k, &args.old_plan.display().to_string())?;
@@ -451,7 +451,7 @@ pub fn verify(
     }
     let sim = build_sim(&sc)?;
     if let Some(out) = trace {
-        check_writable(out)?;
+        check_output("--trace", out)?;
     }
     let e = sim.evaluate(&plan);
     if let Some(out) = trace {
@@ -467,7 +467,7 @@ pub fn verify(
             text.push_str(&json);
             text.push('\n');
         }
-        write_atomically(out, text.as_bytes())?;
+        write_output("--trace", out, text.as_bytes())?;
         eprintln!(
             "selfplan: wrote {} trace lines to {}",
             lines.len(),
@@ -530,11 +530,34 @@ pub fn print_table(plan: &[ModuleId], executed: u32) {
     }
 }
 
-/// Checks before a search that `out` can be written (exit 2 if not).
-pub fn check_writable(out: &Path) -> Result<(), Failure> {
-    files::check_writable(out)
-        .context("--out")
+/// Checks before a search that `path`, the output of `flag`, can be written (exit 2 if not):
+/// absent or a regular file, not an input of this command, in a directory that takes files.
+pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
+    files::check_output(path)
+        .map(|_| ())
+        .with_context(|| flag.to_string())
         .map_err(bad_input)
+}
+
+/// Checks the outputs of a search before it starts: the plan file `out`, the checkpoint and the
+/// progress file the flags name, each writable and each its own file (`also`: inputs a flag
+/// may not name either, as the checkpoint `resume` reads).
+pub fn check_search_outputs(out: &Path, flags: &SearchFlags, also: &[&Path]) -> Result<(), Failure> {
+    check_output("--out", out)?;
+    let mut outs = vec![out];
+    if let Some(ck) = &flags.checkpoint {
+        check_output("--checkpoint", ck)?;
+        outs.push(ck);
+    }
+    if let Some(p) = flags.progress.as_deref().filter(|p| p.as_os_str() != "-") {
+        check_output("--progress", p)?;
+        outs.push(p);
+    }
+    for input in also {
+        files::check_distinct(&[input, out])
+            .map_err(|_| bad_input(anyhow::anyhow!("--out {}: is the file this command reads; choose another output", out.display())))?;
+    }
+    files::check_distinct(&outs).map_err(bad_input)
 }
 
 /// Writes the plan file; if `out` cannot be written after all, the plan is saved beside it (or
@@ -560,9 +583,12 @@ pub fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
     }
 }
 
-/// Writes beside the target, syncs and renames, so a reader never sees half a file.
-pub fn write_atomically(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
-    files::write_atomically(out, bytes).map_err(bad_input)
+/// Writes `out` whole (a fresh temporary file beside it, synced, renamed), the output of
+/// `flag`: exit 2 if it cannot be.
+pub fn write_output(flag: &str, out: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    files::write_file(out, bytes)
+        .with_context(|| flag.to_string())
+        .map_err(bad_input)
 }
 
 /// A flag SIGINT and SIGTERM raise (a warning if they cannot be handled).

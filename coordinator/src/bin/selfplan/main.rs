@@ -82,6 +82,7 @@ enum Command {
 
 fn main() -> ExitCode {
     selfplan_child::init_logging();
+    selfplan_child::survive_file_size_limit();
     let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
     let called = args
         .first()

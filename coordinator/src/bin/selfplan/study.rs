@@ -62,11 +62,20 @@ pub struct ShowArgs {
     #[arg(long, default_value = "show")]
     out: PathBuf,
     /// Draw the robot every N modules in the overview; default: about 12 poses over the plan.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     every: Option<usize>,
     /// One panel every N modules in the frame sheet; default: about 24 panels over the plan.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     frame_every: Option<usize>,
+}
+
+/// A count of modules that must be at least 1 (`--every 0` would draw nothing, or loop).
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// Makes the output directory `--out DIR`: used if it exists, made if its parent exists (as
@@ -87,7 +96,7 @@ fn check_seeds(seeds: u64) -> Result<(), Failure> {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), Failure> {
-    crate::commands::write_atomically(path, text.as_bytes())
+    crate::commands::write_output("--out", path, text.as_bytes())
 }
 
 fn picture_failure(e: pictures::PictureError) -> Failure {
