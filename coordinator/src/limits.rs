@@ -28,6 +28,79 @@ pub const MAX_LEASE_MS: u64 = 600_000;
 pub const MAX_BEAM_WIDTH: usize = 100_000;
 pub const MAX_CLIMBERS: usize = 100_000;
 
+/// A count that a flag, a scenario key and a service request's key set, with its bounds: one
+/// table ([`BOUNDS`]), so the three are refused alike and their errors name the same range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Bound {
+    /// The command line's flag (`--islands`).
+    pub flag: &'static str,
+    /// The scenario file's key, if it has one (`islands.count`).
+    pub scenario: Option<&'static str>,
+    /// The service request's JSON key (`islands`).
+    pub request: &'static str,
+    pub lo: u64,
+    pub hi: u64,
+}
+
+impl Bound {
+    /// Whether `v` is within the bound.
+    pub fn admits(&self, v: u64) -> bool {
+        (self.lo..=self.hi).contains(&v)
+    }
+
+    /// The allowed range, as the errors say it.
+    pub fn range(&self) -> String {
+        format!("[{}, {}]", self.lo, self.hi)
+    }
+}
+
+pub const ISLANDS: Bound = Bound {
+    flag: "--islands",
+    scenario: Some("islands.count"),
+    request: "islands",
+    lo: 1,
+    hi: MAX_ISLANDS as u64,
+};
+pub const WORKERS: Bound = Bound {
+    flag: "--workers",
+    scenario: None,
+    request: "workers",
+    lo: 1,
+    hi: MAX_WORKERS as u64,
+};
+pub const THREADS: Bound = Bound {
+    flag: "--threads",
+    scenario: None,
+    request: "threads",
+    lo: 1,
+    hi: MAX_THREADS as u64,
+};
+pub const INTERVAL: Bound = Bound {
+    flag: "--migration-interval",
+    scenario: Some("islands.interval"),
+    request: "migration_interval",
+    lo: 1,
+    hi: MAX_INTERVAL,
+};
+/// At most [`MAX_MIGRANTS`], and at most the population (checked where it is known).
+pub const MIGRANTS: Bound = Bound {
+    flag: "--migrants",
+    scenario: Some("islands.migrants"),
+    request: "migrants",
+    lo: 0,
+    hi: MAX_MIGRANTS as u64,
+};
+pub const SEED: Bound = Bound {
+    flag: "--seed",
+    scenario: None,
+    request: "seed",
+    lo: 0,
+    hi: u64::MAX,
+};
+
+/// Every bound of the table.
+pub const BOUNDS: [&Bound; 6] = [&ISLANDS, &WORKERS, &THREADS, &INTERVAL, &MIGRANTS, &SEED];
+
 /// What a run asks of one host.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RunSize {

@@ -54,10 +54,12 @@ fn both(
                 Backend::Png(tmp)
             });
             // A drawing that failed leaves the old picture in place.
-            drawn.clone().map_err(|detail| crate::formats::files::OutputError::Write {
-                path: path.clone(),
-                source: std::io::Error::other(detail),
-            })
+            drawn
+                .clone()
+                .map_err(|detail| crate::formats::files::OutputError::Write {
+                    path: path.clone(),
+                    source: std::io::Error::other(detail),
+                })
         })
         .map_err(|e| match drawn.clone() {
             Err(detail) => fail(detail),

@@ -150,12 +150,14 @@ impl TerminalView {
     }
 
     /// The overall line's text: elapsed, ETA from the budget, the best plan, busy workers.
+    /// With `at` the best is that of generation `at`, the latest every island has reported (an
+    /// island's own line may be ahead, and its best higher): the line says so.
     fn overall(
         &self,
         t: f64,
         evaluations: u64,
         rate: f64,
-        best: Option<Best>,
+        (best, at): (Option<Best>, Option<u64>),
         busy: Option<u32>,
     ) -> String {
         let reached = best.is_some_and(|b| b.reached);
@@ -169,9 +171,12 @@ impl TerminalView {
             }
             _ => "ETA -".to_string(),
         };
-        let best = best.map_or("best -".to_string(), |b| {
+        let of = at
+            .map(|g| format!(" of generation {g}"))
+            .unwrap_or_default();
+        let best = best.map_or(format!("best{of} -"), |b| {
             format!(
-                "best {:.3} (island {}), {} modules, {:.3} m to go",
+                "best{of} {:.3} (island {}), {} modules, {:.3} m to go",
                 b.fitness, b.island, b.executed, b.distance
             )
         });
@@ -215,7 +220,13 @@ impl RunView for TerminalView {
         if self.plain_due() {
             eprintln!(
                 "selfplan: {}",
-                self.overall(t, summary.evaluations, rate, best, summary.workers_busy)
+                self.overall(
+                    t,
+                    summary.evaluations,
+                    rate,
+                    (best, Some(summary.generation)),
+                    summary.workers_busy,
+                )
             );
         }
         if self.plain || self.of.quiet {
@@ -224,7 +235,13 @@ impl RunView for TerminalView {
         let fold = latest.len() > FOLD_OVER && !self.of.every_island;
         let shown = if fold { 3 } else { latest.len() };
         self.lines(shown, self.of.generations.unwrap_or(0));
-        let text = self.overall(t, summary.evaluations, rate, best, summary.workers_busy);
+        let text = self.overall(
+            t,
+            summary.evaluations,
+            rate,
+            (best, Some(summary.generation)),
+            summary.workers_busy,
+        );
         if let Some(top) = &self.top {
             top.set_position(summary.evaluations);
             top.set_message(text);
@@ -281,14 +298,14 @@ impl RunView for TerminalView {
             eprintln!(
                 "selfplan: generation {}: {}",
                 p.generation,
-                self.overall(t, p.evaluations, rate, best, None)
+                self.overall(t, p.evaluations, rate, (best, None), None)
             );
         }
         if self.plain || self.of.quiet {
             return;
         }
         self.lines(1, self.of.generations.unwrap_or(0));
-        let text = self.overall(t, p.evaluations, rate, best, None);
+        let text = self.overall(t, p.evaluations, rate, (best, None), None);
         if let Some(top) = &self.top {
             top.set_position(p.evaluations);
             top.set_message(text);
@@ -353,9 +370,7 @@ impl EventView {
         let out: Option<Box<dyn Write>> = match &flags.progress {
             None => None,
             Some(path) if path.as_os_str() == "-" => Some(Box::new(std::io::stdout())),
-            Some(path) => {
-                Some(Box::new(files::open_stream(path, append)?))
-            }
+            Some(path) => Some(Box::new(files::open_stream(path, append)?)),
         };
         let of = ViewOf::of(flags, p);
         let mut view = EventView::new(TerminalView::new(of), out, started);

@@ -646,3 +646,60 @@ fn fuzz_spec_files() {
         Ok(())
     });
 }
+
+/// The service's request decoder fed edits of a valid request: it decodes or names what is
+/// wrong (the key, for a value that does not fit), never panics.
+#[test]
+fn fuzz_service_requests() {
+    let scenario = std::fs::read_to_string(root().join("scenarios/step-5in.toml"))
+        .expect("scenario")
+        .replace("../robots/", "robots/");
+    let text = serde_json::json!({
+        "scenario": scenario,
+        "seed": 3,
+        "islands": 2,
+        "migrants": 1,
+        "migration_interval": 5,
+        "plan": [1, 2, 3],
+        "executed": 1,
+    })
+    .to_string();
+    fuzz("service requests", edits(), |e| {
+        let bytes = apply(&text, &e);
+        if let Err(err) = selfplan_coordinator::process::serve::decode_request(&bytes) {
+            prop_assert!(!err.to_string().is_empty());
+        }
+        Ok(())
+    });
+}
+
+/// A robot file a request names, edited at random with a secret in it: whatever is wrong, the
+/// answer never quotes a line of it, nor the secret.
+#[test]
+fn fuzz_files_a_request_names_are_never_quoted() {
+    let dir = scratch("request-files");
+    std::fs::create_dir_all(dir.join("robots")).expect("dir");
+    let secret = "c0ffee5ec2e7c0ffee5ec2e7c0ffee5e";
+    let robot = format!(
+        "{secret}\n{}",
+        std::fs::read_to_string(root().join("robots/paper-robot.toml")).expect("robot")
+    );
+    let scenario = std::fs::read_to_string(root().join("scenarios/step-5in.toml"))
+        .expect("scenario")
+        .replace("../robots/paper-robot.toml", "robots/r.toml");
+    let p = dir.join("robots/r.toml");
+    fuzz("files a request names", edits(), |e| {
+        let bytes = apply(&robot, &e);
+        std::fs::write(&p, &bytes).expect("write");
+        if let Err(err) = Scenario::from_text_within(&scenario, &dir, "request.toml") {
+            let msg = format!("{err:#}");
+            let text = String::from_utf8_lossy(&bytes);
+            prop_assert!(!msg.contains(secret), "{msg}");
+            for line in text.lines().map(str::trim).filter(|l| l.len() >= 12) {
+                prop_assert!(!msg.contains(line), "quotes {line:?}: {msg}");
+            }
+        }
+        Ok(())
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -9,6 +9,7 @@ use selfplan_coordinator::{Prepared, Scenario, ThreadedEvaluator, prepare};
 use selfplan_island::{Purpose, derive_rng};
 use selfplan_sim::{IncrementalSpec, Resume};
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
 
 fn walk() -> Prepared {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/walk-24in.toml");
@@ -63,6 +64,54 @@ fn a_level_expands_every_gene_of_every_node_in_order_and_keeps_the_fittest_alive
     }
 }
 
+/// The stop flag of a run nobody stops.
+static GO: AtomicBool = AtomicBool::new(false);
+
+#[test]
+fn a_raised_stop_ends_every_planner_at_once() {
+    let p = walk();
+    let ga = &p.sc.ga;
+    let spec = IncrementalSpec::default();
+    let stop = AtomicBool::new(true);
+    let budget = 1_000_000_000;
+    let r = random_search(
+        &p.genes,
+        ga,
+        budget,
+        5,
+        &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+        &stop,
+    );
+    assert_eq!(
+        r.evaluations, 0,
+        "random looks at the flag before each batch"
+    );
+    let params = RmhcParams {
+        climbers: 4,
+        restart_after: 20,
+    };
+    let r = rmhc(
+        &p.genes,
+        ga,
+        &params,
+        budget,
+        5,
+        &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+        &stop,
+    );
+    assert!(
+        r.evaluations <= 4,
+        "rmhc stops after its climbers' first plans: {}",
+        r.evaluations
+    );
+    let w = BeamParams {
+        width: 100_000,
+        threads: 2,
+    };
+    let r = beam(&p.sim, &p.genes, ga, &w, budget, 5, &stop);
+    assert_eq!(r.evaluations, 0, "beam looks at the flag before each level");
+}
+
 #[test]
 fn every_planner_keeps_to_its_budget_and_repeats_itself() {
     let p = walk();
@@ -75,6 +124,7 @@ fn every_planner_keeps_to_its_budget_and_repeats_itself() {
             budget,
             5,
             &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+            &GO,
         );
         assert_eq!(
             r.evaluations, budget,
@@ -92,6 +142,7 @@ fn every_planner_keeps_to_its_budget_and_repeats_itself() {
             budget,
             5,
             &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+            &GO,
         );
         let b = rmhc(
             &p.genes,
@@ -100,6 +151,7 @@ fn every_planner_keeps_to_its_budget_and_repeats_itself() {
             budget,
             5,
             &mut ThreadedEvaluator::new(&p.sim, 1, spec),
+            &GO,
         );
         assert!(a.evaluations <= budget);
         // The same seed, the same run, on any number of threads; only the modules applied
@@ -113,7 +165,7 @@ fn every_planner_keeps_to_its_budget_and_repeats_itself() {
             width: 3,
             threads: 2,
         };
-        let x = beam(&p.sim, &p.genes, ga, &w, budget, 5);
+        let x = beam(&p.sim, &p.genes, ga, &w, budget, 5, &GO);
         let y = beam(
             &p.sim,
             &p.genes,
@@ -121,6 +173,7 @@ fn every_planner_keeps_to_its_budget_and_repeats_itself() {
             &BeamParams { threads: 1, ..w },
             budget,
             5,
+            &GO,
         );
         assert!(x.evaluations <= budget, "{} > {budget}", x.evaluations);
         assert_eq!(x.modules, y.modules);
@@ -143,6 +196,7 @@ fn hill_climbing_climbs() {
         4,
         2,
         &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+        &GO,
     );
     let later = rmhc(
         &p.genes,
@@ -151,6 +205,7 @@ fn hill_climbing_climbs() {
         4000,
         2,
         &mut ThreadedEvaluator::new(&p.sim, 2, spec),
+        &GO,
     );
     let f = |r: &selfplan_coordinator::study::planners::PlannerRun| {
         r.best.as_ref().map(|b| b.eval.fitness)

@@ -139,10 +139,12 @@ impl Checkpoint {
 
     /// Reads and decodes the checkpoint at `path`.
     pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
-        let bytes = crate::formats::files::read_input(path, crate::formats::files::FileKind::Checkpoint).map_err(|source| CheckpointError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let bytes =
+            crate::formats::files::read_input(path, crate::formats::files::FileKind::Checkpoint)
+                .map_err(|source| CheckpointError::Read {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
         Checkpoint::decode(path, &bytes)
     }
 
@@ -239,8 +241,7 @@ impl Saver {
         ck.encode()
             .map_err(|e| e.to_string())
             .and_then(|bytes| {
-                crate::formats::files::write_file(&self.path, &bytes)
-                    .map_err(|e| e.to_string())
+                crate::formats::files::write_file(&self.path, &bytes).map_err(|e| e.to_string())
             })
             .map_err(|e| format!("checkpoint of generation {g} not written: {e}"))
     }

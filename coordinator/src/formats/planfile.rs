@@ -142,10 +142,11 @@ pub fn read_plan_ids(path: &Path, inventory: &Inventory) -> Result<Vec<ModuleId>
 /// Reads a plan file: its `plan` array, every id checked against `inventory`, and the hash of
 /// the scenario it was made for.
 pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFileError> {
-    let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::Plan).map_err(|source| PlanFileError::Read {
-        path: path.into(),
-        source,
-    })?;
+    let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::Plan)
+        .map_err(|source| PlanFileError::Read {
+            path: path.into(),
+            source,
+        })?;
     let doc: PlanDoc = serde_json::from_str(&text).map_err(|e| PlanFileError::Json {
         path: path.into(),
         message: e.to_string(),

@@ -129,10 +129,12 @@ pub struct RunFile {
 
 impl RunFile {
     pub fn load(path: &Path) -> Result<RunFile, RunFileError> {
-        let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::RunFile).map_err(|source| RunFileError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::formats::files::read_input_text(path, crate::formats::files::FileKind::RunFile)
+                .map_err(|source| RunFileError::Read {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
         RunFile::parse(&text, path)
     }
 

@@ -48,10 +48,12 @@ impl RunKey {
 
     /// Reads a key file: 64 hexadecimal digits (surrounding white space ignored).
     pub fn load(path: &Path) -> Result<RunKey, RunKeyError> {
-        let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::RunKey).map_err(|source| RunKeyError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::formats::files::read_input_text(path, crate::formats::files::FileKind::RunKey)
+                .map_err(|source| RunKeyError::Read {
+                path: path.to_path_buf(),
+                source,
+            })?;
         let hex = text.trim();
         let format = || RunKeyError::Format {
             path: path.to_path_buf(),

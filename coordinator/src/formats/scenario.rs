@@ -1,13 +1,13 @@
 //! Scenario and robot files: TOML schema, loading, and validation with errors that name the file,
 //! the key, the value and the allowed range. The only I/O of the libraries lives here.
 
+use crate::formats::files::{FileKind, InputError, read_input, read_input_text};
 use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
 use selfplan_proto::{Inventory, Macro, MacroError, ModuleId, TaskKind};
 use selfplan_sim::{
     EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
     SimRecipe, StartPose, Step,
 };
-use crate::formats::files::{FileKind, InputError, read_input, read_input_text};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
@@ -27,7 +27,13 @@ pub enum ScenarioError {
         source: crate::formats::files::OutputError,
     },
     #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
+    Parse {
+        path: PathBuf,
+        message: String,
+        /// The same without a word of the file (its line, column and the kind of error): what
+        /// a service says of a file it read for someone else.
+        redacted: String,
+    },
     #[error("{path}: {key} = {value}: {reason}")]
     Invalid {
         path: PathBuf,
@@ -35,8 +41,9 @@ pub enum ScenarioError {
         value: String,
         reason: String,
     },
-    /// A scenario given as text names a file outside the directory it may read.
-    #[error("{key} = {value:?}: outside the allowed directory {}", dir.display())]
+    /// A scenario given as text names a file outside the directory it may read, or one there
+    /// that cannot be read: the same answer, so it tells nothing of files elsewhere.
+    #[error("{key} = {value:?}: no readable regular file of that name inside the allowed directory {}", dir.display())]
     Outside {
         key: &'static str,
         value: String,
@@ -291,13 +298,12 @@ impl Scenario {
         }
         let path = root.join(name);
         let base = path.parent().unwrap_or(&root).to_path_buf();
-        let parsed: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        let parsed: toml::Table = toml::from_str(text).map_err(|e| toml_error(&path, text, &e))?;
+        let mut read = Vec::new();
         for key in ["robot", "inventory"] {
             let Some(v) = parsed.get(key) else { continue };
             let value = v.as_str().map_or_else(|| v.to_string(), str::to_string);
+            read.push((key, value.clone(), base.join(&value)));
             // A file that does not exist is read (and not found) only if its name stays
             // inside lexically: nothing is said about files elsewhere.
             let inside =
@@ -318,6 +324,7 @@ impl Scenario {
             let rp = base.join(rel);
             load_robot(&rp).map(|r| (r, Some(rp)))
         })
+        .map_err(|e| e.for_others(&path, &root, &read))
     }
 
     /// The built-in default: the paper's 5 in step (`scenarios/step-5in.toml`) with the paper's
@@ -341,11 +348,9 @@ impl Scenario {
         let text = std::str::from_utf8(bytes).map_err(|e| ScenarioError::Parse {
             path: path.into(),
             message: format!("not UTF-8: {e}"),
+            redacted: "not UTF-8".into(),
         })?;
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            path: path.into(),
-            message: e.to_string(),
-        })?;
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         let sha256 = sha256_hex(bytes);
         // The scenario's own keys first, then the robot file it names.
         let mut steps = file.terrain.step.clone();
@@ -428,14 +433,12 @@ struct MacroEntry {
 /// Reads an augmented inventory file (`[[macro]]` entries: `id`, `name`, `modules`), checking
 /// each macro against the paper's inventory.
 pub fn load_macros(path: &Path) -> Result<Vec<Macro>, ScenarioError> {
-    let text = read_input_text(path, FileKind::Inventory).map_err(|source| ScenarioError::Read {
-        path: path.into(),
-        source,
-    })?;
-    let file: AugmentedFile = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
-        path: path.into(),
-        message: e.to_string(),
-    })?;
+    let text =
+        read_input_text(path, FileKind::Inventory).map_err(|source| ScenarioError::Read {
+            path: path.into(),
+            source,
+        })?;
+    let file: AugmentedFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
     let v = Validator { path };
     let mut inv = Inventory::paper();
     let mut out = Vec::new();
@@ -467,12 +470,15 @@ pub fn write_macros(path: &Path, macros: &[Macro]) -> Result<(), ScenarioError> 
     let text = toml::to_string(&file).map_err(|e| ScenarioError::Parse {
         path: path.into(),
         message: e.to_string(),
+        redacted: "cannot encode the macros".into(),
     })?;
     let header = "# selfplan augmented inventory: macro modules over the paper's Table 1.\n";
-    crate::formats::files::write_file(path, format!("{header}{text}").as_bytes()).map_err(|source| ScenarioError::Write {
-        path: path.into(),
-        source,
-    })
+    crate::formats::files::write_file(path, format!("{header}{text}").as_bytes()).map_err(
+        |source| ScenarioError::Write {
+            path: path.into(),
+            source,
+        },
+    )
 }
 
 /// Reads and validates a robot file.
@@ -486,12 +492,76 @@ pub fn load_robot(path: &Path) -> Result<RobotModel, ScenarioError> {
 
 /// Parses and validates robot text (`path` names it in errors).
 pub fn parse_robot(text: &str, path: &Path) -> Result<RobotModel, ScenarioError> {
-    let robot: RobotModel = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-        path: path.into(),
-        message: e.to_string(),
-    })?;
+    let robot: RobotModel = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
     validate_robot(&Validator { path }, &robot)?;
     Ok(robot)
+}
+
+/// A TOML file's error, whole and redacted (its line and column, and the kind of error up to
+/// the first quoted word: `invalid type`, `unknown field`, `expected`).
+fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> ScenarioError {
+    let at = e
+        .span()
+        .and_then(|s| text.get(..s.start))
+        .map(|before| {
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("line {line}, column {column}: ")
+        })
+        .unwrap_or_default();
+    let kind = e
+        .message()
+        .split(['`', '"', '\''])
+        .next()
+        .unwrap_or_default()
+        .trim()
+        .trim_end_matches([':', ','])
+        .trim();
+    let kind = if kind.is_empty() {
+        "not valid here"
+    } else {
+        kind
+    };
+    ScenarioError::Parse {
+        path: path.into(),
+        message: e.to_string(),
+        redacted: format!("{at}{kind} (the file is not quoted)"),
+    }
+}
+
+impl ScenarioError {
+    /// This error as a service may give it to whoever sent the scenario `own`: of any other
+    /// file it read (robot, inventory) nothing is quoted (a parse error gives its line and kind,
+    /// an invalid value its key), and a file that cannot be read gets the answer a file outside
+    /// the allowed directory gets (`read` tells which key named which path).
+    fn for_others(self, own: &Path, dir: &Path, read: &[(&'static str, String, PathBuf)]) -> Self {
+        match self {
+            ScenarioError::Parse { path, redacted, .. } if path != own => ScenarioError::Parse {
+                path,
+                message: redacted.clone(),
+                redacted,
+            },
+            ScenarioError::Invalid {
+                path, key, reason, ..
+            } if path != own => ScenarioError::Invalid {
+                path,
+                key,
+                value: "(not quoted)".into(),
+                reason,
+            },
+            ScenarioError::Read { path, source } if path != own => {
+                match read.iter().find(|(_, _, p)| *p == path) {
+                    Some((key, value, _)) => ScenarioError::Outside {
+                        key,
+                        value: value.clone(),
+                        dir: dir.to_path_buf(),
+                    },
+                    None => ScenarioError::Read { path, source },
+                }
+            }
+            other => other,
+        }
+    }
 }
 
 /// The SHA-256 of `bytes`, in hex.

@@ -234,11 +234,7 @@ fn try_lock(path: &Path) -> Lock {
             .ok()
             .and_then(|t| t.elapsed().ok())
             .is_none_or(|age| age.as_secs() < 10);
-        return if young {
-            Lock::Young
-        } else {
-            Lock::Missing
-        };
+        return if young { Lock::Young } else { Lock::Missing };
     };
     if flock(&f, FlockOperation::NonBlockingLockExclusive).is_ok() {
         return Lock::Free;

@@ -12,7 +12,7 @@
 //! than `--max-jobs` jobs at once wait in a queue. SIGINT/SIGTERM: queued jobs are refused,
 //! running ones stopped and answered with their best plans, then the service exits 0.
 //!
-//! Plain TCP only on loopback addresses; any other endpoint is QUIC or TLS with the mutual TLS of
+//! Plain TCP only on loopback addresses; any other endpoint is QUIC with the mutual TLS of
 //! a run file's first host (`--cluster`). Inline scenarios may name robot and inventory files only
 //! inside `--allow-dir`.
 
@@ -88,10 +88,10 @@ fn flag(flag: &'static str, value: &str, why: impl Into<String>) -> ServeError {
 }
 
 /// `selfplan serve`'s arguments.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct ServeArgs {
     /// Zenoh endpoint to listen on. Plain `tcp/` only on a loopback address; another address
-    /// needs `quic/` or `tls/` with the mutual TLS of --cluster's first host.
+    /// needs `quic/` with the mutual TLS of --cluster's first host.
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     listen: String,
     /// Run file whose first host's TLS (CA, certificate, key) secures a non-loopback endpoint.
@@ -103,12 +103,22 @@ pub struct ServeArgs {
     /// The directory inline scenarios may name files in (robot, inventory).
     #[arg(long, default_value = ".")]
     allow_dir: PathBuf,
+    /// Seconds a job may run: then it is stopped and answered with its best plan so far
+    /// (`"finished": false`), so no request holds a runner longer.
+    #[arg(long, value_name = "SECONDS", default_value_t = 3600)]
+    request_timeout: u64,
 }
+
+/// Seconds a request's scenario and files may take to be read and checked; a request that
+/// takes longer is refused (and reading it goes on apart, holding nobody).
+const PREPARE_TIMEOUT: Duration = Duration::from_secs(20);
+/// Requests read and checked at once; more are refused as busy.
+const MAX_PREPARING: usize = 16;
 
 /// A request's options beside the scenario: the flags of `plan` a caller may set.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Request {
+pub struct Request {
     scenario: String,
     /// Where the scenario is read as if it were a file, relative to the allowed directory (its
     /// robot and inventory paths are relative to it): `scenarios/near.toml`, say.
@@ -163,8 +173,8 @@ struct Job {
 #[derive(Default)]
 struct Jobs {
     queue: VecDeque<Job>,
-    /// Running jobs' cancel flags.
-    running: Vec<(String, Arc<AtomicBool>)>,
+    /// Running jobs' cancel flags and when they started.
+    running: Vec<(String, Arc<AtomicBool>, Instant)>,
     stopping: bool,
 }
 
@@ -195,18 +205,40 @@ fn loopback(endpoint: &str) -> bool {
 fn config(args: &ServeArgs) -> Result<zenoh::Config, ServeError> {
     let listen = &args.listen;
     let proto = listen.split('/').next().unwrap_or_default();
+    // The address: HOST:PORT (a port Zenoh can listen on), checked here so a typo is the
+    // user's error (exit 2), not Zenoh's.
+    let addr = listen
+        .split_once('/')
+        .map(|(_, a)| a.split('#').next().unwrap_or(a));
+    let port_ok = addr
+        .and_then(|a| a.rsplit_once(':'))
+        .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok());
+    if matches!(proto, "tcp" | "quic") && !port_ok {
+        return Err(flag(
+            "--listen",
+            listen,
+            format!("give {proto}/HOST:PORT, the port a number within [0, 65535]"),
+        ));
+    }
     let tls = match proto {
-        "tcp" | "udp" if loopback(listen) => None,
-        "tcp" | "udp" => {
+        "tcp" if loopback(listen) => None,
+        "tcp" => {
+            return Err(flag(
+                "--listen",
+                listen,
+                "plain tcp only on a loopback address; for another address use quic/ with --cluster RUN.toml (its mutual TLS)",
+            ));
+        }
+        "udp" | "tls" => {
             return Err(flag(
                 "--listen",
                 listen,
                 format!(
-                    "plain {proto} only on a loopback address; for another address use quic/ or tls/ with --cluster RUN.toml (its mutual TLS)"
+                    "{proto}/ is not built into this selfplan (Zenoh's tcp and quic transports only; tls/ shares one TLS stream between tasks, eclipse-zenoh/zenoh#2557): use tcp/ on loopback, or quic/ with --cluster RUN.toml"
                 ),
             ));
         }
-        "quic" | "tls" => {
+        "quic" => {
             let Some(path) = &args.cluster else {
                 return Err(flag(
                     "--listen",
@@ -228,7 +260,9 @@ fn config(args: &ServeArgs) -> Result<zenoh::Config, ServeError> {
             return Err(flag(
                 "--listen",
                 listen,
-                format!("protocol {other:?}: use tcp/ on loopback, or quic/ or tls/"),
+                format!(
+                    "protocol {other:?}: use tcp/ on loopback, or quic/ with --cluster RUN.toml"
+                ),
             ));
         }
     };
@@ -248,6 +282,13 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
             "--max-jobs",
             &args.max_jobs.to_string(),
             "must be within [1, 64]",
+        ));
+    }
+    if !(1..=86_400).contains(&args.request_timeout) {
+        return Err(flag(
+            "--request-timeout",
+            &args.request_timeout.to_string(),
+            "must be within [1, 86400] seconds",
         ));
     }
     if !args.allow_dir.is_dir() {
@@ -297,12 +338,25 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
         args.listen, args.max_jobs
     );
     let counter = AtomicU64::new(0);
+    let mut preparing: Vec<Preparing> = Vec::new();
+    let timeout = Duration::from_secs(args.request_timeout);
     while !interrupted.load(Ordering::SeqCst) {
         let mut idle = true;
         for (q, replan) in [(&plans, false), (&replans, true)] {
             while let Ok(Some(query)) = q.try_recv() {
                 idle = false;
-                accept(query, replan, args, &shared, &counter);
+                start_preparing(query, replan, args, &counter, &mut preparing);
+            }
+        }
+        idle &= !finish_preparing(&mut preparing, args, &shared);
+        // A job past its time is stopped: it answers with its best plan so far.
+        for (id, flag, started) in &lock(&shared).running {
+            if started.elapsed() > timeout && !flag.swap(true, Ordering::SeqCst) {
+                tracing::warn!(
+                    job = id,
+                    "stopped after --request-timeout {}s",
+                    args.request_timeout
+                );
             }
         }
         while let Ok(Some(sample)) = cancels.try_recv() {
@@ -329,6 +383,12 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+    for p in preparing.drain(..) {
+        let _ = p
+            .query
+            .reply_err("the service is stopping; not started")
+            .wait();
+    }
     eprintln!(
         "selfplan serve: stopping: queued jobs refused, running jobs answered with their best plans"
     );
@@ -344,7 +404,7 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
                 ))
                 .wait();
         }
-        for (_, flag) in &jobs.running {
+        for (_, flag, _) in &jobs.running {
             flag.store(true, Ordering::SeqCst);
         }
     }
@@ -356,22 +416,96 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
     Ok(Exit::Success)
 }
 
-/// Checks and prepares a request: an error reply naming the problem, or a job queued (its
-/// first reply says where).
-fn accept(
+/// A request being read and checked apart from the service's loop, so no request (a slow
+/// file system, a huge scenario) holds another.
+struct Preparing {
+    id: String,
+    query: zenoh::query::Query,
+    started: Instant,
+    result: std::sync::mpsc::Receiver<Result<Accepted, ServeError>>,
+}
+
+/// A request read and checked: what its job runs.
+type Accepted = (Prepared, u64, SearchFlags, Option<ReplannedFrom>);
+
+/// Starts reading and checking a request on a thread of its own (refused as busy when
+/// [`MAX_PREPARING`] are already).
+fn start_preparing(
     query: zenoh::query::Query,
     replan: bool,
     args: &ServeArgs,
-    shared: &Shared,
     counter: &AtomicU64,
+    preparing: &mut Vec<Preparing>,
 ) {
     let n = counter.fetch_add(1, Ordering::Relaxed) + 1;
     let id = format!("{}-{n}", std::process::id());
+    if preparing.len() >= MAX_PREPARING {
+        let _ = query
+            .reply_err(format!(
+                "busy: {MAX_PREPARING} requests are being read; try again"
+            ))
+            .wait();
+        return;
+    }
     let bytes = query
         .payload()
         .map(|p| p.to_bytes().to_vec())
         .unwrap_or_default();
-    let job = match prepare(&bytes, replan, args) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let args = args.clone();
+    let spawned = std::thread::Builder::new()
+        .name(format!("prepare-{id}"))
+        .spawn(move || {
+            let _ = tx.send(prepare(&bytes, replan, &args));
+        });
+    if let Err(e) = spawned {
+        tracing::error!("cannot start reading request {id}: {e}");
+        let _ = query.reply_err(format!("busy: {e}")).wait();
+        return;
+    }
+    preparing.push(Preparing {
+        id,
+        query,
+        started: Instant::now(),
+        result: rx,
+    });
+}
+
+/// Accepts the requests whose reading and checking is done, and refuses those past
+/// [`PREPARE_TIMEOUT`]. Says whether any was.
+fn finish_preparing(preparing: &mut Vec<Preparing>, args: &ServeArgs, shared: &Shared) -> bool {
+    let mut any = false;
+    let mut i = 0;
+    while i < preparing.len() {
+        let p = &preparing[i];
+        let result = match p.result.try_recv() {
+            Ok(r) => r,
+            Err(std::sync::mpsc::TryRecvError::Empty) if p.started.elapsed() < PREPARE_TIMEOUT => {
+                i += 1;
+                continue;
+            }
+            Err(_) => Err(ServeError::Request(format!(
+                "its scenario and files were not read and checked within {} s",
+                PREPARE_TIMEOUT.as_secs()
+            ))),
+        };
+        let p = preparing.swap_remove(i);
+        any = true;
+        accept(p.id, p.query, result, args, shared);
+    }
+    any
+}
+
+/// A request read and checked: an error reply naming the problem, or a job queued (its first
+/// reply says where).
+fn accept(
+    id: String,
+    query: zenoh::query::Query,
+    prepared: Result<Accepted, ServeError>,
+    args: &ServeArgs,
+    shared: &Shared,
+) {
+    let job = match prepared {
         Ok((prepared, seed, flags, replanned_from)) => Job {
             id: id.clone(),
             query,
@@ -402,6 +536,60 @@ fn accept(
     shared.1.notify_one();
 }
 
+/// Decodes a request's JSON: an error names the key (`seed`, `plan[3]`) and, for a count of
+/// the bounds table ([`crate::limits::BOUNDS`]), its allowed range; a count out of its bounds is
+/// refused here, naming the key as the request spells it.
+pub fn decode_request(bytes: &[u8]) -> Result<Request, ServeError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let r: Request = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let key = e.path().to_string();
+        let range = crate::limits::BOUNDS
+            .iter()
+            .find(|b| b.request == key)
+            .map(|b| format!(" (allowed {})", b.range()))
+            .unwrap_or_default();
+        let why = e.into_inner();
+        // serde_json's position is of the whole payload; the key says where.
+        let why = why.to_string();
+        let why = why.split(" at line ").next().unwrap_or_default();
+        if key == "." || key.is_empty() {
+            ServeError::Request(why.to_string())
+        } else {
+            ServeError::Request(format!("{key}: {why}{range}"))
+        }
+    })?;
+    de.end()
+        .map_err(|e| ServeError::Request(format!("after the request's JSON: {e}")))?;
+    use crate::limits::{INTERVAL, ISLANDS, MIGRANTS, THREADS, WORKERS};
+    let counts = [
+        (&ISLANDS, r.islands.map(u64::from)),
+        (&WORKERS, r.workers.map(u64::from)),
+        (&THREADS, r.threads.map(|n| n as u64)),
+        (&INTERVAL, r.migration_interval),
+        (&MIGRANTS, r.migrants.map(|n| n as u64)),
+    ];
+    for (b, v) in counts {
+        if let Some(v) = v
+            && !b.admits(v)
+        {
+            return Err(ServeError::Request(format!(
+                "{} = {v}: must be within {}",
+                b.request,
+                b.range()
+            )));
+        }
+    }
+    if let (Some(plan), Some(k)) = (&r.plan, r.executed)
+        && k > plan.len()
+    {
+        return Err(ServeError::Request(format!(
+            "executed = {k}: must be within [0, {}] (the modules of \"plan\")",
+            plan.len()
+        )));
+    }
+    Ok(r)
+}
+
 /// The request's scenario (files only inside the allowed directory), options and, for a
 /// re-plan, the robot's state after the executed modules.
 fn prepare(
@@ -409,8 +597,7 @@ fn prepare(
     replan: bool,
     args: &ServeArgs,
 ) -> Result<(Prepared, u64, SearchFlags, Option<ReplannedFrom>), ServeError> {
-    let r: Request =
-        serde_json::from_slice(bytes).map_err(|e| ServeError::Request(e.to_string()))?;
+    let r = decode_request(bytes)?;
     let sc = Scenario::from_text_within(&r.scenario, &args.allow_dir, &r.path)?;
     let flags = SearchFlags {
         islands: r.islands,
@@ -465,7 +652,8 @@ fn run_jobs(shared: &Shared, session: &zenoh::Session) {
                     return;
                 }
                 if let Some(job) = jobs.queue.pop_front() {
-                    jobs.running.push((job.id.clone(), Arc::clone(&job.cancel)));
+                    jobs.running
+                        .push((job.id.clone(), Arc::clone(&job.cancel), Instant::now()));
                     break job;
                 }
                 jobs = shared
@@ -476,7 +664,7 @@ fn run_jobs(shared: &Shared, session: &zenoh::Session) {
         };
         let id = job.id.clone();
         run_job(job, session);
-        lock(shared).running.retain(|(j, _)| *j != id);
+        lock(shared).running.retain(|(j, _, _)| *j != id);
     }
 }
 
@@ -538,7 +726,7 @@ fn cancel(shared: &Shared, id: &str) -> Option<&'static str> {
         }
         return Some("cancelled before it started");
     }
-    let (_, flag) = jobs.running.iter().find(|(j, _)| j == id)?;
+    let (_, flag, _) = jobs.running.iter().find(|(j, _, _)| j == id)?;
     flag.store(true, Ordering::SeqCst);
     Some("cancelled: it answers with its best plan so far")
 }

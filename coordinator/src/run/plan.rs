@@ -8,10 +8,7 @@
 
 use crate::formats::runfile::RunFile;
 use crate::formats::scenario::Scenario;
-use crate::limits::{
-    MAX_DEADLINE_S, MAX_INTERVAL, MAX_ISLANDS, MAX_MIGRANTS, MAX_STATE_MIB, MAX_THREADS, MAX_TRIES,
-    MAX_WORKERS,
-};
+use crate::limits::{MAX_DEADLINE_S, MAX_INTERVAL, MAX_MIGRANTS, MAX_STATE_MIB, MAX_TRIES};
 use crate::run::error::{SearchError, bad};
 use crate::run::flags::SearchFlags;
 use selfplan_island::MigrationPolicy;
@@ -77,6 +74,11 @@ impl RunPlan {
     }
 }
 
+/// Checks `v` within the flag's bound of the table.
+fn within_bound(b: &crate::limits::Bound, v: u64) -> Result<(), SearchError> {
+    within(b.flag, v, b.lo, b.hi)
+}
+
 /// Checks `v` within `[lo, hi]`, naming `what` (a flag or a scenario key).
 fn within(what: &str, v: u64, lo: u64, hi: u64) -> Result<(), SearchError> {
     if (lo..=hi).contains(&v) {
@@ -99,17 +101,18 @@ fn seconds(flag: &str, s: f64) -> Result<(), SearchError> {
 
 /// The flags' values against their bounds, before anything is combined.
 fn check_flags(flags: &SearchFlags) -> Result<(), SearchError> {
+    use crate::limits::{INTERVAL, ISLANDS, THREADS, WORKERS};
     if let Some(n) = flags.islands {
-        within("--islands", n.into(), 1, MAX_ISLANDS.into())?;
+        within_bound(&ISLANDS, n.into())?;
     }
     if let Some(n) = flags.workers {
-        within("--workers", n.into(), 1, MAX_WORKERS.into())?;
+        within_bound(&WORKERS, n.into())?;
     }
     if let Some(n) = flags.threads {
-        within("--threads", n as u64, 1, MAX_THREADS as u64)?;
+        within_bound(&THREADS, n as u64)?;
     }
     if let Some(n) = flags.migration_interval {
-        within("--migration-interval", n, 1, MAX_INTERVAL)?;
+        within_bound(&INTERVAL, n)?;
     }
     within("--max-tries", flags.max_tries.into(), 1, MAX_TRIES.into())?;
     within("--state-memory", flags.state_memory, 1, MAX_STATE_MIB)?;

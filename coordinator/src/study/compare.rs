@@ -118,10 +118,11 @@ pub struct CompareArgs {
 
 /// The rows of `scenario` in a compare.csv (as [`csv_rows`] writes it).
 fn read_rows(path: &std::path::Path, scenario: &str) -> Result<Vec<Row>, CompareError> {
-    let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::Runs).map_err(|source| CompareError::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::formats::files::read_input_text(path, crate::formats::files::FileKind::Runs)
+        .map_err(|source| CompareError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
     let bad = |line: usize, why: &'static str| CompareError::Row {
         path: path.to_path_buf(),
         line,
@@ -268,20 +269,28 @@ fn run_one(
     let spec = flags.incremental();
     let fresh = || ThreadedEvaluator::new(&p.sim, threads, spec);
     let run = match method {
-        "random" => random_search(&p.genes, ga, budget, seed, &mut fresh()),
+        "random" => random_search(&p.genes, ga, budget, seed, &mut fresh(), interrupted),
         "rmhc" => {
             let params = RmhcParams {
                 climbers: a.climbers.max(1),
                 restart_after: a.restart_after,
             };
-            rmhc(&p.genes, ga, &params, budget, seed, &mut fresh())
+            rmhc(
+                &p.genes,
+                ga,
+                &params,
+                budget,
+                seed,
+                &mut fresh(),
+                interrupted,
+            )
         }
         "beam" => {
             let params = BeamParams {
                 width: a.beam_width.max(1),
                 threads,
             };
-            beam(&p.sim, &p.genes, ga, &params, budget, seed)
+            beam(&p.sim, &p.genes, ga, &params, budget, seed, interrupted)
         }
         "paper-ga" | "islands" => {
             let on = if method == "paper-ga" { paper } else { p };

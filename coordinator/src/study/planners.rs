@@ -16,6 +16,7 @@ use selfplan_island::ops::{delete_gene, insert_gene, mutate, random_plan};
 use selfplan_island::{BatchEvaluator, GaParams, Member, Purpose, derive_rng};
 use selfplan_proto::{Evaluation, ModuleId, Plan};
 use selfplan_sim::{Resume, Simulator, State};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What a planner run found and spent.
 #[derive(Clone, Debug, PartialEq)]
@@ -88,17 +89,19 @@ fn evaluate(ev: &mut ThreadedEvaluator<'_>, plans: &[Plan]) -> (Vec<Evaluation>,
 pub const RANDOM_BATCH: usize = 64;
 
 /// Uniformly random plans, lengths drawn as the GA's initial population's (`ga.init_min_length`
-/// to `ga.init_max_length`), until the budget is spent or one reaches the goal.
+/// to `ga.init_max_length`), until the budget is spent, one reaches the goal, or `stop` is
+/// raised (looked at every batch).
 pub fn random_search(
     genes: &[ModuleId],
     ga: &GaParams,
     budget: u64,
     seed: u64,
     ev: &mut ThreadedEvaluator<'_>,
+    stop: &AtomicBool,
 ) -> PlannerRun {
     let mut rng = derive_rng(seed, 0, Purpose::Baseline);
     let mut t = Tally::default();
-    while !t.done(budget) && !genes.is_empty() {
+    while !t.done(budget) && !genes.is_empty() && !stop.load(Ordering::Relaxed) {
         let n = (budget - t.evaluations).min(RANDOM_BATCH as u64) as usize;
         let plans: Vec<Plan> = (0..n)
             .map(|_| random_plan(genes, ga.init_min_length, ga.init_max_length, &mut rng))
@@ -175,7 +178,8 @@ pub fn rmhc_child(
 
 /// Random-mutation hill climbing with restarts: `params.climbers` climbers, each from a random
 /// plan (as the GA's initial ones), stepping by [`rmhc_child`] and accepting by
-/// [`rmhc_accepts`], restarting after `params.restart_after` steps without a strict gain.
+/// [`rmhc_accepts`], restarting after `params.restart_after` steps without a strict gain; until
+/// the budget is spent, one reaches the goal, or `stop` is raised (looked at every step).
 pub fn rmhc(
     genes: &[ModuleId],
     ga: &GaParams,
@@ -183,6 +187,7 @@ pub fn rmhc(
     budget: u64,
     seed: u64,
     ev: &mut ThreadedEvaluator<'_>,
+    stop: &AtomicBool,
 ) -> PlannerRun {
     let climbers = params.climbers.max(1);
     let mut rngs: Vec<ChaCha8Rng> = (0..climbers)
@@ -205,7 +210,7 @@ pub fn rmhc(
     t.spend(n as u64, modules, evals.iter().any(|e| e.reached));
     let mut scores = evals;
     let mut stall = vec![0u64; current.len()];
-    while !t.done(budget) {
+    while !t.done(budget) && !stop.load(Ordering::Relaxed) {
         let n = (budget - t.evaluations).min(current.len() as u64) as usize;
         let children: Vec<Plan> = (0..n)
             .map(|c| {
@@ -351,7 +356,8 @@ pub fn prune(children: Vec<Node>, width: usize, tie: &mut ChaCha8Rng) -> Vec<Nod
 /// Beam search over module sequences: from the start pose, each level appends every gene of
 /// the reduced inventory to every kept state and keeps the `width` fittest ([`prune`], ties by
 /// `seed`); it stops at the goal, at the budget (a level is cut short so the budget is never
-/// exceeded), at `ga.max_length` modules, or when no child survives.
+/// exceeded), at `ga.max_length` modules, when no child survives, or when `stop` is raised
+/// (looked at every few nodes expanded: a level of a wide beam takes seconds).
 pub fn beam(
     sim: &Simulator,
     genes: &[ModuleId],
@@ -359,6 +365,7 @@ pub fn beam(
     params: &BeamParams,
     budget: u64,
     seed: u64,
+    stop: &AtomicBool,
 ) -> PlannerRun {
     let mut tie = derive_rng(seed, 0, Purpose::Baseline);
     let mut t = Tally::default();
@@ -369,11 +376,25 @@ pub fn beam(
         state: start.state,
     }];
     let mut depth = 0;
-    while !t.done(budget) && !nodes.is_empty() && depth < ga.max_length && !genes.is_empty() {
+    let stopped = || stop.load(Ordering::Relaxed);
+    while !t.done(budget)
+        && !nodes.is_empty()
+        && depth < ga.max_length
+        && !genes.is_empty()
+        && !stopped()
+    {
         // Only as many nodes as the budget can expand fully.
         let room = ((budget - t.evaluations) / genes.len() as u64).max(1) as usize;
         nodes.truncate(room);
-        let mut children = expand(sim, &nodes, genes, params.threads);
+        // Expanded a few nodes at a time (in order: the same children), so a stop is heard.
+        let chunk = params.threads.max(1) * 4;
+        let mut children = Vec::new();
+        for part in nodes.chunks(chunk) {
+            if stopped() {
+                return t.finish();
+            }
+            children.extend(expand(sim, part, genes, params.threads));
+        }
         children.truncate((budget - t.evaluations) as usize);
         let modules: u64 = children.iter().map(|(_, m)| m).sum();
         let n = children.len() as u64;

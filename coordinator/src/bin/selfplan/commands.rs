@@ -542,7 +542,11 @@ pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
 /// Checks the outputs of a search before it starts: the plan file `out`, the checkpoint and the
 /// progress file the flags name, each writable and each its own file (`also`: inputs a flag
 /// may not name either, as the checkpoint `resume` reads).
-pub fn check_search_outputs(out: &Path, flags: &SearchFlags, also: &[&Path]) -> Result<(), Failure> {
+pub fn check_search_outputs(
+    out: &Path,
+    flags: &SearchFlags,
+    also: &[&Path],
+) -> Result<(), Failure> {
     check_output("--out", out)?;
     let mut outs = vec![out];
     if let Some(ck) = &flags.checkpoint {
@@ -554,8 +558,12 @@ pub fn check_search_outputs(out: &Path, flags: &SearchFlags, also: &[&Path]) -> 
         outs.push(p);
     }
     for input in also {
-        files::check_distinct(&[input, out])
-            .map_err(|_| bad_input(anyhow::anyhow!("--out {}: is the file this command reads; choose another output", out.display())))?;
+        files::check_distinct(&[input, out]).map_err(|_| {
+            bad_input(anyhow::anyhow!(
+                "--out {}: is the file this command reads; choose another output",
+                out.display()
+            ))
+        })?;
     }
     files::check_distinct(&outs).map_err(bad_input)
 }

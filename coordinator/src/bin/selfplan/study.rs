@@ -103,6 +103,17 @@ fn picture_failure(e: pictures::PictureError) -> Failure {
     internal(e)
 }
 
+/// The exit of a study: 0, or 1 when SIGINT/SIGTERM cut it short (said, with what its files
+/// cover), as `compare` does.
+fn study_exit(what: &str, interrupted: &AtomicBool, covers: &str) -> Exit {
+    if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+        eprintln!("selfplan: {what} interrupted: {covers}");
+        Exit::NotReached
+    } else {
+        Exit::Success
+    }
+}
+
 fn run_seeds(
     p: &Prepared,
     flags: &SearchFlags,
@@ -190,7 +201,11 @@ pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
     for f in files {
         println!("wrote {}", f.display());
     }
-    Ok(Exit::Success)
+    Ok(study_exit(
+        "horizon",
+        &interrupted,
+        "the CSV and the histogram cover the seeds searched so far (the last one cut short)",
+    ))
 }
 
 pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
@@ -242,6 +257,13 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     let interrupted = interrupt();
     // 1. Search with the scenario's inventory.
     let before = run_seeds(&base, &args.flags, args.seeds, "before", &interrupted)?;
+    if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+        return Ok(study_exit(
+            "learn",
+            &interrupted,
+            "during the first searches; nothing was mined or written",
+        ));
+    }
     // 2. Mine the best plan of all seeds (ties to the lower seed).
     let mined = learn::mine(&base, &before, (args.min_len, args.max_len), args.macros);
     let mined = mined.map_err(|e| Failure {
@@ -281,6 +303,16 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     sc2.set_macros(macros.clone()).map_err(bad_input)?;
     let aug = prepare(sc2)?;
     let after = run_seeds(&aug, &args.flags, args.seeds, "after", &interrupted)?;
+    if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+        return Ok(study_exit(
+            "learn",
+            &interrupted,
+            &format!(
+                "during the searches with the macro; {} is written, no comparison",
+                inv_path.display()
+            ),
+        ));
+    }
     // 4. Compare.
     let mut conv = String::from("variant,seed,generation,best_fitness\n");
     let mut summary = format!("{}\n", learn::SUMMARY_HEADER);
@@ -311,6 +343,9 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     println!("{}", learn::report("after", &after));
     // 5. Transfer to other terrain.
     for t in &args.transfer {
+        if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+            break;
+        }
         let tb = prepare(load(t)?)?;
         let mut with = tb.sc.clone();
         with.set_macros(macros.clone()).map_err(bad_input)?;
@@ -348,5 +383,9 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     for f in files {
         println!("wrote {}", f.display());
     }
-    Ok(Exit::Success)
+    Ok(study_exit(
+        "learn",
+        &interrupted,
+        "the comparison is written; the transfers after the interruption are not",
+    ))
 }

@@ -86,7 +86,9 @@ static READ: Mutex<Vec<(u64, u64, PathBuf)>> = Mutex::new(Vec::new());
 const REMEMBERED: usize = 4096;
 
 fn remember(meta: &std::fs::Metadata, path: &Path) {
-    let mut read = READ.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut read = READ
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     if read
         .iter()
         .any(|(d, i, _)| *d == meta.dev() && *i == meta.ino())
@@ -103,7 +105,9 @@ fn remember(meta: &std::fs::Metadata, path: &Path) {
 /// input since removed (its inode perhaps reused by a new file) is forgotten: it is one only if
 /// its path still names the same file.
 pub fn input_at(meta: &std::fs::Metadata) -> Option<PathBuf> {
-    let mut read = READ.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut read = READ
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let same = |m: &std::fs::Metadata| m.dev() == meta.dev() && m.ino() == meta.ino();
     let i = read
         .iter()
@@ -206,8 +210,12 @@ mod tests {
     fn a_fifo_a_device_or_a_directory_is_refused_at_once() {
         let d = scratch("special");
         let fifo = d.join("fifo");
-        rustix::fs::mkfifoat(rustix::fs::CWD, &fifo, rustix::fs::Mode::from_raw_mode(0o600))
-            .expect("a FIFO");
+        rustix::fs::mkfifoat(
+            rustix::fs::CWD,
+            &fifo,
+            rustix::fs::Mode::from_raw_mode(0o600),
+        )
+        .expect("a FIFO");
         for (p, what) in [
             (fifo.as_path(), "a FIFO"),
             (Path::new("/dev/null"), "a character device"),
@@ -227,9 +235,16 @@ mod tests {
         let p = d.join("key");
         std::fs::write(&p, vec![b'a'; 4 * 1024 + 1]).expect("written");
         let e = read_input(&p, FileKind::RunKey).expect_err("too large");
-        assert!(e.to_string().contains("4096 bytes, the bound for a run key"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("4096 bytes, the bound for a run key"),
+            "{e}"
+        );
         std::fs::write(&p, vec![b'a'; 4 * 1024]).expect("written");
-        assert_eq!(read_input(&p, FileKind::RunKey).map(|b| b.len()).ok(), Some(4096));
+        assert_eq!(
+            read_input(&p, FileKind::RunKey).map(|b| b.len()).ok(),
+            Some(4096)
+        );
         std::fs::remove_dir_all(&d).ok();
     }
 

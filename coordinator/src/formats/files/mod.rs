@@ -8,6 +8,6 @@ pub mod output;
 
 pub use input::{FileKind, InputError, read_input, read_input_text};
 pub use output::{
-    OutputError, check_distinct, check_output, make_out_dir, open_stream, write_file, write_or_save,
-    write_with,
+    OutputError, check_distinct, check_output, make_out_dir, open_stream, write_file,
+    write_or_save, write_with,
 };

@@ -205,13 +205,12 @@ pub fn write_with(
 ) -> Result<(), OutputError> {
     let target = check_output(path)?;
     let dir = dir_of(&target);
-    let (tmp, mut file) = create_temp(dir, &stem_of(&target)).map_err(|source| {
-        OutputError::Unwritable {
+    let (tmp, mut file) =
+        create_temp(dir, &stem_of(&target)).map_err(|source| OutputError::Unwritable {
             path: path.to_path_buf(),
             dir: dir.to_path_buf(),
             source,
-        }
-    })?;
+        })?;
     let written = fill(&tmp, &mut file).and_then(|()| {
         (|| {
             // A file the fill wrote through its own handle is synced through a new one.
@@ -353,8 +352,12 @@ mod tests {
     fn a_device_a_fifo_or_a_link_to_one_is_refused_and_kept() {
         let d = scratch("special");
         let fifo = d.join("fifo");
-        rustix::fs::mkfifoat(rustix::fs::CWD, &fifo, rustix::fs::Mode::from_raw_mode(0o600))
-            .expect("a FIFO");
+        rustix::fs::mkfifoat(
+            rustix::fs::CWD,
+            &fifo,
+            rustix::fs::Mode::from_raw_mode(0o600),
+        )
+        .expect("a FIFO");
         let link = d.join("stdout");
         std::os::unix::fs::symlink("/dev/null", &link).expect("a link");
         for p in [Path::new("/dev/null"), fifo.as_path(), link.as_path()] {
@@ -379,7 +382,10 @@ mod tests {
             write_file(&sc, b"plan"),
             Err(OutputError::IsInput { .. })
         ));
-        assert!(matches!(open_stream(&sc, false), Err(OutputError::IsInput { .. })));
+        assert!(matches!(
+            open_stream(&sc, false),
+            Err(OutputError::IsInput { .. })
+        ));
         assert_eq!(std::fs::read(&sc).ok().as_deref(), Some(&b"name = 'x'"[..]));
         std::fs::remove_dir_all(&d).ok();
     }
@@ -390,10 +396,16 @@ mod tests {
         let victim = d.join("victim");
         std::fs::write(&victim, "precious").expect("written");
         std::os::unix::fs::symlink(&victim, d.join("plan.json.tmp")).expect("a link");
-        std::os::unix::fs::symlink(&victim, d.join(format!("plan.json.saved-{}", std::process::id())))
-            .expect("a link");
+        std::os::unix::fs::symlink(
+            &victim,
+            d.join(format!("plan.json.saved-{}", std::process::id())),
+        )
+        .expect("a link");
         write_file(&d.join("plan.json"), b"plan").expect("written");
-        assert_eq!(std::fs::read(&victim).ok().as_deref(), Some(&b"precious"[..]));
+        assert_eq!(
+            std::fs::read(&victim).ok().as_deref(),
+            Some(&b"precious"[..])
+        );
         let plan = d.join("plan.json");
         assert!(std::fs::symlink_metadata(&plan).is_ok_and(|m| m.file_type().is_file()));
         std::fs::remove_dir_all(&d).ok();
