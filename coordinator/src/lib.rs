@@ -11,6 +11,26 @@
 //! Without its features (`process`, `pictures`) the crate builds without iceoryx2, Zenoh,
 //! tokio and plotters, and searches in process.
 
+/// `println!` that never panics: with standard output closed, a reader gone, or past the
+/// file-size limit (`ulimit -f`), the line is lost, not the run (nor the plan it is about to
+/// save).
+#[macro_export]
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `eprintln!` that never panics, for the same reasons as [`outln!`].
+#[macro_export]
+macro_rules! errln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 pub mod decide;
 pub mod formats;
 pub mod limits;

@@ -202,7 +202,7 @@ fn spread(mut v: Vec<f64>) -> (f64, f64, f64) {
 impl RunView for TerminalView {
     fn note(&mut self, msg: &str) {
         if self.of.quiet || self.plain {
-            eprintln!("selfplan: {msg}");
+            crate::errln!("selfplan: {msg}");
         } else {
             let _ = self.multi.println(format!("selfplan: {msg}"));
         }
@@ -218,7 +218,7 @@ impl RunView for TerminalView {
         let rate: f64 = (0..latest.len()).map(|i| self.rates.rate(i, t)).sum();
         let best = summary.best;
         if self.plain_due() {
-            eprintln!(
+            crate::errln!(
                 "selfplan: {}",
                 self.overall(
                     t,
@@ -295,7 +295,7 @@ impl RunView for TerminalView {
         let rate: f64 = (0..p.islands.len()).map(|i| self.rates.rate(i, t)).sum();
         let best = Best::of_islands(&p.islands);
         if self.plain_due() {
-            eprintln!(
+            crate::errln!(
                 "selfplan: generation {}: {}",
                 p.generation,
                 self.overall(t, p.evaluations, rate, (best, None), None)

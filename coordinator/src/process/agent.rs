@@ -100,18 +100,19 @@ pub fn agent(args: &AgentArgs, interrupted: &Arc<AtomicBool>) -> Result<(), RunE
         .declare_queryable(net::start_key(&entry.name))
         .wait()
         .map_err(zenoh("queryable"))?;
-    eprintln!(
+    crate::errln!(
         "selfplan agent: host {} listening on {}; waiting for the coordinator",
-        entry.name, entry.endpoint
+        entry.name,
+        entry.endpoint
     );
     let until = (args.wait > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.wait));
     let (query, start) = loop {
         if interrupted.load(Ordering::SeqCst) {
-            eprintln!("selfplan agent: interrupted while waiting");
+            crate::errln!("selfplan agent: interrupted while waiting");
             return Ok(());
         }
         if until.is_some_and(|u| Instant::now() > u) {
-            eprintln!("selfplan agent: no coordinator within {} s", args.wait);
+            crate::errln!("selfplan agent: no coordinator within {} s", args.wait);
             return Ok(());
         }
         let Ok(Some(q)) = queryable.recv_timeout(Duration::from_millis(200)) else {
@@ -243,9 +244,10 @@ fn serve(
         .map_err(zenoh("answer to the coordinator"))?;
     // Dropping the query sends the final reply: the coordinator stops waiting.
     drop(query);
-    eprintln!(
+    crate::errln!(
         "selfplan agent: run {} started: islands {islands:?}, {} sim-worker(s)",
-        layout.run, layout.workers
+        layout.run,
+        layout.workers
     );
     let mut sup = AgentSupervisor::new(
         layout.run_id,
@@ -304,7 +306,7 @@ fn serve(
                     Order::Exited { island, clean, how } => {
                         net.send(coordinator, Body::Exited { island, clean, how });
                     }
-                    Order::Log(msg) => eprintln!("selfplan agent: {msg}"),
+                    Order::Log(msg) => crate::errln!("selfplan agent: {msg}"),
                     Order::ShutDown(reason) => why = Some(reason),
                     Order::StopAt(_)
                     | Order::StopNow
@@ -321,7 +323,7 @@ fn serve(
             stash.borrow_mut().push(l);
         }
     };
-    eprintln!("selfplan agent: {why}");
+    crate::errln!("selfplan agent: {why}");
     host.stop_all();
     let until = Instant::now() + FLUSH_TIMEOUT;
     while net.pending(coordinator) > 0 && Instant::now() < until && !sup.coordinator_down() {

@@ -76,7 +76,7 @@ pub enum ProbeKind {
 pub fn probe(args: &ProbeArgs) -> Result<(), RunError> {
     match &args.what {
         ProbeKind::RunRoot => {
-            println!("{}", crate::process::rundir::user_root()?.display());
+            crate::outln!("{}", crate::process::rundir::user_root()?.display());
             Ok(())
         }
         ProbeKind::Outsider {
@@ -203,7 +203,7 @@ fn ping(session: &zenoh::Session, to: &str, count: usize, size: usize) -> Result
     }
     half_us.sort_by(f64::total_cmp);
     let q = |p: f64| half_us[((half_us.len() as f64 - 1.0) * p).round() as usize];
-    println!(
+    crate::outln!(
         "{{\"count\": {count}, \"bytes\": {size}, \"p50_us\": {:.1}, \"p99_us\": {:.1}}}",
         q(0.5),
         q(0.99)
@@ -279,7 +279,7 @@ fn outsider(
         }
         std::thread::sleep(Duration::from_millis(200));
     }
-    println!(
+    crate::outln!(
         "{{\"peers\": {peers}, \"heard\": {}, \"put\": {put}, \"answers\": {answers}, \"refusals\": {refusals}}}",
         heard.load(Ordering::Relaxed)
     );

@@ -333,9 +333,10 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
             std::thread::spawn(move || run_jobs(&shared, &session))
         })
         .collect();
-    eprintln!(
+    crate::errln!(
         "selfplan serve: listening on {} (selfplan/plan, selfplan/replan; {} job(s) at once)",
-        args.listen, args.max_jobs
+        args.listen,
+        args.max_jobs
     );
     let counter = AtomicU64::new(0);
     let mut preparing: Vec<Preparing> = Vec::new();
@@ -389,7 +390,7 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
             .reply_err("the service is stopping; not started")
             .wait();
     }
-    eprintln!(
+    crate::errln!(
         "selfplan serve: stopping: queued jobs refused, running jobs answered with their best plans"
     );
     {

@@ -23,7 +23,7 @@ pub struct QuietView;
 
 impl RunView for QuietView {
     fn note(&mut self, msg: &str) {
-        eprintln!("selfplan: {msg}");
+        crate::errln!("selfplan: {msg}");
     }
     fn islands(&mut self, _: &[Option<Report>], _: &crate::decide::progress::Summary) {}
     fn lockstep(&mut self, _: &Progress) {}

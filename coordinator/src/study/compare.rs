@@ -178,7 +178,7 @@ fn summarise(
     let title = format!("{name}: {seeds} seed(s), budget {budget} evaluations");
     let files = pictures::comparison(&a.out.join("compare"), &title, &plot)?;
     print!("{text}");
-    println!(
+    crate::outln!(
         "wrote {}, {} and {}",
         csv.display(),
         a.out.join("summary.csv").display(),
@@ -478,7 +478,7 @@ pub fn compare(a: &CompareArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, C
         return Ok(Exit::Success);
     }
     let mut rows = Vec::new();
-    println!(
+    crate::outln!(
         "compare {name}: {} planner(s) x {} seed(s), budget {budget} evaluations each",
         methods.len(),
         a.seeds
@@ -493,7 +493,7 @@ pub fn compare(a: &CompareArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, C
                 // A run cut short is not a run of the budget: it is left out.
                 break 'runs;
             }
-            println!(
+            crate::outln!(
                 "{m:>8} seed {seed:>3}: {} after {} evaluations ({} modules), {:.2} s, best fitness {:.3}",
                 if r.reached { "goal" } else { "no goal" },
                 r.to_success.map_or(r.evaluations, |(e, _)| e),
@@ -508,7 +508,7 @@ pub fn compare(a: &CompareArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, C
     }
     summarise(&name, &methods, &rows, a, budget, &csv)?;
     if interrupted.load(Ordering::SeqCst) {
-        eprintln!("selfplan: compare interrupted: the summary covers the runs that ended");
+        crate::errln!("selfplan: compare interrupted: the summary covers the runs that ended");
         return Ok(Exit::NotReached);
     }
     Ok(Exit::Success)

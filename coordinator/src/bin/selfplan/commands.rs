@@ -82,7 +82,7 @@ pub fn reached(yes: bool) -> Exit {
 
 pub fn inventory() -> Result<Exit, Failure> {
     let inv = Inventory::paper();
-    println!("{:<6} {:<38} {:<28} used by", "id", "description", "needs");
+    selfplan_coordinator::outln!("{:<6} {:<38} {:<28} used by", "id", "description", "needs");
     for m in inv.iter() {
         let needs: Vec<String> = m.needs.iter().map(ToString::to_string).collect();
         let uses = match &m.uses {
@@ -98,7 +98,7 @@ pub fn inventory() -> Result<Exit, Failure> {
         } else {
             needs.join(", ")
         };
-        println!(
+        selfplan_coordinator::outln!(
             "{:<6} {:<38} {:<28} {}",
             m.id.to_string(),
             m.description,
@@ -106,7 +106,7 @@ pub fn inventory() -> Result<Exit, Failure> {
             uses
         );
     }
-    println!("{} modules", inv.len());
+    selfplan_coordinator::outln!("{} modules", inv.len());
     Ok(Exit::Success)
 }
 
@@ -154,19 +154,22 @@ pub fn filters(path: &Path) -> Result<Exit, Failure> {
     let sc = load(path)?;
     let inv = sc.inventory();
     let report = apply_filters(inv, &sc.task, &sc.robot);
-    println!(
+    selfplan_coordinator::outln!(
         "scenario {} ({}), robot {}",
         sc.name,
         path.display(),
         sc.robot.name
     );
-    println!("{} modules in the inventory; removed:", inv.len());
-    println!(
+    selfplan_coordinator::outln!("{} modules in the inventory; removed:", inv.len());
+    selfplan_coordinator::outln!(
         "{:<6} {:<38} {:<8} {:<16} reason",
-        "id", "description", "level", "filter"
+        "id",
+        "description",
+        "level",
+        "filter"
     );
     for r in &report.removed {
-        println!(
+        selfplan_coordinator::outln!(
             "{:<6} {:<38} {:<8} {:<16} {}",
             r.id.to_string(),
             r.description,
@@ -175,14 +178,14 @@ pub fn filters(path: &Path) -> Result<Exit, Failure> {
             r.reason
         );
     }
-    println!("{} removed", report.removed.len());
+    selfplan_coordinator::outln!("{} removed", report.removed.len());
     let ids: Vec<String> = report
         .reduced
         .ids()
         .iter()
         .map(ToString::to_string)
         .collect();
-    println!(
+    selfplan_coordinator::outln!(
         "reduced inventory ({} modules): {}",
         report.reduced.len(),
         ids.join(" ")
@@ -360,7 +363,7 @@ fn search_and_write(
     drop(view);
     if to_stdout {
         write_json(&out, &file)?;
-        eprintln!(
+        selfplan_coordinator::errln!(
             "selfplan: reached {}, {} modules executed, {} evaluations; wrote {}",
             file.reached,
             file.executed,
@@ -379,7 +382,7 @@ fn search_and_write(
         distance: file.distance,
         stop: file.stop.clone(),
     });
-    println!(
+    selfplan_coordinator::outln!(
         "search: {} after {} generations, {} evaluations ({} simulated) on {} island(s), {} ({} sim-workers), {:.1} s; re-simulation {}",
         file.stop_reason,
         file.generations,
@@ -392,7 +395,7 @@ fn search_and_write(
         if file.verified { "matches" } else { "DIFFERS" }
     );
     if let Some(f) = &faults {
-        println!(
+        selfplan_coordinator::outln!(
             "migrants: {} sent, {} accepted, {} refused; faults: {} worker restart(s), {} plan(s) resent, {} quarantined, {} late result(s) dropped, {} undelivered, islands lost {:?}",
             f.migrants_sent,
             f.migrants_accepted,
@@ -406,14 +409,14 @@ fn search_and_write(
         );
     }
     let t = &file.timing;
-    println!(
+    selfplan_coordinator::outln!(
         "timing: first generation at {:.3} s, stop decided at {:.3} s, plan ready {:.3} s later",
         t.first_generation_s.unwrap_or(f64::NAN),
         t.decided_s.unwrap_or(f64::NAN),
         t.decided_to_plan_s.unwrap_or(f64::NAN)
     );
     write_json(&out, &file)?;
-    println!("wrote {}", out.display());
+    selfplan_coordinator::outln!("wrote {}", out.display());
     Ok(reached(file.reached && file.verified))
 }
 
@@ -429,7 +432,7 @@ pub fn verify(
     if let Some(made_for) = &read.scenario_sha256
         && *made_for != sc.sha256
     {
-        eprintln!(
+        selfplan_coordinator::errln!(
             "selfplan: warning: {} was made for a scenario with SHA-256 {made_for}; {} has {}: the plan is checked against a different scenario",
             plan_path.display(),
             scenario.display(),
@@ -444,7 +447,7 @@ pub fn verify(
         .map(ToString::to_string)
         .collect();
     if !outside.is_empty() {
-        eprintln!(
+        selfplan_coordinator::errln!(
             "selfplan: note: the plan uses modules outside the reduced inventory: {}",
             outside.join(" ")
         );
@@ -468,7 +471,7 @@ pub fn verify(
             text.push('\n');
         }
         write_output("--trace", out, text.as_bytes())?;
-        eprintln!(
+        selfplan_coordinator::errln!(
             "selfplan: wrote {} trace lines to {}",
             lines.len(),
             out.display()
@@ -480,26 +483,30 @@ pub fn verify(
         let shown = &plan[..(e.executed as usize).min(plan.len())];
         let primitive = inv.expand(shown);
         let ids: Vec<String> = primitive.iter().map(ToString::to_string).collect();
-        println!(
+        selfplan_coordinator::outln!(
             "executed prefix expanded to {} primitive modules: {}",
             primitive.len(),
             ids.join(" ")
         );
         for m in inv.macros() {
             let parts: Vec<String> = m.modules.iter().map(ToString::to_string).collect();
-            println!("macro {} ({}): {}", m.id, m.name, parts.join(" "));
+            selfplan_coordinator::outln!("macro {} ({}): {}", m.id, m.name, parts.join(" "));
         }
     }
     Ok(reached(e.reached))
 }
 
 pub fn print_figures(e: &Evaluation) {
-    println!(
+    selfplan_coordinator::outln!(
         "executed {} modules; reached {}; fitness {:.4}; energy {:.2} J; distance to goal {:.4} m",
-        e.executed, e.reached, e.fitness, e.energy, e.distance
+        e.executed,
+        e.reached,
+        e.fitness,
+        e.energy,
+        e.distance
     );
     if let Some(s) = &e.stop {
-        println!(
+        selfplan_coordinator::outln!(
             "stopped at module #{} ({}): {}: {}",
             s.module_index + 1,
             s.module,
@@ -514,7 +521,7 @@ pub fn print_figures(e: &Evaluation) {
 pub fn print_table(plan: &[ModuleId], executed: u32) {
     let shown = &plan[..(executed as usize).min(plan.len())];
     let rows = shown.len().div_ceil(4);
-    println!(
+    selfplan_coordinator::outln!(
         "{}",
         "script #  action #   ".repeat(4.min(shown.len().max(1)))
     );
@@ -526,7 +533,7 @@ pub fn print_table(plan: &[ModuleId], executed: u32) {
                 line.push_str(&format!("{:>8}  {:>8}   ", i + 1, id.get()));
             }
         }
-        println!("{}", line.trim_end());
+        selfplan_coordinator::outln!("{}", line.trim_end());
     }
 }
 
@@ -581,7 +588,7 @@ pub fn write_json(out: &Path, file: &PlanFile) -> Result<(), Failure> {
         ))),
         (None, e) => {
             // Nowhere would take it: the plan goes to stdout, so it is not lost.
-            println!("{text}");
+            selfplan_coordinator::outln!("{text}");
             Err(internal(anyhow::anyhow!(
                 "cannot write the plan to {} ({}) nor anywhere else: it is printed above",
                 out.display(),
@@ -604,7 +611,7 @@ pub fn interrupt() -> Arc<AtomicBool> {
     let flag = Arc::new(AtomicBool::new(false));
     let f = Arc::clone(&flag);
     if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
-        eprintln!("selfplan: warning: cannot handle SIGINT/SIGTERM: {e}");
+        selfplan_coordinator::errln!("selfplan: warning: cannot handle SIGINT/SIGTERM: {e}");
     }
     flag
 }

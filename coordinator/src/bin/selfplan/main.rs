@@ -123,7 +123,7 @@ fn main() -> ExitCode {
     match result {
         Ok(exit) => exit.into(),
         Err(f) => {
-            eprintln!("selfplan: error: {:#}", f.error);
+            selfplan_coordinator::errln!("selfplan: error: {:#}", f.error);
             f.exit.into()
         }
     }

@@ -107,7 +107,7 @@ fn picture_failure(e: pictures::PictureError) -> Failure {
 /// cover), as `compare` does.
 fn study_exit(what: &str, interrupted: &AtomicBool, covers: &str) -> Exit {
     if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
-        eprintln!("selfplan: {what} interrupted: {covers}");
+        selfplan_coordinator::errln!("selfplan: {what} interrupted: {covers}");
         Exit::NotReached
     } else {
         Exit::Success
@@ -125,7 +125,7 @@ fn run_seeds(
     for seed in 1..=seeds {
         let o = search(flags, p, seed, interrupted)?;
         let best = o.best.as_ref().map_or(f64::NAN, |b| b.eval.fitness);
-        println!(
+        selfplan_coordinator::outln!(
             "{what} seed {seed}: {:?} after {} generations, {} evaluations; best fitness {best:.3}{}",
             o.reason,
             o.generations,
@@ -190,16 +190,16 @@ pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
         1,
     )
     .map_err(picture_failure)?;
-    println!(
+    selfplan_coordinator::outln!(
         "{} improvements over {} seeds: {:.0}% under 5 modules, {:.0}% over 20 (the paper: most under 5, some over 20); median {median}",
         sizes.len(),
         outcomes.len(),
         100.0 * under5,
         100.0 * over20
     );
-    println!("wrote {}", args.out.join("horizon.csv").display());
+    selfplan_coordinator::outln!("wrote {}", args.out.join("horizon.csv").display());
     for f in files {
-        println!("wrote {}", f.display());
+        selfplan_coordinator::outln!("wrote {}", f.display());
     }
     Ok(study_exit(
         "horizon",
@@ -238,7 +238,7 @@ pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
             .map_err(picture_failure)?,
     );
     for f in files {
-        println!("wrote {}", f.display());
+        selfplan_coordinator::outln!("wrote {}", f.display());
     }
     Ok(Exit::Success)
 }
@@ -270,7 +270,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         exit: e.exit(),
         error: e.into(),
     })?;
-    println!(
+    selfplan_coordinator::outln!(
         "best plan: {} modules executed (fitness {:.3}); {} repeated patterns of {}..={} modules",
         mined.executed.len(),
         mined.fitness,
@@ -280,7 +280,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     );
     for r in mined.ranked.iter().take(5) {
         let ids: Vec<String> = r.pattern.genes.iter().map(ToString::to_string).collect();
-        println!(
+        selfplan_coordinator::outln!(
             "  {} modules x {} at {:?} (steps {}), score {:.0}: {}",
             r.pattern.genes.len(),
             r.pattern.positions.len(),
@@ -293,7 +293,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     let (macros, learned) = (mined.macros, mined.learned);
     let inv_path = args.out.join("augmented-inventory.toml");
     write_macros(&inv_path, &macros).map_err(bad_input)?;
-    println!(
+    selfplan_coordinator::outln!(
         "wrote {} ({} macro module(s))",
         inv_path.display(),
         learned.len()
@@ -339,8 +339,8 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         &bands,
     )
     .map_err(picture_failure)?;
-    println!("{}", learn::report("before", &before));
-    println!("{}", learn::report("after", &after));
+    selfplan_coordinator::outln!("{}", learn::report("before", &before));
+    selfplan_coordinator::outln!("{}", learn::report("after", &after));
     // 5. Transfer to other terrain.
     for t in &args.transfer {
         if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
@@ -373,15 +373,15 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
             learn::summary_row(&mut s, "after", k + 1, o, &ta.inv);
         }
         write(&args.out.join(format!("transfer-{name}.csv")), &s)?;
-        println!("transfer to {name}:");
-        println!("  {}", learn::report("before", &b));
-        println!("  {}", learn::report("after", &a));
+        selfplan_coordinator::outln!("transfer to {name}:");
+        selfplan_coordinator::outln!("  {}", learn::report("before", &b));
+        selfplan_coordinator::outln!("  {}", learn::report("after", &a));
     }
     for f in ["convergence.csv", "summary.csv"] {
-        println!("wrote {}", args.out.join(f).display());
+        selfplan_coordinator::outln!("wrote {}", args.out.join(f).display());
     }
     for f in files {
-        println!("wrote {}", f.display());
+        selfplan_coordinator::outln!("wrote {}", f.display());
     }
     Ok(study_exit(
         "learn",
