@@ -157,7 +157,16 @@ pub fn run_search_from(
         generation += 1;
         lockstep.run_generation(generation)?;
         let islands: Vec<&Island> = lockstep.nodes.iter().map(IslandNode::island).collect();
-        let reports: Vec<&Report> = lockstep.reports.iter().flatten().collect();
+        // Every node's report of this generation (a node finished before it: its last).
+        let of_g = lockstep.reports_at.remove(&generation).unwrap_or_default();
+        let reports: Vec<&Report> = (0..lockstep.nodes.len())
+            .filter_map(|i| {
+                of_g.get(i)
+                    .and_then(Option::as_ref)
+                    .or(lockstep.reports[i].as_ref())
+            })
+            .collect();
+        lockstep.reports_at.retain(|&k, _| k > generation);
         let best = reports
             .iter()
             .map(|r| r.best_fitness)
@@ -226,6 +235,10 @@ struct Lockstep<'a> {
     migrants: std::collections::VecDeque<(PlanHeader, Vec<u16>)>,
     /// Each node's latest progress report.
     reports: Vec<Option<Report>>,
+    /// Each generation's progress reports, by node: a node whose batch needs no evaluation
+    /// (every plan known) completes a generation and reports it without waiting, so it may
+    /// report two in one round.
+    reports_at: std::collections::BTreeMap<u64, Vec<Option<Report>>>,
     finished: Vec<bool>,
     /// Each generation's saved islands, by node.
     saves: std::collections::BTreeMap<u64, Vec<Option<Island>>>,
@@ -241,6 +254,7 @@ impl<'a> Lockstep<'a> {
             evaluate: Vec::new(),
             migrants: std::collections::VecDeque::new(),
             reports: vec![None; n],
+            reports_at: std::collections::BTreeMap::new(),
             finished: vec![false; n],
             saves: std::collections::BTreeMap::new(),
             deliveries: Vec::new(),
@@ -258,6 +272,10 @@ impl<'a> Lockstep<'a> {
                 Action::Migrate { header, genes } => self.migrants.push_back((header, genes)),
                 Action::Report(r) if r.kind == ReportKind::Progress as u16 => {
                     self.reports[i] = Some(r);
+                    let n = self.nodes.len();
+                    self.reports_at
+                        .entry(r.generation)
+                        .or_insert_with(|| vec![None; n])[i] = Some(r);
                 }
                 Action::Report(r) if r.kind == ReportKind::Finished as u16 => {
                     self.finished[i] = true;
@@ -303,10 +321,11 @@ impl<'a> Lockstep<'a> {
 
     /// Whether every node has reported `g` (or finished).
     fn reported(&self, g: u64) -> bool {
-        self.reports
+        let of_g = self.reports_at.get(&g);
+        self.finished
             .iter()
-            .zip(&self.finished)
-            .all(|(r, &f)| f || r.is_some_and(|r| r.generation == g))
+            .enumerate()
+            .all(|(i, &f)| f || of_g.is_some_and(|v| v[i].is_some()))
     }
 
     /// Runs the nodes until every one has reported generation `g`.
@@ -332,7 +351,14 @@ impl<'a> Lockstep<'a> {
                 })?;
                 self.absorb(to, actions);
             }
-            let todo = std::mem::take(&mut self.evaluate);
+            // A node that has reported `g` waits for the others: its next batch is held back,
+            // so no node runs ahead of the lockstep generation (the stop is decided on every
+            // node's report of `g`, and heard at `g`). A node's course depends only on its own
+            // stream and the migrants of its barriers, so holding it back changes nothing of it.
+            let (todo, held): (Vec<_>, Vec<_>) = std::mem::take(&mut self.evaluate)
+                .into_iter()
+                .partition(|&(i, _, _)| !self.reports[i].is_some_and(|r| r.generation >= g));
+            self.evaluate = held;
             if !todo.is_empty() {
                 moved = true;
                 let plans: Vec<Plan> = todo
@@ -373,8 +399,21 @@ impl<'a> Lockstep<'a> {
             }
             let after = (self.evaluate.len(), self.migrants.len());
             if !moved && before == after && !self.reported(g) {
+                let at: Vec<String> = self
+                    .reports
+                    .iter()
+                    .zip(&self.finished)
+                    .map(|(r, f)| match (r, f) {
+                        (_, true) => "finished".to_string(),
+                        (Some(r), false) => r.generation.to_string(),
+                        (None, false) => "-".to_string(),
+                    })
+                    .collect();
                 return Err(GaError::Stalled(format!(
-                    "the in-process search can go no further at generation {g}"
+                    "the in-process search can go no further at generation {g} (the islands' last reports: {}; {} batch(es) held, {} migrant(s) on their way)",
+                    at.join(", "),
+                    self.evaluate.len(),
+                    self.migrants.len()
                 )));
             }
         }

@@ -274,7 +274,7 @@ fn under_a_file_size_limit_the_plan_is_saved_and_the_message_says_where() {
 fn stop_time(dir: &Path, args: &[&str], after: Duration) -> (f64, Option<i32>) {
     let mut child = start(&binary("selfplan"), args, dir, "stopped.log");
     std::thread::sleep(after);
-    signal(child.id(), "TERM");
+    signal(child.id(), "-TERM");
     let t = Instant::now();
     let status = wait_for(&mut child, Duration::from_secs(60));
     let code = status.and_then(|s| s.code());
