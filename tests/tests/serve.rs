@@ -224,14 +224,53 @@ fn plans_and_replans_round_trip_and_bad_requests_get_the_reason() {
     .expect("write");
     let (code, err) = client(&dir, &svc, &["plan", "outside.toml"]);
     assert_eq!(code, Some(1), "{err}");
-    assert!(err.contains("outside the allowed directory"), "{err}");
-    let (code, err) = client(
-        &dir,
-        &svc,
-        &["plan", "scenario.toml", "--option", "islands=0"],
+    assert!(err.contains("inside the allowed directory"), "{err}");
+    // A secret inside the allowed directory is not quoted; a file that does not exist gets the
+    // answer a file outside gets; a FIFO there holds nobody (issue 24, 2 and 5).
+    let secret = "c0ffee5ec2e7c0ffee5ec2e7c0ffee5ec2e7c0ffee5ec2e7c0ffee5ec2e7abcd";
+    std::fs::write(dir.join("run.key"), format!("{secret}\n")).expect("write");
+    assert!(
+        Command::new("mkfifo")
+            .arg(dir.join("pipe.toml"))
+            .status()
+            .is_ok_and(|s| s.success())
     );
-    assert_eq!(code, Some(1), "{err}");
-    assert!(err.contains("--islands 0"), "{err}");
+    for (robot, said) in [
+        ("run.key", "line 1"),
+        ("no-such.toml", "inside the allowed directory"),
+        ("pipe.toml", "inside the allowed directory"),
+    ] {
+        std::fs::write(
+            dir.join("named.toml"),
+            text.replace("robot = \"robot.toml\"", &format!("robot = \"{robot}\"")),
+        )
+        .expect("write");
+        let (code, err) = client(&dir, &svc, &["plan", "named.toml"]);
+        assert_eq!(code, Some(1), "{robot}: {err}");
+        assert!(
+            !err.contains(secret) && !err.contains("c0ffee"),
+            "{robot}: {err}"
+        );
+        assert!(err.contains(said), "{robot}: {err}");
+    }
+    // Values that do not fit name their key and range (9).
+    for (opt, said) in [
+        ("islands=0", "islands = 0: must be within [1, 1024]"),
+        ("seed=-1", "seed: invalid value"),
+        (
+            "workers=100000",
+            "workers = 100000: must be within [1, 256]",
+        ),
+        (
+            "migrants=99999999",
+            "migrants = 99999999: must be within [0, 1024]",
+        ),
+    ] {
+        let (code, err) = client(&dir, &svc, &["plan", "scenario.toml", "--option", opt]);
+        assert_eq!(code, Some(1), "{opt}: {err}");
+        assert!(err.contains(said), "{opt}: {err}");
+        assert!(!err.contains("column"), "{opt}: {err}");
+    }
     let (code, err) = client(
         &dir,
         &svc,
@@ -246,7 +285,7 @@ fn plans_and_replans_round_trip_and_bad_requests_get_the_reason() {
         &["replan", "further.toml", "served.json", "--executed", &many],
     );
     assert_eq!(code, Some(1), "{err}");
-    assert!(err.contains("--executed"), "{err}");
+    assert!(err.contains("executed = "), "{err}");
     let (code, err) = client(
         &dir,
         &svc,
