@@ -182,23 +182,27 @@ impl RunSize {
         }
     }
 
-    /// Bytes of `/dev/shm` the run's iceoryx2 services reserve on this host (the size of their
-    /// segments, touched or not: a page touched beyond the free space kills its process with
-    /// SIGBUS). Each plan-carrying publisher holds room for its subscribers' buffers: an
-    /// island's `best` publisher 4096 samples, its share of each worker's `work` service about
-    /// 3.3 batches, each inbox link `migrants x 64`; a sample is the longest plan plus its header
-    /// and iceoryx2's bookkeeping. Calibrated against measured segment sizes (BENCHMARKS,
-    /// "Shared memory"), within a few per cent and above them.
+    /// Bytes of `/dev/shm` the run's iceoryx2 services touch on this host. Their segments are
+    /// far larger (room for every subscriber's buffers: an island's `best` publisher alone has
+    /// 4096 samples of the longest plan) but tmpfs gives a page only when it is first touched,
+    /// and a run touches few of them: its management structures per island, per worker, per
+    /// island and worker pair, per member of a batch and worker, per inbox link and migrant, and
+    /// the few plans in flight. Fitted to `du -sk /dev/shm` (pages in use) on the calibration
+    /// runs (BENCHMARKS, "Shared memory"; flat over a 90 s run, and within 15 % whatever the
+    /// plans' length), then a quarter and 2 MiB added: at 1.3 to 1.6 times the use measured.
+    /// A page touched past the free space is a SIGBUS, hence the margin.
     pub fn shm_needed(&self) -> u64 {
-        let sample = 2 * u64::from(self.max_len) + 900;
         let islands = u64::from(self.islands);
         let workers = u64::from(self.workers);
-        let samples = islands * 4096
-            + u64::from(self.links) * u64::from(self.migrants.max(1)) * 64
-            + islands * workers * (33 * u64::from(self.batch.max(1)) / 10 + 12);
-        let fixed = workers * 1_900_000 + islands * 300_000 + 2 * MIB;
-        // 10 % for what the calibration did not see.
-        (sample * samples + fixed) * 11 / 10
+        let batch = u64::from(self.batch.max(1));
+        // In tenths of a KiB, so every coefficient is an integer.
+        let tenths = islands * 13_250
+            + workers * 2_600
+            + islands * workers * 370
+            + islands * batch * (22 + 11 * workers)
+            + islands * u64::from(self.max_len)
+            + u64::from(self.links) * 190 * (u64::from(self.migrants) + 1);
+        tenths * 1024 / 10 * 5 / 4 + 2 * MIB
     }
 
     /// Processes the run starts on this host: islands, workers and room for one restarted
@@ -304,31 +308,37 @@ mod tests {
         }
     }
 
-    /// The estimate is at or above every segment size measured (BENCHMARKS, "Shared memory")
-    /// and within 20 % of it.
+    /// The estimate is above every use measured (BENCHMARKS, "Shared memory": pages of
+    /// `/dev/shm` in use 8 s into a run) and within twice it.
     #[test]
-    fn shm_estimate_covers_measured_segments() {
-        // (islands, workers, population, max_length, KiB measured)
+    fn shm_estimate_covers_measured_use_within_twice() {
+        // (islands, workers, population, max_length, links, migrants, KiB in use)
         let measured = [
-            (4, 2, 40, 800, 47_209u64),
-            (16, 2, 40, 800, 177_221),
-            (32, 2, 40, 800, 351_182),
-            (64, 2, 40, 800, 701_208),
-            (4, 8, 40, 800, 66_696),
-            (4, 16, 40, 800, 92_944),
-            (16, 8, 40, 800, 221_992),
-            (4, 2, 400, 800, 70_671),
-            (16, 2, 400, 800, 271_068),
-            (16, 2, 40, 3200, 519_521),
+            (4, 2, 40, 800, 4, 2, 7_092u64),
+            (16, 2, 40, 800, 16, 2, 27_056),
+            (32, 2, 40, 800, 32, 2, 53_960),
+            (64, 2, 40, 800, 64, 2, 109_508),
+            (4, 8, 40, 800, 4, 2, 10_516),
+            (4, 16, 40, 800, 4, 2, 15_216),
+            (16, 8, 40, 800, 16, 2, 36_348),
+            (4, 2, 400, 800, 4, 2, 13_480),
+            (16, 2, 400, 800, 16, 2, 51_520),
+            (16, 2, 40, 3200, 16, 2, 30_588),
+            (4, 8, 400, 800, 4, 2, 26_548),
+            (16, 2, 40, 800, 240, 2, 39_564),
+            (32, 2, 40, 800, 992, 2, 108_036),
+            (16, 2, 40, 800, 16, 30, 35_504),
         ];
-        for (i, w, b, l, kib) in measured {
-            let got = size(i, w, b, l).shm_needed();
+        for (i, w, b, l, links, m, kib) in measured {
+            let s = RunSize {
+                links,
+                migrants: m,
+                ..size(i, w, b, l)
+            };
+            let got = s.shm_needed();
             let real = kib * 1024;
-            assert!(got >= real, "{i} islands {w} workers: {got} < {real}");
-            assert!(
-                got <= real * 120 / 100 + 4 * MIB,
-                "{i} islands {w} workers {b} {l}: {got} far above {real}"
-            );
+            assert!(got > real, "{s:?}: {got} < {real}");
+            assert!(got <= 2 * real, "{s:?}: {got} over twice {real}");
         }
     }
 

@@ -415,3 +415,25 @@ fn rustix_is_root() -> bool {
         .output()
         .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
 }
+
+#[test]
+#[ignore = "needs root"]
+fn a_sixteen_island_run_fits_a_64_mib_dev_shm_as_its_use_says() {
+    // 12: the estimate was 7.6 times the pages a run touches; it refused this run.
+    let _s = selfplan_e2e::serial();
+    let dir = scratch("hostile-shm");
+    let sc = walk(&dir, 60);
+    let script = format!(
+        "mount -t tmpfs -o size=64m tmpfs /dev/shm && exec {} plan {} --islands 16 --workers 2 --quiet --out p.json",
+        binary("selfplan").display(),
+        sc.display()
+    );
+    let out = Command::new("unshare")
+        .args(["-m", "sh", "-c", &script])
+        .current_dir(&dir)
+        .output()
+        .expect("unshare");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{err}");
+    assert!(dir.join("p.json").exists(), "{err}");
+}
