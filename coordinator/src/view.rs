@@ -429,3 +429,32 @@ impl RunView for EventView {
         self.term.finish();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_overall_best_says_the_generation_it_is_of() {
+        let v = TerminalView::new(ViewOf {
+            quiet: true,
+            ..ViewOf::default()
+        });
+        let best = Best {
+            island: 2,
+            fitness: 3.5,
+            reached: false,
+            executed: 12,
+            distance: 0.25,
+        };
+        // Of the reports of processes: the latest generation every island reported.
+        let line = v.overall(1.0, 100, 10.0, (Some(best), Some(40)), None);
+        assert!(
+            line.contains("best of generation 40 3.500 (island 2)"),
+            "{line}"
+        );
+        // In lockstep every island is at the generation shown: no qualifier.
+        let line = v.overall(1.0, 100, 10.0, (Some(best), None), None);
+        assert!(line.contains("| best 3.500 (island 2)"), "{line}");
+    }
+}

@@ -368,15 +368,30 @@ fn scenario_keys_are_bounded_as_their_flags_and_exit_codes_are_as_documented() {
     let mut perm = std::fs::metadata(&ro).expect("meta").permissions();
     std::os::unix::fs::PermissionsExt::set_mode(&mut perm, 0o555);
     std::fs::set_permissions(&ro, perm).expect("read-only");
-    let root = rustix_is_root();
-    if !root {
-        expect(
-            2,
-            &dir,
-            &["plan", s, "--quiet", "--log", ro.to_str().expect("utf-8")],
-            &["--log"],
-        );
-    }
+    // (Root writes in a read-only folder: /sys takes no file from anybody.)
+    let log = if rustix_is_root() {
+        Path::new("/sys")
+    } else {
+        ro.as_path()
+    };
+    expect(
+        2,
+        &dir,
+        &["plan", s, "--quiet", "--log", log.to_str().expect("utf-8")],
+        &["--log"],
+    );
+    // 12: a planted run directory (no lock, young) is not "in use by a running selfplan".
+    let name = format!("planted-{}", std::process::id());
+    let planted = selfplan_e2e::run_root().join(format!("run-{name}"));
+    std::fs::create_dir_all(&planted).expect("planted");
+    let e = expect(
+        2,
+        &dir,
+        &["plan", s, "--quiet", "--run", &name],
+        &["taken", "without the lock"],
+    );
+    assert!(!e.contains("in use by a running selfplan"), "{e}");
+    std::fs::remove_dir_all(&planted).ok();
     let r = Command::new(binary("selfplan"))
         .args([
             "plan",
