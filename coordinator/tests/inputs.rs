@@ -381,7 +381,8 @@ fn an_inline_scenario_reads_files_only_inside_its_allowed_directory() {
         let t = text.replace("../robots/paper-robot.toml", &robot);
         let e = Scenario::from_text_within(&t, &allowed, "request.toml").expect_err(&robot);
         assert!(
-            e.to_string().contains("outside the allowed directory"),
+            e.to_string()
+                .contains("no readable regular file of that name inside the allowed directory"),
             "{robot}: {e}"
         );
     }

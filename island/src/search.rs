@@ -357,7 +357,7 @@ impl<'a> Lockstep<'a> {
             // stream and the migrants of its barriers, so holding it back changes nothing of it.
             let (todo, held): (Vec<_>, Vec<_>) = std::mem::take(&mut self.evaluate)
                 .into_iter()
-                .partition(|&(i, _, _)| !self.reports[i].is_some_and(|r| r.generation >= g));
+                .partition(|&(i, _, _)| self.reports[i].is_none_or(|r| r.generation < g));
             self.evaluate = held;
             if !todo.is_empty() {
                 moved = true;

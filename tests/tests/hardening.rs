@@ -315,7 +315,10 @@ fn hostile_flags_and_outputs_are_refused_before_any_search() {
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .expect("dir")
         .flatten()
-        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.ends_with(".tmp") || n.starts_with(".selfplan-")
+        })
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
     // Sizes in the scenario file.
