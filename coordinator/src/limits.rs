@@ -130,6 +130,9 @@ pub struct Machine {
     pub processes_free: Option<u64>,
     /// Bytes of memory available (`MemAvailable`).
     pub memory_available: Option<u64>,
+    /// The largest file this process may write (`ulimit -f`), if limited: iceoryx2's
+    /// segments are files in `/dev/shm`, sized when they are made.
+    pub file_size_limit: Option<u64>,
 }
 
 /// A run that does not fit this machine.
@@ -155,6 +158,11 @@ pub enum LimitError {
         needed / MIB, free / MIB
     )]
     Memory { needed: u64, free: u64 },
+    #[error(
+        "the run's shared-memory segments are files of up to about {} KiB in /dev/shm, but ulimit -f allows {} KiB: raise it (ulimit -f unlimited) or plan --in-process",
+        needed / 1024, limit / 1024
+    )]
+    FileSize { needed: u64, limit: u64 },
 }
 
 const MIB: u64 = 1 << 20;
@@ -222,7 +230,22 @@ impl RunSize {
     }
 
     /// Checks the run against what `machine` has.
+    /// Bytes of the run's largest iceoryx2 segment (its size when made, touched or not): an
+    /// island's `best` publisher (4096 samples) or a worker's `work` service (its share of
+    /// every island's batches), a sample the longest plan and its header.
+    pub fn largest_segment(&self) -> u64 {
+        let sample = 2 * u64::from(self.max_len) + 900;
+        let work = u64::from(self.islands) * (33 * u64::from(self.batch.max(1)) / 10 + 12);
+        sample * work.max(4096)
+    }
+
     pub fn check(&self, machine: &Machine) -> Result<(), LimitError> {
+        if let Some(limit) = machine.file_size_limit {
+            let needed = self.largest_segment();
+            if needed > limit {
+                return Err(LimitError::FileSize { needed, limit });
+            }
+        }
         if let Some(free) = machine.shm_free {
             let needed = self.shm_needed();
             if needed > free {
@@ -259,6 +282,7 @@ impl Machine {
             shm_free: shm_free(),
             processes_free: processes_free(),
             memory_available: memory_available(),
+            file_size_limit: rustix::process::getrlimit(rustix::process::Resource::Fsize).current,
         }
     }
 }
@@ -364,7 +388,16 @@ mod tests {
             shm_free: Some(1 << 40),
             processes_free: Some(10_000),
             memory_available: Some(1 << 36),
+            file_size_limit: None,
         };
+        // ulimit -f 4 (4 KiB): iceoryx2's segments cannot be made.
+        let tiny = Machine {
+            file_size_limit: Some(4096),
+            ..big
+        };
+        let e = s.check(&tiny).unwrap_err();
+        assert!(matches!(e, LimitError::FileSize { limit: 4096, .. }), "{e}");
+        assert!(e.to_string().contains("ulimit -f"), "{e}");
         assert_eq!(s.check(&big), Ok(()));
         assert_eq!(s.check(&Machine::default()), Ok(()));
         // Kept states count: 2 workers and 1 island's quarter at 16 GiB each do not fit 64 GiB.

@@ -267,6 +267,22 @@ fn under_a_file_size_limit_the_plan_is_saved_and_the_message_says_where() {
         .filter(|n| n.starts_with(".selfplan-"))
         .collect();
     assert!(left.is_empty(), "{left:?}");
+    // On processes, iceoryx2's segments (files in /dev/shm) cannot be made under the limit:
+    // refused before anything starts, saying so (the children died of SIGXFSZ, unsaid).
+    let script = format!(
+        "ulimit -f 4 && exec {} plan {} --quiet --out {}",
+        binary("selfplan").display(),
+        sc.display(),
+        dir.join("q.json").display()
+    );
+    let done = Command::new("bash")
+        .args(["-c", &script])
+        .current_dir(&dir)
+        .output()
+        .expect("ran");
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("ulimit -f"), "{stderr}");
 }
 
 /// Starts `args`, sends SIGTERM after `after`, and returns the seconds it took to end then and
