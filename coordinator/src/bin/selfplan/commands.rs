@@ -310,8 +310,9 @@ pub struct ReplanArgs {
 pub fn replan(args: &ReplanArgs) -> Result<Exit, Failure> {
     let started = Instant::now();
     let sc = load(&args.scenario)?;
-    check_search_outputs(&args.out, &args.flags, &[])?;
+    // Every input read before the outputs are checked: none may be one of them.
     let old = read_plan(&args.old_plan, sc.inventory()).map_err(bad_input)?;
+    check_search_outputs(&args.out, &args.flags, &[])?;
     let k = args.executed;
     let p = lib::prepare_replan(sc, &old.ids, k, &args.old_plan.display().to_string())?;
     let res = lib::Resumable {
@@ -564,13 +565,19 @@ pub fn check_search_outputs(
         check_output("--progress", p)?;
         outs.push(p);
     }
-    for input in also {
-        files::check_distinct(&[input, out]).map_err(|_| {
-            bad_input(anyhow::anyhow!(
-                "--out {}: is the file this command reads; choose another output",
-                out.display()
-            ))
-        })?;
+    // Inputs read later (the run file) or meant to be replaced by the search (the checkpoint
+    // `resume` reads) are not among the files read so far: each output is checked against them.
+    let inputs = also.iter().copied().chain(flags.cluster.as_deref());
+    for input in inputs {
+        for o in &outs {
+            files::check_distinct(&[input, o]).map_err(|_| {
+                bad_input(anyhow::anyhow!(
+                    "{}: is {}, an input of this command; choose another output",
+                    o.display(),
+                    input.display()
+                ))
+            })?;
+        }
     }
     files::check_distinct(&outs).map_err(bad_input)
 }
