@@ -89,10 +89,13 @@ fn remember(meta: &std::fs::Metadata, path: &Path) {
     let mut read = READ
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if read
-        .iter()
-        .any(|(d, i, _)| *d == meta.dev() && *i == meta.ino())
+    // The same identity under another path: the file of that path was removed and its inode
+    // reused (or it is a hard link); the path read now is the one to name.
+    if let Some(known) = read
+        .iter_mut()
+        .find(|(d, i, _)| *d == meta.dev() && *i == meta.ino())
     {
+        known.2 = path.to_path_buf();
         return;
     }
     if read.len() >= REMEMBERED {
@@ -245,6 +248,21 @@ mod tests {
             read_input(&p, FileKind::RunKey).map(|b| b.len()).ok(),
             Some(4096)
         );
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn an_identity_read_again_under_another_path_is_named_by_it() {
+        // As when a file removed has its inode reused by another one read later: the entry
+        // must follow the path read last, or the new file would pass as never read.
+        let d = scratch("moved");
+        let (a, b) = (d.join("a.toml"), d.join("b.toml"));
+        std::fs::write(&a, "x").expect("written");
+        read_input(&a, FileKind::Scenario).expect("read");
+        std::fs::rename(&a, &b).expect("renamed");
+        read_input(&b, FileKind::Scenario).expect("read");
+        let meta = std::fs::metadata(&b).expect("metadata");
+        assert_eq!(input_at(&meta), Some(b.clone()));
         std::fs::remove_dir_all(&d).ok();
     }
 
