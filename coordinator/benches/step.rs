@@ -66,6 +66,7 @@ fn main() {
             migration,
             genes: report.reduced.ids(),
             warm: Vec::new(),
+            strategies: sc.islands.strategies.clone(),
         };
         let t0 = Instant::now();
         let mut ev = ThreadedEvaluator::new(&sim, threads, incremental);

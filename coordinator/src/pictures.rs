@@ -228,14 +228,14 @@ pub struct MethodResult {
     pub rate: f64,
     pub low: f64,
     pub high: f64,
-    /// Evaluations to the first success of each successful run.
+    /// Modules applied to the first success of each successful run (the simulator's work).
     pub to_success: Vec<f64>,
     /// Runs in all (the ECDF's denominator).
     pub runs: usize,
 }
 
 /// The comparison of planners: success rates with their intervals (left) and the empirical
-/// distribution of evaluations to success on a log axis (right), as `stem.svg` and `stem.png`.
+/// distribution of modules applied to success on a log axis (right), as `stem.svg` and `stem.png`.
 pub fn comparison(
     stem: &Path,
     title: &str,
@@ -322,7 +322,7 @@ fn draw_comparison<DB: DrawingBackend>(
                 format!("{x:.0}")
             }
         })
-        .x_desc("evaluations to the first success (log)")
+        .x_desc("modules applied to the first success (log)")
         .y_desc("fraction of runs that succeeded by then")
         .draw()
         .map_err(e)?;

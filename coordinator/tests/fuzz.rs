@@ -601,6 +601,7 @@ fn fuzz_spec_files() {
             migration: selfplan_island::MigrationPolicy::default(),
             genes: p.genes.clone(),
             warm: Vec::new(),
+            strategies: Vec::new(),
         },
         deterministic: true,
         worker_deadline_ms: 1000,

@@ -227,6 +227,7 @@ fn small_search(sc: &Scenario) -> SearchSpec {
         },
         genes: report.reduced.ids(),
         warm: Vec::new(),
+        strategies: Vec::new(),
     }
 }
 

@@ -4,6 +4,7 @@
 use crate::ops::{crossover, delete_gene, insert_gene, mutate, random_plan, tournament};
 use crate::params::{GaError, GaParams};
 use crate::rng::{Purpose, derive_rng};
+use crate::strategy::{Strategy, climb_child, fresh_gait_plan, gait_child};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use selfplan_proto::{Evaluation, ModuleId, Plan};
@@ -23,6 +24,8 @@ struct Pending {
     known: Option<Evaluation>,
     /// The member whose first genes it keeps (the states of those are where it may resume).
     head: Option<usize>,
+    /// A climber's fresh start: it replaces its climber whatever its fitness.
+    fresh: bool,
 }
 
 /// A recorded improvement of the island's best plan.
@@ -39,6 +42,7 @@ pub struct Improvement {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Island {
     id: u32,
+    strategy: Strategy,
     params: GaParams,
     genes: Vec<ModuleId>,
     rng: ChaCha8Rng,
@@ -59,15 +63,30 @@ pub struct Island {
     lineage_best: f64,
     lineage_stall: u64,
     restarted_at: u64,
+    /// Each climber's steps without a gain (climbing strategies).
+    climb_stall: Vec<u64>,
 }
 
 impl Island {
-    /// A new island with a random initial population drawn from `genes` (the reduced inventory).
+    /// A new GA island with a random initial population drawn from `genes` (the reduced
+    /// inventory).
     pub fn new(
         id: u32,
         master_seed: u64,
         params: GaParams,
         genes: Vec<ModuleId>,
+    ) -> Result<Island, GaError> {
+        Island::new_with(id, master_seed, params, genes, Strategy::Ga)
+    }
+
+    /// A new island of `strategy`: its initial population random plans drawn from `genes` (the
+    /// reduced inventory), or crawl gaits' plans for the gait search.
+    pub fn new_with(
+        id: u32,
+        master_seed: u64,
+        params: GaParams,
+        genes: Vec<ModuleId>,
+        strategy: Strategy,
     ) -> Result<Island, GaError> {
         params.validate()?;
         if genes.is_empty() {
@@ -76,18 +95,15 @@ impl Island {
         let mut init = derive_rng(master_seed, id, Purpose::Init);
         let pending = (0..params.population)
             .map(|_| Pending {
-                plan: random_plan(
-                    &genes,
-                    params.init_min_length,
-                    params.init_max_length,
-                    &mut init,
-                ),
+                plan: fresh_plan(strategy, &genes, &params, &mut init),
                 known: None,
                 head: None,
+                fresh: true,
             })
             .collect();
         Ok(Island {
             id,
+            strategy,
             params,
             genes,
             rng: derive_rng(master_seed, id, Purpose::Evolve),
@@ -105,6 +121,7 @@ impl Island {
             lineage_best: f64::NEG_INFINITY,
             lineage_stall: 0,
             restarted_at: 0,
+            climb_stall: Vec::new(),
         })
     }
 
@@ -164,6 +181,7 @@ impl Island {
                 plan,
                 known: None,
                 head: None,
+                fresh: true,
             };
         }
     }
@@ -171,6 +189,11 @@ impl Island {
     /// This island's number.
     pub fn id(&self) -> u32 {
         self.id
+    }
+
+    /// How it searches.
+    pub fn strategy(&self) -> Strategy {
+        self.strategy
     }
 
     /// The settings.
@@ -254,6 +277,7 @@ impl Island {
         }
         let mut results = results.into_iter();
         let pending = std::mem::take(&mut self.pending);
+        let fresh_flags: Vec<bool> = pending.iter().map(|p| p.fresh).collect();
         self.evaluations += pending.len() as u64;
         self.simulations += expected as u64;
         let mut fresh = Vec::with_capacity(pending.len());
@@ -270,14 +294,41 @@ impl Island {
             };
             fresh.push(Member { plan: p.plan, eval });
         }
-        // Elites of the previous generation stay; the fresh plans fill the rest.
-        let mut next = self.elites();
-        next.extend(fresh);
-        next.truncate(self.params.population);
-        self.members = next;
+        if self.strategy.climbs() {
+            self.take_climbs(fresh, &fresh_flags);
+        } else {
+            // Elites of the previous generation stay; the fresh plans fill the rest.
+            let mut next = self.elites();
+            next.extend(fresh);
+            next.truncate(self.params.population);
+            self.members = next;
+        }
         self.generation += 1;
         self.update_best();
         Ok(())
+    }
+
+    /// Climbers take their children: climber `i` moves to child `i` when it is at least as fit
+    /// (or is a fresh start), and counts the steps since its last strict gain.
+    fn take_climbs(&mut self, children: Vec<Member>, fresh: &[bool]) {
+        if self.members.len() != children.len() {
+            self.climb_stall = vec![0; children.len()];
+            self.members = children;
+            return;
+        }
+        self.climb_stall.resize(children.len(), 0);
+        for (i, child) in children.into_iter().enumerate() {
+            let current = &self.members[i];
+            let gain = child.eval.fitness > current.eval.fitness;
+            if fresh[i] || gain {
+                self.climb_stall[i] = 0;
+            } else {
+                self.climb_stall[i] += 1;
+            }
+            if fresh[i] || child.eval.fitness >= current.eval.fitness {
+                self.members[i] = child;
+            }
+        }
     }
 
     fn elites(&self) -> Vec<Member> {
@@ -313,6 +364,10 @@ impl Island {
     /// Breeds the coming generation from the current one: tournament selection, crossover,
     /// mutation. The elites are kept by [`Island::complete`].
     pub fn breed(&mut self) {
+        if self.strategy.climbs() {
+            self.breed_climbers();
+            return;
+        }
         if self.params.restart_after > 0 && self.lineage_stall >= self.params.restart_after {
             self.restart();
             return;
@@ -388,8 +443,67 @@ impl Island {
                     plan,
                     known,
                     head: (kept > 0).then_some(at),
+                    fresh: false,
                 });
             }
+        }
+        if self.strategy == Strategy::Memetic {
+            self.climb_on_elite(&mut pending);
+        }
+        self.pending = pending;
+    }
+
+    /// The memetic GA's local search: the last quarter of `pending` (at least one plan) in
+    /// place of the GA's children, each a climber's step ([`climb_child`]) from the fittest
+    /// member, at sites near where it stops.
+    fn climb_on_elite(&mut self, pending: &mut [Pending]) {
+        let Some((top, _)) = best_of(self.members.iter().enumerate()) else {
+            return;
+        };
+        let k = (pending.len() / 4).max(1).min(pending.len());
+        let from = pending.len() - k;
+        for slot in &mut pending[from..] {
+            let m = &self.members[top];
+            *slot = Pending {
+                plan: climb_child(&m.plan, &m.eval, &self.genes, &self.params, &mut self.rng),
+                known: None,
+                head: Some(top),
+                fresh: false,
+            };
+        }
+    }
+
+    /// A climbing strategy's next generation: one child per climber ([`climb_child`] or
+    /// [`gait_child`]), or a fresh start for a climber `ga.climb_restart_after` steps without a
+    /// gain.
+    fn breed_climbers(&mut self) {
+        let p = self.params;
+        let mut pending = Vec::with_capacity(self.members.len());
+        for (i, m) in self.members.iter().enumerate() {
+            let stalled = p.climb_restart_after > 0
+                && self
+                    .climb_stall
+                    .get(i)
+                    .is_some_and(|&s| s >= p.climb_restart_after);
+            pending.push(if stalled {
+                Pending {
+                    plan: fresh_plan(self.strategy, &self.genes, &p, &mut self.init),
+                    known: None,
+                    head: None,
+                    fresh: true,
+                }
+            } else {
+                let plan = match self.strategy {
+                    Strategy::Gait => gait_child(&m.plan, &m.eval, &self.genes, &p, &mut self.rng),
+                    _ => climb_child(&m.plan, &m.eval, &self.genes, &p, &mut self.rng),
+                };
+                Pending {
+                    plan,
+                    known: None,
+                    head: Some(i),
+                    fresh: false,
+                }
+            });
         }
         self.pending = pending;
     }
@@ -402,14 +516,10 @@ impl Island {
         self.members.clear();
         self.pending = (0..p.population)
             .map(|_| Pending {
-                plan: random_plan(
-                    &self.genes,
-                    p.init_min_length,
-                    p.init_max_length,
-                    &mut self.init,
-                ),
+                plan: fresh_plan(self.strategy, &self.genes, &p, &mut self.init),
                 known: None,
                 head: None,
+                fresh: true,
             })
             .collect();
         self.lineage_best = f64::NEG_INFINITY;
@@ -425,13 +535,7 @@ impl Island {
 
     /// The last position worth cutting or mutating in a member's plan (see [`GaParams::focus`]).
     fn active(&self, m: &Member) -> usize {
-        if !self.params.focus {
-            return m.plan.len();
-        }
-        match &m.eval.stop {
-            Some(s) => s.module_index as usize,
-            None => m.plan.len(),
-        }
+        crate::strategy::active_end(&m.plan, &m.eval, &self.params)
     }
 
     /// Checks a migrant as any received plan is checked (see [`selfplan_proto::check_plan`]): ids
@@ -494,6 +598,9 @@ impl Island {
         match worst {
             Some((i, f)) if migrant.eval.fitness > f => {
                 self.members[i] = migrant;
+                if let Some(s) = self.climb_stall.get_mut(i) {
+                    *s = 0;
+                }
                 self.update_best_after_migration();
                 true
             }
@@ -541,6 +648,15 @@ impl Island {
             .take(k)
             .map(|i| self.members[i].clone())
             .collect()
+    }
+}
+
+/// A plan to start from: random, as the GA's initial plans, or a crawl gait's for the gait
+/// search.
+fn fresh_plan(strategy: Strategy, genes: &[ModuleId], p: &GaParams, rng: &mut ChaCha8Rng) -> Plan {
+    match strategy {
+        Strategy::Gait => fresh_gait_plan(genes, p, rng),
+        _ => random_plan(genes, p.init_min_length, p.init_max_length, rng),
     }
 }
 

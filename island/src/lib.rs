@@ -21,6 +21,7 @@ pub mod process;
 pub mod rng;
 pub mod search;
 pub mod spec;
+pub mod strategy;
 
 pub use dispatch::{Assignment, Dispatch, Verdict, WorkerStatus, quarantine_evaluation};
 pub use exchange::{Arrivals, MigrantRefusal};
@@ -39,3 +40,4 @@ pub use search::{
     best_island_of, fresh_islands, run_search, run_search_from,
 };
 pub use spec::IslandSpec;
+pub use strategy::{Gait, Strategy, climb_child, gait_child, gait_plan, strategy_of};

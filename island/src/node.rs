@@ -210,16 +210,7 @@ impl IslandNode {
                 island.breed();
                 island
             }
-            None => {
-                let mut island = Island::new(
-                    id,
-                    spec.search.seed,
-                    spec.search.ga,
-                    spec.search.genes.clone(),
-                )?;
-                island.warm_start(spec.search.seed, &spec.search.warm);
-                island
-            }
+            None => spec.search.fresh_island(id)?,
         };
         let topology = &spec.search.migration.topology;
         let destinations = topology

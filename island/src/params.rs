@@ -47,6 +47,9 @@ pub struct GaParams {
     /// The gain in fitness that counts as progress for `restart_after` (smaller gains, such as
     /// saving a little energy on the same moves, do not).
     pub restart_min_gain: f64,
+    /// Climbing strategies (`rmhc`, `gait`): a climber's steps without a strict gain after which
+    /// it starts again from a fresh plan; 0 never restarts.
+    pub climb_restart_after: u64,
 }
 
 impl Default for GaParams {
@@ -67,6 +70,7 @@ impl Default for GaParams {
             tail_mean: 3.0,
             restart_after: 150,
             restart_min_gain: 0.1,
+            climb_restart_after: 500,
         }
     }
 }

@@ -74,11 +74,7 @@ pub fn run_search(
 /// Fresh islands of `spec`, warm-started.
 pub fn fresh_islands(spec: &SearchSpec) -> Result<Vec<Island>, GaError> {
     (0..spec.islands.max(1))
-        .map(|id| {
-            let mut island = Island::new(id, spec.seed, spec.ga, spec.genes.clone())?;
-            island.warm_start(spec.seed, &spec.warm);
-            Ok(island)
-        })
+        .map(|id| spec.fresh_island(id))
         .collect()
 }
 

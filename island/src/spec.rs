@@ -21,6 +21,20 @@ pub struct SearchSpec {
     /// Plans that seed every island's first population beside random ones, with mutants of
     /// them ([`Island::warm_start`]): the old plan's remaining modules when re-planning.
     pub warm: Vec<selfplan_proto::Plan>,
+    /// Each island's strategy, cycled when shorter ([`crate::strategy_of`]; empty: the GA).
+    pub strategies: Vec<crate::Strategy>,
+}
+
+impl SearchSpec {
+    /// Island `id` as the search starts it: of its strategy, warm-started. The one place an
+    /// island of a run is made, in process and on processes.
+    pub fn fresh_island(&self, id: u32) -> Result<crate::Island, crate::GaError> {
+        let strategy = crate::strategy_of(&self.strategies, id);
+        let mut island =
+            crate::Island::new_with(id, self.seed, self.ga, self.genes.clone(), strategy)?;
+        island.warm_start(self.seed, &self.warm);
+        Ok(island)
+    }
 }
 
 /// One island process's orders.

@@ -57,6 +57,7 @@ fn spec(islands: u32) -> SearchSpec {
         },
         genes: vec![ModuleId(1), ModuleId(2)],
         warm: Vec::new(),
+        strategies: Vec::new(),
     }
 }
 

@@ -49,6 +49,7 @@ fn spec(islands: u32, workers: u32, interval: u64, migrants: usize) -> IslandSpe
         },
         genes: (1..=20).map(ModuleId).collect(),
         warm: Vec::new(),
+        strategies: Vec::new(),
     };
     IslandSpec {
         layout: Layout {

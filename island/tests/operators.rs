@@ -182,6 +182,7 @@ fn spec(seed: u64, islands: u32) -> SearchSpec {
         migration: MigrationPolicy::default(),
         genes: ids(&(1..=20).collect::<Vec<_>>()),
         warm: Vec::new(),
+        strategies: Vec::new(),
     }
 }
 

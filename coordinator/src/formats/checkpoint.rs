@@ -25,7 +25,8 @@ use std::path::{Path, PathBuf};
 pub const MAGIC: &[u8; 8] = b"selfplCK";
 /// The format version this build writes and reads.
 /// Version 2: the run's plain settings ([`RunPlan`]) in place of the command line's flags.
-pub const CHECKPOINT_VERSION: u32 = 2;
+/// Version 3: each island's strategy and climbers in the islands' states and the search.
+pub const CHECKPOINT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 32;
 
 /// A search saved at a barrier generation.
@@ -265,6 +266,7 @@ mod tests {
             migration: MigrationPolicy::default(),
             genes: (1..=12).map(ModuleId).collect(),
             warm: vec![vec![ModuleId(3), ModuleId(4)]],
+            strategies: vec![selfplan_island::Strategy::Gait],
         };
         Checkpoint {
             scenario: "/s/scenario.toml".into(),

@@ -125,6 +125,9 @@ pub struct IslandsSpec {
     pub interval: u64,
     /// Migrants each island sends each neighbour.
     pub migrants: usize,
+    /// Each island's strategy (`"ga"`, `"rmhc"`, `"memetic"`, `"gait"`), cycled over the
+    /// islands when shorter; default [`selfplan_island::strategy::DEFAULT_STRATEGIES`].
+    pub strategies: Vec<selfplan_island::Strategy>,
 }
 
 impl Default for IslandsSpec {
@@ -136,6 +139,7 @@ impl Default for IslandsSpec {
             edges: Vec::new(),
             interval: m.interval,
             migrants: m.count,
+            strategies: selfplan_island::strategy::DEFAULT_STRATEGIES.to_vec(),
         }
     }
 }
@@ -776,6 +780,20 @@ fn validate_scenario(
     f.islands
         .policy(f.islands.count)
         .map_err(|(k, val, why)| v.err(k, val, why))?;
+    if f.islands.strategies.is_empty() {
+        return Err(v.err(
+            "islands.strategies",
+            "[]",
+            "must name at least one strategy of \"ga\", \"rmhc\", \"memetic\", \"gait\" (omit it for the default)",
+        ));
+    }
+    if f.islands.strategies.len() > crate::limits::MAX_ISLANDS as usize {
+        return Err(v.err(
+            "islands.strategies",
+            f.islands.strategies.len(),
+            format!("at most {} names", crate::limits::MAX_ISLANDS),
+        ));
+    }
     if let Some(s) = f.stop.max_wall_seconds {
         v.positive("stop.max_wall_seconds", s, 1.0e7, "s")?;
     }

@@ -84,6 +84,7 @@ pub fn run_plan(
         migration: plan.migration.clone(),
         genes: p.genes.clone(),
         warm: p.warm.clone(),
+        strategies: sc.islands.strategies.clone(),
     };
     if let Some(ck) = &res.from
         && ck.search != spec

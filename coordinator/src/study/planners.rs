@@ -1,18 +1,18 @@
 //! The planners `compare` measures the island GA against, on the same simulator, reduced
 //! inventory and evaluation budget: uniformly random plans, random-mutation hill climbing with
-//! restarts (Juels & Wattenberg), and beam search over module sequences with the simulator as
-//! the transition function. Pure: no I/O, no clock; the same seed gives the same bits.
+//! restarts (Juels & Wattenberg), beam search over module sequences with the simulator as
+//! the transition function, and stability-aware best-first search with backtracking. Pure: no I/O, no clock; the same seed gives the same bits.
 //!
 //! What a budget counts: for `random` and `rmhc` one evaluation is one plan simulated (from
 //! the longest prefix the shared state store holds, as the GA's are); for `beam` one
-//! evaluation is one module appended to a kept state and simulated. Every planner also counts
+//! evaluation is one module appended to a kept state and simulated (for `best-first` too). Every planner also counts
 //! the modules the simulator applied (a macro counts its constituents), the work itself.
 
 use crate::ThreadedEvaluator;
 use crate::search::evaluate::map_in_order;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use selfplan_island::ops::{delete_gene, insert_gene, mutate, random_plan};
+use selfplan_island::ops::random_plan;
 use selfplan_island::{BatchEvaluator, GaParams, Member, Purpose, derive_rng};
 use selfplan_proto::{Evaluation, ModuleId, Plan};
 use selfplan_sim::{Resume, Simulator, State};
@@ -140,41 +140,9 @@ pub fn rmhc_accepts(current: &Evaluation, child: &Evaluation) -> bool {
     child.fitness >= current.fitness
 }
 
-/// One climber's step: a copy of `plan` changed by one of the GA's operators, drawn in the
-/// proportions of their rates (mutation, insertion, deletion; mutation when none can apply),
-/// at sites drawn as the GA draws them (in the executed prefix and the module that stopped it
-/// when `ga.focus`, near its end by `ga.tail_mean`).
-pub fn rmhc_child(
-    plan: &[ModuleId],
-    eval: &Evaluation,
-    genes: &[ModuleId],
-    ga: &GaParams,
-    rng: &mut ChaCha8Rng,
-) -> Plan {
-    let mut child = plan.to_vec();
-    let last = if ga.focus {
-        (eval.executed as usize).min(child.len())
-    } else {
-        child.len()
-    };
-    let total = ga.mutation_rate + ga.insert_rate + ga.delete_rate;
-    let u = if total > 0.0 {
-        rng.random_range(0.0..total)
-    } else {
-        0.0
-    };
-    let changed = if u < ga.insert_rate {
-        insert_gene(&mut child, last, ga.tail_mean, genes, ga.max_length, rng)
-    } else if u < ga.insert_rate + ga.delete_rate {
-        delete_gene(&mut child, last, ga.tail_mean, ga.min_length, rng)
-    } else {
-        None
-    };
-    if changed.is_none() {
-        mutate(&mut child, last, ga.tail_mean, genes, rng);
-    }
-    child
-}
+/// One climber's step: the island's climbers' own ([`selfplan_island::climb_child`]), so the
+/// baseline and the `rmhc` islands climb alike.
+pub use selfplan_island::climb_child as rmhc_child;
 
 /// Random-mutation hill climbing with restarts: `params.climbers` climbers, each from a random
 /// plan (as the GA's initial ones), stepping by [`rmhc_child`] and accepting by
@@ -410,6 +378,108 @@ pub fn beam(
             &mut tie,
         );
         depth += 1;
+    }
+    t.finish()
+}
+
+/// Stability-aware best-first search settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BestFirstParams {
+    /// Fitness per metre of stability margin (the centre of mass inside the support polygon
+    /// at the last checked pose) added to a partial plan's priority; 0 orders by fitness alone.
+    pub stability_weight: f64,
+    /// Threads a node's expansions are split over (the result does not depend on it).
+    pub threads: usize,
+    /// Partial plans kept open at most (the least promising are dropped).
+    pub max_open: usize,
+}
+
+impl Default for BestFirstParams {
+    fn default() -> Self {
+        BestFirstParams {
+            stability_weight: 300.0,
+            threads: 1,
+            max_open: 20_000,
+        }
+    }
+}
+
+/// A partial plan's priority: its fitness (progress and energy) plus the stability weight
+/// times its margin (a pose about to tip is expanded later).
+fn priority(n: &Node, w: f64) -> f64 {
+    let m = n.state.figures.com_margin_m;
+    n.eval.fitness + if m.is_finite() { w * m } else { 0.0 }
+}
+
+/// Stability-aware best-first search over module sequences, with backtracking: the open set
+/// holds partial plans (each with the state it leaves the robot in); the most promising one
+/// ([`priority`]: progress, energy and stability margin; ties to the older, then by a seeded
+/// draw) is expanded by every gene of the reduced inventory (one evaluation each, simulated
+/// from its state), and every child that executed its last gene into a pose not seen before
+/// joins the open set. When the best branch dead-ends, the next best anywhere in the tree is
+/// expanded. Stops at the goal, at the budget (an expansion is cut short so the budget is
+/// never exceeded), when nothing is open, or when `stop` is raised (looked at every expansion).
+pub fn best_first(
+    sim: &Simulator,
+    genes: &[ModuleId],
+    ga: &GaParams,
+    params: &BestFirstParams,
+    budget: u64,
+    seed: u64,
+    stop: &AtomicBool,
+) -> PlannerRun {
+    use std::collections::{BTreeMap, HashSet};
+    let mut tie = derive_rng(seed, 0, Purpose::Baseline);
+    let mut t = Tally::default();
+    let (start, _) = sim.run_from(Resume::Start, &[], &mut |_, _| {}, &mut |_, _| {});
+    // Keyed by (priority as ordered bits, age, draw): the last entry is expanded next.
+    type Key = (i64, std::cmp::Reverse<u64>, u64);
+    let key_of = |n: &Node, age: u64, draw: u64| -> Key {
+        let p = priority(n, params.stability_weight);
+        // Order-preserving map of a finite f64 to i64.
+        let b = p.to_bits() as i64;
+        let ordered = if b < 0 { b ^ i64::MAX } else { b };
+        (ordered, std::cmp::Reverse(age), draw)
+    };
+    let mut open: BTreeMap<Key, Node> = BTreeMap::new();
+    let mut seen = HashSet::new();
+    let root = Node {
+        plan: Vec::new(),
+        eval: start.evaluation,
+        state: start.state,
+    };
+    seen.insert(pose_key(&root.state));
+    let mut age = 0u64;
+    open.insert(key_of(&root, age, tie.random()), root);
+    while !t.done(budget) && !genes.is_empty() && !stop.load(Ordering::Relaxed) {
+        let Some((_, node)) = open.pop_last() else {
+            break;
+        };
+        if node.plan.len() >= ga.max_length {
+            continue;
+        }
+        let mut children = expand(sim, std::slice::from_ref(&node), genes, params.threads);
+        children.truncate((budget - t.evaluations) as usize);
+        let modules: u64 = children.iter().map(|(_, m)| m).sum();
+        let n = children.len() as u64;
+        let mut reached = false;
+        for (c, _) in &children {
+            t.see(&c.plan, &c.eval);
+            reached |= c.eval.reached;
+        }
+        t.spend(n, modules, reached);
+        for (c, _) in children {
+            if c.eval.stop.is_some() || c.eval.executed as usize != c.plan.len() {
+                continue;
+            }
+            if seen.insert(pose_key(&c.state)) {
+                age += 1;
+                open.insert(key_of(&c, age, tie.random()), c);
+            }
+        }
+        while open.len() > params.max_open.max(1) {
+            open.pop_first();
+        }
     }
     t.finish()
 }
