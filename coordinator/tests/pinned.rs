@@ -9,7 +9,9 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 /// (plan hash, fitness bits, evaluations) of seed 7 after 40 generations.
-const PINNED: (u64, u64, u64) = (3_828_551_794_116_651_986, 4_614_931_301_822_234_400, 6088);
+/// Changed with the default mix of strategies (ga, gait, memetic, memetic): the best is now a
+/// gait island's crawl (fitness 36.995, at the riser).
+const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_442_924_936_405, 6166);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {

@@ -63,9 +63,15 @@ impl Strategy {
     }
 }
 
-/// The islands' strategies when a scenario names none (chosen by measurement: BENCHMARKS.md,
-/// "Strategies").
-pub const DEFAULT_STRATEGIES: &[Strategy] = &[Strategy::Ga];
+/// The islands' strategies when a scenario names none, chosen by measurement on the 5 in step
+/// (BENCHMARKS.md, "Strategies": median evaluations to the goal over seeds 1-5, 18,332 against
+/// the GA's 66,432 on every island).
+pub const DEFAULT_STRATEGIES: &[Strategy] = &[
+    Strategy::Ga,
+    Strategy::Gait,
+    Strategy::Memetic,
+    Strategy::Memetic,
+];
 
 /// The strategy of island `id` among `strategies`, cycled when shorter; the GA when empty.
 pub fn strategy_of(strategies: &[Strategy], id: u32) -> Strategy {
