@@ -3,7 +3,8 @@
 //! the threads).
 
 use selfplan_coordinator::study::planners::{
-    BeamParams, Node, RmhcParams, beam, expand, prune, random_search, rmhc,
+    BeamParams, BestFirstParams, Node, RmhcParams, beam, best_first, expand, prune, random_search,
+    rmhc,
 };
 use selfplan_coordinator::{Prepared, Scenario, ThreadedEvaluator, prepare};
 use selfplan_island::{Purpose, derive_rng};
@@ -215,5 +216,68 @@ fn hill_climbing_climbs() {
         "{:?} then {:?}",
         f(&first),
         f(&later)
+    );
+}
+
+#[test]
+fn best_first_keeps_to_its_budget_repeats_itself_and_walks() {
+    let p = walk();
+    let ga = &p.sc.ga;
+    for budget in [1, 29, 300] {
+        let params = BestFirstParams {
+            threads: 2,
+            ..BestFirstParams::default()
+        };
+        let a = best_first(&p.sim, &p.genes, ga, &params, budget, 5, &GO);
+        let b = best_first(
+            &p.sim,
+            &p.genes,
+            ga,
+            &BestFirstParams {
+                threads: 1,
+                ..params
+            },
+            budget,
+            5,
+            &GO,
+        );
+        assert!(a.evaluations <= budget, "{} > {budget}", a.evaluations);
+        assert_eq!(
+            a.evaluations, budget,
+            "an open plan is always there on the walk"
+        );
+        assert_eq!(
+            (a.modules, &a.best),
+            (b.modules, &b.best),
+            "threads do not matter"
+        );
+    }
+    // With its default weight it walks the 24 in well within the scenario's budget, and each
+    // evaluation is one module appended and simulated.
+    let r = best_first(
+        &p.sim,
+        &p.genes,
+        ga,
+        &BestFirstParams::default(),
+        50_000,
+        1,
+        &GO,
+    );
+    let (e, m) = r.first_success.expect("the walk is reached");
+    assert_eq!(e, m, "one module per evaluation");
+    assert!(r.best.expect("a best").eval.reached);
+    let stop = AtomicBool::new(true);
+    let r = best_first(
+        &p.sim,
+        &p.genes,
+        ga,
+        &BestFirstParams::default(),
+        1000,
+        1,
+        &stop,
+    );
+    assert_eq!(
+        r.evaluations, 0,
+        "a raised stop is heard before the first expansion"
     );
 }

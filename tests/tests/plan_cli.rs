@@ -306,3 +306,39 @@ fn progress_events_run_from_start_to_end_and_match_the_plan_file() {
         assert_eq!(events[0]["budget"], 320000);
     }
 }
+
+#[test]
+fn mixed_strategies_give_the_same_plan_on_any_layout() {
+    // Four islands of four strategies, stopped by generations (not the goal): processes with
+    // one and two workers and the islands in process give the same plan, evaluations and
+    // fitness, bit for bit.
+    let dir = scratch("mixed-layouts");
+    let sc = scenario(&dir, |s| {
+        s.replace("max_generations = 2000", "max_generations = 25")
+            .replace(
+                "count = 4",
+                "count = 4\nstrategies = [\"ga\", \"rmhc\", \"memetic\", \"gait\"]",
+            )
+    });
+    let mut got = Vec::new();
+    for (name, layout) in [
+        ("a.json", &["--workers", "2"][..]),
+        ("b.json", &["--workers", "1"][..]),
+        ("c.json", &["--in-process"][..]),
+    ] {
+        let mut args = vec!["--seed", "5", "--out", name, "--quiet"];
+        args.extend_from_slice(layout);
+        let r = selfplan(&dir, "plan", &sc, &args);
+        assert!(matches!(r.code, Some(0 | 1)), "{layout:?}: {}", r.stderr);
+        let v = json(&dir.join(name));
+        got.push((
+            v["plan"].clone(),
+            v["evaluations"].as_u64(),
+            v["generations"].as_u64(),
+            v["fitness"].as_f64().map(f64::to_bits),
+        ));
+    }
+    assert_eq!(got[0].2, Some(25), "stopped by generations");
+    assert_eq!(got[0], got[1], "one worker against two");
+    assert_eq!(got[0], got[2], "in process against processes");
+}
