@@ -556,9 +556,19 @@ mod tests {
             ..GaParams::default()
         };
         let plan: Plan = vec![ModuleId(1); 20];
+        // A plan stopped by its fourth module (index 3) after three executed.
+        let stopped = Evaluation {
+            stop: Some(selfplan_proto::Stop {
+                constraint: selfplan_proto::Constraint::StaticStability,
+                module_index: 3,
+                module: ModuleId(1),
+                detail: String::new(),
+            }),
+            ..ev(0.0)
+        };
         let mut rng = derive_rng(3, 0, Purpose::Baseline);
         for _ in 0..200 {
-            let c = rmhc_child(&plan, &ev(0.0), &genes, &ga, &mut rng);
+            let c = rmhc_child(&plan, &stopped, &genes, &ga, &mut rng);
             let at = c.iter().position(|g| *g == ModuleId(7));
             assert!(at.is_none_or(|a| a <= 3), "{at:?}");
         }
