@@ -58,7 +58,9 @@ pub use run::error::SearchError;
 pub use run::flags::SearchFlags;
 pub use run::outcome::Outcome;
 pub use run::plan::{RunPlan, resolve};
-pub use run::prepared::{Prepared, build_sim, prepare, prepare_after, prepare_replan};
+pub use run::prepared::{
+    LibraryUse, Prepared, build_sim, prepare, prepare_after, prepare_replan, prepare_with_library,
+};
 pub use run::view::{QuietView, RunView};
 pub use search::evaluate::ThreadedEvaluator;
 pub use search::{Resumable, search, search_resumable};

@@ -171,3 +171,126 @@ fn learn_finds_a_macro_that_a_scenario_and_verify_can_use() {
     );
     assert_eq!(bad.code, Some(2), "{}", bad.stderr);
 }
+
+#[test]
+fn learn_grows_a_library_that_plan_takes_and_verify_checks_on_the_scenario_alone() {
+    let _s = serial();
+    let dir = scratch("library");
+    let sc = scenario(&dir, walk_12in);
+    let sc = sc.to_str().expect("utf-8");
+    let learn = |out: &str| {
+        selfplan(
+            &dir,
+            &[
+                "learn",
+                sc,
+                "--seeds",
+                "1",
+                "--out",
+                out,
+                "--quiet",
+                "--library",
+                "lib.toml",
+            ],
+        )
+    };
+    let r = learn("l1");
+    assert!(
+        r.stdout.contains("wrote lib.toml (1 entries"),
+        "{}",
+        r.stdout
+    );
+    let text = std::fs::read_to_string(dir.join("lib.toml")).expect("library");
+    for field in [
+        "format = 1",
+        "[[entry]]",
+        "found = 1",
+        "tried = 1",
+        "[[entry.origin]]",
+        "seed = 1",
+    ] {
+        assert!(text.contains(field), "{field}: {text}");
+    }
+    assert!(text.contains("kind = \"gait\"") || text.contains("kind = \"macro\""));
+    // Learned again with the same seed: the same macro, found and tried once more.
+    learn("l2");
+    let again = std::fs::read_to_string(dir.join("lib.toml")).expect("library");
+    assert!(
+        again.contains("found = 2") && again.contains("tried = 2"),
+        "{again}"
+    );
+    assert_eq!(again.matches("[[entry]]").count(), 1, "{again}");
+
+    // plan --library: the entry joins the inventory; the plan file spells it out.
+    let p = selfplan(
+        &dir,
+        &[
+            "plan",
+            sc,
+            "--library",
+            "lib.toml",
+            "--out",
+            "plan.json",
+            "--in-process",
+            "--seed",
+            "2",
+        ],
+    );
+    assert!(
+        p.stderr.contains("library lib.toml: 1 of 1 entries taken"),
+        "{}",
+        p.stderr
+    );
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plan.json")).expect("plan"))
+            .expect("json");
+    assert_eq!(file["verified"], true, "{file}");
+    assert_eq!(file["library"].as_array().map(Vec::len), Some(1), "{file}");
+    let plan = file["plan"].as_array().expect("plan");
+    assert!(
+        plan.iter().all(|g| g.as_u64().is_some_and(|g| g < 1000)),
+        "{file}"
+    );
+    let reduced = file["reduced_inventory"].as_array().expect("reduced");
+    assert!(
+        reduced.iter().all(|g| g.as_u64().is_some_and(|g| g < 1000)),
+        "{file}"
+    );
+    // The plan holds on the scenario alone, with the figures the file claims.
+    let v = run(
+        &binary("selfplan"),
+        &["verify", sc, "plan.json"],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(v.code, Some(0), "{}\n{}", v.stdout, v.stderr);
+
+    // A library that is not one: exit 2, naming the file and the key; nothing written.
+    std::fs::write(dir.join("bad.toml"), "format = 9\n").expect("write");
+    let bad = run(
+        &binary("selfplan"),
+        &["plan", sc, "--library", "bad.toml", "--out", "bad.json"],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(bad.code, Some(2), "{}", bad.stderr);
+    assert!(
+        bad.stderr.contains("bad.toml") && bad.stderr.contains("format"),
+        "{}",
+        bad.stderr
+    );
+    assert!(!dir.join("bad.json").exists());
+    // Nor may the library be the scenario.
+    let same = run(
+        &binary("selfplan"),
+        &["learn", sc, "--seeds", "1", "--out", "l3", "--library", sc],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(same.code, Some(2), "{}", same.stderr);
+    assert!(
+        std::fs::read_to_string(sc)
+            .expect("scenario")
+            .contains("goal_x")
+    );
+}

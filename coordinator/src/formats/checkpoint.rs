@@ -16,7 +16,7 @@
 use crate::formats::planfile::ReplannedFrom;
 use crate::run::plan::RunPlan;
 use selfplan_island::{Island, SearchSpec};
-use selfplan_proto::ModuleId;
+use selfplan_proto::{Macro, ModuleId};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -26,7 +26,7 @@ pub const MAGIC: &[u8; 8] = b"selfplCK";
 /// The format version this build writes and reads.
 /// Version 2: the run's plain settings ([`RunPlan`]) in place of the command line's flags.
 /// Version 3: each island's strategy and climbers in the islands' states and the search.
-pub const CHECKPOINT_VERSION: u32 = 3;
+pub const CHECKPOINT_VERSION: u32 = 4;
 const HEADER: usize = 8 + 4 + 32;
 
 /// A search saved at a barrier generation.
@@ -46,6 +46,9 @@ pub struct Checkpoint {
     /// Modules the robot had executed (a re-planning), and the plan they came from.
     pub prefix: Vec<ModuleId>,
     pub replanned_from: Option<ReplannedFrom>,
+    /// Macro modules a library added to the scenario's inventory (`plan --library`), kept
+    /// here whole: the library file may have grown since.
+    pub library: Vec<Macro>,
     /// The generation every island completed (and exchanged migrants at).
     pub generation: u64,
     /// The islands after `generation`, before they breed the next.
@@ -284,6 +287,11 @@ mod tests {
             search,
             prefix: vec![ModuleId(1)],
             replanned_from: None,
+            library: vec![Macro {
+                id: ModuleId(1001),
+                name: "library-crawl".into(),
+                modules: vec![ModuleId(1), ModuleId(401)],
+            }],
             generation: 0,
             history: Vec::new(),
             first_success: None,

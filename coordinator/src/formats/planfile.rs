@@ -20,6 +20,10 @@ pub struct PlanFile {
     pub stop_reason: String,
     pub islands: u32,
     pub reduced_inventory: Vec<u16>,
+    /// The library's gaits and macros the search had (`plan --library`); the plan spells them
+    /// out as their modules.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub library: Vec<LibraryMacro>,
     /// The plan's module ids (the paper's numbers).
     pub plan: Vec<u16>,
     /// Modules executed before the goal or the first violation.
@@ -176,6 +180,13 @@ pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFil
     })
 }
 
+/// A library entry a search had, as the plan file names it.
+#[derive(Clone, Debug, Serialize)]
+pub struct LibraryMacro {
+    pub name: String,
+    pub modules: Vec<u16>,
+}
+
 /// The whole plan of a search (the executed prefix first, when re-planning) simulated again
 /// from the start: the plan file's figures, never the search's claim.
 #[derive(Debug, Clone)]
@@ -215,10 +226,44 @@ pub fn check_best(p: &Prepared, outcome: &Outcome) -> Result<Checked, SearchErro
         })?
         .evaluate(&whole);
     let verified = check.same_bits_after(&best.eval, prefix.len());
+    if p.library.is_empty() {
+        return Ok(Checked {
+            whole,
+            check,
+            verified,
+        });
+    }
+    // A library's macros spelled out as their modules, simulated again on the scenario alone:
+    // the same pose at the end, so the same fitness, energy, distance and goal (the executed
+    // count and a stop's index count primitive modules now).
+    let spelled: Vec<ModuleId> = whole
+        .iter()
+        .flat_map(|g| {
+            p.library
+                .iter()
+                .find(|m| m.id == *g)
+                .map_or_else(|| vec![*g], |m| m.modules.clone())
+        })
+        .collect();
+    let mut plain = p.recipe.from_start();
+    plain
+        .macros
+        .retain(|m| !p.library.iter().any(|l| l.id == m.id));
+    let again = plain
+        .build()
+        .map_err(|source| SearchError::Simulator {
+            path: p.sc.path.clone(),
+            source,
+        })?
+        .evaluate(&spelled);
+    let same = again.fitness.to_bits() == check.fitness.to_bits()
+        && again.energy.to_bits() == check.energy.to_bits()
+        && again.distance.to_bits() == check.distance.to_bits()
+        && again.reached == check.reached;
     Ok(Checked {
-        whole,
-        check,
-        verified,
+        whole: spelled,
+        check: again,
+        verified: verified && same,
     })
 }
 
@@ -282,7 +327,20 @@ impl PlanFile {
             finished: outcome.reason != StopReason::Interrupted,
             stop_reason: format!("{:?}", outcome.reason).to_lowercase(),
             islands: outcome.islands,
-            reduced_inventory: p.genes.iter().map(|g| g.get()).collect(),
+            reduced_inventory: p
+                .genes
+                .iter()
+                .filter(|g| !p.library.iter().any(|m| m.id == **g))
+                .map(|g| g.get())
+                .collect(),
+            library: p
+                .library
+                .iter()
+                .map(|m| LibraryMacro {
+                    name: m.name.clone(),
+                    modules: m.modules.iter().map(|x| x.get()).collect(),
+                })
+                .collect(),
             plan: whole.iter().map(|g| g.get()).collect(),
             executed: check.executed,
             fitness: check.fitness,

@@ -4,11 +4,12 @@
 //! `selfplan learn` reports of the searches before and after. Pure: the searches, files and
 //! terminal are the binary's.
 
+use crate::formats::library::EntryKind;
 use crate::run::outcome::Outcome;
 use crate::run::prepared::Prepared;
 use selfplan_island::{Ranked, best_of, rank_patterns, repeated_patterns};
 use selfplan_proto::{Exit, FIRST_MACRO_ID, Inventory, Macro, ModuleId};
-use selfplan_sim::Simulator;
+use selfplan_sim::{Simulator, State};
 use std::fmt::Write as _;
 
 /// Why nothing could be learned.
@@ -38,6 +39,8 @@ pub struct Mined {
     /// The best plan's executed modules, macros expanded, and its fitness.
     pub executed: Vec<ModuleId>,
     pub fitness: f64,
+    /// The seed (1-based, the outcome's index + 1) whose best plan that is.
+    pub seed: u64,
     /// Every repeated pattern, best first.
     pub ranked: Vec<Ranked>,
     /// The new macro modules (the best `count` patterns), and the scenario's own with them.
@@ -54,7 +57,7 @@ pub fn mine(
     (min, max): (usize, usize),
     count: usize,
 ) -> Result<Mined, LearnError> {
-    let (_, best) = best_of(
+    let (k, best) = best_of(
         outcomes
             .iter()
             .enumerate()
@@ -92,9 +95,69 @@ pub fn mine(
     Ok(Mined {
         executed,
         fitness: best.eval.fitness,
+        seed: k as u64 + 1,
         ranked,
         learned,
         macros,
+    })
+}
+
+/// How far a limb's tip may end from where it stood, relative to the body, for a pattern to
+/// count as a gait cycle, metres (and the body's turn, radians).
+pub const CYCLE_TOLERANCE: f64 = 1e-6;
+
+/// What a mined pattern is: a gait cycle ([`EntryKind::Gait`]) if, run where it first occurs in
+/// `executed` (a plan of primitive modules that runs on `sim`), it returns every limb to its
+/// contact and its tip to where it stood relative to the body (within [`CYCLE_TOLERANCE`], the
+/// body not turned) while the body moves; any other pattern is a macro.
+pub fn classify_pattern(sim: &Simulator, executed: &[ModuleId], pattern: &Ranked) -> EntryKind {
+    let len = pattern.pattern.genes.len();
+    let Some(&at) = pattern.pattern.positions.first() else {
+        return EntryKind::Macro;
+    };
+    let end = at + len;
+    if len == 0 || end > executed.len() {
+        return EntryKind::Macro;
+    }
+    let mut before = (at == 0).then(|| sim.start().clone());
+    let mut after = None;
+    let out = sim.run(&executed[..end], |i, st| {
+        if i + 1 == at {
+            before = Some(st.clone());
+        }
+        if i + 1 == end {
+            after = Some(st.clone());
+        }
+    });
+    if out.evaluation.stop.is_some() || (out.evaluation.executed as usize) < end {
+        return EntryKind::Macro;
+    }
+    match (before, after) {
+        (Some(a), Some(b)) if is_cycle(&a, &b) => EntryKind::Gait,
+        _ => EntryKind::Macro,
+    }
+}
+
+/// Whether `b` stands as `a` did, relative to its body, with the body moved and not turned.
+fn is_cycle(a: &State, b: &State) -> bool {
+    if a.body_rot.angle_to(&b.body_rot) > CYCLE_TOLERANCE
+        || (b.body_pos - a.body_pos).norm() <= CYCLE_TOLERANCE
+        || a.limbs.len() != b.limbs.len()
+    {
+        return false;
+    }
+    let relative = |s: &State, tip| s.body_rot.inverse() * (tip - s.body_pos);
+    a.limbs.iter().zip(&b.limbs).all(|(x, y)| {
+        x.contact == y.contact
+            && (relative(a, x.tip) - relative(b, y.tip)).norm() <= CYCLE_TOLERANCE
+    })
+}
+
+/// Whether a search's best plan reached the goal executing the module `id` (a macro of its
+/// inventory): what a library counts as the entry having helped.
+pub fn helped_by(o: &Outcome, id: ModuleId) -> bool {
+    o.best.as_ref().is_some_and(|b| {
+        b.eval.reached && b.plan[..(b.eval.executed as usize).min(b.plan.len())].contains(&id)
     })
 }
 
@@ -253,5 +316,70 @@ mod tests {
                 (3.0, 3.0, 2.0, 5.0)
             ]
         );
+    }
+
+    fn walk() -> Prepared {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/walk-24in.toml");
+        let sc = crate::formats::scenario::Scenario::load(std::path::Path::new(path))
+            .expect("the shipped scenario");
+        crate::run::prepared::prepare(sc).expect("prepared")
+    }
+
+    fn ranked(genes: &[u16], positions: Vec<usize>) -> Ranked {
+        Ranked {
+            pattern: selfplan_island::Pattern {
+                genes: genes.iter().copied().map(ModuleId).collect(),
+                positions,
+            },
+            features: 0,
+            score: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_crawl_cycle_is_a_gait_and_a_lone_body_move_is_a_macro() {
+        let p = walk();
+        // The crawl gait of issue 26: it walks the 24 in, each cycle back to its stance.
+        let cycle = [1, 401, 301, 2, 201, 101, 1];
+        let plan: Vec<ModuleId> = cycle.iter().chain(&cycle).copied().map(ModuleId).collect();
+        assert_eq!(p.sim.evaluate(&plan).executed as usize, plan.len());
+        assert_eq!(
+            classify_pattern(&p.sim, &plan, &ranked(&cycle, vec![0, 7])),
+            EntryKind::Gait
+        );
+        // Found the second time only: the same answer from where it stands.
+        assert_eq!(
+            classify_pattern(&p.sim, &plan, &ranked(&cycle, vec![7])),
+            EntryKind::Gait
+        );
+        // Half a cycle leaves the feet elsewhere relative to the body.
+        assert_eq!(
+            classify_pattern(&p.sim, &plan, &ranked(&cycle[..3], vec![0])),
+            EntryKind::Macro
+        );
+        // A pattern past the plan's end, or never placed, is no gait.
+        assert_eq!(
+            classify_pattern(&p.sim, &plan, &ranked(&cycle, vec![9])),
+            EntryKind::Macro
+        );
+        assert_eq!(
+            classify_pattern(&p.sim, &plan, &ranked(&cycle, vec![])),
+            EntryKind::Macro
+        );
+    }
+
+    #[test]
+    fn a_macro_helped_only_a_search_that_reached_the_goal_executing_it() {
+        let id = ModuleId(FIRST_MACRO_ID + 1);
+        let mut o = outcome(vec![1.0], Some((1, 10)), 100.0);
+        assert!(!helped_by(&o, id), "not in the plan");
+        let b = o.best.as_mut().expect("best");
+        b.plan = vec![ModuleId(1), id];
+        b.eval.executed = 1;
+        assert!(!helped_by(&o, id), "in the plan but not executed");
+        o.best.as_mut().expect("best").eval.executed = 2;
+        assert!(helped_by(&o, id));
+        o.best.as_mut().expect("best").eval.reached = false;
+        assert!(!helped_by(&o, id), "executed but short of the goal");
     }
 }

@@ -5,6 +5,7 @@
 use anyhow::Context as _;
 use selfplan_coordinator::RunView as _;
 use selfplan_coordinator::formats::files;
+use selfplan_coordinator::formats::library::Library;
 use selfplan_coordinator::run::plan::{Mode, RunPlan};
 use selfplan_coordinator::view::EventView;
 use selfplan_coordinator::{self as lib};
@@ -30,6 +31,11 @@ pub struct PlanArgs {
     /// Where to write the plan.
     #[arg(long, default_value = "plan.json")]
     out: PathBuf,
+    /// A library of learned gaits and macros (`selfplan learn --library FILE` grows one): its
+    /// best entries that suit the scenario join the inventory as macro modules and seed the
+    /// first populations; the plan file spells them out as their modules.
+    #[arg(long, value_name = "FILE")]
+    library: Option<PathBuf>,
     #[command(flatten)]
     flags: SearchFlags,
 }
@@ -199,13 +205,48 @@ pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
         Some(path) => load(path)?,
         None => Scenario::builtin().map_err(bad_input)?,
     };
-    check_search_outputs(&args.out, &args.flags, &[])?;
-    let p = prepare(sc)?;
+    let p = match &args.library {
+        Some(path) => {
+            check_search_outputs(&args.out, &args.flags, &[path])?;
+            let library = Library::load(path).map_err(bad_input)?;
+            let (p, usage) = lib::prepare_with_library(sc, &library)?;
+            say_library(path, &usage, args.flags.quiet);
+            p
+        }
+        None => {
+            check_search_outputs(&args.out, &args.flags, &[])?;
+            prepare(sc)?
+        }
+    };
     let res = lib::Resumable {
         out: args.out.clone(),
         ..lib::Resumable::default()
     };
     search_and_write(p, args.seed, (&args.flags, None), started, res)
+}
+
+/// Says (on standard error, unless `quiet`) which library entries a search took and why the
+/// others were left.
+fn say_library(path: &Path, usage: &lib::LibraryUse, quiet: bool) {
+    if quiet {
+        return;
+    }
+    let used: Vec<String> = usage
+        .used
+        .iter()
+        .map(|(name, m)| format!("{name} (module {})", m.id))
+        .collect();
+    eprintln!(
+        "library {}: {} of {} entries taken{}{}",
+        path.display(),
+        usage.used.len(),
+        usage.used.len() + usage.skipped.len(),
+        if used.is_empty() { "" } else { ": " },
+        used.join(", ")
+    );
+    for (name, why) in &usage.skipped {
+        eprintln!("  {name} left out: {why}");
+    }
 }
 
 /// `selfplan resume`'s arguments.
@@ -273,7 +314,21 @@ pub fn resume(args: &ResumeArgs) -> Result<Exit, Failure> {
         },
         ..SearchFlags::default()
     };
-    let p = lib::prepare_after(sc, ck.prefix.clone(), ck.search.warm.clone())?;
+    // A library's macros as the checkpoint keeps them (the file may have grown since).
+    let mut sc = sc;
+    if !ck.library.is_empty() {
+        let mut macros = sc.macros().to_vec();
+        macros.extend(ck.library.iter().cloned());
+        sc.set_macros(macros).map_err(|e| {
+            bad_input(anyhow::anyhow!(
+                "{}: its library's macros do not fit {}: {e}",
+                args.checkpoint.display(),
+                ck.scenario.display()
+            ))
+        })?;
+    }
+    let mut p = lib::prepare_after(sc, ck.prefix.clone(), ck.search.warm.clone())?;
+    p.library.clone_from(&ck.library);
     let (seed, replanned_from) = (ck.seed, ck.replanned_from.clone());
     let res = lib::Resumable {
         out,

@@ -4,14 +4,17 @@
 //! plan). Each runs its searches on the island system with the flags of `plan` and writes its
 //! files under `--out DIR`.
 
-use crate::commands::{Failure, bad_input, build_sim, internal, interrupt, load, prepare, search};
+use crate::commands::{
+    Failure, bad_input, build_sim, check_output, internal, interrupt, load, prepare, search,
+};
 use anyhow::Context as _;
+use selfplan_coordinator::formats::library::{EntryKind, Library, Origin};
 use selfplan_coordinator::pictures::{self, Band};
 use selfplan_coordinator::study::learn;
 use selfplan_coordinator::{Outcome, Prepared, SearchFlags};
 use selfplan_coordinator::{read_plan_ids, write_macros};
 use selfplan_island::improvement_size;
-use selfplan_proto::Exit;
+use selfplan_proto::{Exit, Macro};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -50,6 +53,11 @@ pub struct LearnArgs {
     /// Other scenarios to try the learned macros on (with and without them).
     #[arg(long)]
     transfer: Vec<PathBuf>,
+    /// A library of learned gaits and macros to grow (created if absent): each learned macro
+    /// joins it (or counts as found again) with where it came from, a gait cycle or a macro,
+    /// and how often the searches with it reached the goal executing it.
+    #[arg(long, value_name = "FILE")]
+    library: Option<PathBuf>,
     #[command(flatten)]
     flags: SearchFlags,
 }
@@ -250,9 +258,31 @@ fn band(label: &str, outcomes: &[Outcome]) -> Band {
     }
 }
 
+/// The library `learn --library` grows: the file's, or a new one where there is none yet.
+fn open_library(path: &Path) -> Result<Library, Failure> {
+    check_output("--library", path)?;
+    if std::fs::symlink_metadata(path).is_err() {
+        return Ok(Library::new());
+    }
+    Library::load(path).map_err(bad_input)
+}
+
+/// Counts, for each learned macro of `learned`, the searches `outs` made with it and those it
+/// helped (see [`learn::helped_by`]).
+fn record_uses(library: &mut Library, learned: &[Macro], outs: &[Outcome]) {
+    for m in learned {
+        let helped = outs.iter().filter(|o| learn::helped_by(o, m.id)).count();
+        library.record_use(&m.modules, outs.len() as u64, helped as u64);
+    }
+}
+
 pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     check_seeds(args.seeds)?;
     let base = prepare(load(&args.scenario)?)?;
+    let mut library = match &args.library {
+        Some(path) => Some((path, open_library(path)?)),
+        None => None,
+    };
     make_dir(&args.out)?;
     let interrupted = interrupt();
     // 1. Search with the scenario's inventory.
@@ -261,7 +291,7 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         return Ok(study_exit(
             "learn",
             &interrupted,
-            "during the first searches; nothing was mined or written",
+            "during the first searches; nothing was mined or written, the library unchanged",
         ));
     }
     // 2. Mine the best plan of all seeds (ties to the lower seed).
@@ -291,6 +321,25 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         );
     }
     let (macros, learned) = (mined.macros, mined.learned);
+    if let Some((_, lib)) = &mut library {
+        for (m, r) in learned.iter().zip(&mined.ranked) {
+            let kind = learn::classify_pattern(&base.sim, &mined.executed, r);
+            let origin = Origin {
+                scenario: base.sc.name.clone(),
+                sha256: base.sc.sha256.clone(),
+                seed: mined.seed,
+                fitness: mined.fitness,
+            };
+            let name = m.name.trim_start_matches("learned-");
+            if lib.add_found(name, kind, &m.modules, origin).is_none() {
+                selfplan_coordinator::outln!(
+                    "the library is full ({} entries): {} is not added",
+                    selfplan_coordinator::formats::library::MAX_ENTRIES,
+                    m.name
+                );
+            }
+        }
+    }
     let inv_path = args.out.join("augmented-inventory.toml");
     write_macros(&inv_path, &macros).map_err(bad_input)?;
     selfplan_coordinator::outln!(
@@ -308,10 +357,13 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
             "learn",
             &interrupted,
             &format!(
-                "during the searches with the macro; {} is written, no comparison",
+                "during the searches with the macro; {} is written, no comparison, the library unchanged",
                 inv_path.display()
             ),
         ));
+    }
+    if let Some((_, lib)) = &mut library {
+        record_uses(lib, &learned, &after);
     }
     // 4. Compare.
     let mut conv = String::from("variant,seed,generation,best_fitness\n");
@@ -372,6 +424,11 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
         for (k, o) in a.iter().enumerate() {
             learn::summary_row(&mut s, "after", k + 1, o, &ta.inv);
         }
+        if !interrupted.load(std::sync::atomic::Ordering::SeqCst)
+            && let Some((_, lib)) = &mut library
+        {
+            record_uses(lib, &learned, &a);
+        }
         write(&args.out.join(format!("transfer-{name}.csv")), &s)?;
         selfplan_coordinator::outln!("transfer to {name}:");
         selfplan_coordinator::outln!("  {}", learn::report("before", &b));
@@ -382,6 +439,19 @@ pub fn learn(args: &LearnArgs) -> Result<Exit, Failure> {
     }
     for f in files {
         selfplan_coordinator::outln!("wrote {}", f.display());
+    }
+    if let Some((path, lib)) = &library {
+        lib.write(path).map_err(internal)?;
+        let gaits = lib
+            .entries
+            .iter()
+            .filter(|e| e.kind == EntryKind::Gait)
+            .count();
+        selfplan_coordinator::outln!(
+            "wrote {} ({} entries, {gaits} gait cycles)",
+            path.display(),
+            lib.entries.len()
+        );
     }
     Ok(study_exit(
         "learn",

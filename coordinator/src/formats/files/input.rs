@@ -24,6 +24,8 @@ pub enum FileKind {
     RunKey,
     /// A comparison's runs (CSV).
     Runs,
+    /// The library of learned gaits and macros.
+    Library,
 }
 
 const KIB: u64 = 1024;
@@ -35,7 +37,7 @@ impl FileKind {
     pub fn limit(self) -> u64 {
         match self {
             FileKind::Scenario | FileKind::Robot | FileKind::RunFile => MIB,
-            FileKind::Inventory => 4 * MIB,
+            FileKind::Inventory | FileKind::Library => 4 * MIB,
             FileKind::Plan => 16 * MIB,
             FileKind::Checkpoint => 1024 * MIB,
             FileKind::RunKey => 4 * KIB,
@@ -54,13 +56,16 @@ impl FileKind {
             FileKind::RunFile => "a run file",
             FileKind::RunKey => "a run key",
             FileKind::Runs => "a comparison's runs file",
+            FileKind::Library => "a library file",
         }
     }
 
-    /// Whether outputs of the same process may replace a file of this kind once read: only a
-    /// checkpoint, which the search resuming from it goes on writing.
+    /// Whether outputs of the same process may replace a file of this kind once read: a
+    /// checkpoint, which the search resuming from it goes on writing, and a library, which
+    /// `learn --library` reads and grows (a command that only reads one names it among the
+    /// inputs its outputs are checked against).
     fn replaceable(self) -> bool {
-        self == FileKind::Checkpoint
+        matches!(self, FileKind::Checkpoint | FileKind::Library)
     }
 }
 
