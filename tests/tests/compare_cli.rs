@@ -12,6 +12,14 @@ fn short_walk(s: String) -> String {
     s.replace("goal_x = 0.6096            # 24 in", "goal_x = 0.0762")
 }
 
+/// A CSV file's rows after its header, split into fields.
+fn fields(csv: &str) -> Vec<Vec<&str>> {
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect()
+}
+
 #[test]
 fn compare_runs_every_planner_and_writes_the_runs_the_summary_and_a_plot() {
     let dir = scratch("compare-ok");
@@ -35,11 +43,7 @@ fn compare_runs_every_planner_and_writes_the_runs_the_summary_and_a_plot() {
     );
     assert_eq!(r.code, Some(0), "{}\n{}", r.stdout, r.stderr);
     let csv = std::fs::read_to_string(dir.join("c/compare.csv")).expect("compare.csv");
-    let rows: Vec<Vec<&str>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
-        .collect();
+    let rows = fields(csv.as_str());
     assert_eq!(rows.len(), 14, "{csv}");
     for m in [
         "random",
@@ -160,11 +164,7 @@ fn tuning_tries_each_planner_on_tuning_seeds_and_says_what_it_chose() {
     );
     assert_eq!(r.code, Some(0), "{}\n{}", r.stdout, r.stderr);
     let tune = std::fs::read_to_string(dir.join("c/tune.csv")).expect("tune.csv");
-    let rows: Vec<Vec<&str>> = tune
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
-        .collect();
+    let rows = fields(tune.as_str());
     for m in ["rmhc", "best-first"] {
         let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[1] == m).collect();
         assert_eq!(mine.len(), 4, "four settings on one tuning seed: {tune}");

@@ -19,11 +19,15 @@ fn run_name(test: &str) -> String {
     format!("t{}-{test}", std::process::id())
 }
 
-/// The walk cut to 6 in, with `islands` islands: reached in a few seconds.
+/// The walk cut to 6 in on `islands` islands of the GA alone: the gait search walks it in its
+/// first generation, and these tests act on a run while it goes on (faults, migration, stops).
 fn short_walk(islands: u32) -> impl Fn(String) -> String {
     move |s| {
         s.replace("goal_x = 0.6096            # 24 in", "goal_x = 0.1524")
-            .replace("count = 4", &format!("count = {islands}"))
+            .replace(
+                "count = 4",
+                &format!("count = {islands}\nstrategies = [\"ga\"]"),
+            )
     }
 }
 

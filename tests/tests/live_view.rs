@@ -33,10 +33,11 @@ fn rates(screen: &str) -> Vec<f64> {
 fn the_live_view_advances_shows_working_rates_and_ends_with_the_summary() {
     let _s = serial();
     let dir = scratch("live-view");
-    // A long enough walk to watch: 48 in.
+    // A long enough walk to watch: 48 in, by the GA alone (the gait search walks it in a few
+    // generations, before a screen has been drawn twice).
     scenario(&dir, |s| {
         s.replace("goal_x = 0.6096            # 24 in", "goal_x = 1.2192")
-            .replace("count = 4", "count = 2")
+            .replace("count = 4", "count = 2\nstrategies = [\"ga\"]")
     });
     let pty = native_pty_system()
         .openpty(PtySize {

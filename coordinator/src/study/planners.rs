@@ -64,6 +64,20 @@ impl Tally {
         }
     }
 
+    /// Spends a batch of expanded children: cut to what is left of `budget`, each seen, their
+    /// evaluations and modules counted; returns the nodes.
+    fn spend_children(&mut self, mut children: Vec<(Node, u64)>, budget: u64) -> Vec<Node> {
+        children.truncate(budget.saturating_sub(self.evaluations) as usize);
+        let modules: u64 = children.iter().map(|(_, m)| m).sum();
+        let mut reached = false;
+        for (c, _) in &children {
+            self.see(&c.plan, &c.eval);
+            reached |= c.eval.reached;
+        }
+        self.spend(children.len() as u64, modules, reached);
+        children.into_iter().map(|(c, _)| c).collect()
+    }
+
     fn done(&self, budget: u64) -> bool {
         self.first_success.is_some() || self.evaluations >= budget
     }
@@ -363,20 +377,7 @@ pub fn beam(
             }
             children.extend(expand(sim, part, genes, params.threads));
         }
-        children.truncate((budget - t.evaluations) as usize);
-        let modules: u64 = children.iter().map(|(_, m)| m).sum();
-        let n = children.len() as u64;
-        let mut reached = false;
-        for (c, _) in &children {
-            t.see(&c.plan, &c.eval);
-            reached |= c.eval.reached;
-        }
-        t.spend(n, modules, reached);
-        nodes = prune(
-            children.into_iter().map(|(c, _)| c).collect(),
-            params.width,
-            &mut tie,
-        );
+        nodes = prune(t.spend_children(children, budget), params.width, &mut tie);
         depth += 1;
     }
     t.finish()
@@ -458,17 +459,8 @@ pub fn best_first(
         if node.plan.len() >= ga.max_length {
             continue;
         }
-        let mut children = expand(sim, std::slice::from_ref(&node), genes, params.threads);
-        children.truncate((budget - t.evaluations) as usize);
-        let modules: u64 = children.iter().map(|(_, m)| m).sum();
-        let n = children.len() as u64;
-        let mut reached = false;
-        for (c, _) in &children {
-            t.see(&c.plan, &c.eval);
-            reached |= c.eval.reached;
-        }
-        t.spend(n, modules, reached);
-        for (c, _) in children {
+        let children = expand(sim, std::slice::from_ref(&node), genes, params.threads);
+        for c in t.spend_children(children, budget) {
             if c.eval.stop.is_some() || c.eval.executed as usize != c.plan.len() {
                 continue;
             }
