@@ -60,6 +60,7 @@ pub use run::outcome::Outcome;
 pub use run::plan::{RunPlan, resolve};
 pub use run::prepared::{
     LibraryUse, Prepared, build_sim, prepare, prepare_after, prepare_replan, prepare_with_library,
+    prepare_with_macros,
 };
 pub use run::view::{QuietView, RunView};
 pub use search::evaluate::ThreadedEvaluator;

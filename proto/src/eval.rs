@@ -101,12 +101,19 @@ impl Evaluation {
             s.as_ref()
                 .map(|s| (s.constraint, u64::from(s.module_index) + k, s.module))
         };
-        self.fitness.to_bits() == rest.fitness.to_bits()
+        self.same_end(rest)
             && u64::from(self.executed) == u64::from(rest.executed) + k as u64
-            && self.reached == rest.reached
-            && self.energy.to_bits() == rest.energy.to_bits()
-            && self.distance.to_bits() == rest.distance.to_bits()
             && stop(&self.stop, 0) == stop(&rest.stop, k as u64)
+    }
+
+    /// Whether two runs ended in the same place, bit for bit: fitness, energy and distance by
+    /// their bits, and the goal; not how many modules (or which gene) got them there. What a plan
+    /// with macros and the same plan spelled out as their modules share.
+    pub fn same_end(&self, other: &Evaluation) -> bool {
+        self.fitness.to_bits() == other.fitness.to_bits()
+            && self.reached == other.reached
+            && self.energy.to_bits() == other.energy.to_bits()
+            && self.distance.to_bits() == other.distance.to_bits()
     }
 
     /// Modules the simulation applied: the executed ones and the one that stopped the plan. The

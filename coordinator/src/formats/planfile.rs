@@ -256,14 +256,10 @@ pub fn check_best(p: &Prepared, outcome: &Outcome) -> Result<Checked, SearchErro
             source,
         })?
         .evaluate(&spelled);
-    let same = again.fitness.to_bits() == check.fitness.to_bits()
-        && again.energy.to_bits() == check.energy.to_bits()
-        && again.distance.to_bits() == check.distance.to_bits()
-        && again.reached == check.reached;
     Ok(Checked {
         whole: spelled,
+        verified: verified && again.same_end(&check),
         check: again,
-        verified: verified && same,
     })
 }
 

@@ -163,14 +163,34 @@ pub fn prepare_with_library(
     if usage.used.is_empty() {
         return Ok((base, usage));
     }
-    let Prepared { mut sc, .. } = base;
-    let mut macros = sc.macros().to_vec();
-    macros.extend(usage.used.iter().map(|(_, m)| m.clone()));
-    sc.set_macros(macros)
-        .map_err(|e| bad(format!("--library: {e}")))?;
-    let mut p = prepare_after(sc, Vec::new(), warm)?;
-    p.library = usage.used.iter().map(|(_, m)| m.clone()).collect();
+    let library = usage.used.iter().map(|(_, m)| m.clone()).collect();
+    let p = prepare_with_macros(base.sc, library, Vec::new(), warm, "--library")?;
     Ok((p, usage))
+}
+
+/// [`prepare_after`] with a library's macro modules (`library`, numbered after the scenario's
+/// own) joined to `sc`'s inventory and kept in [`Prepared::library`]: what `plan --library`
+/// chose, or what a checkpoint kept of it (`label` names where they came from in errors).
+pub fn prepare_with_macros(
+    mut sc: Scenario,
+    library: Vec<Macro>,
+    prefix: Vec<ModuleId>,
+    warm: Vec<Plan>,
+    label: &str,
+) -> Result<Prepared, SearchError> {
+    if !library.is_empty() {
+        let mut macros = sc.macros().to_vec();
+        macros.extend(library.iter().cloned());
+        sc.set_macros(macros).map_err(|e| {
+            bad(format!(
+                "{label}: its library's macros do not fit {}: {e}",
+                sc.path.display()
+            ))
+        })?;
+    }
+    let mut p = prepare_after(sc, prefix, warm)?;
+    p.library = library;
+    Ok(p)
 }
 
 /// A re-planning on `sc` after the first `k` modules of `old` (named `label` in messages):

@@ -315,20 +315,13 @@ pub fn resume(args: &ResumeArgs) -> Result<Exit, Failure> {
         ..SearchFlags::default()
     };
     // A library's macros as the checkpoint keeps them (the file may have grown since).
-    let mut sc = sc;
-    if !ck.library.is_empty() {
-        let mut macros = sc.macros().to_vec();
-        macros.extend(ck.library.iter().cloned());
-        sc.set_macros(macros).map_err(|e| {
-            bad_input(anyhow::anyhow!(
-                "{}: its library's macros do not fit {}: {e}",
-                args.checkpoint.display(),
-                ck.scenario.display()
-            ))
-        })?;
-    }
-    let mut p = lib::prepare_after(sc, ck.prefix.clone(), ck.search.warm.clone())?;
-    p.library.clone_from(&ck.library);
+    let p = lib::prepare_with_macros(
+        sc,
+        ck.library.clone(),
+        ck.prefix.clone(),
+        ck.search.warm.clone(),
+        &args.checkpoint.display().to_string(),
+    )?;
     let (seed, replanned_from) = (ck.seed, ck.replanned_from.clone());
     let res = lib::Resumable {
         out,
