@@ -75,6 +75,11 @@ fn shipped_scenarios_load_and_start() {
         "stairs-4x4in-paper",
         "stairs-3x5in",
         "stairs-4x4in-macro",
+        "stairs-8x4in",
+        "step-6in-28in",
+        "step-down-4in",
+        "step-3in-12in",
+        "walk-48in-solar",
     ] {
         let sc = Scenario::load(&root().join(format!("scenarios/{name}.toml"))).expect(name);
         assert_eq!(sc.name, name);

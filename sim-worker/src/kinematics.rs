@@ -1,5 +1,6 @@
 //! Limb kinematics: closed-form inverse kinematics of a hip-yaw, hip-pitch, knee limb with the knee
-//! bending upwards, the limb's joint positions, and joint torques from loads.
+//! bending upwards, its forward kinematics, the limb's joint positions, and joint torques from
+//! loads.
 
 use crate::robot::{JOINT_NAMES, LimbModel, LimbMount};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -110,6 +111,36 @@ pub fn solve_limb(
     })
 }
 
+/// Forward kinematics: limb `mount`'s pose for joint angles `q` (hip yaw, hip pitch, knee, the
+/// conventions of [`LimbModel`]) with the body at `body_pos`, `body_rot`. Joint limits are not
+/// checked. The inverse of [`solve_limb`]: `forward_limb(.., solve_limb(.., tip)?.q).tip` is
+/// `tip` to rounding.
+pub fn forward_limb(
+    model: &LimbModel,
+    mount: &LimbMount,
+    body_pos: &V3,
+    body_rot: &UnitQuaternion<f64>,
+    q: [f64; 3],
+) -> LimbPose {
+    let [yaw, pitch, knee] = q;
+    let [ox, oy] = mount.outward_dir();
+    let (s, c) = yaw.sin_cos();
+    let u = V3::new(ox * c - oy * s, ox * s + oy * c, 0.0);
+    let z = V3::z();
+    let hip = body_pos + body_rot * V3::from(mount.mount);
+    let knee_body = (u * pitch.cos() + z * pitch.sin()) * model.thigh;
+    let shank = pitch - knee;
+    let tip_body = knee_body + (u * shank.cos() + z * shank.sin()) * model.shank;
+    LimbPose {
+        hip,
+        knee: hip + body_rot * knee_body,
+        tip: hip + body_rot * tip_body,
+        q,
+        yaw_axis: body_rot * z,
+        pitch_axis: body_rot * u.cross(&z),
+    }
+}
+
 impl LimbPose {
     /// Joint torques (hip yaw, hip pitch, knee) that hold the limb against a force `force` applied
     /// to its tip and the weight of its own segments, newton metres (signed).
@@ -187,6 +218,33 @@ mod tests {
         assert!(((pose.knee - pose.hip).norm() - robot.limb_model.thigh).abs() < 1e-9);
         assert!(((pose.tip - pose.knee).norm() - robot.limb_model.shank).abs() < 1e-9);
         assert!(pose.knee.z > pose.hip.z.min(tip.z), "knee bends upwards");
+    }
+
+    proptest::proptest! {
+        /// Inverse kinematics of the tip that forward kinematics gives for angles within the
+        /// paper robot's ranges returns those angles and that knee (the tip kept in front of
+        /// the hip's vertical axis, where the yaw is unique), on every limb, the body rotated.
+        #[test]
+        fn inverse_kinematics_inverts_forward_kinematics(
+            limb in 0usize..6,
+            yaw in -1.2f64..1.2, pitch in -1.2f64..1.5, knee in 0.1f64..2.8,
+            roll in -0.2f64..0.2, body_pitch in -0.2f64..0.2, body_yaw in -0.3f64..0.3,
+        ) {
+            let robot = RobotModel::paper();
+            let model = &robot.limb_model;
+            let mount = &robot.limbs[limb];
+            let rho = model.thigh * pitch.cos() + model.shank * (pitch - knee).cos();
+            proptest::prop_assume!(rho > 0.01);
+            let body = V3::new(0.1, -0.05, 0.15);
+            let rot = UnitQuaternion::from_euler_angles(roll, body_pitch, body_yaw);
+            let fk = forward_limb(model, mount, &body, &rot, [yaw, pitch, knee]);
+            let ik = solve_limb(model, mount, &body, &rot, &fk.tip).expect("within reach and range");
+            for (a, b) in ik.q.iter().zip([yaw, pitch, knee]) {
+                proptest::prop_assert!((a - b).abs() < 1e-7, "{:?} against {:?}", ik.q, [yaw, pitch, knee]);
+            }
+            proptest::prop_assert!((ik.knee - fk.knee).norm() < 1e-7);
+            proptest::prop_assert!((ik.pitch_axis - fk.pitch_axis).norm() < 1e-9);
+        }
     }
 
     #[test]

@@ -9,12 +9,13 @@ use std::path::Path;
 use std::time::Duration;
 
 const LIMIT: Duration = Duration::from_secs(120);
-const FIELDS: [&str; 9] = [
+const FIELDS: [&str; 10] = [
     "index",
     "module",
     "phase",
     "body",
     "feet",
+    "joints",
     "com_margin_m",
     "min_contact_force_n",
     "max_torque_ratio",

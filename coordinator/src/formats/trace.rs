@@ -29,6 +29,17 @@ pub struct FootPoint {
     pub contact: bool,
 }
 
+/// One limb's joint angles at the checked pose, radians, in the robot file's conventions (hip yaw
+/// about body z from the limb's outward direction, hip pitch of the thigh above the body's
+/// horizontal, knee flexion with 0 straight and the knee bending upwards).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct JointAngles {
+    pub limb: u8,
+    pub hip_yaw: f64,
+    pub hip_pitch: f64,
+    pub knee: f64,
+}
+
 /// Why the trace ends, on its last record.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
@@ -52,6 +63,7 @@ pub struct TraceLine {
     pub phase: &'static str,
     pub body: BodyPose,
     pub feet: Vec<FootPoint>,
+    pub joints: Vec<JointAngles>,
     pub com_margin_m: f64,
     pub min_contact_force_n: f64,
     pub max_torque_ratio: f64,
@@ -127,6 +139,21 @@ fn line_of(
             }
         })
         .collect();
+    let joints = sim
+        .robot()
+        .limbs
+        .iter()
+        .zip(&st.limbs)
+        .map(|(m, l)| {
+            let [hip_yaw, hip_pitch, knee] = l.pose.q;
+            JointAngles {
+                limb: m.id,
+                hip_yaw,
+                hip_pitch,
+                knee,
+            }
+        })
+        .collect();
     TraceLine {
         index,
         module: module.get(),
@@ -141,6 +168,7 @@ fn line_of(
             yaw,
         },
         feet,
+        joints,
         com_margin_m: p.figures.com_margin_m,
         min_contact_force_n: p.figures.min_contact_force_n,
         max_torque_ratio: p.figures.max_torque_ratio,
