@@ -154,6 +154,10 @@ pub struct Probe<'a> {
     pub module: ModuleId,
     /// Whether this pose violated a constraint (the last probe of a stopped plan).
     pub violated: bool,
+    /// A swing's path: the swinging limb (index into the robot's limbs) and the waypoints its
+    /// tip travelled through in straight lines from where it was, the last the tip's position
+    /// at this pose. `None` on every other phase.
+    pub path: Option<(usize, &'a [V3])>,
 }
 
 /// A violated constraint while applying a module.
@@ -626,6 +630,7 @@ impl Simulator {
                 figures,
                 module: id,
                 violated: true,
+                path: None,
             });
         }
         result.map_err(|(v, _)| v)
@@ -822,6 +827,7 @@ impl Simulator {
             figures: next.figures,
             module: id,
             violated: false,
+            path: None,
         });
         Ok(next)
     }
@@ -937,6 +943,7 @@ impl Simulator {
             figures: next.figures,
             module: ctx.id,
             violated: false,
+            path: None,
         });
         Ok(next)
     }
@@ -983,6 +990,7 @@ impl Simulator {
                 figures,
                 module: ctx.id,
                 violated: false,
+                path: Some((i, waypoints)),
             });
         }
         Ok(prev)
@@ -999,6 +1007,7 @@ impl Simulator {
             figures: from.figures,
             module: ctx.id,
             violated: false,
+            path: None,
         });
         let r = self.robot.limb_model.radius;
         let mut next = from;

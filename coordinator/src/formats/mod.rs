@@ -6,6 +6,8 @@
 pub mod checkpoint;
 pub mod files;
 pub mod library;
+pub mod mjcf;
+pub mod physics;
 pub mod planfile;
 pub mod runfile;
 pub mod runkey;

@@ -40,6 +40,15 @@ pub struct JointAngles {
     pub knee: f64,
 }
 
+/// A swing's path: the swinging limb and the points its tip travelled through in straight lines
+/// from where the previous line had it (in `feet`'s convention: a leg's sphere bottom), the last
+/// where this line has it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SwingPath {
+    pub limb: u8,
+    pub waypoints: Vec<[f64; 3]>,
+}
+
 /// Why the trace ends, on its last record.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
@@ -68,6 +77,9 @@ pub struct TraceLine {
     pub min_contact_force_n: f64,
     pub max_torque_ratio: f64,
     pub body_clearance_m: f64,
+    /// On a `swing` line: the swinging tip's path.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<SwingPath>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stop: Option<TraceStop>,
 }
@@ -96,6 +108,7 @@ pub fn trace_plan(sim: &Simulator, plan: &[ModuleId]) -> (Vec<TraceLine>, Evalua
             figures: st.figures,
             module: ModuleId(0),
             violated: false,
+            path: None,
         };
         lines.push(line_of(sim, 0, ModuleId(0), None, "end", st, &probe));
     }
@@ -173,6 +186,14 @@ fn line_of(
         min_contact_force_n: p.figures.min_contact_force_n,
         max_torque_ratio: p.figures.max_torque_ratio,
         body_clearance_m: p.figures.body_clearance_m,
+        path: p.path.map(|(i, w)| {
+            let m = &sim.robot().limbs[i];
+            let drop = if m.role == LimbRole::Leg { r } else { 0.0 };
+            SwingPath {
+                limb: m.id,
+                waypoints: w.iter().map(|v| [v.x, v.y, v.z - drop]).collect(),
+            }
+        }),
         stop: None,
     }
 }

@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 mod commands;
+mod physics;
 mod study;
 
 #[derive(Parser, Debug)]
@@ -66,6 +67,14 @@ enum Command {
     /// Network probe (tests and benchmarks): try to join as an outsider, or measure latency.
     #[command(hide = true)]
     Probe(ProbeArgs),
+    /// Write the scenario for other tools: `export mjcf` a MuJoCo model of the robot and terrain.
+    Export {
+        #[command(subcommand)]
+        what: physics::ExportWhat,
+    },
+    /// Replay a plan in MuJoCo and say whether it held: DIR/physics.json and a summary (exit 0
+    /// held, 1 not held, 2 bad input).
+    Physics(Box<physics::PhysicsArgs>),
     /// Re-simulate a plan file against a scenario.
     Verify {
         scenario: PathBuf,
@@ -113,6 +122,8 @@ fn main() -> ExitCode {
             .map(|()| Exit::Success)
             .map_err(Into::into),
         Command::Probe(a) => probe::probe(&a).map(|()| Exit::Success).map_err(Into::into),
+        Command::Export { what } => physics::export(&what),
+        Command::Physics(a) => physics::physics(&a),
         Command::Verify {
             scenario,
             plan,

@@ -88,7 +88,7 @@ fn at_least_one(s: &str) -> Result<usize, String> {
 
 /// Makes the output directory `--out DIR`: used if it exists, made if its parent exists (as
 /// `mkdir`, not `mkdir -p`), else refused (exit 2); then checked for writing.
-fn make_dir(dir: &Path) -> Result<(), Failure> {
+pub fn make_dir(dir: &Path) -> Result<(), Failure> {
     selfplan_coordinator::formats::files::make_out_dir(dir)
         .context("--out")
         .map_err(bad_input)

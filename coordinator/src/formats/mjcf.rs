@@ -1,0 +1,394 @@
+//! The robot and its terrain as a MuJoCo model (MJCF, `selfplan export mjcf`): generated from
+//! the robot and scenario files, never hand-written. Pure: builds the XML text.
+//!
+//! The model's joint angles are the trace's: each limb's hip body is turned about z to the limb's
+//! outward direction, so `hip_yaw` (axis z), `hip_pitch` (axis -y: the thigh rises from the
+//! horizontal) and `knee` (axis +y: the shank bends down from the thigh) are the robot file's
+//! conventions, and the key frame `start` is the simulator's start pose. Masses are the robot
+//! file's, placed as the simulator places them (body at its centre, each segment at its middle,
+//! the feet massless). The shank's capsule stops one radius short of the tip, where the foot
+//! sphere (the same radius) takes over, so a contact of the shank geom is the shank's own, not
+//! its foot's. Robot geoms collide with the terrain only (the simulator checks limb
+//! interference itself).
+
+use crate::formats::scenario::Scenario;
+use selfplan_sim::{LimbRole, Simulator};
+use std::fmt::Write;
+
+/// The position servos and the integration step of the exported model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MjcfServos {
+    /// Stiffness, newton metres per radian.
+    pub kp: f64,
+    /// Damping, newton metre seconds per radian.
+    pub kv: f64,
+    /// Joint armature (reflected rotor inertia), kilogram square metres.
+    pub armature: f64,
+    /// Integration step, seconds.
+    pub timestep: f64,
+}
+
+impl Default for MjcfServos {
+    fn default() -> Self {
+        MjcfServos {
+            kp: 1000.0,
+            kv: 2.0,
+            armature: 0.002,
+            timestep: 0.0005,
+        }
+    }
+}
+
+/// A servo setting out of its range.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("{flag} {value}: must be within [{lo}, {hi}]")]
+pub struct ServoError {
+    pub flag: &'static str,
+    pub value: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl MjcfServos {
+    /// Every setting within its range (the flags' names in the error).
+    pub fn check(&self) -> Result<(), ServoError> {
+        for (flag, value, lo, hi) in [
+            ("--kp", self.kp, 1e-3, 1e6),
+            ("--kv", self.kv, 0.0, 1e4),
+            ("armature", self.armature, 0.0, 1.0),
+            ("timestep", self.timestep, 1e-5, 0.01),
+        ] {
+            if !(lo..=hi).contains(&value) {
+                return Err(ServoError {
+                    flag,
+                    value,
+                    lo,
+                    hi,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How far the terrain's boxes reach behind the start and past the last change of level or the
+/// goal, metres, and their half width in y.
+const TERRAIN_MARGIN: f64 = 2.0;
+const TERRAIN_HALF_WIDTH: f64 = 2.0;
+/// How far the terrain's boxes reach below its lowest level, metres.
+const TERRAIN_DEPTH: f64 = 0.2;
+
+/// The MJCF text of scenario `sc` with simulator `sim` (built from `sc`).
+pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String {
+    let robot = sim.robot();
+    let cfg = sim.config();
+    let lm = &robot.limb_model;
+    let start = sim.start();
+    let mu = cfg.friction;
+    let mut x = String::new();
+    let w = &mut x;
+    let _ = writeln!(
+        w,
+        "<!-- selfplan export mjcf: scenario {} (SHA-256 {}), robot {}. Generated; do not edit. -->",
+        xml_text(&sc.name),
+        sc.sha256,
+        xml_text(&robot.name)
+    );
+    let _ = writeln!(w, "<mujoco model=\"{}\">", xml_text(&sc.name));
+    let _ = writeln!(w, "  <compiler angle=\"radian\" autolimits=\"true\"/>");
+    let _ = writeln!(
+        w,
+        "  <option timestep=\"{}\" gravity=\"0 0 {}\" integrator=\"implicitfast\" cone=\"elliptic\"/>",
+        f(servos.timestep),
+        f(-cfg.gravity)
+    );
+    let _ = writeln!(w, "  <size memory=\"8M\"/>");
+    let _ = writeln!(
+        w,
+        "  <visual><global offwidth=\"1280\" offheight=\"720\"/></visual>"
+    );
+    let _ = writeln!(w, "  <default>");
+    let _ = writeln!(
+        w,
+        "    <geom contype=\"0\" conaffinity=\"0\" friction=\"{} 0.005 0.0001\"/>",
+        f(mu)
+    );
+    let _ = writeln!(
+        w,
+        "    <joint armature=\"{}\" damping=\"0\"/>",
+        f(servos.armature)
+    );
+    let _ = writeln!(
+        w,
+        "    <default class=\"terrain\"><geom contype=\"1\" conaffinity=\"1\" rgba=\"0.62 0.55 0.45 1\"/></default>"
+    );
+    let _ = writeln!(
+        w,
+        "    <default class=\"robot\"><geom contype=\"2\" conaffinity=\"1\" rgba=\"0.25 0.4 0.7 1\"/></default>"
+    );
+    let _ = writeln!(w, "  </default>");
+    let _ = writeln!(w, "  <worldbody>");
+    let _ = writeln!(
+        w,
+        "    <light name=\"sun\" pos=\"0 -1 3\" dir=\"0 0.3 -1\" directional=\"true\"/>"
+    );
+    terrain_boxes(w, sim);
+    // The body: a box on a free joint, its inertia the solid box's.
+    let b = &robot.body;
+    let (bx, by, bz) = (b.length, b.width, b.height);
+    let inertia = [
+        b.mass * (by * by + bz * bz) / 12.0,
+        b.mass * (bx * bx + bz * bz) / 12.0,
+        b.mass * (bx * bx + by * by) / 12.0,
+    ];
+    let q = start.body_rot.quaternion();
+    let p = start.body_pos;
+    let _ = writeln!(
+        w,
+        "    <body name=\"body\" pos=\"{} {} {}\" quat=\"{} {} {} {}\">",
+        f(p.x),
+        f(p.y),
+        f(p.z),
+        f(q.w),
+        f(q.i),
+        f(q.j),
+        f(q.k)
+    );
+    let _ = writeln!(w, "      <freejoint name=\"root\"/>");
+    let _ = writeln!(
+        w,
+        "      <inertial pos=\"0 0 0\" mass=\"{}\" diaginertia=\"{} {} {}\"/>",
+        f(b.mass),
+        f(inertia[0]),
+        f(inertia[1]),
+        f(inertia[2])
+    );
+    let _ = writeln!(
+        w,
+        "      <geom name=\"body\" class=\"robot\" type=\"box\" size=\"{} {} {}\" mass=\"0\"/>",
+        f(bx / 2.0),
+        f(by / 2.0),
+        f(bz / 2.0)
+    );
+    let _ = writeln!(w, "      <site name=\"body\" pos=\"0 0 0\"/>");
+    for m in &robot.limbs {
+        let n = m.id;
+        let [ox, oy] = m.outward_dir();
+        let turn = oy.atan2(ox);
+        let (s, c) = (turn / 2.0).sin_cos();
+        let _ = writeln!(
+            w,
+            "      <body name=\"limb{n}_thigh\" pos=\"{} {} {}\" quat=\"{} 0 0 {}\">",
+            f(m.mount[0]),
+            f(m.mount[1]),
+            f(m.mount[2]),
+            f(c),
+            f(s)
+        );
+        let joint = |w: &mut String, name: &str, axis: &str, j: &selfplan_sim::JointModel| {
+            let _ = writeln!(
+                w,
+                "{}<joint name=\"limb{n}_{name}\" type=\"hinge\" axis=\"{axis}\" range=\"{} {}\"/>",
+                if name == "knee" {
+                    "          "
+                } else {
+                    "        "
+                },
+                f(j.min),
+                f(j.max)
+            );
+        };
+        joint(w, "hip_yaw", "0 0 1", &lm.hip_yaw);
+        joint(w, "hip_pitch", "0 -1 0", &lm.hip_pitch);
+        let _ = writeln!(
+            w,
+            "        <geom name=\"limb{n}_thigh\" class=\"robot\" type=\"capsule\" fromto=\"0 0 0 {} 0 0\" size=\"{}\" mass=\"{}\"/>",
+            f(lm.thigh),
+            f(lm.radius),
+            f(lm.thigh_mass)
+        );
+        let _ = writeln!(
+            w,
+            "        <body name=\"limb{n}_shank\" pos=\"{} 0 0\">",
+            f(lm.thigh)
+        );
+        joint(w, "knee", "0 1 0", &lm.knee);
+        let _ = writeln!(
+            w,
+            "          <geom name=\"limb{n}_shank\" class=\"robot\" type=\"capsule\" fromto=\"0 0 0 {} 0 0\" size=\"{}\" mass=\"{}\"/>",
+            f(lm.shank - lm.radius),
+            f(lm.radius),
+            0.0
+        );
+        // The shank's mass at its middle (the geoms above are massless), a solid cylinder's
+        // inertia.
+        let (l2, r, ms) = (lm.shank, lm.radius, lm.shank_mass);
+        let _ = writeln!(
+            w,
+            "          <inertial pos=\"{} 0 0\" mass=\"{}\" diaginertia=\"{} {} {}\"/>",
+            f(l2 / 2.0),
+            f(ms),
+            f(ms * r * r / 2.0),
+            f(ms * (3.0 * r * r + l2 * l2) / 12.0),
+            f(ms * (3.0 * r * r + l2 * l2) / 12.0)
+        );
+        let tip = if m.role == LimbRole::Leg {
+            "foot"
+        } else {
+            "tip"
+        };
+        let _ = writeln!(
+            w,
+            "          <geom name=\"limb{n}_{tip}\" class=\"robot\" type=\"sphere\" pos=\"{} 0 0\" size=\"{}\" mass=\"0\" rgba=\"0.15 0.15 0.15 1\"/>",
+            f(lm.shank),
+            f(lm.radius)
+        );
+        let _ = writeln!(
+            w,
+            "          <site name=\"limb{n}_tip\" pos=\"{} 0 0\"/>",
+            f(lm.shank)
+        );
+        let _ = writeln!(w, "        </body>");
+        let _ = writeln!(w, "      </body>");
+    }
+    let _ = writeln!(w, "    </body>");
+    let _ = writeln!(w, "  </worldbody>");
+    let _ = writeln!(w, "  <actuator>");
+    for m in &robot.limbs {
+        for (name, j) in ["hip_yaw", "hip_pitch", "knee"].iter().zip(lm.joints()) {
+            let _ = writeln!(
+                w,
+                "    <position name=\"limb{0}_{name}\" joint=\"limb{0}_{name}\" kp=\"{1}\" kv=\"{2}\" forcelimited=\"true\" forcerange=\"{3} {4}\"/>",
+                m.id,
+                f(servos.kp),
+                f(servos.kv),
+                f(-j.torque),
+                f(j.torque)
+            );
+        }
+    }
+    let _ = writeln!(w, "  </actuator>");
+    // The start pose: the free joint (position, quaternion w x y z), then every limb's three
+    // angles; the servos' targets the same angles.
+    let mut qpos = vec![p.x, p.y, p.z, q.w, q.i, q.j, q.k];
+    let mut ctrl = Vec::new();
+    for l in &start.limbs {
+        qpos.extend(l.pose.q);
+        ctrl.extend(l.pose.q);
+    }
+    let join = |v: &[f64]| v.iter().map(|&v| f(v)).collect::<Vec<_>>().join(" ");
+    let _ = writeln!(w, "  <keyframe>");
+    let _ = writeln!(
+        w,
+        "    <key name=\"start\" qpos=\"{}\" ctrl=\"{}\"/>",
+        join(&qpos),
+        join(&ctrl)
+    );
+    let _ = writeln!(w, "  </keyframe>");
+    let _ = writeln!(w, "</mujoco>");
+    x
+}
+
+/// The terrain's profile as boxes, one per stretch of constant height, from behind the start to
+/// past the last change of level and the goal.
+fn terrain_boxes(w: &mut String, sim: &Simulator) {
+    let segs = sim.terrain().segments();
+    let lowest = segs.iter().map(|s| s.z).fold(f64::INFINITY, f64::min);
+    let bottom = lowest.min(0.0) - TERRAIN_DEPTH;
+    let last_edge = segs.iter().skip(1).map(|s| s.x0).fold(0.0, f64::max);
+    let lo = sim.start().body_pos.x.min(0.0) - TERRAIN_MARGIN;
+    let hi = last_edge.max(sim.config().goal_x) + TERRAIN_MARGIN;
+    let mut k = 0;
+    for s in segs {
+        let (x0, x1) = (s.x0.max(lo), s.x1.min(hi));
+        if x1 <= x0 {
+            continue;
+        }
+        let _ = writeln!(
+            w,
+            "    <geom name=\"terrain{k}\" class=\"terrain\" type=\"box\" pos=\"{} 0 {}\" size=\"{} {} {}\"/>",
+            f((x0 + x1) / 2.0),
+            f((s.z + bottom) / 2.0),
+            f((x1 - x0) / 2.0),
+            f(TERRAIN_HALF_WIDTH),
+            f((s.z - bottom) / 2.0)
+        );
+        k += 1;
+    }
+}
+
+/// A number as MJCF reads it back exactly (Rust's shortest round-trip form).
+fn f(v: f64) -> String {
+    let v = if v == 0.0 { 0.0 } else { v };
+    format!("{v}")
+}
+
+/// Text safe inside an XML attribute or comment.
+fn xml_text(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+        .replace("--", "- -")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn model(name: &str) -> String {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("root");
+        let sc = Scenario::load(&root.join(format!("scenarios/{name}.toml"))).expect("scenario");
+        let sim = crate::run::prepared::build_sim(&sc).expect("sim");
+        mjcf_model(&sc, &sim, &MjcfServos::default())
+    }
+
+    #[test]
+    fn the_model_has_a_free_body_three_hinges_and_a_servo_per_joint_at_its_torque_limit() {
+        let x = model("step-5in");
+        assert_eq!(x.matches("<freejoint").count(), 1);
+        assert_eq!(x.matches("type=\"hinge\"").count(), 18);
+        assert_eq!(x.matches("<position ").count(), 18);
+        assert_eq!(
+            x.matches("forcerange=\"-4 4\"").count(),
+            12,
+            "hip pitch and knee"
+        );
+        assert_eq!(x.matches("forcerange=\"-3 3\"").count(), 6, "hip yaw");
+        assert_eq!(x.matches("friction=\"0.5 ").count(), 1);
+        // The step: ground before it, the tread after (5 in = 0.127 m up).
+        assert!(x.contains("class=\"terrain\""));
+        let key = x
+            .lines()
+            .find(|l| l.contains("<key name=\"start\""))
+            .expect("keyframe");
+        let qpos: Vec<f64> = key
+            .split("qpos=\"")
+            .nth(1)
+            .expect("qpos")
+            .split('"')
+            .next()
+            .expect("qpos")
+            .split(' ')
+            .map(|v| v.parse().expect("number"))
+            .collect();
+        assert_eq!(qpos.len(), 7 + 18);
+        assert!(
+            (qpos[2] - 0.1524).abs() < 1e-12,
+            "the start height: {}",
+            qpos[2]
+        );
+    }
+
+    #[test]
+    fn names_are_escaped_and_numbers_round_trip() {
+        assert_eq!(xml_text("a<b>&\"--"), "a&lt;b&gt;&amp;&quot;- -");
+        for v in [0.1143, -1.2, 1e-9, 0.0508, -0.0] {
+            assert_eq!(f(v).parse::<f64>().expect("parses"), v);
+        }
+        assert_eq!(f(-0.0), "0");
+    }
+}

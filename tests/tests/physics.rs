@@ -1,0 +1,244 @@
+//! `selfplan export mjcf` and `selfplan physics` as a robotics team runs them: the model MuJoCo
+//! loads has our kinematics (every traced pose of the shipped plans put into it puts each foot
+//! where our trace says, within 1e-6 m); the shipped step plan, replayed in MuJoCo, climbs the
+//! step (the verdict and its figures written); a leg lifted with the centre of mass outside the
+//! other three is reported as tipping; bad input exits 2. The replay's Python (with `mujoco`
+//! pinned) is `target/physics-venv`, made from PyPI when missing (`.ci/run` makes it).
+
+use selfplan_e2e::{binary, root, run, scratch};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::Duration;
+
+const LIMIT: Duration = Duration::from_secs(600);
+
+/// The Python with the replay's pinned packages: `target/physics-venv`, made if missing.
+fn python() -> PathBuf {
+    static MADE: OnceLock<PathBuf> = OnceLock::new();
+    MADE.get_or_init(|| {
+        let venv = root().join("target/physics-venv");
+        let py = venv.join("bin/python");
+        let has = |py: &Path| {
+            Command::new(py)
+                .args(["-c", "import mujoco, numpy"])
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        if !has(&py) {
+            let made = Command::new("python3")
+                .args(["-m", "venv"])
+                .arg(&venv)
+                .status()
+                .is_ok_and(|s| s.success())
+                && Command::new(&py)
+                    .args(["-m", "pip", "install", "-q", "-r"])
+                    .arg(root().join("tools/physics/requirements.txt"))
+                    .status()
+                    .is_ok_and(|s| s.success());
+            assert!(
+                made && has(&py),
+                "cannot make {} with tools/physics/requirements.txt (python3 -m venv, pip from PyPI): .ci/run makes it",
+                venv.display()
+            );
+        }
+        py
+    })
+    .clone()
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn physics(dir: &Path, scenario: &str, plan: &Path, extra: &[&str]) -> selfplan_e2e::Run {
+    let py = python();
+    let sc = root().join(scenario);
+    let mut args = vec!["physics", path(&sc), path(plan), "--python", path(&py)];
+    args.extend_from_slice(extra);
+    run(&binary("selfplan"), &args, dir, LIMIT)
+}
+
+#[test]
+fn the_exported_model_has_our_kinematics_on_every_traced_pose() {
+    let dir = scratch("physics-kinematics");
+    let r = run(
+        &binary("selfplan"),
+        &[
+            "export",
+            "mjcf",
+            path(&root().join("scenarios/step-5in.toml")),
+            "--out",
+            path(&dir.join("m")),
+        ],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let xml = std::fs::read_to_string(dir.join("m/model.xml")).expect("model.xml");
+    assert_eq!(xml.matches("type=\"hinge\"").count(), 18);
+    assert!(xml.contains("<freejoint"));
+    for stem in ["step-5in", "stairs-4x4in", "walk-24in"] {
+        let out = dir.join(stem);
+        let r = physics(
+            &dir,
+            &format!("scenarios/{stem}.toml"),
+            &root().join(format!("plans/{stem}.json")),
+            &["--check-kinematics", "--out", path(&out)],
+        );
+        assert_eq!(r.code, Some(0), "{stem}: {}{}", r.stdout, r.stderr);
+        let line = r
+            .stdout
+            .lines()
+            .find(|l| l.contains("worst distance"))
+            .unwrap_or_else(|| panic!("{stem}: no figure in {}", r.stdout));
+        let worst: f64 = line
+            .split_whitespace()
+            .rev()
+            .nth(1)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{stem}: {line}"));
+        assert!(worst <= 1e-6, "{stem}: {line}");
+    }
+}
+
+#[test]
+fn the_shipped_step_plan_climbs_the_step_in_mujoco() {
+    let dir = scratch("physics-step");
+    let out = dir.join("out");
+    let r = physics(
+        &dir,
+        "scenarios/step-5in.toml",
+        &root().join("plans/step-5in.json"),
+        &["--out", path(&out)],
+    );
+    assert!(
+        matches!(r.code, Some(0 | 1)),
+        "exit 0 held or 1 not held: {}{}",
+        r.stdout,
+        r.stderr
+    );
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(out.join("physics.json")).expect("physics.json"))
+            .expect("json");
+    let poses = report["poses"].as_u64().expect("poses");
+    assert!(poses > 400, "{poses}");
+    assert_eq!(report["poses_replayed"].as_u64(), Some(poses), "no fall");
+    assert_eq!(report["goal_reached"], Value::Bool(true), "{}", r.stdout);
+    let verdict = report["verdict"].as_str().expect("verdict");
+    assert_eq!(r.code == Some(0), verdict == "held", "{verdict}");
+    assert!(r.stdout.contains("verdict: "), "{}", r.stdout);
+    let per = report["per_pose"].as_array().expect("per_pose");
+    assert_eq!(per.len() as u64, poses);
+    for k in [
+        "body_error_m",
+        "tilt_error_deg",
+        "slip_m",
+        "max_torque_ratio",
+        "touched",
+    ] {
+        assert!(per[0].get(k).is_some(), "no {k}");
+    }
+    assert!(report["max_torque_ratio"].as_f64().expect("ratio") <= 1.0 + 1e-9);
+}
+
+#[test]
+fn a_leg_lifted_with_the_centre_of_mass_outside_the_other_three_tips() {
+    // The body moved 3 in to the right over four standing feet (our model accepts it), then the
+    // front right leg lifted 6 cm: the centre of mass is 4.5 cm outside the other three feet
+    // (our model refuses the lift, so the replay is handed the pose by hand).
+    let dir = scratch("physics-tip");
+    let plan = dir.join("shift.json");
+    std::fs::write(&plan, r#"{"plan": [4, 4, 4]}"#).expect("plan");
+    let out = dir.join("out");
+    let r = physics(
+        &dir,
+        "scenarios/walk-24in.toml",
+        &plan,
+        &["--out", path(&out), "--check-kinematics"],
+    );
+    assert_eq!(r.code, Some(0), "{}{}", r.stdout, r.stderr);
+    let input_path = out.join("replay-input.json");
+    let mut input: Value =
+        serde_json::from_slice(&std::fs::read(&input_path).expect("input")).expect("json");
+    let poses = input["poses"].as_array_mut().expect("poses");
+    let last = poses.last().expect("a pose").clone();
+    assert_eq!(
+        last["body"][1].as_f64().map(|y| (y + 0.0762).abs() < 1e-9),
+        Some(true),
+        "the body 3 in to the right: {}",
+        last["body"]
+    );
+    let mut lifted = last.clone();
+    // Limb 2 (index 1): its hip pitch raised 0.6 rad lifts the foot about 6 cm.
+    let pitch = lifted["joints"][1][1].as_f64().expect("pitch");
+    lifted["joints"][1][1] = Value::from(pitch + 0.6);
+    lifted["contact"][1] = Value::Bool(false);
+    lifted["grounded"][1] = Value::Bool(false);
+    lifted["targets"] = Value::Array(vec![lifted["joints"].clone()]);
+    lifted["phase"] = Value::from("swing");
+    poses.push(lifted);
+    std::fs::write(&input_path, serde_json::to_vec(&input).expect("json")).expect("write");
+    let report_path = out.join("physics.json");
+    let r = Command::new(python())
+        .arg(out.join("replay.py"))
+        .arg(&input_path)
+        .arg(&report_path)
+        .output()
+        .expect("replay");
+    assert_eq!(r.status.code(), Some(1), "not held: {r:?}");
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(&report_path).expect("physics.json")).expect("json");
+    let first = &report["first"];
+    assert_eq!(
+        first["pose"].as_u64(),
+        Some(poses_len(&input) - 1),
+        "the lift is where physics leaves the plan: {first}"
+    );
+    let cause = first["cause"].as_str().expect("cause");
+    assert!(matches!(cause, "tipped" | "fell"), "{first}");
+}
+
+fn poses_len(input: &Value) -> u64 {
+    input["poses"].as_array().expect("poses").len() as u64
+}
+
+#[test]
+fn bad_input_exits_2_with_the_reason() {
+    let dir = scratch("physics-bad");
+    let step = root().join("scenarios/step-5in.toml");
+    let plan = root().join("plans/step-5in.json");
+    let bin = binary("selfplan");
+    let r = run(
+        &bin,
+        &[
+            "physics",
+            path(&step),
+            path(&plan),
+            "--seconds-per-pose",
+            "0",
+        ],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("--seconds-per-pose 0: must be within"),
+        "{}",
+        r.stderr
+    );
+    let r = run(&bin, &["physics", "nowhere.toml", path(&plan)], &dir, LIMIT);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("nowhere.toml"), "{}", r.stderr);
+    let r = run(
+        &bin,
+        &["export", "mjcf", path(&step), "--kp=-1"],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("--kp -1"), "{}", r.stderr);
+    let r = run(&bin, &["export", "mjcf", "nowhere.toml"], &dir, LIMIT);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+}
