@@ -22,7 +22,7 @@ fn python() -> PathBuf {
         let py = venv.join("bin/python");
         let has = |py: &Path| {
             Command::new(py)
-                .args(["-c", "import mujoco, numpy"])
+                .args(["-c", "import mujoco, numpy, PIL, OpenGL"])
                 .status()
                 .is_ok_and(|s| s.success())
         };
@@ -241,4 +241,52 @@ fn bad_input_exits_2_with_the_reason() {
     assert!(r.stderr.contains("--kp -1"), "{}", r.stderr);
     let r = run(&bin, &["export", "mjcf", "nowhere.toml"], &dir, LIMIT);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
+}
+
+#[test]
+fn render_draws_the_replay() {
+    // Three body moves forward on the walk: a short replay, drawn at every pose.
+    let dir = scratch("physics-render");
+    let plan = dir.join("three.json");
+    std::fs::write(&plan, r#"{"plan": [1, 1, 1]}"#).expect("plan");
+    let out = dir.join("out");
+    let r = physics(
+        &dir,
+        "scenarios/walk-24in.toml",
+        &plan,
+        &[
+            "--out",
+            path(&out),
+            "--render",
+            "--render-every",
+            "1",
+            "--seconds-per-pose",
+            "0.5",
+        ],
+    );
+    assert!(matches!(r.code, Some(0 | 1)), "{}{}", r.stdout, r.stderr);
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(out.join("physics.json")).expect("physics.json"))
+            .expect("json");
+    assert_eq!(
+        report["render"]["frames"].as_u64(),
+        Some(4),
+        "the start and three poses"
+    );
+    let first = std::fs::read(out.join("frames/0000.png")).expect("frame");
+    let last = std::fs::read(out.join("frames/0003.png")).expect("frame");
+    assert!(first.len() > 2000 && last.len() > 2000, "not blank");
+    assert_ne!(first, last, "the robot moved between the frames");
+    assert!(
+        std::fs::metadata(out.join("replay.gif"))
+            .expect("gif")
+            .len()
+            > 2000
+    );
+    assert!(
+        std::fs::metadata(out.join("sheet.png"))
+            .expect("sheet")
+            .len()
+            > 2000
+    );
 }

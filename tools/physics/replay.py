@@ -135,6 +135,59 @@ def check_fk(spec, m):
     return 0 if worst <= 1e-6 else 1
 
 
+class Frames:
+    """`--render`: a side view following the body every `every_poses` poses (and at the start and
+    a fall), saved as DIR/frames/NNNN.png, an animated GIF DIR/replay.gif and a sheet of twelve
+    frames DIR/sheet.png. Rendered offscreen (MUJOCO_GL=egl)."""
+
+    def __init__(self, m, spec, out_path):
+        self.spec = spec
+        self.shots = []
+        if not spec:
+            return
+        from PIL import Image  # noqa: F401 (fail early when the package is missing)
+        self.dir = os.path.join(os.path.dirname(os.path.abspath(out_path)), "frames")
+        os.makedirs(self.dir, exist_ok=True)
+        self.renderer = mujoco.Renderer(m, spec["height"], spec["width"])
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.cam.distance = spec.get("distance", 0.75)
+        self.cam.azimuth = SIDE_AZIMUTH
+        self.cam.elevation = -6.0
+
+    def shoot(self, d, pose, force=False):
+        if not self.spec or not (force or pose < 0 or (pose + 1) % self.spec["every_poses"] == 0):
+            return
+        from PIL import Image
+        self.cam.lookat[:] = [d.qpos[0], d.qpos[1], max(0.08, d.qpos[2] * 0.6)]
+        self.renderer.update_scene(d, self.cam)
+        path = os.path.join(self.dir, f"{len(self.shots):04d}.png")
+        Image.fromarray(self.renderer.render()).save(path)
+        self.shots.append(path)
+
+    def finish(self):
+        if not self.spec or not self.shots:
+            return None
+        from PIL import Image
+        base = os.path.dirname(self.dir)
+        imgs = [Image.open(p).convert("RGB") for p in self.shots]
+        gif = os.path.join(base, "replay.gif")
+        imgs[0].save(gif, save_all=True, append_images=imgs[1:], duration=80, loop=0, optimize=True)
+        pick = [imgs[round(k * (len(imgs) - 1) / 11)] for k in range(12)] if len(imgs) >= 12 else imgs
+        w, h = imgs[0].size
+        cols = 4
+        sheet = Image.new("RGB", (cols * w, ((len(pick) + cols - 1) // cols) * h), "white")
+        for k, im in enumerate(pick):
+            sheet.paste(im, ((k % cols) * w, (k // cols) * h))
+        sheet.save(os.path.join(base, "sheet.png"))
+        self.renderer.close()
+        return {"frames": len(self.shots), "gif": "replay.gif", "sheet": "sheet.png"}
+
+
+# The free camera's azimuth that looks along +y (x to the right, as our side view draws it).
+SIDE_AZIMUTH = 90.0
+
+
 def min_jerk(s):
     return s * s * s * (10 - 15 * s + 6 * s * s)
 
@@ -163,6 +216,8 @@ def replay(spec, m, out_path):
     tips = robot.tips(d)
     anchor = [tips[k][:2].copy() if standing[k] else None for k in range(len(spec["limbs"]))]
 
+    frames = Frames(m, spec.get("render"), out_path)
+    frames.shoot(d, -1)
     per_pose, events = [], []
     worst = {"body_error_m": 0.0, "tilt_error_deg": 0.0, "slip_m": 0.0, "torque_ratio": 0.0}
     body_errors, tilt_errors = [], []
@@ -279,7 +334,9 @@ def replay(spec, m, out_path):
             "slip_m": slips, "max_torque_ratio": ratio, "hardest_joint": hardest,
             "touched": sorted(touched),
         })
+        frames.shoot(d, i)
         if any(c == "fell" for c, _ in found):
+            frames.shoot(d, i, force=True)
             break
     # The goal: the body past it and every leg's foot resting on the tread the plan ends on.
     pos, _ = robot.pose(d)
@@ -316,6 +373,7 @@ def replay(spec, m, out_path):
         "mujoco": mujoco.__version__,
         "per_pose": per_pose,
     }
+    report["render"] = frames.finish()
     tmp = out_path + ".tmp"
     with open(tmp, "w") as f:
         json.dump(report, f, indent=1)

@@ -146,6 +146,17 @@ pub struct ReplayInput {
     pub start_feet: Vec<[f64; 3]>,
     pub poses: Vec<ReplayPose>,
     pub final_treads: Vec<FinalTread>,
+    /// `--render`: frames every this many poses, their size in pixels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub render: Option<Render>,
+}
+
+/// The pictures of a replay (`--render`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Render {
+    pub every_poses: usize,
+    pub width: u32,
+    pub height: u32,
 }
 
 /// The thresholds, as the replay names them.
@@ -268,6 +279,7 @@ pub fn replay_input(
             .collect(),
         poses,
         final_treads,
+        render: None,
     }
 }
 

@@ -116,14 +116,16 @@ pub fn run_replay(
     args: &[&Path],
     interrupted: &Arc<AtomicBool>,
 ) -> Result<Option<i32>, ReplayError> {
-    let mut child =
-        Command::new(python)
-            .args(args)
-            .spawn()
-            .map_err(|source| ReplayError::Start {
-                python: python.to_path_buf(),
-                source,
-            })?;
+    let mut command = Command::new(python);
+    command.args(args);
+    // Offscreen rendering (`--render`) through EGL unless the caller chose.
+    if std::env::var_os("MUJOCO_GL").is_none() {
+        command.env("MUJOCO_GL", "egl");
+    }
+    let mut child = command.spawn().map_err(|source| ReplayError::Start {
+        python: python.to_path_buf(),
+        source,
+    })?;
     loop {
         if interrupted.load(Ordering::SeqCst) {
             let _ = child.kill();

@@ -5,7 +5,7 @@
 
 use crate::commands::{Failure, bad_input, build_sim, internal, load, write_output};
 use selfplan_coordinator::formats::mjcf::{MjcfServos, mjcf_model};
-use selfplan_coordinator::formats::physics::{PhysicsSettings, replay_input};
+use selfplan_coordinator::formats::physics::{PhysicsSettings, Render, replay_input};
 use selfplan_coordinator::formats::trace::trace_plan;
 use selfplan_coordinator::process::replay;
 use selfplan_coordinator::read_plan_ids;
@@ -88,6 +88,13 @@ pub struct PhysicsArgs {
     fall_drop: f64,
     #[command(flatten)]
     servos: ServoArgs,
+    /// Also draw the replay: DIR/frames/NNNN.png (a side view following the body), the animated
+    /// DIR/replay.gif and DIR/sheet.png (twelve frames), rendered offscreen (EGL).
+    #[arg(long)]
+    render: bool,
+    /// With --render: a frame every N poses; default about 150 frames over the plan.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    render_every: Option<u64>,
     /// Check the model's kinematics instead of replaying: every traced pose put into the model
     /// (body pose and joints), MuJoCo's tips against the trace's feet (exit 0 within 1e-6 m).
     #[arg(long)]
@@ -146,7 +153,16 @@ pub fn physics(a: &PhysicsArgs) -> Result<Exit, Failure> {
     }
     let model = a.out.join("model.xml");
     write_output("--out", &model, mjcf_model(&sc, &sim, &servos).as_bytes())?;
-    let input = replay_input(&sim, &sc.name, &lines, &settings, "model.xml");
+    let mut input = replay_input(&sim, &sc.name, &lines, &settings, "model.xml");
+    if a.render {
+        input.render = Some(Render {
+            every_poses: a
+                .render_every
+                .map_or_else(|| input.poses.len().div_ceil(150).max(1), |n| n as usize),
+            width: 480,
+            height: 270,
+        });
+    }
     let input_path = a.out.join("replay-input.json");
     let json = serde_json::to_vec(&input).map_err(internal)?;
     write_output("--out", &input_path, &json)?;
