@@ -22,7 +22,7 @@ for name, r in rows:
     f = r["first"]
     causes[f["cause"] if f else "held"] += 1
     print(f"| {name} | {r['verdict']} | {f['cause'] + ': ' + f['detail'] if f else '-'} | "
-          f"{f['index'] if f else '-'} of {r['poses']} poses | {'yes' if r['goal_reached'] else 'no'} | "
+          f"{('module ' + str(f['index']) + ', pose ' + str(f['pose'])) if f else '-'} of {r['poses']} | {'yes' if r['goal_reached'] else 'no'} | "
           f"{r['body_error_m']['median'] * 1000:.1f} / {r['body_error_m']['max'] * 1000:.1f} | "
           f"{r['tilt_error_deg']['max']:.2f} | {r['max_slip_m'] * 1000:.1f} | {r['max_torque_ratio']:.2f} |")
 print()

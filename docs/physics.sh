@@ -25,3 +25,4 @@ for c in "${cases[@]}"; do
   "$bin" physics "scenarios/$sc.toml" "$plan" --out "$out/$name" ${PHYSICS_FLAGS:-} > "$out/$name.log" 2>&1
   echo "$name: exit $? $(tail -n 1 "$out/$name.log")"
 done
+python3 docs/physics-table.py "$out" > "$out/table.md"
