@@ -142,6 +142,10 @@ pub struct SimConfig {
     pub feet_goal: FeetGoal,
     /// Least distance between the body and the terrain, metres.
     pub body_clearance: f64,
+    /// Least distance between a limb segment's capsule and the terrain, metres: a thigh whole, a
+    /// shank from its knee to `radius + limb_clearance` short of its tip (the foot, which rests on
+    /// the terrain, and what is next to it). 0 lets them touch (within `contact_tolerance`).
+    pub limb_clearance: f64,
     /// Coefficient of friction at the feet (the cone that contact forces must stay inside).
     pub friction: f64,
     /// Required distance of the centre of mass inside the support polygon, metres.
@@ -163,6 +167,7 @@ impl SimConfig {
             goal_x,
             feet_goal: FeetGoal::default(),
             body_clearance: 0.005,
+            limb_clearance: 0.0,
             friction: 0.5,
             stability_margin: 0.005,
             contact_tolerance: 0.001,

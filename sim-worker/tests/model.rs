@@ -35,6 +35,48 @@ fn probes(s: &Simulator, ids: &[u16]) -> Vec<(usize, Phase, selfplan_sim::Figure
 }
 
 #[test]
+fn a_limb_clearance_refuses_a_thigh_that_grazes_the_step_and_lets_feet_stand() {
+    // The shipped step plan of seed 1 of docs/physics/ (module 129 pitches the body with a front
+    // thigh 3.1 mm above the step's edge) is accepted without a clearance and refused with 5 mm.
+    let step = [Step {
+        at: 0.508,
+        rise: 0.127,
+        run: None,
+    }];
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../docs/physics/plans/step-5in-1.json"),
+    )
+    .expect("plan");
+    let doc: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let ids: Vec<u16> = doc["plan"]
+        .as_array()
+        .expect("plan")
+        .iter()
+        .map(|v| v.as_u64().expect("id") as u16)
+        .collect();
+    let mut cfg = SimConfig::with_goal(0.65);
+    cfg.feet_goal.on_top_tread = true;
+    let free = sim(cfg, &step).evaluate(&plan(&ids));
+    assert!(free.reached, "{free:?}");
+    cfg.limb_clearance = 0.005;
+    let e = sim(cfg, &step).evaluate(&plan(&ids));
+    let stop = e.stop.expect("refused");
+    assert_eq!(stop.constraint, Constraint::TerrainInterference);
+    assert_eq!(stop.module_index, 128, "module #129: {}", stop.detail);
+    assert!(
+        stop.detail.contains("thigh") && stop.detail.contains("needs 0.0050 m"),
+        "{}",
+        stop.detail
+    );
+    // Standing and moving the body on flat ground with 15 mm of clearance.
+    let mut flat = SimConfig::with_goal(0.6096);
+    flat.limb_clearance = 0.015;
+    let walk = sim(flat, &[]);
+    assert!(walk.evaluate(&plan(&[1, 1, 1, 2])).stop.is_none());
+}
+
+#[test]
 fn sums_of_increments_reach_a_goal_they_equal() {
     // 3 x 0.0254 sums to 0.07619999999999999 in binary floating point.
     let s = sim(SimConfig::with_goal(0.0762), &[]);
@@ -237,6 +279,26 @@ proptest! {
         let at_lo = step_sim(lo).evaluate(&p);
         let at_hi = step_sim(hi).evaluate(&p);
         prop_assert!(at_lo.executed <= at_hi.executed, "{} then {}", at_lo.executed, at_hi.executed);
+    }
+
+    /// A plan accepted with a larger limb clearance is accepted (at least as far) with a smaller.
+    #[test]
+    fn acceptance_is_monotonic_in_the_limb_clearance(
+        ids in proptest::collection::vec(prop::sample::select(vec![1u16, 1, 1, 2, 3, 4, 5, 6, 13, 14, 101, 201, 301, 401, 105, 106, 110, 210, 310, 410]), 1..80),
+        a in 0.0f64..0.02,
+        b in 0.0f64..0.02,
+    ) {
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        let p = plan(&ids);
+        let with = |c: f64| {
+            let mut s = step_sim(0.001);
+            let mut cfg = *s.config();
+            cfg.limb_clearance = c;
+            s = sim(cfg, &[Step { at: 0.508, rise: 0.127, run: None }]);
+            s.evaluate(&p)
+        };
+        let (at_lo, at_hi) = (with(lo), with(hi));
+        prop_assert!(at_hi.executed <= at_lo.executed, "{} then {}", at_lo.executed, at_hi.executed);
     }
 
     /// Every pose the simulator accepts has feet that push, torques within limits and the centre

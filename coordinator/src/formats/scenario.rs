@@ -95,6 +95,8 @@ pub struct SimSpec {
     pub gravity: f64,
     /// Least distance between the body and the terrain, metres.
     pub body_clearance: f64,
+    /// Least distance between a limb's segments (short of its tip's sphere) and the terrain.
+    pub limb_clearance: f64,
     /// Coefficient of friction at the feet.
     pub friction: f64,
 }
@@ -107,6 +109,7 @@ impl Default for SimSpec {
             contact_tolerance: d.contact_tolerance,
             gravity: d.gravity,
             body_clearance: d.body_clearance,
+            limb_clearance: d.limb_clearance,
             friction: d.friction,
         }
     }
@@ -394,6 +397,7 @@ impl Scenario {
                 on_top_tread: file.task.feet_on_top_tread.unwrap_or(!steps.is_empty()),
             },
             body_clearance: file.sim.body_clearance,
+            limb_clearance: file.sim.limb_clearance,
             friction: file.sim.friction,
             stability_margin: file.sim.stability_margin,
             contact_tolerance: file.sim.contact_tolerance,
@@ -762,6 +766,7 @@ fn validate_scenario(
     )?;
     v.positive("sim.gravity", f.sim.gravity, 100.0, "m/s^2")?;
     v.range("sim.body_clearance", f.sim.body_clearance, 0.0, 0.5, "m")?;
+    v.range("sim.limb_clearance", f.sim.limb_clearance, 0.0, 0.05, "m")?;
     v.range("sim.friction", f.sim.friction, 0.0, 5.0, "")?;
     v.range("ga.tail_mean", f.ga.tail_mean, 0.0, 1.0e4, "modules")?;
     f.ga.validate().map_err(|e| match e {

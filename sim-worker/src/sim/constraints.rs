@@ -108,6 +108,7 @@ impl Simulator {
             }
         }
         let least = r - self.cfg.contact_tolerance - POSITION_EPS;
+        let clearance = self.cfg.limb_clearance;
         for (k, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {
             if !moved(scope, k) {
                 continue;
@@ -121,6 +122,32 @@ impl Simulator {
                         Constraint::TerrainInterference,
                         format!("limb {} {name} {:.4} m into the terrain", m.id, r - d),
                     ));
+                }
+            }
+            if clearance > 0.0 {
+                // The segments keep `limb_clearance` but for the shank's last `r +
+                // limb_clearance` (the foot, which rests on the terrain, and what is next to it).
+                let shank = p.tip - p.knee;
+                let len = shank.norm();
+                let spare = r + clearance;
+                let short = if len > spare {
+                    p.knee + shank * ((len - spare) / len)
+                } else {
+                    p.knee
+                };
+                let want = r + clearance - POSITION_EPS;
+                for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, short)] {
+                    let (a, c) = (V2::new(a.x, a.z), V2::new(c.x, c.z));
+                    if self.terrain.segment_within(a, c, want) {
+                        let d = self.terrain.segment_distance(a, c) - r;
+                        return Err(violation(
+                            Constraint::TerrainInterference,
+                            format!(
+                                "limb {} {name} {d:.4} m from the terrain, needs {clearance:.4} m",
+                                m.id
+                            ),
+                        ));
+                    }
                 }
             }
         }
