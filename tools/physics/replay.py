@@ -10,7 +10,8 @@ in `seconds_per_pose` on a minimum-jerk clock along the motion the simulator che
 `targets`: inverse kinematics of the body's line and turn, standing feet fixed, a swinging foot
 through its path's waypoints); the body is never driven. At the end of every
 pose the replay measures the body's position and orientation error against the plan, each
-standing foot's slip (the horizontal travel of its sphere's centre since it was put down), the
+standing foot's slip (how far the material point at its sphere's sole has slid horizontally
+since it was put down; rolling moves the sphere's centre, reported apart as its travel), the
 contacts of body, thighs, shanks and swinging feet with the terrain over the pose's motion, and
 the actuator forces against their limits. Verdict `held` when nothing left the plan and the goal
 is reached; otherwise the first pose where physics left the plan and why: `fell`, `tipped`,
@@ -84,6 +85,7 @@ class Robot:
         # kv / kp of each position servo (gainprm[0] = kp, biasprm[2] = -kv).
         self.lead = np.array([-m.actuator_biasprm[a][2] / m.actuator_gainprm[a][0] for a in self.act])
         self.tip_site = [nid(mujoco.mjtObj.mjOBJ_SITE, f"limb{n}_tip") for n in limbs]
+        self.shank = [nid(mujoco.mjtObj.mjOBJ_BODY, f"limb{n}_shank") for n in limbs]
         self.body = nid(mujoco.mjtObj.mjOBJ_BODY, "body")
         # What each geom is: ("terrain",), ("body",), (part, limb index).
         self.kind = {}
@@ -102,6 +104,19 @@ class Robot:
 
     def tips(self, d):
         return np.array([d.site_xpos[s].copy() for s in self.tip_site])
+
+    def soles(self, d, r):
+        """Each foot sphere's lowest point, and that material point in its shank's frame."""
+        out = []
+        for k, s in enumerate(self.tip_site):
+            low = d.site_xpos[s] - np.array([0.0, 0.0, r])
+            b = self.shank[k]
+            out.append((low, d.xmat[b].reshape(3, 3).T @ (low - d.xpos[b])))
+        return out
+
+    def moved_points(self, d, soles):
+        """Where the material points `soles` gave are now, world frame."""
+        return [d.xpos[b] + d.xmat[b].reshape(3, 3) @ local for b, (_, local) in zip(self.shank, soles)]
 
 
 def load_input(path):
@@ -215,11 +230,15 @@ def replay(spec, m, out_path):
     standing = list(spec["start_contact"])
     tips = robot.tips(d)
     anchor = [tips[k][:2].copy() if standing[k] else None for k in range(len(spec["limbs"]))]
+    # How far each standing foot has slid since it was put down: the horizontal displacements of
+    # the sphere's material point at its sole over the control steps, added as vectors (rolling
+    # moves the sphere's centre, not that point; contact jitter cancels out).
+    slid = [np.zeros(2) if standing[k] else None for k in range(len(spec["limbs"]))]
 
     frames = Frames(m, spec.get("render"), out_path)
     frames.shoot(d, -1)
     per_pose, events = [], []
-    worst = {"body_error_m": 0.0, "tilt_error_deg": 0.0, "slip_m": 0.0, "torque_ratio": 0.0}
+    worst = {"body_error_m": 0.0, "tilt_error_deg": 0.0, "slip_m": 0.0, "travel_m": 0.0, "torque_ratio": 0.0}
     body_errors, tilt_errors = [], []
     prev = q_start
     over = np.zeros(len(robot.act), dtype=int)
@@ -250,7 +269,11 @@ def replay(spec, m, out_path):
             q_ref = target(c)
             v_ref = (target(c + 0.5) - target(c - 0.5)) / dt
             d.ctrl[robot.act] = q_ref + robot.lead * v_ref
+            soles = robot.soles(d, r)
             mujoco.mj_step(m, d, CONTROL_STEPS)
+            for k, now in enumerate(robot.moved_points(d, soles)):
+                if standing[k] and contact_end[k] and slid[k] is not None:
+                    slid[k] += now[:2] - soles[k][0][:2]
             f = np.abs(d.actuator_force[robot.act]) / robot.limit
             if float(f.max()) > ratio:
                 ratio = float(f.max())
@@ -294,14 +317,18 @@ def replay(spec, m, out_path):
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (quat[1] ** 2 + quat[2] ** 2)))))
         tips = robot.tips(d)
         slips = [None] * len(spec["limbs"])
+        travels = [None] * len(spec["limbs"])
         for k in range(len(spec["limbs"])):
             if contact_end[k] and standing[k] and anchor[k] is not None:
-                slips[k] = float(np.linalg.norm(tips[k][:2] - anchor[k]))
+                travels[k] = float(np.linalg.norm(tips[k][:2] - anchor[k]))
+                slips[k] = float(np.linalg.norm(slid[k]))
             elif contact_end[k]:
                 anchor[k] = tips[k][:2].copy()
-                slips[k] = 0.0
+                slid[k] = np.zeros(2)
+                travels[k] = slips[k] = 0.0
             else:
                 anchor[k] = None
+                slid[k] = None
         standing = list(contact_end)
         start_feet, start_grounded = p["feet"], p["grounded"]
         slip = max([s for s in slips if s is not None], default=0.0)
@@ -310,6 +337,7 @@ def replay(spec, m, out_path):
         worst["body_error_m"] = max(worst["body_error_m"], body_err)
         worst["tilt_error_deg"] = max(worst["tilt_error_deg"], tilt_err)
         worst["slip_m"] = max(worst["slip_m"], slip)
+        worst["travel_m"] = max([worst["travel_m"]] + [t for t in travels if t is not None])
         worst["torque_ratio"] = max(worst["torque_ratio"], ratio)
         found = []
         if tilt_err > th["fall_tilt_deg"] or pos[2] < b[2] - th["fall_drop_m"]:
@@ -331,7 +359,7 @@ def replay(spec, m, out_path):
             "pose": i, "index": p["index"], "module": p["module"], "phase": p["phase"],
             "body": [float(v) for v in pos] + list(euler_of_quat(quat)),
             "body_error_m": body_err, "tilt_error_deg": tilt_err,
-            "slip_m": slips, "max_torque_ratio": ratio, "hardest_joint": hardest,
+            "slip_m": slips, "foot_travel_m": travels, "max_torque_ratio": ratio, "hardest_joint": hardest,
             "touched": sorted(touched),
         })
         frames.shoot(d, i)
@@ -368,6 +396,7 @@ def replay(spec, m, out_path):
         "body_error_m": {"median": float(np.median(body_errors)) if body_errors else 0.0, "max": worst["body_error_m"]},
         "tilt_error_deg": {"median": float(np.median(tilt_errors)) if tilt_errors else 0.0, "max": worst["tilt_error_deg"]},
         "max_slip_m": worst["slip_m"],
+        "max_foot_travel_m": worst["travel_m"],
         "max_torque_ratio": worst["torque_ratio"],
         "thresholds": th,
         "mujoco": mujoco.__version__,
@@ -380,7 +409,8 @@ def replay(spec, m, out_path):
     os.replace(tmp, out_path)
     print(f"replayed {len(per_pose)} of {len(poses)} poses at {T} s each (MuJoCo {mujoco.__version__})")
     print(f"body error median {report['body_error_m']['median'] * 1000:.1f} mm, worst {worst['body_error_m'] * 1000:.1f} mm; "
-          f"orientation worst {worst['tilt_error_deg']:.2f} deg; worst slip {worst['slip_m'] * 1000:.1f} mm; "
+          f"orientation worst {worst['tilt_error_deg']:.2f} deg; worst slip {worst['slip_m'] * 1000:.1f} mm "
+          f"(a standing foot's centre travels up to {worst['travel_m'] * 1000:.1f} mm); "
           f"worst torque ratio {worst['torque_ratio']:.2f}")
     if first is None:
         print("verdict: held")

@@ -32,7 +32,7 @@ pub struct PhysicsSettings {
     pub max_body_error_m: f64,
     /// The body's largest orientation error against the plan at any pose, degrees.
     pub max_tilt_error_deg: f64,
-    /// The largest horizontal travel of a standing foot, metres.
+    /// The farthest a standing foot's sole may slide, metres.
     pub max_slip_m: f64,
     /// How long an actuator may stay at its force limit before it counts as saturated, seconds.
     pub saturation_seconds: f64,

@@ -74,7 +74,7 @@ pub struct PhysicsArgs {
     /// Largest body orientation error against the plan, degrees.
     #[arg(long, default_value_t = PhysicsSettings::default().max_tilt_error_deg)]
     max_tilt_error: f64,
-    /// Largest horizontal travel of a standing foot, metres.
+    /// The farthest a standing foot's sole may slide (rolling is not sliding), metres.
     #[arg(long, default_value_t = PhysicsSettings::default().max_slip_m)]
     max_slip: f64,
     /// Seconds an actuator may stay at its force limit.
