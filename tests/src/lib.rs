@@ -519,3 +519,36 @@ pub fn fixed_walk(gens: u64, islands: u32) -> impl Fn(String) -> String {
         .replace("interval = 20", "interval = 5")
     }
 }
+
+/// The Python of the virtual environment `target/<name>`, made (`python3 -m venv`, then `pip
+/// install` of `install`) when `python -c "import <imports>"` fails there; panics saying so when
+/// it cannot be made (`.ci/run` makes them).
+pub fn python_venv(name: &str, imports: &str, install: &[&str]) -> PathBuf {
+    let venv = root().join("target").join(name);
+    let py = venv.join("bin/python");
+    let has = |py: &Path| {
+        Command::new(py)
+            .args(["-c", &format!("import {imports}")])
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if !has(&py) {
+        let made = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .is_ok_and(|s| s.success())
+            && Command::new(&py)
+                .args(["-m", "pip", "install", "-q"])
+                .args(install)
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(
+            made && has(&py),
+            "cannot make {} with {} (python3 -m venv, pip from PyPI): .ci/run makes it",
+            venv.display(),
+            install.join(" ")
+        );
+    }
+    py
+}

@@ -5,7 +5,7 @@
 //! other three is reported as tipping; bad input exits 2. The replay's Python (with `mujoco`
 //! pinned) is `target/physics-venv`, made from PyPI when missing (`.ci/run` makes it).
 
-use selfplan_e2e::{binary, root, run, scratch};
+use selfplan_e2e::{binary, python_venv, root, run, scratch};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -14,38 +14,25 @@ use std::time::Duration;
 
 const LIMIT: Duration = Duration::from_secs(600);
 
-/// The Python with the replay's pinned packages: `target/physics-venv`, made if missing.
+/// The Python with the replay's pinned packages: `target/physics-venv`, made if missing (once
+/// per test binary).
 fn python() -> PathBuf {
     static MADE: OnceLock<PathBuf> = OnceLock::new();
     MADE.get_or_init(|| {
-        let venv = root().join("target/physics-venv");
-        let py = venv.join("bin/python");
-        let has = |py: &Path| {
-            Command::new(py)
-                .args(["-c", "import mujoco, numpy, PIL, OpenGL"])
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        if !has(&py) {
-            let made = Command::new("python3")
-                .args(["-m", "venv"])
-                .arg(&venv)
-                .status()
-                .is_ok_and(|s| s.success())
-                && Command::new(&py)
-                    .args(["-m", "pip", "install", "-q", "-r"])
-                    .arg(root().join("tools/physics/requirements.txt"))
-                    .status()
-                    .is_ok_and(|s| s.success());
-            assert!(
-                made && has(&py),
-                "cannot make {} with tools/physics/requirements.txt (python3 -m venv, pip from PyPI): .ci/run makes it",
-                venv.display()
-            );
-        }
-        py
+        let req = root().join("tools/physics/requirements.txt");
+        python_venv(
+            "physics-venv",
+            "mujoco, numpy, PIL, OpenGL",
+            &["-r", path(&req)],
+        )
     })
     .clone()
+}
+
+/// A JSON file the replay wrote.
+fn read_json(p: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .expect("json")
 }
 
 fn path(p: &Path) -> &str {
@@ -119,9 +106,7 @@ fn the_shipped_step_plan_climbs_the_step_in_mujoco() {
         r.stdout,
         r.stderr
     );
-    let report: Value =
-        serde_json::from_slice(&std::fs::read(out.join("physics.json")).expect("physics.json"))
-            .expect("json");
+    let report: Value = read_json(&out.join("physics.json"));
     let poses = report["poses"].as_u64().expect("poses");
     assert!(poses > 400, "{poses}");
     assert_eq!(report["poses_replayed"].as_u64(), Some(poses), "no fall");
@@ -160,8 +145,7 @@ fn a_leg_lifted_with_the_centre_of_mass_outside_the_other_three_tips() {
     );
     assert_eq!(r.code, Some(0), "{}{}", r.stdout, r.stderr);
     let input_path = out.join("replay-input.json");
-    let mut input: Value =
-        serde_json::from_slice(&std::fs::read(&input_path).expect("input")).expect("json");
+    let mut input: Value = read_json(&input_path);
     let poses = input["poses"].as_array_mut().expect("poses");
     let last = poses.last().expect("a pose").clone();
     assert_eq!(
@@ -188,8 +172,7 @@ fn a_leg_lifted_with_the_centre_of_mass_outside_the_other_three_tips() {
         .output()
         .expect("replay");
     assert_eq!(r.status.code(), Some(1), "not held: {r:?}");
-    let report: Value =
-        serde_json::from_slice(&std::fs::read(&report_path).expect("physics.json")).expect("json");
+    let report: Value = read_json(&report_path);
     let first = &report["first"];
     assert_eq!(
         first["pose"].as_u64(),
@@ -265,9 +248,7 @@ fn render_draws_the_replay() {
         ],
     );
     assert!(matches!(r.code, Some(0 | 1)), "{}{}", r.stdout, r.stderr);
-    let report: Value =
-        serde_json::from_slice(&std::fs::read(out.join("physics.json")).expect("physics.json"))
-            .expect("json");
+    let report: Value = read_json(&out.join("physics.json"));
     assert_eq!(
         report["render"]["frames"].as_u64(),
         Some(4),

@@ -6,8 +6,8 @@
 //! environment is `target/py-venv`; it is made (pip, from PyPI) when missing.
 
 use selfplan_e2e::{
-    binary, fixed_walk, root, scenario, scenario_from, scratch, serial, signal, start, wait_for,
-    wait_until,
+    binary, fixed_walk, python_venv, root, scenario, scenario_from, scratch, serial, signal, start,
+    wait_for, wait_until,
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -18,31 +18,7 @@ const LIMIT: Duration = Duration::from_secs(300);
 
 /// The Python with eclipse-zenoh: `target/py-venv`, made if missing.
 fn python() -> PathBuf {
-    let venv = root().join("target/py-venv");
-    let py = venv.join("bin/python");
-    let has_zenoh = |py: &Path| {
-        Command::new(py)
-            .args(["-c", "import zenoh"])
-            .status()
-            .is_ok_and(|s| s.success())
-    };
-    if !has_zenoh(&py) {
-        let made = Command::new("python3")
-            .args(["-m", "venv"])
-            .arg(&venv)
-            .status()
-            .is_ok_and(|s| s.success())
-            && Command::new(venv.join("bin/pip"))
-                .args(["install", "-q", "eclipse-zenoh==1.10.2"])
-                .status()
-                .is_ok_and(|s| s.success());
-        assert!(
-            made && has_zenoh(&py),
-            "cannot make {} with eclipse-zenoh 1.10.2 (python3 -m venv, pip from PyPI): .ci/run installs it",
-            venv.display()
-        );
-    }
-    py
+    python_venv("py-venv", "zenoh", &["eclipse-zenoh==1.10.2"])
 }
 
 struct Service {

@@ -11,6 +11,7 @@
 //! its foot's. Robot geoms collide with the terrain only (the simulator checks limb
 //! interference itself).
 
+use crate::formats::physics::{SettingError, check_ranges};
 use crate::formats::scenario::Scenario;
 use selfplan_sim::{LimbRole, Simulator};
 use std::fmt::Write;
@@ -39,35 +40,15 @@ impl Default for MjcfServos {
     }
 }
 
-/// A servo setting out of its range.
-#[derive(Debug, thiserror::Error, PartialEq)]
-#[error("{flag} {value}: must be within [{lo}, {hi}]")]
-pub struct ServoError {
-    pub flag: &'static str,
-    pub value: f64,
-    pub lo: f64,
-    pub hi: f64,
-}
-
 impl MjcfServos {
     /// Every setting within its range (the flags' names in the error).
-    pub fn check(&self) -> Result<(), ServoError> {
-        for (flag, value, lo, hi) in [
+    pub fn check(&self) -> Result<(), SettingError> {
+        check_ranges(&[
             ("--kp", self.kp, 1e-3, 1e6),
             ("--kv", self.kv, 0.0, 1e4),
             ("armature", self.armature, 0.0, 1.0),
             ("timestep", self.timestep, 1e-5, 0.01),
-        ] {
-            if !(lo..=hi).contains(&value) {
-                return Err(ServoError {
-                    flag,
-                    value,
-                    lo,
-                    hi,
-                });
-            }
-        }
-        Ok(())
+        ])
     }
 }
 

@@ -57,20 +57,33 @@ impl Default for PhysicsSettings {
     }
 }
 
-/// A setting out of its range.
+/// A setting (of the replay or the exported model's servos) out of its range.
 #[derive(Debug, thiserror::Error, PartialEq)]
 #[error("{flag} {value}: must be within [{lo}, {hi}]")]
-pub struct PhysicsSettingError {
+pub struct SettingError {
     pub flag: &'static str,
     pub value: f64,
     pub lo: f64,
     pub hi: f64,
 }
 
+/// The first of `(flag, value, lo, hi)` whose value is outside `[lo, hi]` (NaN included).
+pub fn check_ranges(table: &[(&'static str, f64, f64, f64)]) -> Result<(), SettingError> {
+    match table.iter().find(|(_, v, lo, hi)| !(lo..=hi).contains(&v)) {
+        Some(&(flag, value, lo, hi)) => Err(SettingError {
+            flag,
+            value,
+            lo,
+            hi,
+        }),
+        None => Ok(()),
+    }
+}
+
 impl PhysicsSettings {
     /// Every setting within its documented range (the flags' names in the error).
-    pub fn check(&self) -> Result<(), PhysicsSettingError> {
-        let table: [(&'static str, f64, f64, f64); 8] = [
+    pub fn check(&self) -> Result<(), SettingError> {
+        check_ranges(&[
             ("--seconds-per-pose", self.seconds_per_pose, 0.01, 60.0),
             ("--settle-seconds", self.settle_seconds, 0.0, 60.0),
             ("--max-body-error", self.max_body_error_m, 1e-5, 1.0),
@@ -79,18 +92,7 @@ impl PhysicsSettings {
             ("--saturation-seconds", self.saturation_seconds, 0.001, 10.0),
             ("--fall-tilt", self.fall_tilt_deg, 1.0, 90.0),
             ("--fall-drop", self.fall_drop_m, 0.001, 1.0),
-        ];
-        for (flag, value, lo, hi) in table {
-            if !(lo..=hi).contains(&value) {
-                return Err(PhysicsSettingError {
-                    flag,
-                    value,
-                    lo,
-                    hi,
-                });
-            }
-        }
-        Ok(())
+        ])
     }
 }
 
@@ -134,7 +136,8 @@ pub struct ReplayInput {
     pub scenario: String,
     pub seconds_per_pose: f64,
     pub settle_seconds: f64,
-    pub thresholds: Thresholds,
+    /// The verdict's thresholds (every setting, under the names the replay reads).
+    pub thresholds: PhysicsSettings,
     /// Limb ids in the robot's (and the model's) order.
     pub limbs: Vec<u8>,
     pub legs: Vec<u8>,
@@ -157,17 +160,6 @@ pub struct Render {
     pub every_poses: usize,
     pub width: u32,
     pub height: u32,
-}
-
-/// The thresholds, as the replay names them.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Thresholds {
-    pub max_body_error_m: f64,
-    pub max_tilt_error_deg: f64,
-    pub max_slip_m: f64,
-    pub saturation_seconds: f64,
-    pub fall_tilt_deg: f64,
-    pub fall_drop_m: f64,
 }
 
 /// The replay's input for the plan traced as `lines` on `sim` of scenario `scenario`, the
@@ -245,14 +237,7 @@ pub fn replay_input(
         scenario: scenario.to_string(),
         seconds_per_pose: settings.seconds_per_pose,
         settle_seconds: settings.settle_seconds,
-        thresholds: Thresholds {
-            max_body_error_m: settings.max_body_error_m,
-            max_tilt_error_deg: settings.max_tilt_error_deg,
-            max_slip_m: settings.max_slip_m,
-            saturation_seconds: settings.saturation_seconds,
-            fall_tilt_deg: settings.fall_tilt_deg,
-            fall_drop_m: settings.fall_drop_m,
-        },
+        thresholds: *settings,
         limbs: robot.limbs.iter().map(|m| m.id).collect(),
         legs: robot
             .limbs
