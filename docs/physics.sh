@@ -1,28 +1,56 @@
 #!/usr/bin/env bash
 # Issue 27's calibration table (BENCHMARKS "Issue 27"): the shipped plans and fresh plans (the
 # step seeds 1-10, the 4 x 4 in stairs seeds 1-5, the walk and the step down, seed 1) replayed in
-# MuJoCo by `selfplan physics` at its defaults; writes docs/physics/<case>/physics.json and
-# docs/physics/runs.csv (the table: python3 docs/physics-table.py docs/physics).
-# Run from the workspace root after `cargo build --release` (BIN= another binary; PHYSICS_FLAGS=
-# extra flags for every replay).
+# MuJoCo by `selfplan physics` at its defaults; writes docs/physics/<case>/physics.json, a log per
+# case and docs/physics/table.md (python3 docs/physics-table.py docs/physics).
+# Run from the workspace root after `cargo build --release`. BIN= another binary; OUT= another
+# directory; JOBS= replays at once (default 2); PHYSICS_FLAGS= extra flags for every replay;
+# LIMB_CLEARANCE=metres plans and replays copies of the scenarios with `sim.limb_clearance` set
+# (written to OUT/scenarios/; the shipped plans are then skipped: they were planned without it).
 set -uo pipefail
 bin=${BIN:-target/release/selfplan}
 out=${OUT:-docs/physics}
+jobs=${JOBS:-2}
 mkdir -p "$out/plans"
+scenario() {
+  if [ -n "${LIMB_CLEARANCE:-}" ]; then
+    local copy="$out/scenarios/$1.toml"
+    if [ ! -s "$copy" ]; then
+      mkdir -p "$out/scenarios"
+      sed -e "s#\"\\.\\./robots/#\"$PWD/robots/#" \
+        -e "s/^contact_tolerance = \\(.*\\)$/contact_tolerance = \\1\nlimb_clearance = $LIMB_CLEARANCE/" \
+        "scenarios/$1.toml" >"$copy"
+      grep -q "^limb_clearance = $LIMB_CLEARANCE" "$copy" || { echo "no [sim] contact_tolerance in $1" >&2; exit 2; }
+    fi
+    echo "$copy"
+  else
+    echo "scenarios/$1.toml"
+  fi
+}
 cases=()
-for sc in step-5in stairs-4x4in walk-24in; do cases+=("$sc:shipped:plans/$sc.json"); done
+if [ -z "${LIMB_CLEARANCE:-}" ]; then
+  for sc in step-5in stairs-4x4in walk-24in; do cases+=("$sc:shipped:plans/$sc.json"); done
+fi
 for s in ${STEP_SEEDS:-1 2 3 4 5 6 7 8 9 10}; do cases+=("step-5in:$s:"); done
 for s in ${STAIRS_SEEDS:-1 2 3 4 5}; do cases+=("stairs-4x4in:$s:"); done
 cases+=("walk-24in:1:" "step-down-4in:1:")
+# Plans first, one at a time (each planner uses both cores), then the replays side by side.
 for c in "${cases[@]}"; do
   IFS=: read -r sc seed plan <<<"$c"
-  name="$sc-$seed"
   if [ -z "$plan" ]; then
-    plan="$out/plans/$name.json"
-    [ -s "$plan" ] || "$bin" plan "scenarios/$sc.toml" --seed "$seed" --in-process --quiet --out "$plan" >/dev/null 2>&1
+    plan="$out/plans/$sc-$seed.json"
+    [ -s "$plan" ] || "$bin" plan "$(scenario "$sc")" --seed "$seed" --in-process --quiet --out "$plan" >/dev/null 2>&1
   fi
-  # shellcheck disable=SC2086
-  "$bin" physics "scenarios/$sc.toml" "$plan" --out "$out/$name" ${PHYSICS_FLAGS:-} > "$out/$name.log" 2>&1
-  echo "$name: exit $? $(tail -n 1 "$out/$name.log")"
 done
-python3 docs/physics-table.py "$out" > "$out/table.md"
+replay() {
+  IFS=: read -r sc seed plan <<<"$1"
+  name="$sc-$seed"
+  [ -n "$plan" ] || plan="$out/plans/$name.json"
+  # shellcheck disable=SC2086
+  "$bin" physics "$(scenario "$sc")" "$plan" --out "$out/$name" ${PHYSICS_FLAGS:-} >"$out/$name.log" 2>&1
+  echo "$name: exit $? $(tail -n 1 "$out/$name.log")"
+}
+export -f replay scenario
+export bin out
+printf '%s\n' "${cases[@]}" | xargs -P "$jobs" -I{} bash -c 'replay "$1"' _ {}
+python3 docs/physics-table.py "$out" >"$out/table.md"

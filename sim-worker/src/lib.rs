@@ -22,7 +22,11 @@ pub use config::{EnergyModel, FeetGoal, FitnessWeights, Increments, SimConfig, S
 pub use incremental::{
     Evaluator, IncrementalSpec, Kept, Mismatch, StateStore, StoreStats, evaluate_kept, same_bits,
 };
-pub use robot::{BodyModel, Equipment, JointModel, LimbModel, LimbMount, LimbRole, RobotModel};
-pub use sim::{Figures, Outcome, Phase, Probe, Resume, SimError, Simulator, State, Violation};
+pub use robot::{
+    Ankle, BodyModel, Equipment, JointModel, LimbModel, LimbMount, LimbRole, RobotModel,
+};
+pub use sim::{
+    Figures, Outcome, Phase, Probe, Resume, SimError, Simulator, StartState, State, Violation,
+};
 pub use spec::{SimRecipe, WorkerSpec};
 pub use terrain::{Step, Terrain, Tread};

@@ -47,6 +47,21 @@ pub struct JointModel {
     pub torque: f64,
 }
 
+/// How a leg's foot sphere meets its shank. The simulator keeps a standing foot's sphere where it
+/// was placed while the shank turns, which is exact for `ball` and neglects the sphere's rolling
+/// for `rigid`; the choice matters to the MuJoCo model (`selfplan export mjcf`) only.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Ankle {
+    /// A passive ball joint at the sphere's centre, the sphere gripping the ground (it neither
+    /// rolls nor spins on it): the shank pivots about the foot's centre, as the simulator has it.
+    #[default]
+    Ball,
+    /// The sphere fixed to the shank: standing, it rolls `radius` times the shank's turn (about
+    /// 0.74 mm per inch of body motion on the paper's robot), which the simulator does not model.
+    Rigid,
+}
+
 /// The geometry and limits shared by every limb.
 ///
 /// Joint conventions: hip yaw is the angle about body z from the limb's outward direction (+y for
@@ -65,6 +80,9 @@ pub struct LimbModel {
     pub hip_yaw: JointModel,
     pub hip_pitch: JointModel,
     pub knee: JointModel,
+    /// How a leg's foot meets its shank (default `ball`).
+    #[serde(default)]
+    pub ankle: Ankle,
 }
 
 impl LimbModel {
@@ -188,6 +206,7 @@ impl RobotModel {
                 hip_yaw: joint(-1.2, 1.2, 3.0),
                 hip_pitch: joint(-1.2, 1.5, 4.0),
                 knee: joint(0.1, 2.8, 4.0),
+                ankle: Ankle::Ball,
             },
             limbs: vec![
                 leg(1, 4.0 * IN, 2.0 * IN),

@@ -44,8 +44,10 @@ use selfplan_proto::{Axis, Constraint, Evaluation, Inventory, ModuleId, ModuleKi
 
 mod constraints;
 mod probe;
+mod start;
 
 pub use probe::{Figures, Phase, Probe};
+pub use start::StartState;
 
 use constraints::Memo;
 
@@ -142,6 +144,9 @@ pub enum SimError {
         stop.detail
     )]
     PrefixStops { executed: usize, stop: Box<Stop> },
+    /// A start given as measured (`plan --start-state`) that cannot be a start.
+    #[error("the start state: {detail}")]
+    BadStartState { detail: String },
 }
 
 /// Ids up to this value are looked up in a dense table.

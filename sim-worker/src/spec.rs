@@ -44,6 +44,9 @@ pub struct SimRecipe {
     /// Modules the robot has executed already (`selfplan replan`): plans run from the state
     /// they leave it in ([`Simulator::started_after`]). Empty for a search from the start.
     pub prefix: Vec<selfplan_proto::ModuleId>,
+    /// Where the robot stands, as measured (`plan --start-state`), in place of the scenario's
+    /// start pose ([`Simulator::started_from`]); the prefix, if any, runs from there.
+    pub start: Option<crate::StartState>,
 }
 
 impl SimRecipe {
@@ -51,10 +54,15 @@ impl SimRecipe {
     /// executed prefix leaves it.
     pub fn build(&self) -> Result<Simulator, SimError> {
         let inv = Inventory::with_macros(&self.macros).map_err(SimError::Macro)?;
-        Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)?.started_after(&self.prefix)
+        let sim = Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)?;
+        let sim = match &self.start {
+            Some(s) => sim.started_from(s)?,
+            None => sim,
+        };
+        sim.started_after(&self.prefix)
     }
 
-    /// The same recipe from the start (no executed prefix).
+    /// The same recipe from the start (no executed prefix; a measured start stays).
     pub fn from_start(&self) -> SimRecipe {
         SimRecipe {
             prefix: Vec::new(),

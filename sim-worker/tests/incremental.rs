@@ -15,7 +15,7 @@ use selfplan_sim::{
 /// The macro's id in [`step`]'s inventory.
 const MACRO: ModuleId = ModuleId(1001);
 
-/// The shipped step plan (`plans/step-5in.json`): 150 modules executed before the goal.
+/// The shipped step plan (`plans/step-5in.json`): 157 modules executed before the goal (seed 3's plan, one that holds in MuJoCo).
 fn step_plan() -> Vec<ModuleId> {
     let text = include_str!("../../plans/step-5in.json");
     let v: serde_json::Value = serde_json::from_str(text).expect("the shipped plan is JSON");

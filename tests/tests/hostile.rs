@@ -319,8 +319,10 @@ fn every_long_command_hears_sigterm() {
                 l,
                 "--methods",
                 m,
+                // Beam search's tree is finite (357,756 evaluations on this walk, about 1 s a
+                // seed in a debug build): enough seeds that no method ends before the signal.
                 "--seeds",
-                "3",
+                "1000",
                 "--budget",
                 "1000000000",
                 "--out",

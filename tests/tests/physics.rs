@@ -1,7 +1,8 @@
 //! `selfplan export mjcf` and `selfplan physics` as a robotics team runs them: the model MuJoCo
 //! loads has our kinematics (every traced pose of the shipped plans put into it puts each foot
-//! where our trace says, within 1e-6 m); the shipped step plan, replayed in MuJoCo, climbs the
-//! step (the verdict and its figures written); a leg lifted with the centre of mass outside the
+//! where our trace says, within 1e-6 m); the shipped step plan, replayed in MuJoCo, holds (the
+//! verdict and its figures written); the closed loop re-plans from where MuJoCo's robot stands
+//! and goes on from MuJoCo's state; a leg lifted with the centre of mass outside the
 //! other three is reported as tipping; bad input exits 2. The replay's Python (with `mujoco`
 //! pinned) is `target/physics-venv`, made from PyPI when missing (`.ci/run` makes it).
 
@@ -100,13 +101,11 @@ fn the_shipped_step_plan_climbs_the_step_in_mujoco() {
         &root().join("plans/step-5in.json"),
         &["--out", path(&out)],
     );
-    assert!(
-        matches!(r.code, Some(0 | 1)),
-        "exit 0 held or 1 not held: {}{}",
-        r.stdout,
-        r.stderr
-    );
+    // The shipped plan holds: planned on our model, it climbs the step in MuJoCo with nothing
+    // of the verdict's list leaving the plan.
+    assert_eq!(r.code, Some(0), "held: {}{}", r.stdout, r.stderr);
     let report: Value = read_json(&out.join("physics.json"));
+    assert_eq!(report["verdict"], "held", "{}", r.stdout);
     let poses = report["poses"].as_u64().expect("poses");
     assert!(poses > 400, "{poses}");
     assert_eq!(report["poses_replayed"].as_u64(), Some(poses), "no fall");
@@ -270,4 +269,150 @@ fn render_draws_the_replay() {
             .len()
             > 2000
     );
+}
+
+#[test]
+fn the_closed_loop_replans_from_where_the_robot_stands_and_goes_on_from_there() {
+    let dir = scratch("physics-closed-loop");
+    let out = dir.join("out");
+    let r = physics(
+        &dir,
+        "scenarios/step-5in.toml",
+        &root().join("plans/step-5in.json"),
+        &[
+            "--replan-every",
+            "25",
+            "--seconds-per-pose",
+            "0.5",
+            "--out",
+            path(&out),
+        ],
+    );
+    assert!(matches!(r.code, Some(0 | 1)), "{}{}", r.stdout, r.stderr);
+    let report = read_json(&out.join("closed-loop.json"));
+    assert_eq!(r.code == Some(0), report["verdict"] == "held", "{report}");
+    let segments = report["segments"].as_array().expect("segments");
+    assert!(segments.len() >= 2, "{}", r.stdout);
+    assert_eq!(report["replans"].as_u64(), Some(segments.len() as u64 - 1));
+    assert!(report["evaluations"].as_u64().expect("evaluations") > 0);
+    assert!(segments[0]["start"].is_null());
+    assert_eq!(segments[0]["modules"].as_u64(), Some(25));
+    // Each later segment starts where MuJoCo's robot stood at the end of the one before (the
+    // feet put on the terrain: MuJoCo's contacts are soft), and the replay went on from there.
+    for (k, segment) in segments.iter().enumerate().skip(1) {
+        let saved = read_json(&out.join(format!("segment-{:03}/state.json", k - 1)));
+        let start = &segment["start"];
+        assert_eq!(
+            start["body_position"], saved["body_position"],
+            "segment {k}"
+        );
+        assert_eq!(start["body_rpy"], saved["body_rpy"], "segment {k}");
+        for (given, measured) in start["feet"]
+            .as_array()
+            .expect("feet")
+            .iter()
+            .zip(saved["feet"].as_array().expect("feet"))
+        {
+            assert_eq!(given[0], measured[0]);
+            assert_eq!(given[1], measured[1]);
+            let dz = given[2].as_f64().expect("z") - measured[2].as_f64().expect("z");
+            assert!(
+                (0.0..0.003).contains(&dz),
+                "a foot lifted {dz} m onto the terrain"
+            );
+        }
+        assert!(start["energy"].as_f64().expect("energy") > 0.0);
+        let input = read_json(&out.join(format!("segment-{k:03}/replay-input.json")));
+        assert_eq!(
+            input["resume_state"],
+            format!("../segment-{:03}/state.json", k - 1)
+        );
+    }
+    assert!(r.stdout.contains("re-plans"), "{}", r.stdout);
+}
+
+#[test]
+fn a_plan_from_a_start_state_is_verified_from_it_and_a_bad_state_exits_2() {
+    let dir = scratch("physics-start-state");
+    let sc = root().join("scenarios/step-5in.toml");
+    // The scenario's start 1 in further on: body and feet.
+    let state = serde_json::json!({
+        "body_position": [0.0254, 0.0, 0.1524],
+        "body_rpy": [0.0, 0.0, 0.0],
+        "feet": [[0.127, 0.127, 0.0], [0.127, -0.127, 0.0], [-0.0762, 0.127, 0.0], [-0.0762, -0.127, 0.0]],
+        "energy": 2.0
+    });
+    std::fs::write(dir.join("state.json"), state.to_string()).expect("written");
+    let plan = dir.join("plan.json");
+    let r = run(
+        &binary("selfplan"),
+        &[
+            "plan",
+            path(&sc),
+            "--start-state",
+            path(&dir.join("state.json")),
+            "--in-process",
+            "--quiet",
+            "--out",
+            path(&plan),
+        ],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(0), "{}{}", r.stdout, r.stderr);
+    let file = read_json(&plan);
+    assert_eq!(file["start_state"], state);
+    assert_eq!(file["verified"], true);
+    let v = run(
+        &binary("selfplan"),
+        &["verify", path(&sc), path(&plan)],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(v.code, Some(0), "{}{}", v.stdout, v.stderr);
+    assert!(
+        v.stderr.contains("starts where its start_state says"),
+        "{}",
+        v.stderr
+    );
+    let fitness = file["fitness"].as_f64().expect("fitness");
+    assert!(
+        v.stdout.contains(&format!("fitness {fitness:.4}")),
+        "{fitness}: {}",
+        v.stdout
+    );
+    // Bad states: a foot in the air, a missing key, not JSON.
+    for (text, says) in [
+        (
+            state
+                .to_string()
+                .replace("[0.127,0.127,0.0]", "[0.127,0.127,0.05]"),
+            "limb 1's foot at z = 0.0500",
+        ),
+        (
+            r#"{"body_position": [0, 0, 0.15], "body_rpy": [0, 0, 0]}"#.to_string(),
+            "missing field `feet`",
+        ),
+        ("not json".to_string(), "not a start state"),
+    ] {
+        std::fs::write(dir.join("bad.json"), &text).expect("written");
+        let r = run(
+            &binary("selfplan"),
+            &[
+                "plan",
+                path(&sc),
+                "--start-state",
+                path(&dir.join("bad.json")),
+                "--in-process",
+                "--quiet",
+                "--out",
+                path(&dir.join("bad-plan.json")),
+            ],
+            &dir,
+            LIMIT,
+        );
+        assert_eq!(r.code, Some(2), "{text}: {}", r.stderr);
+        assert!(r.stderr.contains(says), "{text}: {}", r.stderr);
+        assert!(!dir.join("bad-plan.json").exists());
+    }
 }

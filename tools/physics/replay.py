@@ -17,6 +17,11 @@ the actuator forces against their limits. Verdict `held` when nothing left the p
 is reached; otherwise the first pose where physics left the plan and why: `fell`, `tipped`,
 `collision`, `slip`, `saturated`, `departed`, `goal missed` (README, `selfplan physics`).
 Exit 0 held, 1 not held, 2 bad input.
+
+A closed loop (`selfplan physics --replan-every K`) replays a plan in segments: a segment's input
+names `resume_state`, the state file the last segment saved (relative to OUT.json's directory),
+to go on from instead of settling the key frame, `save_state`, where to save MuJoCo's state and
+the measured body pose and footholds at its end, and `check_goal` false before the last segment.
 """
 import json
 import math
@@ -85,7 +90,11 @@ class Robot:
         # kv / kp of each position servo (gainprm[0] = kp, biasprm[2] = -kv).
         self.lead = np.array([-m.actuator_biasprm[a][2] / m.actuator_gainprm[a][0] for a in self.act])
         self.tip_site = [nid(mujoco.mjtObj.mjOBJ_SITE, f"limb{n}_tip") for n in limbs]
-        self.shank = [nid(mujoco.mjtObj.mjOBJ_BODY, f"limb{n}_shank") for n in limbs]
+        # The body each foot sphere belongs to: its own on a ball ankle, else the shank.
+        self.sole_body = []
+        for n in limbs:
+            foot = nid(mujoco.mjtObj.mjOBJ_BODY, f"limb{n}_foot")
+            self.sole_body.append(foot if foot >= 0 else nid(mujoco.mjtObj.mjOBJ_BODY, f"limb{n}_shank"))
         self.body = nid(mujoco.mjtObj.mjOBJ_BODY, "body")
         # What each geom is: ("terrain",), ("body",), (part, limb index).
         self.kind = {}
@@ -106,17 +115,17 @@ class Robot:
         return np.array([d.site_xpos[s].copy() for s in self.tip_site])
 
     def soles(self, d, r):
-        """Each foot sphere's lowest point, and that material point in its shank's frame."""
+        """Each foot sphere's lowest point, and that material point in its sphere's frame."""
         out = []
         for k, s in enumerate(self.tip_site):
             low = d.site_xpos[s] - np.array([0.0, 0.0, r])
-            b = self.shank[k]
+            b = self.sole_body[k]
             out.append((low, d.xmat[b].reshape(3, 3).T @ (low - d.xpos[b])))
         return out
 
     def moved_points(self, d, soles):
         """Where the material points `soles` gave are now, world frame."""
-        return [d.xpos[b] + d.xmat[b].reshape(3, 3) @ local for b, (_, local) in zip(self.shank, soles)]
+        return [d.xpos[b] + d.xmat[b].reshape(3, 3) @ local for b, (_, local) in zip(self.sole_body, soles)]
 
 
 def load_input(path):
@@ -223,10 +232,23 @@ def replay(spec, m, out_path):
         return np.array(p["joints"]).reshape(-1)
 
     q_start = np.array(spec["start_joints"]).reshape(-1)
-    d.ctrl[robot.act] = q_start
-    # Settle: the start pose held.
-    for _ in range(max(1, int(round(spec["settle_seconds"] / dt)))):
-        mujoco.mj_step(m, d, CONTROL_STEPS)
+    base = os.path.dirname(os.path.abspath(out_path))
+    if spec.get("resume_state"):
+        # A closed loop's next segment: MuJoCo's state where the last one left it (no settling:
+        # the robot goes on from where it is; its first move starts from the servos' targets).
+        with open(os.path.join(base, spec["resume_state"])) as f:
+            saved = json.load(f)
+        d.time = saved["time"]
+        d.qpos[:] = saved["qpos"]
+        d.qvel[:] = saved["qvel"]
+        d.ctrl[:] = saved["ctrl"]
+        mujoco.mj_forward(m, d)
+        q_start = np.array(saved["ctrl"])[robot.act]
+    else:
+        d.ctrl[robot.act] = q_start
+        # Settle: the start pose held.
+        for _ in range(max(1, int(round(spec["settle_seconds"] / dt)))):
+            mujoco.mj_step(m, d, CONTROL_STEPS)
     standing = list(spec["start_contact"])
     tips = robot.tips(d)
     anchor = [tips[k][:2].copy() if standing[k] else None for k in range(len(spec["limbs"]))]
@@ -372,9 +394,11 @@ def replay(spec, m, out_path):
     missed = []
     if len(per_pose) < len(poses):
         missed.append("the replay stopped at a fall")
-    if pos[0] < spec["goal_x"] - th["max_body_error_m"]:
+    if not spec.get("check_goal", True):
+        pass
+    elif pos[0] < spec["goal_x"] - th["max_body_error_m"]:
         missed.append(f"the body at x = {pos[0]:.4f} m, the goal {spec['goal_x']:.4f} m")
-    for t in spec["final_treads"]:
+    for t in spec["final_treads"] if spec.get("check_goal", True) else []:
         k = spec["limbs"].index(t["limb"])
         x, z = tips[k][0], tips[k][2] - r
         if not (t["x0"] <= x <= t["x1"]) or abs(z - t["z"]) > th["max_body_error_m"]:
@@ -403,6 +427,20 @@ def replay(spec, m, out_path):
         "per_pose": per_pose,
     }
     report["render"] = frames.finish()
+    if spec.get("save_state"):
+        # Where the robot is, as the closed loop reads it: the body's pose, every leg's contact
+        # point (its sphere's lowest point), and MuJoCo's whole state to go on from.
+        pos, quat = robot.pose(d)
+        tips = robot.tips(d)
+        state = {
+            "time": float(d.time), "qpos": d.qpos.tolist(), "qvel": d.qvel.tolist(), "ctrl": d.ctrl.tolist(),
+            "body_position": [float(v) for v in pos], "body_rpy": list(euler_of_quat(quat)),
+            "feet": [[float(tips[k][0]), float(tips[k][1]), float(tips[k][2] - r)] for k in legs],
+        }
+        tmp = os.path.join(base, spec["save_state"]) + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(state, f)
+        os.replace(tmp, os.path.join(base, spec["save_state"]))
     tmp = out_path + ".tmp"
     with open(tmp, "w") as f:
         json.dump(report, f, indent=1)

@@ -26,7 +26,7 @@ pub const MAGIC: &[u8; 8] = b"selfplCK";
 /// The format version this build writes and reads.
 /// Version 2: the run's plain settings ([`RunPlan`]) in place of the command line's flags.
 /// Version 3: each island's strategy and climbers in the islands' states and the search.
-pub const CHECKPOINT_VERSION: u32 = 4;
+pub const CHECKPOINT_VERSION: u32 = 5;
 const HEADER: usize = 8 + 4 + 32;
 
 /// A search saved at a barrier generation.
@@ -46,6 +46,8 @@ pub struct Checkpoint {
     /// Modules the robot had executed (a re-planning), and the plan they came from.
     pub prefix: Vec<ModuleId>,
     pub replanned_from: Option<ReplannedFrom>,
+    /// Where the robot stood instead of the scenario's start (`plan --start-state`).
+    pub start_state: Option<selfplan_sim::StartState>,
     /// Macro modules a library added to the scenario's inventory (`plan --library`), kept
     /// here whole: the library file may have grown since.
     pub library: Vec<Macro>,
@@ -287,6 +289,12 @@ mod tests {
             search,
             prefix: vec![ModuleId(1)],
             replanned_from: None,
+            start_state: Some(selfplan_sim::StartState {
+                body_position: [0.0, 0.0, 0.1524],
+                body_rpy: [0.0, 0.01, 0.0],
+                feet: vec![[0.1, 0.12, 0.0]; 4],
+                energy: 1.5,
+            }),
             library: vec![Macro {
                 id: ModuleId(1001),
                 name: "library-crawl".into(),

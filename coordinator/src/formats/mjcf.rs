@@ -10,10 +10,17 @@
 //! sphere (the same radius) takes over, so a contact of the shank geom is the shank's own, not
 //! its foot's. Robot geoms collide with the terrain only (the simulator checks limb
 //! interference itself).
+//!
+//! A leg's foot follows the robot file's `ankle`. `ball` (the default): the sphere is a body of
+//! its own on a passive ball joint at its centre ([`FOOT_MASS`], taken from the shank's mass so
+//! the limb's mass is the file's), and its contact resists rolling and spinning (MuJoCo's
+//! `condim` 6, [`FOOT_GRIP`]): the sphere grips the ground and the shank pivots about its centre,
+//! the simulator's model of a standing foot. `rigid`: the sphere is a geom of the shank, and
+//! rolls as the shank turns. The key frame gives each ball joint the identity.
 
 use crate::formats::physics::{SettingError, check_ranges};
 use crate::formats::scenario::Scenario;
-use selfplan_sim::{LimbRole, Simulator};
+use selfplan_sim::{Ankle, LimbRole, Simulator};
 use std::fmt::Write;
 
 /// The position servos and the integration step of the exported model.
@@ -51,6 +58,16 @@ impl MjcfServos {
         ])
     }
 }
+
+/// The mass of a foot sphere on a ball ankle, kilograms: MuJoCo moves no body without mass; so
+/// small that the limb's centre of mass moves 0.04 mm on the paper's robot.
+pub const FOOT_MASS: f64 = 1e-4;
+/// The rolling and torsional friction of a foot on a ball ankle, metres (MuJoCo's units: the
+/// torque a contact resists per newton of normal force); any value well above the torque the
+/// frictionless ball joint passes (none but its armature's) holds the sphere.
+pub const FOOT_GRIP: f64 = 0.02;
+/// The armature of a ball ankle, kilogram square metres: a little, for the integrator.
+const FOOT_ARMATURE: f64 = 1e-5;
 
 /// How far the terrain's boxes reach behind the start and past the last change of level or the
 /// goal, metres, and their half width in y.
@@ -201,9 +218,11 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
             f(lm.radius),
             0.0
         );
+        let ball = m.role == LimbRole::Leg && lm.ankle == Ankle::Ball;
         // The shank's mass at its middle (the geoms above are massless), a solid cylinder's
-        // inertia.
-        let (l2, r, ms) = (lm.shank, lm.radius, lm.shank_mass);
+        // inertia; a ball ankle's foot takes its small mass from it.
+        let foot_mass = if ball { FOOT_MASS } else { 0.0 };
+        let (l2, r, ms) = (lm.shank, lm.radius, lm.shank_mass - foot_mass);
         let _ = writeln!(
             w,
             "          <inertial pos=\"{} 0 0\" mass=\"{}\" diaginertia=\"{} {} {}\"/>",
@@ -218,12 +237,35 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
         } else {
             "tip"
         };
-        let _ = writeln!(
-            w,
-            "          <geom name=\"limb{n}_{tip}\" class=\"robot\" type=\"sphere\" pos=\"{} 0 0\" size=\"{}\" mass=\"0\" rgba=\"0.15 0.15 0.15 1\"/>",
-            f(lm.shank),
-            f(lm.radius)
-        );
+        if ball {
+            let _ = writeln!(
+                w,
+                "          <body name=\"limb{n}_foot\" pos=\"{} 0 0\">",
+                f(lm.shank)
+            );
+            let _ = writeln!(
+                w,
+                "            <joint name=\"limb{n}_ankle\" type=\"ball\" armature=\"{}\" damping=\"0\"/>",
+                f(FOOT_ARMATURE)
+            );
+            let _ = writeln!(
+                w,
+                "            <geom name=\"limb{n}_foot\" class=\"robot\" type=\"sphere\" size=\"{}\" mass=\"{}\" condim=\"6\" friction=\"{} {} {}\" rgba=\"0.15 0.15 0.15 1\"/>",
+                f(lm.radius),
+                f(FOOT_MASS),
+                f(mu),
+                f(FOOT_GRIP),
+                f(FOOT_GRIP)
+            );
+            let _ = writeln!(w, "          </body>");
+        } else {
+            let _ = writeln!(
+                w,
+                "          <geom name=\"limb{n}_{tip}\" class=\"robot\" type=\"sphere\" pos=\"{} 0 0\" size=\"{}\" mass=\"0\" rgba=\"0.15 0.15 0.15 1\"/>",
+                f(lm.shank),
+                f(lm.radius)
+            );
+        }
         let _ = writeln!(
             w,
             "          <site name=\"limb{n}_tip\" pos=\"{} 0 0\"/>",
@@ -250,11 +292,14 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
     }
     let _ = writeln!(w, "  </actuator>");
     // The start pose: the free joint (position, quaternion w x y z), then every limb's three
-    // angles; the servos' targets the same angles.
+    // angles (and a ball ankle's identity quaternion); the servos' targets the same angles.
     let mut qpos = vec![p.x, p.y, p.z, q.w, q.i, q.j, q.k];
     let mut ctrl = Vec::new();
-    for l in &start.limbs {
+    for (l, m) in start.limbs.iter().zip(&robot.limbs) {
         qpos.extend(l.pose.q);
+        if m.role == LimbRole::Leg && lm.ankle == Ankle::Ball {
+            qpos.extend([1.0, 0.0, 0.0, 0.0]);
+        }
         ctrl.extend(l.pose.q);
     }
     let join = |v: &[f64]| v.iter().map(|&v| f(v)).collect::<Vec<_>>().join(" ");
@@ -339,7 +384,11 @@ mod tests {
             "hip pitch and knee"
         );
         assert_eq!(x.matches("forcerange=\"-3 3\"").count(), 6, "hip yaw");
-        assert_eq!(x.matches("friction=\"0.5 ").count(), 1);
+        assert_eq!(
+            x.matches("friction=\"0.5 ").count(),
+            1 + 4,
+            "the default and each foot's"
+        );
         // The step: ground before it, the tread after (5 in = 0.127 m up).
         assert!(x.contains("class=\"terrain\""));
         let key = x
@@ -356,12 +405,70 @@ mod tests {
             .split(' ')
             .map(|v| v.parse().expect("number"))
             .collect();
-        assert_eq!(qpos.len(), 7 + 18);
+        assert_eq!(
+            qpos.len(),
+            7 + 18 + 4 * 4,
+            "a ball ankle's quaternion per leg"
+        );
+        assert_eq!(x.matches("type=\"ball\"").count(), 4);
+        assert_eq!(x.matches("condim=\"6\"").count(), 4);
         assert!(
             (qpos[2] - 0.1524).abs() < 1e-12,
             "the start height: {}",
             qpos[2]
         );
+    }
+
+    #[test]
+    fn a_rigid_ankle_puts_the_sphere_on_the_shank_and_the_limb_keeps_its_mass() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("root");
+        let dir = std::env::temp_dir().join(format!("selfplan-mjcf-rigid-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let robot = std::fs::read_to_string(root.join("robots/paper-robot.toml")).expect("robot");
+        assert!(robot.contains("ankle = \"ball\""));
+        std::fs::write(
+            dir.join("rigid.toml"),
+            robot.replace("ankle = \"ball\"", "ankle = \"rigid\""),
+        )
+        .expect("written");
+        let sc = std::fs::read_to_string(root.join("scenarios/step-5in.toml")).expect("scenario");
+        let sc = sc.replace("\"../robots/paper-robot.toml\"", "\"rigid.toml\"");
+        std::fs::write(dir.join("step.toml"), sc).expect("written");
+        let sc = Scenario::load(&dir.join("step.toml")).expect("scenario");
+        let sim = crate::run::prepared::build_sim(&sc).expect("sim");
+        let x = mjcf_model(&sc, &sim, &MjcfServos::default());
+        assert_eq!(x.matches("type=\"ball\"").count(), 0);
+        assert!(x.contains("<geom name=\"limb1_foot\" class=\"robot\" type=\"sphere\" pos="));
+        // Every limb's shank carries the file's mass with a rigid foot, less the foot's with a
+        // ball ankle.
+        let shank_masses = |x: &str| -> Vec<f64> {
+            x.lines()
+                .filter(|l| l.contains("<inertial") && l.contains("diaginertia"))
+                .skip(1)
+                .map(|l| {
+                    l.split("mass=\"")
+                        .nth(1)
+                        .expect("mass")
+                        .split('"')
+                        .next()
+                        .expect("mass")
+                        .parse()
+                        .expect("number")
+                })
+                .collect()
+        };
+        assert!(shank_masses(&x).iter().all(|&m| m == 0.15));
+        let ball = model("step-5in");
+        let m = shank_masses(&ball);
+        assert_eq!(m.len(), 6);
+        assert!(m[..4].iter().all(|&v| (v + FOOT_MASS - 0.15).abs() < 1e-15));
+        assert!(
+            m[4..].iter().all(|&v| v == 0.15),
+            "manipulators have no ankle"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -152,6 +152,15 @@ pub struct ReplayInput {
     /// `--render`: frames every this many poses, their size in pixels.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub render: Option<Render>,
+    /// A closed loop's segment: the state file to go on from (relative to the report's
+    /// directory) instead of settling the start pose, and the file to save the state in at the
+    /// end (the measured body pose and footholds with MuJoCo's state).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resume_state: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub save_state: Option<String>,
+    /// Whether the goal is checked at the end (a closed loop's segments before the last: no).
+    pub check_goal: bool,
 }
 
 /// The pictures of a replay (`--render`).
@@ -265,6 +274,9 @@ pub fn replay_input(
         poses,
         final_treads,
         render: None,
+        resume_state: None,
+        save_state: None,
+        check_goal: true,
     }
 }
 

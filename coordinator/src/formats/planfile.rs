@@ -63,6 +63,10 @@ pub struct PlanFile {
     /// executed of it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replanned_from: Option<ReplannedFrom>,
+    /// Set by `plan --start-state`: where the robot stood instead of the scenario's start
+    /// (`verify` replays the plan from there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_state: Option<selfplan_sim::StartState>,
 }
 
 /// The old plan of a re-planned one.
@@ -105,6 +109,8 @@ pub enum PlanFileError {
     },
     #[error("{path}: not JSON: {message}")]
     Json { path: PathBuf, message: String },
+    #[error("{path}: not a start state (body_position, body_rpy, feet, energy): {message}")]
+    StartState { path: PathBuf, message: String },
     #[error("{path}: key `plan` is missing or not an array of module ids")]
     NoPlan { path: PathBuf },
     #[error("{path}: plan[{index}] = {value}: not a module id of the inventory")]
@@ -123,6 +129,8 @@ pub struct ReadPlan {
     pub scenario_sha256: Option<String>,
     /// The SHA-256 of the file itself.
     pub file_sha256: String,
+    /// Where the plan starts, when not at the scenario's start (`plan --start-state`).
+    pub start_state: Option<selfplan_sim::StartState>,
 }
 
 /// The keys of a plan file that are read back; a key given twice is refused (serde's derived
@@ -131,11 +139,28 @@ pub struct ReadPlan {
 struct PlanDoc {
     plan: Option<Vec<serde_json::Value>>,
     scenario: Option<ScenarioDoc>,
+    start_state: Option<selfplan_sim::StartState>,
 }
 
 #[derive(serde::Deserialize)]
 struct ScenarioDoc {
     sha256: Option<String>,
+}
+
+/// Reads a start state file (`plan --start-state`): JSON with `body_position`, `body_rpy`,
+/// `feet` and optionally `energy` ([`selfplan_sim::StartState`]); unknown keys are refused.
+/// Whether the robot can stand so is the simulator's check, when it is built.
+pub fn read_start_state(path: &Path) -> Result<selfplan_sim::StartState, PlanFileError> {
+    let text =
+        crate::formats::files::read_input_text(path, crate::formats::files::FileKind::StartState)
+            .map_err(|source| PlanFileError::Read {
+            path: path.into(),
+            source,
+        })?;
+    serde_json::from_str(&text).map_err(|e| PlanFileError::StartState {
+        path: path.into(),
+        message: e.to_string(),
+    })
 }
 
 /// Reads the `plan` array of a plan file and checks every id against `inventory`.
@@ -175,6 +200,7 @@ pub fn read_plan(path: &Path, inventory: &Inventory) -> Result<ReadPlan, PlanFil
         .collect::<Result<Vec<_>, _>>()?;
     Ok(ReadPlan {
         ids,
+        start_state: doc.start_state,
         scenario_sha256: doc.scenario.and_then(|s| s.sha256),
         file_sha256: crate::formats::scenario::sha256_hex(text.as_bytes()),
     })
@@ -358,6 +384,7 @@ impl PlanFile {
             incremental: outcome.incremental,
             timing,
             replanned_from,
+            start_state: p.sc.start_state.clone(),
         }
     }
 }

@@ -6,7 +6,7 @@ use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
 use selfplan_proto::{Inventory, Macro, MacroError, ModuleId, TaskKind};
 use selfplan_sim::{
     EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
-    SimRecipe, StartPose, Step,
+    SimRecipe, StartPose, StartState, Step,
 };
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -233,6 +233,9 @@ pub struct Scenario {
     /// The paper's inventory with those macros, built when they were checked.
     inventory: Inventory,
     pub inventory_path: Option<PathBuf>,
+    /// Where the robot stands in place of `[start]`, as measured (`plan --start-state FILE`):
+    /// never in a scenario file.
+    pub start_state: Option<StartState>,
 }
 
 impl Scenario {
@@ -250,6 +253,7 @@ impl Scenario {
             steps: self.steps.clone(),
             macros: self.macros.clone(),
             prefix,
+            start: self.start_state.clone(),
         }
     }
 
@@ -418,6 +422,7 @@ impl Scenario {
             macros,
             inventory,
             inventory_path,
+            start_state: None,
         })
     }
 }

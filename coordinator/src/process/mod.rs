@@ -1,12 +1,14 @@
 //! The process side (feature `process`): one host's processes ([`host`]), the coordinator
 //! process ([`cluster`]), the agent of another host ([`agent`]), the bridge between hosts
 //! ([`bridge`]) and the Zenoh links it uses ([`hostlinks`]), the run's private directory
-//! ([`rundir`]), the planning service ([`serve`]), the MuJoCo replay's process ([`replay`]) and a probe for
+//! ([`rundir`]), the planning service ([`serve`]), the MuJoCo replay's process ([`replay`]) and its closed loop
+//! ([`closed_loop`]), and a probe for
 //! tests and benchmarks ([`probe`]). Everything here wires the pure decisions of
 //! [`crate::decide`] to iceoryx2, Zenoh, processes and files.
 
 pub mod agent;
 pub mod bridge;
+pub mod closed_loop;
 pub mod cluster;
 pub mod host;
 pub mod hostlinks;

@@ -116,6 +116,7 @@ pub fn run_plan(
                 plan: kept,
                 prefix: p.prefix().to_vec(),
                 replanned_from: res.replanned_from.clone(),
+                start_state: sc.start_state.clone(),
                 library: p.library.clone(),
                 generation: 0,
                 islands: Vec::new(),

@@ -36,6 +36,12 @@ pub struct PlanArgs {
     /// first populations; the plan file spells them out as their modules.
     #[arg(long, value_name = "FILE")]
     library: Option<PathBuf>,
+    /// Plan from where the robot stands instead of the scenario's start: a JSON file with
+    /// `body_position` [x, y, z] and `body_rpy` [roll, pitch, yaw] of the body, `feet` (every
+    /// leg's contact point [x, y, z], the robot file's order) and `energy` spent (joules,
+    /// optional); checked like the scenario's start (exit 2 if the robot cannot stand so).
+    #[arg(long, value_name = "FILE")]
+    start_state: Option<PathBuf>,
     #[command(flatten)]
     flags: SearchFlags,
 }
@@ -201,20 +207,28 @@ pub fn filters(path: &Path) -> Result<Exit, Failure> {
 
 pub fn plan(args: &PlanArgs) -> Result<Exit, Failure> {
     let started = Instant::now();
-    let sc = match &args.scenario {
+    let mut sc = match &args.scenario {
         Some(path) => load(path)?,
         None => Scenario::builtin().map_err(bad_input)?,
     };
+    if let Some(path) = &args.start_state {
+        sc.start_state = Some(
+            selfplan_coordinator::formats::planfile::read_start_state(path).map_err(bad_input)?,
+        );
+    }
     let p = match &args.library {
         Some(path) => {
-            check_search_outputs(&args.out, &args.flags, &[path])?;
+            let mut inputs = vec![path.as_path()];
+            inputs.extend(args.start_state.as_deref());
+            check_search_outputs(&args.out, &args.flags, &inputs)?;
             let library = Library::load(path).map_err(bad_input)?;
             let (p, usage) = lib::prepare_with_library(sc, &library)?;
             say_library(path, &usage, args.flags.quiet);
             p
         }
         None => {
-            check_search_outputs(&args.out, &args.flags, &[])?;
+            let inputs: Vec<&Path> = args.start_state.as_deref().into_iter().collect();
+            check_search_outputs(&args.out, &args.flags, &inputs)?;
             prepare(sc)?
         }
     };
@@ -277,9 +291,10 @@ pub fn resume(args: &ResumeArgs) -> Result<Exit, Failure> {
     let started = Instant::now();
     let ck = selfplan_coordinator::formats::checkpoint::Checkpoint::load(&args.checkpoint)
         .map_err(bad_input)?;
-    let sc = load(&ck.scenario)?;
+    let mut sc = load(&ck.scenario)?;
     ck.check_scenario(&args.checkpoint, &sc.sha256)
         .map_err(bad_input)?;
+    sc.start_state.clone_from(&ck.start_state);
     let out = args.out.clone().unwrap_or_else(|| ck.out.clone());
     check_search_outputs(&out, &SearchFlags::default(), &[&args.checkpoint])?;
     // The saved run's settings, with the overrides asked for (a new run name: the old one's
@@ -475,9 +490,16 @@ pub fn verify(
     expand: bool,
     trace: Option<&Path>,
 ) -> Result<Exit, Failure> {
-    let sc = load(scenario)?;
+    let mut sc = load(scenario)?;
+    let read = read_plan(plan_path, sc.inventory()).map_err(bad_input)?;
+    if let Some(s) = &read.start_state {
+        selfplan_coordinator::errln!(
+            "selfplan: note: {} starts where its start_state says, not at the scenario's start",
+            plan_path.display()
+        );
+        sc.start_state = Some(s.clone());
+    }
     let inv = sc.inventory();
-    let read = read_plan(plan_path, inv).map_err(bad_input)?;
     if let Some(made_for) = &read.scenario_sha256
         && *made_for != sc.sha256
     {

@@ -99,6 +99,14 @@ pub struct PhysicsArgs {
     /// (body pose and joints), MuJoCo's tips against the trace's feet (exit 0 within 1e-6 m).
     #[arg(long)]
     check_kinematics: bool,
+    /// Closed loop: execute K modules in MuJoCo, read where the robot stands (body pose,
+    /// footholds), plan the rest from there (in process, as `plan --start-state` does) and go
+    /// on; DIR/closed-loop.json and DIR/segment-NNN/ hold each segment's replay.
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    replan_every: Option<u64>,
+    /// The re-plans' master seed (with --replan-every).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
     /// A Python that has `mujoco` (default: a virtual environment made on first use under
     /// $SELFPLAN_PHYSICS_VENV, else $XDG_CACHE_HOME/selfplan or ~/.cache/selfplan).
     #[arg(long)]
@@ -143,6 +151,20 @@ pub fn physics(a: &PhysicsArgs) -> Result<Exit, Failure> {
     let plan = read_plan_ids(&a.plan, sc.inventory()).map_err(bad_input)?;
     let sim = build_sim(&sc)?;
     crate::study::make_dir(&a.out)?;
+    let python = || match &a.python {
+        Some(p) => Ok(p.clone()),
+        None => replay::venv_dir()
+            .and_then(|v| replay::python_with(&v, REQUIREMENTS))
+            .map_err(internal),
+    };
+    if let Some(k) = a.replan_every {
+        if a.render || a.check_kinematics {
+            return Err(bad_input(anyhow::anyhow!(
+                "--replan-every replays in segments: without --render or --check-kinematics"
+            )));
+        }
+        return closed_loop(a, sc, plan, k, settings, servos, python()?);
+    }
     let (lines, e) = trace_plan(&sim, &plan);
     if !e.reached {
         selfplan_coordinator::errln!(
@@ -168,12 +190,7 @@ pub fn physics(a: &PhysicsArgs) -> Result<Exit, Failure> {
     write_output("--out", &input_path, &json)?;
     let tool = a.out.join("replay.py");
     write_output("--out", &tool, REPLAY_PY.as_bytes())?;
-    let python = match &a.python {
-        Some(p) => p.clone(),
-        None => replay::venv_dir()
-            .and_then(|v| replay::python_with(&v, REQUIREMENTS))
-            .map_err(internal)?,
-    };
+    let python = python()?;
     let report = a.out.join("physics.json");
     let _ = std::fs::remove_file(&report);
     let fk = Path::new("--check-fk");
@@ -199,5 +216,68 @@ pub fn physics(a: &PhysicsArgs) -> Result<Exit, Failure> {
             "the replay ({}) failed: exit {code:?}",
             python.display()
         ))),
+    }
+}
+
+/// `physics --replan-every K`: the closed loop, its report written and summed up; exit 0 held.
+fn closed_loop(
+    a: &PhysicsArgs,
+    sc: selfplan_coordinator::Scenario,
+    plan: Vec<selfplan_proto::ModuleId>,
+    every: u64,
+    settings: PhysicsSettings,
+    servos: MjcfServos,
+    python: PathBuf,
+) -> Result<Exit, Failure> {
+    use selfplan_coordinator::process::closed_loop::{ClosedLoop, run_closed_loop};
+    let c = ClosedLoop {
+        scenario: sc,
+        plan,
+        every: usize::try_from(every).map_err(internal)?,
+        seed: a.seed,
+        flags: selfplan_coordinator::SearchFlags {
+            quiet: true,
+            in_process: true,
+            ..selfplan_coordinator::SearchFlags::default()
+        },
+        settings,
+        servos,
+        python,
+        tool: REPLAY_PY,
+        out: a.out.clone(),
+    };
+    selfplan_coordinator::outln!(
+        "closed loop: {} modules in MuJoCo between re-plans, {} s a pose",
+        every,
+        settings.seconds_per_pose
+    );
+    let report = run_closed_loop(&c, &crate::commands::interrupt(), &mut |line| {
+        selfplan_coordinator::outln!("{line}");
+    })
+    .map_err(|e| match e {
+        selfplan_coordinator::process::closed_loop::ClosedLoopError::Search(e) => Failure::from(e),
+        e => internal(e),
+    })?;
+    let out = a.out.join("closed-loop.json");
+    let json = serde_json::to_vec_pretty(&report).map_err(internal)?;
+    write_output("--out", &out, &json)?;
+    selfplan_coordinator::outln!(
+        "{} segments, {} re-plans ({} evaluations), {} modules executed in MuJoCo; wrote {}",
+        report.segments.len(),
+        report.replans,
+        report.evaluations,
+        report.modules_executed,
+        out.display()
+    );
+    if report.verdict == "held" {
+        selfplan_coordinator::outln!("verdict: held");
+        Ok(Exit::Success)
+    } else {
+        selfplan_coordinator::outln!(
+            "verdict: not held: {}: {}",
+            report.cause.as_deref().unwrap_or("?"),
+            report.detail.as_deref().unwrap_or("")
+        );
+        Ok(Exit::NotReached)
     }
 }

@@ -26,6 +26,8 @@ pub enum FileKind {
     Runs,
     /// The library of learned gaits and macros.
     Library,
+    /// Where a robot stands (`plan --start-state`).
+    StartState,
 }
 
 const KIB: u64 = 1024;
@@ -36,7 +38,7 @@ impl FileKind {
     /// few KiB; a checkpoint of 256 islands of 1,000 plans of 400 modules is 200 MiB).
     pub fn limit(self) -> u64 {
         match self {
-            FileKind::Scenario | FileKind::Robot | FileKind::RunFile => MIB,
+            FileKind::Scenario | FileKind::Robot | FileKind::RunFile | FileKind::StartState => MIB,
             FileKind::Inventory | FileKind::Library => 4 * MIB,
             FileKind::Plan => 16 * MIB,
             FileKind::Checkpoint => 1024 * MIB,
@@ -57,6 +59,7 @@ impl FileKind {
             FileKind::RunKey => "a run key",
             FileKind::Runs => "a comparison's runs file",
             FileKind::Library => "a library file",
+            FileKind::StartState => "a start state file",
         }
     }
 

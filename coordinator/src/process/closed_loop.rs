@@ -1,0 +1,287 @@
+//! The closed loop of `selfplan physics --replan-every K`, as the paper means re-planning on
+//! board: the robot executes K modules of its plan in MuJoCo, reads where it stands (body pose,
+//! footholds), plans the rest from there (the search of `plan --start-state`) and goes on, until
+//! a plan's last module has run. Each segment is a replay of its own (`DIR/segment-NNN/`) that
+//! goes on from MuJoCo's state where the last one left it.
+
+use crate::formats::mjcf::{MjcfServos, mjcf_model};
+use crate::formats::physics::{PhysicsSettings, replay_input};
+use crate::formats::scenario::Scenario;
+use crate::formats::trace::trace_plan;
+use crate::process::replay::{ReplayError, run_replay};
+use crate::run::error::SearchError;
+use crate::run::flags::SearchFlags;
+use crate::run::view::QuietView;
+use selfplan_proto::ModuleId;
+use selfplan_sim::StartState;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// What a closed loop runs.
+#[derive(Debug)]
+pub struct ClosedLoop<'a> {
+    pub scenario: Scenario,
+    /// The first plan, from the scenario's start.
+    pub plan: Vec<ModuleId>,
+    /// Modules executed in physics between re-plans.
+    pub every: usize,
+    /// The re-plans' master seed.
+    pub seed: u64,
+    /// How the re-plans search (in process, quiet, the scenario's stop rules).
+    pub flags: SearchFlags,
+    pub settings: PhysicsSettings,
+    pub servos: MjcfServos,
+    /// A Python with `mujoco`, and the replay tool's text.
+    pub python: PathBuf,
+    pub tool: &'a str,
+    pub out: PathBuf,
+}
+
+/// One segment: the modules replayed, its verdict, and the re-plan that followed.
+#[derive(Clone, Debug, Serialize)]
+pub struct Segment {
+    /// 0-based.
+    pub index: usize,
+    /// Modules of this segment's plan executed in physics (the first `every`, or the rest).
+    pub modules: usize,
+    /// Modules of this segment's plan, and how many our model executes of them from here.
+    pub plan_modules: usize,
+    pub model_executed: u32,
+    /// The replay's verdict of the segment (`held` or `not held`) and its first departure.
+    pub verdict: String,
+    pub cause: Option<String>,
+    pub detail: Option<String>,
+    /// The replay's report.
+    pub physics: PathBuf,
+    /// Where the segment started (none: the scenario's start).
+    pub start: Option<StartState>,
+    /// The evaluations of the search that planned the segment (0 for the first plan).
+    pub evaluations: u64,
+}
+
+/// The closed loop's report (`DIR/closed-loop.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopReport {
+    /// `held` when every segment held and the last reached the goal, else `not held`.
+    pub verdict: String,
+    pub cause: Option<String>,
+    pub detail: Option<String>,
+    pub replan_every: usize,
+    pub replans: usize,
+    /// Evaluations of every re-plan's search.
+    pub evaluations: u64,
+    /// Modules executed in physics over all segments.
+    pub modules_executed: usize,
+    pub segments: Vec<Segment>,
+}
+
+/// Why a closed loop could not run (a plan that does not hold is a report, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum ClosedLoopError {
+    #[error(transparent)]
+    Search(#[from] SearchError),
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    #[error("{}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {message}", path.display())]
+    Json { path: PathBuf, message: String },
+    #[error("the replay of {} failed: exit {code:?}", input.display())]
+    ReplayFailed { input: PathBuf, code: Option<i32> },
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), ClosedLoopError> {
+    crate::formats::files::write_file(path, bytes).map_err(|e| {
+        tracing::error!(path = %path.display(), error = %e, "closed loop: cannot write");
+        ClosedLoopError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e.to_string()),
+        }
+    })
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value, ClosedLoopError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ClosedLoopError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| ClosedLoopError::Json {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// Runs the closed loop; `say` hears a line per segment.
+pub fn run_closed_loop(
+    c: &ClosedLoop<'_>,
+    interrupted: &Arc<AtomicBool>,
+    say: &mut dyn FnMut(&str),
+) -> Result<LoopReport, ClosedLoopError> {
+    let sim = crate::run::prepared::build_sim(&c.scenario)?;
+    write(
+        &c.out.join("model.xml"),
+        mjcf_model(&c.scenario, &sim, &c.servos).as_bytes(),
+    )?;
+    let tool = c.out.join("replay.py");
+    write(&tool, c.tool.as_bytes())?;
+    let mut report = LoopReport {
+        verdict: "not held".into(),
+        cause: None,
+        detail: None,
+        replan_every: c.every,
+        replans: 0,
+        evaluations: 0,
+        modules_executed: 0,
+        segments: Vec::new(),
+    };
+    let mut plan = c.plan.clone();
+    let mut start: Option<StartState> = None;
+    let mut evaluations = 0;
+    loop {
+        let index = report.segments.len();
+        let mut sc = c.scenario.clone();
+        sc.start_state.clone_from(&start);
+        let sim = crate::run::prepared::build_sim(&sc)?;
+        let (lines, e) = trace_plan(&sim, &plan);
+        let executed = e.executed as usize;
+        let k = c.every.min(executed);
+        let last = k == executed;
+        let lines: Vec<_> = lines.into_iter().filter(|l| l.index <= k).collect();
+        let name = format!("segment-{index:03}");
+        let dir = c.out.join(&name);
+        std::fs::create_dir_all(&dir).map_err(|source| ClosedLoopError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        let mut input = replay_input(&sim, &sc.name, &lines, &c.settings, "../model.xml");
+        input.resume_state = (index > 0).then(|| format!("../segment-{:03}/state.json", index - 1));
+        input.save_state = Some("state.json".into());
+        input.check_goal = last;
+        let input_path = dir.join("replay-input.json");
+        let json = serde_json::to_vec(&input).map_err(|e| ClosedLoopError::Json {
+            path: input_path.clone(),
+            message: e.to_string(),
+        })?;
+        write(&input_path, &json)?;
+        let physics = dir.join("physics.json");
+        let code = run_replay(&c.python, &[&tool, &input_path, &physics], interrupted)?;
+        if !matches!(code, Some(0 | 1)) {
+            return Err(ClosedLoopError::ReplayFailed {
+                input: input_path,
+                code,
+            });
+        }
+        let verdict = read_json(&physics)?;
+        let text = |v: &serde_json::Value| v.as_str().map(str::to_owned);
+        let held = verdict["verdict"] == "held";
+        let segment = Segment {
+            index,
+            modules: k,
+            plan_modules: plan.len(),
+            model_executed: e.executed,
+            verdict: text(&verdict["verdict"]).unwrap_or_default(),
+            cause: text(&verdict["cause"]),
+            detail: text(&verdict["first"]["detail"]),
+            physics: physics.clone(),
+            start: start.clone(),
+            evaluations,
+        };
+        say(&format!(
+            "segment {index}: {k} modules from {}: {}{}",
+            if start.is_some() {
+                "where the robot stood"
+            } else {
+                "the start"
+            },
+            segment.verdict,
+            segment
+                .detail
+                .as_deref()
+                .map(|d| format!(" ({}: {d})", segment.cause.as_deref().unwrap_or("")))
+                .unwrap_or_default()
+        ));
+        report.modules_executed += k;
+        report.segments.push(segment);
+        if !held || last {
+            if held && e.reached {
+                report.verdict = "held".into();
+            } else if held {
+                report.cause = Some("goal missed".into());
+                report.detail = Some(format!(
+                    "the last plan executes {executed} of {} modules in our model and does not reach the goal",
+                    plan.len()
+                ));
+            } else {
+                report.cause = text(&verdict["cause"]);
+                report.detail = text(&verdict["first"]["detail"]);
+            }
+            return Ok(report);
+        }
+        // Where the robot stands now, as MuJoCo has it, and the energy our model says the
+        // segment's modules spent.
+        let state_path = dir.join("state.json");
+        let measured = read_json(&state_path)?;
+        let mut next: StartState = serde_json::from_value(serde_json::json!({
+            "body_position": measured["body_position"],
+            "body_rpy": measured["body_rpy"],
+            "feet": measured["feet"],
+        }))
+        .map_err(|e| ClosedLoopError::Json {
+            path: state_path.clone(),
+            message: e.to_string(),
+        })?;
+        next.energy = sim.evaluate(&plan[..k]).energy;
+        // MuJoCo's contacts are soft: a loaded sphere sinks about 1.5 mm into the ground. A
+        // standing foot is on the terrain; its measured x and y say where.
+        for f in &mut next.feet {
+            f[2] = sim.terrain().height_at(f[0]);
+        }
+        let mut sc = c.scenario.clone();
+        sc.start_state = Some(next.clone());
+        let p = match crate::run::prepared::prepare(sc) {
+            Ok(p) => p,
+            Err(e) => {
+                report.cause = Some("re-plan refused".into());
+                report.detail = Some(format!("the measured state: {}", chain(&e)));
+                return Ok(report);
+            }
+        };
+        let outcome = crate::search::search(&c.flags, &p, c.seed, interrupted, &mut QuietView)?;
+        report.replans += 1;
+        report.evaluations += outcome.evaluations;
+        evaluations = outcome.evaluations;
+        match outcome.best {
+            Some(best) if best.eval.reached => {
+                plan = best.plan.to_vec();
+                start = Some(next);
+            }
+            best => {
+                report.cause = Some("re-plan failed".into());
+                report.detail = Some(format!(
+                    "no plan from where the robot stood reaches the goal in {} evaluations (best fitness {:.3})",
+                    outcome.evaluations,
+                    best.map_or(f64::NAN, |b| b.eval.fitness)
+                ));
+                return Ok(report);
+            }
+        }
+    }
+}
+
+/// An error with its sources, `: `-separated.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
