@@ -293,8 +293,11 @@ fn the_closed_loop_replans_from_where_the_robot_stands_and_goes_on_from_there() 
     assert_eq!(r.code == Some(0), report["verdict"] == "held", "{report}");
     let segments = report["segments"].as_array().expect("segments");
     assert!(segments.len() >= 2, "{}", r.stdout);
-    assert_eq!(report["replans"].as_u64(), Some(segments.len() as u64 - 1));
-    assert!(report["evaluations"].as_u64().expect("evaluations") > 0);
+    // After each segment but the last, the rest of the plan was kept or a search ran.
+    assert_eq!(
+        report["replans"].as_u64().expect("replans") + report["kept"].as_u64().expect("kept"),
+        segments.len() as u64 - 1
+    );
     assert!(segments[0]["start"].is_null());
     assert_eq!(segments[0]["modules"].as_u64(), Some(25));
     // Each later segment starts where MuJoCo's robot stood at the end of the one before (the
@@ -380,6 +383,19 @@ fn a_plan_from_a_start_state_is_verified_from_it_and_a_bad_state_exits_2() {
         v.stdout.contains(&format!("fitness {fitness:.4}")),
         "{fitness}: {}",
         v.stdout
+    );
+    // The open-loop replay starts at the scenario's start: such a plan is refused.
+    let r = physics(
+        &dir,
+        "scenarios/step-5in.toml",
+        &plan,
+        &["--out", path(&dir.join("replay"))],
+    );
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("planned from a measured start"),
+        "{}",
+        r.stderr
     );
     // Bad states: a foot in the air, a missing key, not JSON.
     for (text, says) in [

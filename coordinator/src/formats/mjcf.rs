@@ -23,27 +23,33 @@ use crate::formats::scenario::Scenario;
 use selfplan_sim::{Ankle, LimbRole, Simulator};
 use std::fmt::Write;
 
-/// The position servos and the integration step of the exported model.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The position servos and the integration step of the exported model; the first two are the
+/// commands' flags, the defaults written once, in the clap attributes.
+#[derive(clap::Args, Clone, Copy, Debug, PartialEq)]
 pub struct MjcfServos {
-    /// Stiffness, newton metres per radian.
+    /// Servo stiffness, newton metres per radian.
+    #[arg(long, default_value_t = 1000.0)]
     pub kp: f64,
-    /// Damping, newton metre seconds per radian.
+    /// Servo damping, newton metre seconds per radian.
+    #[arg(long, default_value_t = 2.0)]
     pub kv: f64,
     /// Joint armature (reflected rotor inertia), kilogram square metres.
+    #[arg(skip = 0.002)]
     pub armature: f64,
     /// Integration step, seconds.
+    #[arg(skip = 0.0005)]
     pub timestep: f64,
 }
 
 impl Default for MjcfServos {
+    /// The command line's defaults: an empty command line parsed.
     fn default() -> Self {
-        MjcfServos {
-            kp: 1000.0,
-            kv: 2.0,
-            armature: 0.002,
-            timestep: 0.0005,
+        #[derive(clap::Parser)]
+        struct Empty {
+            #[command(flatten)]
+            servos: MjcfServos,
         }
+        <Empty as clap::Parser>::parse_from(["selfplan"]).servos
     }
 }
 

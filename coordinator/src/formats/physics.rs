@@ -21,39 +21,45 @@ const GROUNDED_M: f64 = 1e-9;
 /// Sub-steps of one traced motion, at most.
 const MAX_TARGETS: usize = 4000;
 
-/// The replay's timing and the thresholds of its verdict (README, `selfplan physics`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// The replay's timing and the thresholds of its verdict (README, `selfplan physics`): the
+/// command's flags, their defaults written once, in the clap attributes.
+#[derive(clap::Args, Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct PhysicsSettings {
-    /// Seconds each traced pose is reached in (a minimum-jerk path of the joint targets).
+    /// Seconds each traced pose is reached in (minimum-jerk joint targets).
+    #[arg(long, default_value_t = 2.0)]
     pub seconds_per_pose: f64,
     /// Seconds the start pose is held before the first move.
+    #[arg(long, default_value_t = 1.0)]
     pub settle_seconds: f64,
-    /// The body's largest position error against the plan at any pose, metres.
+    /// Largest body position error against the plan at any pose, metres.
+    #[arg(long = "max-body-error", default_value_t = 0.010)]
     pub max_body_error_m: f64,
-    /// The body's largest orientation error against the plan at any pose, degrees.
+    /// Largest body orientation error against the plan at any pose, degrees.
+    #[arg(long = "max-tilt-error", default_value_t = 3.0)]
     pub max_tilt_error_deg: f64,
-    /// The farthest a standing foot's sole may slide, metres.
+    /// The farthest a standing foot's sole may slide (rolling is not sliding), metres.
+    #[arg(long = "max-slip", default_value_t = 0.005)]
     pub max_slip_m: f64,
-    /// How long an actuator may stay at its force limit before it counts as saturated, seconds.
+    /// Seconds an actuator may stay at its force limit.
+    #[arg(long, default_value_t = 0.02)]
     pub saturation_seconds: f64,
     /// A fall: the body turned more than this from the plan's orientation, degrees ...
+    #[arg(long = "fall-tilt", default_value_t = 30.0)]
     pub fall_tilt_deg: f64,
     /// ... or lower than the plan by more than this, metres.
+    #[arg(long = "fall-drop", default_value_t = 0.03)]
     pub fall_drop_m: f64,
 }
 
 impl Default for PhysicsSettings {
+    /// The command line's defaults: an empty command line parsed.
     fn default() -> Self {
-        PhysicsSettings {
-            seconds_per_pose: 2.0,
-            settle_seconds: 1.0,
-            max_body_error_m: 0.010,
-            max_tilt_error_deg: 3.0,
-            max_slip_m: 0.005,
-            saturation_seconds: 0.02,
-            fall_tilt_deg: 30.0,
-            fall_drop_m: 0.03,
+        #[derive(clap::Parser)]
+        struct Empty {
+            #[command(flatten)]
+            settings: PhysicsSettings,
         }
+        <Empty as clap::Parser>::parse_from(["selfplan"]).settings
     }
 }
 
@@ -169,6 +175,20 @@ pub struct Render {
     pub every_poses: usize,
     pub width: u32,
     pub height: u32,
+}
+
+impl Render {
+    /// 480 x 270 frames of a replay of `poses` poses, every `every` poses or about 150 in all.
+    pub fn of(poses: usize, every: Option<u64>) -> Render {
+        Render {
+            every_poses: every.map_or_else(
+                || poses.div_ceil(150).max(1),
+                |n| usize::try_from(n).unwrap_or(usize::MAX),
+            ),
+            width: 480,
+            height: 270,
+        }
+    }
 }
 
 /// The replay's input for the plan traced as `lines` on `sim` of scenario `scenario`, the

@@ -111,6 +111,10 @@ pub enum PlanFileError {
     Json { path: PathBuf, message: String },
     #[error("{path}: not a start state (body_position, body_rpy, feet, energy): {message}")]
     StartState { path: PathBuf, message: String },
+    #[error(
+        "{path}: planned from a measured start (start_state), not the scenario's start: the replay starts at the scenario's"
+    )]
+    MeasuredStart { path: PathBuf },
     #[error("{path}: key `plan` is missing or not an array of module ids")]
     NoPlan { path: PathBuf },
     #[error("{path}: plan[{index}] = {value}: not a module id of the inventory")]
@@ -161,6 +165,19 @@ pub fn read_start_state(path: &Path) -> Result<selfplan_sim::StartState, PlanFil
         path: path.into(),
         message: e.to_string(),
     })
+}
+
+/// [`read_plan_ids`] for a replay from the scenario's start (`physics`): a plan made from a
+/// measured start (`plan --start-state`) is refused, as it does not start there.
+pub fn read_replayed_plan(
+    path: &Path,
+    inventory: &Inventory,
+) -> Result<Vec<ModuleId>, PlanFileError> {
+    let read = read_plan(path, inventory)?;
+    match read.start_state {
+        Some(_) => Err(PlanFileError::MeasuredStart { path: path.into() }),
+        None => Ok(read.ids),
+    }
 }
 
 /// Reads the `plan` array of a plan file and checks every id against `inventory`.

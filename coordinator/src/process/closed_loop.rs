@@ -1,7 +1,8 @@
 //! The closed loop of `selfplan physics --replan-every K`, as the paper means re-planning on
 //! board: the robot executes K modules of its plan in MuJoCo, reads where it stands (body pose,
-//! footholds), plans the rest from there (the search of `plan --start-state`) and goes on, until
-//! a plan's last module has run. Each segment is a replay of its own (`DIR/segment-NNN/`) that
+//! footholds), traces the rest of its plan from there (kept when it still reaches the goal in our
+//! model) or plans the rest from there (the search of `plan --start-state`, warm-started with
+//! it), and goes on, until a plan's last module has run. Each segment is a replay of its own (`DIR/segment-NNN/`) that
 //! goes on from MuJoCo's state where the last one left it.
 
 use crate::formats::mjcf::{MjcfServos, mjcf_model};
@@ -57,7 +58,8 @@ pub struct Segment {
     pub physics: PathBuf,
     /// Where the segment started (none: the scenario's start).
     pub start: Option<StartState>,
-    /// The evaluations of the search that planned the segment (0 for the first plan).
+    /// The evaluations of the search that planned the segment (0 for the first plan, 1 for
+    /// the rest of the last one kept).
     pub evaluations: u64,
 }
 
@@ -69,12 +71,41 @@ pub struct LoopReport {
     pub cause: Option<String>,
     pub detail: Option<String>,
     pub replan_every: usize,
+    /// Segments after which the rest of the plan still reached the goal from where the robot
+    /// stood, and was kept; searches run after the others.
+    pub kept: usize,
     pub replans: usize,
     /// Evaluations of every re-plan's search.
     pub evaluations: u64,
     /// Modules executed in physics over all segments.
     pub modules_executed: usize,
     pub segments: Vec<Segment>,
+}
+
+impl LoopReport {
+    /// What the command prints at the end, the report written to `path`.
+    pub fn summary(&self, path: &Path) -> [String; 2] {
+        [
+            format!(
+                "{} segments, the rest of the plan kept {} times, {} re-plans ({} evaluations), {} modules executed in MuJoCo; wrote {}",
+                self.segments.len(),
+                self.kept,
+                self.replans,
+                self.evaluations,
+                self.modules_executed,
+                path.display()
+            ),
+            if self.verdict == "held" {
+                "verdict: held".to_string()
+            } else {
+                format!(
+                    "verdict: not held: {}: {}",
+                    self.cause.as_deref().unwrap_or("?"),
+                    self.detail.as_deref().unwrap_or("")
+                )
+            },
+        ]
+    }
 }
 
 /// Why a closed loop could not run (a plan that does not hold is a report, not an error).
@@ -94,6 +125,16 @@ pub enum ClosedLoopError {
     Json { path: PathBuf, message: String },
     #[error("the replay of {} failed: exit {code:?}", input.display())]
     ReplayFailed { input: PathBuf, code: Option<i32> },
+}
+
+impl ClosedLoopError {
+    /// The exit code a command ends with: a search's own, else 4 (internal).
+    pub fn exit(&self) -> selfplan_proto::Exit {
+        match self {
+            ClosedLoopError::Search(e) => e.exit(),
+            _ => selfplan_proto::Exit::Internal,
+        }
+    }
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ClosedLoopError> {
@@ -123,6 +164,10 @@ pub fn run_closed_loop(
     interrupted: &Arc<AtomicBool>,
     say: &mut dyn FnMut(&str),
 ) -> Result<LoopReport, ClosedLoopError> {
+    say(&format!(
+        "closed loop: {} modules in MuJoCo between re-plans, {} s a pose",
+        c.every, c.settings.seconds_per_pose
+    ));
     let sim = crate::run::prepared::build_sim(&c.scenario)?;
     write(
         &c.out.join("model.xml"),
@@ -135,6 +180,7 @@ pub fn run_closed_loop(
         cause: None,
         detail: None,
         replan_every: c.every,
+        kept: 0,
         replans: 0,
         evaluations: 0,
         modules_executed: 0,
@@ -244,7 +290,22 @@ pub fn run_closed_loop(
         }
         let mut sc = c.scenario.clone();
         sc.start_state = Some(next.clone());
-        let p = match crate::run::prepared::prepare(sc) {
+        // The rest of the plan, traced again from where the robot stands: kept when it still
+        // reaches the goal in our model (its joint targets are then those of the measured state),
+        // else the search starts from it.
+        let rest = plan[k..].to_vec();
+        let from_here = match crate::run::prepared::build_sim(&sc) {
+            Ok(sim) => Some(sim.evaluate(&rest)),
+            Err(_) => None,
+        };
+        if from_here.is_some_and(|e| e.reached) {
+            report.kept += 1;
+            evaluations = 1;
+            plan = rest;
+            start = Some(next);
+            continue;
+        }
+        let p = match crate::run::prepared::prepare_after(sc, Vec::new(), vec![rest]) {
             Ok(p) => p,
             Err(e) => {
                 report.cause = Some("re-plan refused".into());

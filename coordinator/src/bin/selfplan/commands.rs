@@ -84,7 +84,8 @@ failure_from!(
     SearchError,
     selfplan_coordinator::RunError,
     selfplan_coordinator::study::compare::CompareError,
-    selfplan_coordinator::process::serve::ServeError
+    selfplan_coordinator::process::serve::ServeError,
+    selfplan_coordinator::process::closed_loop::ClosedLoopError
 );
 
 /// Exit 0 if a verified plan reached the goal, else 1.
