@@ -5,7 +5,8 @@
 #   docs/figures.sh [OUT]        # default OUT=/tmp/selfplan-figures; logs and files land there
 #
 # Each part prints the Markdown or the lines BENCHMARKS.md quotes; the plans it finds for seed 1
-# are the shipped ones in plans/ (copy them over when the model changes).
+# are the shipped ones in plans/ (copy them over when the model changes), but the step's: that
+# one is seed 3's, the first of seeds 1-10 whose plan holds in MuJoCo (docs/physics.sh).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 out=${1:-/tmp/selfplan-figures}
@@ -31,8 +32,8 @@ for part in $parts; do
     done ;;
   walk) $sp plan scenarios/walk-24in.toml --seed 1 --out "$out/walk-24in.json" --quiet | tail -n 4 ;;
   solar) $sp plan scenarios/walk-48in-solar.toml --seed 1 --out "$out/walk-48in-solar.json" --quiet | tail -n 4 ;;
-  shows) # the pictures of docs/ for the step
-    $sp plan scenarios/step-5in.toml --seed 1 --out "$out/step-5in.json" --quiet | tail -n 4
+  shows) # the pictures of docs/ for the step (the shipped plan: seed 3)
+    $sp plan scenarios/step-5in.toml --seed 3 --out "$out/step-5in.json" --quiet | tail -n 4
     $sp show scenarios/step-5in.toml "$out/step-5in.json" --out "$out/show" ;;
   horizon) $sp horizon scenarios/walk-24in.toml --seeds 10 --out "$out/horizon" --quiet | tee "$out/horizon.log" ;;
   learn) $sp learn scenarios/stairs-4x4in.toml --seeds 3 --out "$out/learn" --quiet | tee "$out/learn.log" ;;

@@ -5,22 +5,26 @@
 # case and docs/physics/table.md (python3 docs/physics-table.py docs/physics).
 # Run from the workspace root after `cargo build --release`. BIN= another binary; OUT= another
 # directory; JOBS= replays at once (default 2); PHYSICS_FLAGS= extra flags for every replay;
-# LIMB_CLEARANCE=metres plans and replays copies of the scenarios with `sim.limb_clearance` set
-# (written to OUT/scenarios/; the shipped plans are then skipped: they were planned without it).
+# LIMB_CLEARANCE=metres and STABILITY_MARGIN=metres plan and replay copies of the scenarios with
+# `sim.limb_clearance` and `sim.stability_margin` set (written to OUT/scenarios/; the shipped
+# plans are then skipped: they were planned without them).
 set -uo pipefail
 bin=${BIN:-target/release/selfplan}
 out=${OUT:-docs/physics}
 jobs=${JOBS:-2}
 mkdir -p "$out/plans"
+edited() { [ -n "${LIMB_CLEARANCE:-}${STABILITY_MARGIN:-}" ]; }
 scenario() {
-  if [ -n "${LIMB_CLEARANCE:-}" ]; then
+  if edited; then
     local copy="$out/scenarios/$1.toml"
     if [ ! -s "$copy" ]; then
       mkdir -p "$out/scenarios"
       sed -e "s#\"\\.\\./robots/#\"$PWD/robots/#" \
-        -e "s/^contact_tolerance = \\(.*\\)$/contact_tolerance = \\1\nlimb_clearance = $LIMB_CLEARANCE/" \
+        -e "s/^contact_tolerance = \\(.*\\)$/contact_tolerance = \\1\nlimb_clearance = ${LIMB_CLEARANCE:-0.0}/" \
+        -e "s/^stability_margin = .*$/stability_margin = ${STABILITY_MARGIN:-0.005}/" \
         "scenarios/$1.toml" >"$copy"
-      grep -q "^limb_clearance = $LIMB_CLEARANCE" "$copy" || { echo "no [sim] contact_tolerance in $1" >&2; exit 2; }
+      grep -q "^limb_clearance = " "$copy" && grep -q "^stability_margin = " "$copy" ||
+        { echo "no [sim] contact_tolerance or stability_margin in $1" >&2; exit 2; }
     fi
     echo "$copy"
   else
@@ -28,7 +32,7 @@ scenario() {
   fi
 }
 cases=()
-if [ -z "${LIMB_CLEARANCE:-}" ]; then
+if ! edited; then
   for sc in step-5in stairs-4x4in walk-24in; do cases+=("$sc:shipped:plans/$sc.json"); done
 fi
 for s in ${STEP_SEEDS:-1 2 3 4 5 6 7 8 9 10}; do cases+=("step-5in:$s:"); done
@@ -50,7 +54,7 @@ replay() {
   "$bin" physics "$(scenario "$sc")" "$plan" --out "$out/$name" ${PHYSICS_FLAGS:-} >"$out/$name.log" 2>&1
   echo "$name: exit $? $(tail -n 1 "$out/$name.log")"
 }
-export -f replay scenario
+export -f replay scenario edited
 export bin out
 printf '%s\n' "${cases[@]}" | xargs -P "$jobs" -I{} bash -c 'replay "$1"' _ {}
 python3 docs/physics-table.py "$out" >"$out/table.md"
