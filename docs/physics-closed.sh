@@ -11,10 +11,14 @@ set -uo pipefail
 bin=${BIN:-target/release/selfplan}
 out=${OUT:-docs/physics-closed}
 plans=${PLANS:-docs/physics/plans}
+# SCENARIOS= the scenarios the plans were made on (docs/physics.sh's OUT/scenarios/ with
+# LIMB_CLEARANCE= or STABILITY_MARGIN=; the shipped step plan is then skipped).
+scenarios=${SCENARIOS:-scenarios}
 k=${K:-40}
 jobs=${JOBS:-2}
 mkdir -p "$out"
-cases=("step-5in:shipped:plans/step-5in.json")
+cases=()
+[ "$scenarios" = scenarios ] && cases+=("step-5in:shipped:plans/step-5in.json")
 for s in ${STEP_SEEDS:-1 2 3 4 5 6 7 8 9 10}; do cases+=("step-5in:$s:$plans/step-5in-$s.json"); done
 for s in ${STAIRS_SEEDS:-1 2 3 4 5}; do cases+=("stairs-4x4in:$s:$plans/stairs-4x4in-$s.json"); done
 cases+=("walk-24in:1:$plans/walk-24in-1.json" "step-down-4in:1:$plans/step-down-4in-1.json")
@@ -22,10 +26,10 @@ closed() {
   IFS=: read -r sc seed plan <<<"$1"
   name="$sc-$seed"
   # shellcheck disable=SC2086
-  "$bin" physics "scenarios/$sc.toml" "$plan" --replan-every "$k" --out "$out/$name" ${PHYSICS_FLAGS:-} >"$out/$name.log" 2>&1
+  "$bin" physics "$scenarios/$sc.toml" "$plan" --replan-every "$k" --out "$out/$name" ${PHYSICS_FLAGS:-} >"$out/$name.log" 2>&1
   echo "$name: exit $? $(tail -n 1 "$out/$name.log")"
 }
 export -f closed
-export bin out k
+export bin out k scenarios
 printf '%s\n' "${cases[@]}" | xargs -P "$jobs" -I{} bash -c 'closed "$1"' _ {}
 python3 docs/physics-closed-table.py docs/physics "$out" >"$out/table.md"

@@ -295,7 +295,9 @@ fn the_closed_loop_replans_from_where_the_robot_stands_and_goes_on_from_there() 
     assert!(segments.len() >= 2, "{}", r.stdout);
     // After each segment but the last, the rest of the plan was kept or a search ran.
     assert_eq!(
-        report["replans"].as_u64().expect("replans") + report["kept"].as_u64().expect("kept"),
+        report["replans"].as_u64().expect("replans")
+            + report["kept"].as_u64().expect("kept")
+            + report["open_loop"].as_u64().expect("open_loop"),
         segments.len() as u64 - 1
     );
     assert!(segments[0]["start"].is_null());
@@ -304,6 +306,9 @@ fn the_closed_loop_replans_from_where_the_robot_stands_and_goes_on_from_there() 
     // feet put on the terrain: MuJoCo's contacts are soft), and the replay went on from there.
     for (k, segment) in segments.iter().enumerate().skip(1) {
         let saved = read_json(&out.join(format!("segment-{:03}/state.json", k - 1)));
+        if segment["after_modules"].as_u64() != Some(0) {
+            continue; // going on open loop: the plan started before
+        }
         let start = &segment["start"];
         assert_eq!(
             start["body_position"], saved["body_position"],

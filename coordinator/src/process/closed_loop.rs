@@ -56,8 +56,10 @@ pub struct Segment {
     pub detail: Option<String>,
     /// The replay's report.
     pub physics: PathBuf,
-    /// Where the segment started (none: the scenario's start).
+    /// Where the segment's plan started (none: the scenario's start), and how many of its
+    /// modules had run before the segment (going on open loop).
     pub start: Option<StartState>,
+    pub after_modules: usize,
     /// The evaluations of the search that planned the segment (0 for the first plan, 1 for
     /// the rest of the last one kept).
     pub evaluations: u64,
@@ -74,8 +76,12 @@ pub struct LoopReport {
     /// Segments after which the rest of the plan still reached the goal from where the robot
     /// stood, and was kept; searches run after the others.
     pub kept: usize,
+    /// Segments after which where the robot stood could not be planned from (a start our model
+    /// refuses, or no plan found from it): the plan went on open loop.
+    pub open_loop: usize,
+    /// Searches that found a plan from where the robot stood.
     pub replans: usize,
-    /// Evaluations of every re-plan's search.
+    /// Evaluations of every search, those that found nothing included.
     pub evaluations: u64,
     /// Modules executed in physics over all segments.
     pub modules_executed: usize,
@@ -87,9 +93,10 @@ impl LoopReport {
     pub fn summary(&self, path: &Path) -> [String; 2] {
         [
             format!(
-                "{} segments, the rest of the plan kept {} times, {} re-plans ({} evaluations), {} modules executed in MuJoCo; wrote {}",
+                "{} segments, the rest of the plan kept {} times, {} open loop, {} re-plans ({} evaluations), {} modules executed in MuJoCo; wrote {}",
                 self.segments.len(),
                 self.kept,
+                self.open_loop,
                 self.replans,
                 self.evaluations,
                 self.modules_executed,
@@ -181,6 +188,7 @@ pub fn run_closed_loop(
         detail: None,
         replan_every: c.every,
         kept: 0,
+        open_loop: 0,
         replans: 0,
         evaluations: 0,
         modules_executed: 0,
@@ -188,6 +196,9 @@ pub fn run_closed_loop(
     };
     let mut plan = c.plan.clone();
     let mut start: Option<StartState> = None;
+    // Modules of `plan` executed already (from `start`): more than 0 when the robot went on
+    // open loop because where it stood could not be planned from.
+    let mut done = 0;
     let mut evaluations = 0;
     loop {
         let index = report.segments.len();
@@ -196,9 +207,13 @@ pub fn run_closed_loop(
         let sim = crate::run::prepared::build_sim(&sc)?;
         let (lines, e) = trace_plan(&sim, &plan);
         let executed = e.executed as usize;
-        let k = c.every.min(executed);
-        let last = k == executed;
-        let lines: Vec<_> = lines.into_iter().filter(|l| l.index <= k).collect();
+        let k = c.every.min(executed.saturating_sub(done));
+        let last = done + k == executed;
+        let before = lines.iter().rev().find(|l| l.index <= done).cloned();
+        let lines: Vec<_> = lines
+            .into_iter()
+            .filter(|l| l.index > done && l.index <= done + k)
+            .collect();
         let name = format!("segment-{index:03}");
         let dir = c.out.join(&name);
         std::fs::create_dir_all(&dir).map_err(|source| ClosedLoopError::Io {
@@ -206,6 +221,16 @@ pub fn run_closed_loop(
             source,
         })?;
         let mut input = replay_input(&sim, &sc.name, &lines, &c.settings, "../model.xml");
+        if let Some(b) = before.filter(|_| done > 0) {
+            // Going on open loop: the segment starts where the plan's module `done` ended.
+            input.start_joints = b
+                .joints
+                .iter()
+                .map(|j| [j.hip_yaw, j.hip_pitch, j.knee])
+                .collect();
+            input.start_contact = b.feet.iter().map(|f| f.contact).collect();
+            input.start_feet = b.feet.iter().map(|f| [f.x, f.y, f.z]).collect();
+        }
         input.resume_state = (index > 0).then(|| format!("../segment-{:03}/state.json", index - 1));
         input.save_state = Some("state.json".into());
         input.check_goal = last;
@@ -236,14 +261,15 @@ pub fn run_closed_loop(
             detail: text(&verdict["first"]["detail"]),
             physics: physics.clone(),
             start: start.clone(),
+            after_modules: done,
             evaluations,
         };
         say(&format!(
             "segment {index}: {k} modules from {}: {}{}",
-            if start.is_some() {
-                "where the robot stood"
-            } else {
-                "the start"
+            match (&start, done) {
+                (_, 1..) => "where the plan had left it (open loop)",
+                (Some(_), 0) => "where the robot stood",
+                (None, 0) => "the start",
             },
             segment.verdict,
             segment
@@ -282,7 +308,7 @@ pub fn run_closed_loop(
             path: state_path.clone(),
             message: e.to_string(),
         })?;
-        next.energy = sim.evaluate(&plan[..k]).energy;
+        next.energy = sim.evaluate(&plan[..done + k]).energy;
         // MuJoCo's contacts are soft: a loaded sphere sinks about 1.5 mm into the ground. A
         // standing foot is on the terrain; its measured x and y say where.
         for f in &mut next.feet {
@@ -293,7 +319,7 @@ pub fn run_closed_loop(
         // The rest of the plan, traced again from where the robot stands: kept when it still
         // reaches the goal in our model (its joint targets are then those of the measured state),
         // else the search starts from it.
-        let rest = plan[k..].to_vec();
+        let rest = plan[done + k..].to_vec();
         let from_here = match crate::run::prepared::build_sim(&sc) {
             Ok(sim) => Some(sim.evaluate(&rest)),
             Err(_) => None,
@@ -303,33 +329,45 @@ pub fn run_closed_loop(
             evaluations = 1;
             plan = rest;
             start = Some(next);
+            done = 0;
             continue;
         }
         let p = match crate::run::prepared::prepare_after(sc, Vec::new(), vec![rest]) {
             Ok(p) => p,
             Err(e) => {
-                report.cause = Some("re-plan refused".into());
-                report.detail = Some(format!("the measured state: {}", chain(&e)));
-                return Ok(report);
+                // Where the robot stands is no start our model takes (a body inside its
+                // clearance, say): it goes on with the plan it has, open loop, and tries again
+                // after the next segment.
+                say(&format!(
+                    "segment {index}: the measured state cannot be planned from ({}): going on open loop",
+                    chain(&e)
+                ));
+                report.open_loop += 1;
+                evaluations = 0;
+                done += k;
+                continue;
             }
         };
         let outcome = crate::search::search(&c.flags, &p, c.seed, interrupted, &mut QuietView)?;
-        report.replans += 1;
         report.evaluations += outcome.evaluations;
         evaluations = outcome.evaluations;
         match outcome.best {
             Some(best) if best.eval.reached => {
+                report.replans += 1;
                 plan = best.plan.to_vec();
                 start = Some(next);
+                done = 0;
             }
             best => {
-                report.cause = Some("re-plan failed".into());
-                report.detail = Some(format!(
-                    "no plan from where the robot stood reaches the goal in {} evaluations (best fitness {:.3})",
+                // No plan from here reaches the goal within the search's budget: the robot goes
+                // on with the plan it has, open loop, as for a start our model refuses.
+                say(&format!(
+                    "segment {index}: no plan from where the robot stood reaches the goal in {} evaluations (best fitness {:.3}): going on open loop",
                     outcome.evaluations,
                     best.map_or(f64::NAN, |b| b.eval.fitness)
                 ));
-                return Ok(report);
+                report.open_loop += 1;
+                done += k;
             }
         }
     }
