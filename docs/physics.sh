@@ -19,7 +19,9 @@ scenario() {
     local copy="$out/scenarios/$1.toml"
     if [ ! -s "$copy" ]; then
       mkdir -p "$out/scenarios"
-      sed -e "s#\"\\.\\./robots/#\"$PWD/robots/#" \
+      local robots
+      robots=$(realpath --relative-to="$out/scenarios" robots)
+      sed -e "s#\"\\.\\./robots/#\"$robots/#" \
         -e "s/^contact_tolerance = \\(.*\\)$/contact_tolerance = \\1\nlimb_clearance = ${LIMB_CLEARANCE:-0.0}/" \
         -e "s/^stability_margin = .*$/stability_margin = ${STABILITY_MARGIN:-0.005}/" \
         "scenarios/$1.toml" >"$copy"
