@@ -128,6 +128,12 @@ pub enum ClosedLoopError {
         #[source]
         source: std::io::Error,
     },
+    #[error("cannot write {}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: crate::formats::files::OutputError,
+    },
     #[error("{}: {message}", path.display())]
     Json { path: PathBuf, message: String },
     #[error("the replay of {} failed: exit {code:?}", input.display())]
@@ -145,11 +151,11 @@ impl ClosedLoopError {
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ClosedLoopError> {
-    crate::formats::files::write_file(path, bytes).map_err(|e| {
-        tracing::error!(path = %path.display(), error = %e, "closed loop: cannot write");
-        ClosedLoopError::Io {
+    crate::formats::files::write_file(path, bytes).map_err(|source| {
+        tracing::error!(path = %path.display(), error = %source, "closed loop: cannot write");
+        ClosedLoopError::Write {
             path: path.to_path_buf(),
-            source: std::io::Error::other(e.to_string()),
+            source,
         }
     })
 }
