@@ -276,33 +276,47 @@ impl Simulator {
         let r = self.robot.limb_model.radius;
         let body_pos = V3::new(s.x, 0.0, self.terrain.height_at(s.x) + s.height);
         let body_rot = UnitQuaternion::from_axis_angle(&V3::y_axis(), s.pitch);
+        self.checked_start(body_pos, body_rot, 0.0, |_, home| {
+            Ok(V3::new(home.x, home.y, self.terrain.height_at(home.x) + r))
+        })
+    }
+
+    /// A start with the body at `body_pos`, turned `body_rot`, `energy` spent: every leg
+    /// standing with its tip where `leg_tip` puts it (given the leg and the tip's home under the
+    /// body), manipulators at home; refused unless every foothold is clear of tread edges and
+    /// the pose meets every constraint.
+    fn checked_start(
+        &self,
+        body_pos: V3,
+        body_rot: UnitQuaternion<f64>,
+        energy: f64,
+        mut leg_tip: impl FnMut(&crate::robot::LimbMount, V3) -> Result<V3, SimError>,
+    ) -> Result<State, SimError> {
+        let r = self.robot.limb_model.radius;
         let limbs = self
             .robot
             .limbs
             .iter()
             .map(|m| {
-                let hip_home = V3::from(m.mount) + V3::from(m.home);
-                let mut tip = body_pos + body_rot * hip_home;
+                let home = body_pos + body_rot * (V3::from(m.mount) + V3::from(m.home));
                 let contact = m.role == LimbRole::Leg;
-                if contact {
-                    tip.z = self.terrain.height_at(tip.x) + r;
-                }
-                LimbState {
+                let tip = if contact { leg_tip(m, home)? } else { home };
+                Ok(LimbState {
                     tip,
                     contact,
                     foothold: V3::new(tip.x, tip.y, tip.z - r),
                     pose: placeholder_pose(tip),
                     tau: [0.0; 3],
-                }
+                })
             })
-            .collect();
+            .collect::<Result<Limbs, SimError>>()?;
         let mut state = State {
             body_pos,
             body_rot,
             limbs,
             holding: false,
             video_on: false,
-            energy: 0.0,
+            energy,
             com: body_pos,
             figures: Figures::UNKNOWN,
         };

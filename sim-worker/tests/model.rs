@@ -251,17 +251,26 @@ fn recharge_gives_back_what_a_small_battery_needs() {
     assert_eq!(e.stop, None, "{e:?}");
 }
 
-fn step_sim(tolerance: f64) -> Simulator {
+/// The 5 in step's terrain.
+const STEP: [Step; 1] = [Step {
+    at: 0.508,
+    rise: 0.127,
+    run: None,
+}];
+
+/// Modules the monotonicity properties draw plans from (the crawl's body move weighted).
+const GENES: [u16; 20] = [
+    1, 1, 1, 2, 3, 4, 5, 6, 13, 14, 101, 201, 301, 401, 105, 106, 110, 210, 310, 410,
+];
+
+fn step_cfg(tolerance: f64) -> SimConfig {
     let mut cfg = SimConfig::with_goal(0.65);
     cfg.contact_tolerance = tolerance;
-    sim(
-        cfg,
-        &[Step {
-            at: 0.508,
-            rise: 0.127,
-            run: None,
-        }],
-    )
+    cfg
+}
+
+fn step_sim(tolerance: f64) -> Simulator {
+    sim(step_cfg(tolerance), &STEP)
 }
 
 proptest! {
@@ -270,7 +279,7 @@ proptest! {
     /// A larger contact tolerance never stops a plan earlier.
     #[test]
     fn acceptance_is_monotonic_in_the_contact_tolerance(
-        ids in proptest::collection::vec(prop::sample::select(vec![1u16, 1, 1, 2, 3, 4, 5, 6, 13, 14, 101, 201, 301, 401, 105, 106, 110, 210, 310, 410]), 1..80),
+        ids in proptest::collection::vec(prop::sample::select(&GENES[..]), 1..80),
         a in 0.0f64..0.004,
         b in 0.0f64..0.004,
     ) {
@@ -284,18 +293,16 @@ proptest! {
     /// A plan accepted with a larger limb clearance is accepted (at least as far) with a smaller.
     #[test]
     fn acceptance_is_monotonic_in_the_limb_clearance(
-        ids in proptest::collection::vec(prop::sample::select(vec![1u16, 1, 1, 2, 3, 4, 5, 6, 13, 14, 101, 201, 301, 401, 105, 106, 110, 210, 310, 410]), 1..80),
+        ids in proptest::collection::vec(prop::sample::select(&GENES[..]), 1..80),
         a in 0.0f64..0.02,
         b in 0.0f64..0.02,
     ) {
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
         let p = plan(&ids);
         let with = |c: f64| {
-            let mut s = step_sim(0.001);
-            let mut cfg = *s.config();
+            let mut cfg = step_cfg(0.001);
             cfg.limb_clearance = c;
-            s = sim(cfg, &[Step { at: 0.508, rise: 0.127, run: None }]);
-            s.evaluate(&p)
+            sim(cfg, &STEP).evaluate(&p)
         };
         let (at_lo, at_hi) = (with(lo), with(hi));
         prop_assert!(at_hi.executed <= at_lo.executed, "{} then {}", at_lo.executed, at_hi.executed);

@@ -224,7 +224,7 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
             f(lm.radius),
             0.0
         );
-        let ball = m.role == LimbRole::Leg && lm.ankle == Ankle::Ball;
+        let ball = ball_ankle(m, lm);
         // The shank's mass at its middle (the geoms above are massless), a solid cylinder's
         // inertia; a ball ankle's foot takes its small mass from it.
         let foot_mass = if ball { FOOT_MASS } else { 0.0 };
@@ -303,7 +303,7 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
     let mut ctrl = Vec::new();
     for (l, m) in start.limbs.iter().zip(&robot.limbs) {
         qpos.extend(l.pose.q);
-        if m.role == LimbRole::Leg && lm.ankle == Ankle::Ball {
+        if ball_ankle(m, lm) {
             qpos.extend([1.0, 0.0, 0.0, 0.0]);
         }
         ctrl.extend(l.pose.q);
@@ -319,6 +319,12 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
     let _ = writeln!(w, "  </keyframe>");
     let _ = writeln!(w, "</mujoco>");
     x
+}
+
+/// Whether limb `m`'s foot is a body of its own on a ball ankle (a leg, the robot file's
+/// `ankle = "ball"`).
+fn ball_ankle(m: &selfplan_sim::LimbMount, lm: &selfplan_sim::LimbModel) -> bool {
+    m.role == LimbRole::Leg && lm.ankle == Ankle::Ball
 }
 
 /// The terrain's profile as boxes, one per stretch of constant height, from behind the start to

@@ -140,6 +140,14 @@ pub enum ClosedLoopError {
     ReplayFailed { input: PathBuf, code: Option<i32> },
 }
 
+/// What a segment's `state.json` says of where the robot stands (beside MuJoCo's state).
+#[derive(serde::Deserialize)]
+struct Measured {
+    body_position: [f64; 3],
+    body_rpy: [f64; 3],
+    feet: Vec<[f64; 3]>,
+}
+
 impl ClosedLoopError {
     /// The exit code a command ends with: a search's own, else 4 (internal).
     pub fn exit(&self) -> selfplan_proto::Exit {
@@ -304,16 +312,17 @@ pub fn run_closed_loop(
         // Where the robot stands now, as MuJoCo has it, and the energy our model says the
         // segment's modules spent.
         let state_path = dir.join("state.json");
-        let measured = read_json(&state_path)?;
-        let mut next: StartState = serde_json::from_value(serde_json::json!({
-            "body_position": measured["body_position"],
-            "body_rpy": measured["body_rpy"],
-            "feet": measured["feet"],
-        }))
-        .map_err(|e| ClosedLoopError::Json {
-            path: state_path.clone(),
-            message: e.to_string(),
-        })?;
+        let measured: Measured =
+            serde_json::from_value(read_json(&state_path)?).map_err(|e| ClosedLoopError::Json {
+                path: state_path.clone(),
+                message: e.to_string(),
+            })?;
+        let mut next = StartState {
+            body_position: measured.body_position,
+            body_rpy: measured.body_rpy,
+            feet: measured.feet,
+            energy: 0.0,
+        };
         next.energy = sim.evaluate(&plan[..done + k]).energy;
         // MuJoCo's contacts are soft: a loaded sphere sinks about 1.5 mm into the ground. A
         // standing foot is on the terrain; its measured x and y say where.
@@ -346,7 +355,7 @@ pub fn run_closed_loop(
                 // after the next segment.
                 say(&format!(
                     "segment {index}: the measured state cannot be planned from ({}): going on open loop",
-                    chain(&e)
+                    crate::error_chain(&e)
                 ));
                 report.open_loop += 1;
                 evaluations = 0;
@@ -377,16 +386,4 @@ pub fn run_closed_loop(
             }
         }
     }
-}
-
-/// An error with its sources, `: `-separated.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        text.push_str(": ");
-        text.push_str(&s.to_string());
-        source = s.source();
-    }
-    text
 }

@@ -2,10 +2,10 @@
 //! the body's pose and every leg's foothold where a robot finds itself, checked like the
 //! scenario's start.
 
-use super::{LimbState, Limbs, Simulator, State, placeholder_pose};
+use super::Simulator;
 use crate::kinematics::V3;
 use crate::robot::LimbRole;
-use crate::sim::{Memo, Scope, SimError};
+use crate::sim::SimError;
 use nalgebra::UnitQuaternion;
 use serde::{Deserialize, Serialize};
 
@@ -58,63 +58,22 @@ impl Simulator {
                 s.feet.len()
             )));
         }
-        let r = self.robot.limb_model.radius;
         let tolerance = self.cfg.contact_tolerance;
-        let body_pos = V3::from(s.body_position);
+        let r = self.robot.limb_model.radius;
         let [roll, pitch, yaw] = s.body_rpy;
         let body_rot = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
         let mut feet = s.feet.iter();
-        let limbs = self
-            .robot
-            .limbs
-            .iter()
-            .map(|m| {
-            let (tip, contact) = if m.role == LimbRole::Leg {
-                let &[x, y, z] = feet.next().expect("one foot per leg, counted above");
-                let ground = self.terrain.height_at(x);
-                if (z - ground).abs() > tolerance {
-                    return Err(bad(format!(
-                        "limb {}'s foot at z = {z:.4} m, the terrain at x = {x:.4} m is at {ground:.4} m (contact_tolerance {tolerance} m)",
-                        m.id
-                    )));
-                }
-                (V3::new(x, y, ground + r), true)
-            } else {
-                (
-                    body_pos + body_rot * (V3::from(m.mount) + V3::from(m.home)),
-                    false,
-                )
-            };
-            Ok(LimbState {
-                tip,
-                contact,
-                foothold: V3::new(tip.x, tip.y, tip.z - r),
-                pose: placeholder_pose(tip),
-                tau: [0.0; 3],
-            })
-        })
-        .collect::<Result<Limbs, SimError>>()?;
-        let mut state = State {
-            body_pos,
-            body_rot,
-            limbs,
-            holding: false,
-            video_on: false,
-            energy: s.energy,
-            com: body_pos,
-            figures: super::Figures::UNKNOWN,
-        };
-        let violated = |v: super::Violation| SimError::BadStart {
-            constraint: v.constraint,
-            detail: v.detail,
-        };
-        for i in 0..state.limbs.len() {
-            if state.limbs[i].contact {
-                self.check_foothold(&state, i).map_err(violated)?;
+        let state = self.checked_start(V3::from(s.body_position), body_rot, s.energy, |m, _| {
+            let &[x, y, z] = feet.next().expect("one foot per leg, counted above");
+            let ground = self.terrain.height_at(x);
+            if (z - ground).abs() > tolerance {
+                return Err(bad(format!(
+                    "limb {}'s foot at z = {z:.4} m, the terrain at x = {x:.4} m is at {ground:.4} m (contact_tolerance {tolerance} m)",
+                    m.id
+                )));
             }
-        }
-        self.check(&mut state, Scope::All, &mut Memo::default())
-            .map_err(|(v, _)| violated(v))?;
+            Ok(V3::new(x, y, ground + r))
+        })?;
         self.start = state;
         Ok(self)
     }
