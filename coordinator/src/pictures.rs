@@ -456,12 +456,29 @@ pub fn side_view_of(sim: &Simulator, plan: &[ModuleId], every: usize) -> SideVie
         )
     });
     let mut terrain = Vec::new();
-    for s in sim.terrain().segments() {
-        let x0 = s.x0.max(-0.5);
-        let x1 = s.x1.min(sim.config().goal_x + 0.5);
-        if x1 > x0 {
-            terrain.push((x0, s.z));
-            terrain.push((x1, s.z));
+    let t = sim.terrain();
+    match t.profile() {
+        Some(p) if t.blocks().is_empty() && t.grid().is_none() => {
+            for s in p.segments() {
+                let x0 = s.x0.max(-0.5);
+                let x1 = s.x1.min(sim.config().goal_x + 0.5);
+                if x1 > x0 {
+                    terrain.push((x0, s.z));
+                    terrain.push((x1, s.z));
+                }
+            }
+        }
+        _ => {
+            // A section through the start's centre line, every 5 mm.
+            let y = sim.start().body_pos.y;
+            let (x0, x1) = (sim.start().body_pos.x - 0.5, sim.config().goal_x + 0.5);
+            let n = ((x1 - x0) / 0.005).ceil().clamp(1.0, 20_000.0) as usize;
+            for k in 0..=n {
+                let x = x0 + (x1 - x0) * k as f64 / n as f64;
+                if let Some(z) = t.surface_at(x, y) {
+                    terrain.push((x, z));
+                }
+            }
         }
     }
     SideView {

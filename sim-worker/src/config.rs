@@ -102,18 +102,24 @@ impl Default for FitnessWeights {
 pub struct StartPose {
     /// x of the body's centre, metres.
     pub x: f64,
+    /// y of the body's centre, metres.
+    pub y: f64,
     /// Height of the body's centre above the terrain under it, metres.
     pub height: f64,
     /// Body pitch, radians (REP 103: positive is nose down).
     pub pitch: f64,
+    /// Body yaw, radians (REP 103: positive turns x toward y).
+    pub yaw: f64,
 }
 
 impl Default for StartPose {
     fn default() -> Self {
         StartPose {
             x: 0.0,
+            y: 0.0,
             height: 6.0 * INCH,
             pitch: 0.0,
+            yaw: 0.0,
         }
     }
 }
@@ -129,6 +135,16 @@ pub struct FeetGoal {
     pub on_top_tread: bool,
 }
 
+/// A goal region in the plane: a disk every leg's foot must stand in, with the body's centre
+/// over it (`[task] goal = { x, y, radius }`), metres.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalDisk {
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+}
+
 /// Everything the simulator needs besides the robot and the terrain.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimConfig {
@@ -139,6 +155,9 @@ pub struct SimConfig {
     /// The goal: the body's centre at x >= goal_x with every leg standing, stable, and the feet
     /// where `feet_goal` says.
     pub goal_x: f64,
+    /// A goal region in the plane in place of the line `goal_x` (which is then its centre's x):
+    /// distances are measured in 3D rather than in the x-z plane.
+    pub goal_disk: Option<GoalDisk>,
     pub feet_goal: FeetGoal,
     /// Least distance between the body and the terrain, metres.
     pub body_clearance: f64,
@@ -165,6 +184,7 @@ impl SimConfig {
             fitness: FitnessWeights::default(),
             start: StartPose::default(),
             goal_x,
+            goal_disk: None,
             feet_goal: FeetGoal::default(),
             body_clearance: 0.005,
             limb_clearance: 0.0,

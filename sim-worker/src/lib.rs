@@ -18,7 +18,9 @@ pub mod support;
 pub mod terrain;
 
 pub use config::INCH;
-pub use config::{EnergyModel, FeetGoal, FitnessWeights, Increments, SimConfig, StartPose};
+pub use config::{
+    EnergyModel, FeetGoal, FitnessWeights, GoalDisk, Increments, SimConfig, StartPose,
+};
 pub use incremental::{
     Evaluator, IncrementalSpec, Kept, Mismatch, StateStore, StoreStats, evaluate_kept, same_bits,
 };
@@ -29,4 +31,4 @@ pub use sim::{
     Figures, Outcome, Phase, Probe, Resume, SimError, Simulator, StartState, State, Violation,
 };
 pub use spec::{SimRecipe, WorkerSpec};
-pub use terrain::{Step, Terrain, Tread};
+pub use terrain::{BoxSpec, GridSpec, Step, Terrain, TerrainSpec, Tread};

@@ -38,7 +38,7 @@
 use crate::config::SimConfig;
 use crate::kinematics::{LimbPose, V3};
 use crate::robot::{LimbRole, RobotModel};
-use crate::terrain::{Step, Terrain, Tread};
+use crate::terrain::{Rest, Step, Terrain, TerrainSpec, Tread};
 use nalgebra::UnitQuaternion;
 use selfplan_proto::{Axis, Constraint, Evaluation, Inventory, ModuleId, ModuleKind, Sign, Stop};
 
@@ -84,6 +84,8 @@ pub struct LimbState {
     pub contact: bool,
     /// Where the foot last stood: its contact point on the terrain.
     pub foothold: V3,
+    /// The terrain's normal at that contact (unit, pointing out of the terrain).
+    pub normal: V3,
     pub pose: LimbPose,
     /// Joint torques at the last checked pose, newton metres.
     pub tau: [f64; 3],
@@ -187,25 +189,41 @@ pub struct Simulator {
     d0: f64,
     /// Largest distance a sub-step may move a tip or a body corner, metres.
     substep: f64,
+    /// Whether the terrain has boxes or a map (else it is the profile alone).
+    has_solids: bool,
 }
 
 impl Simulator {
-    /// Builds a simulator. `inventory` gives each module id its meaning; the coordinator has
-    /// already validated robot, terrain and settings.
+    /// Builds a simulator on a terrain of steps alone. `inventory` gives each module id its
+    /// meaning; the coordinator has already validated robot, terrain and settings.
     pub fn new(
         robot: RobotModel,
         cfg: SimConfig,
         steps: &[Step],
         inventory: &Inventory,
     ) -> Result<Simulator, SimError> {
+        Simulator::with_terrain(robot, cfg, &TerrainSpec::of_steps(steps), inventory)
+    }
+
+    /// Builds a simulator on any terrain (steps, boxes, an elevation map).
+    pub fn with_terrain(
+        robot: RobotModel,
+        cfg: SimConfig,
+        spec: &TerrainSpec,
+        inventory: &Inventory,
+    ) -> Result<Simulator, SimError> {
         if !robot.limbs.iter().any(|l| l.role == LimbRole::Leg) {
             return Err(SimError::NoLegs);
         }
-        let terrain = Terrain::new(steps);
-        let goal_tread = match (cfg.feet_goal.on_top_tread, steps.last()) {
-            (false, _) => None,
-            (true, None) => return Err(SimError::NoTopTread),
-            (true, Some(last)) => Some(terrain.tread_at(last.at)),
+        let terrain = Terrain::new(spec);
+        let goal_tread = match (
+            cfg.feet_goal.on_top_tread,
+            spec.steps.last(),
+            terrain.profile(),
+        ) {
+            (false, _, _) => None,
+            (true, Some(last), Some(p)) => Some(p.tread_at(last.at)),
+            (true, _, _) => return Err(SimError::NoTopTread),
         };
         let mut kinds = vec![None; DENSE_IDS];
         for m in inventory.iter() {
@@ -239,13 +257,20 @@ impl Simulator {
             goal_tread,
             d0: 0.0,
             substep,
+            has_solids: !spec.is_profile(),
         };
         let start = sim.start_state()?;
+        if let Some(g) = sim.cfg.goal_disk {
+            sim.targets_in_plane(&start, g);
+            sim.d0 = sim.distance(&start);
+            sim.start = start;
+            return Ok(sim);
+        }
         let dx = sim.cfg.goal_x - start.body_pos.x;
         sim.body_target = V3::new(
             sim.cfg.goal_x,
             start.body_pos.y,
-            sim.terrain.height_at(sim.cfg.goal_x) + sim.cfg.start.height,
+            sim.ground_at(sim.cfg.goal_x, start.body_pos.y) + sim.cfg.start.height,
         );
         let r = sim.robot.limb_model.radius;
         let least_x = match (sim.goal_tread, sim.cfg.feet_goal.past_x) {
@@ -262,7 +287,7 @@ impl Simulator {
             .map(|(m, l)| {
                 (m.role == LimbRole::Leg).then(|| {
                     let x = (l.foothold.x + dx).max(least_x + r);
-                    V3::new(x, l.foothold.y, sim.terrain.height_at(x))
+                    V3::new(x, l.foothold.y, sim.ground_at(x, l.foothold.y))
                 })
             })
             .collect();
@@ -271,13 +296,72 @@ impl Simulator {
         Ok(sim)
     }
 
+    /// The targets of a goal in the plane: the body over the disk's centre at its start height,
+    /// each foot where the start posture moved there puts it.
+    fn targets_in_plane(&mut self, start: &State, g: crate::config::GoalDisk) {
+        let (dx, dy) = (g.x - start.body_pos.x, g.y - start.body_pos.y);
+        self.body_target = V3::new(g.x, g.y, self.ground_at(g.x, g.y) + self.cfg.start.height);
+        self.tip_targets = self
+            .robot
+            .limbs
+            .iter()
+            .zip(&start.limbs)
+            .map(|(m, l)| {
+                (m.role == LimbRole::Leg).then(|| {
+                    let (x, y) = (l.foothold.x + dx, l.foothold.y + dy);
+                    V3::new(x, y, self.ground_at(x, y))
+                })
+            })
+            .collect();
+    }
+
+    /// The terrain's height under (x, y): the highest surface there, 0 where there is none.
+    fn ground_at(&self, x: f64, y: f64) -> f64 {
+        match self.terrain.profile() {
+            Some(p) if !self.has_solids => p.height_at(x),
+            _ => self.terrain.surface_at(x, y).unwrap_or(0.0),
+        }
+    }
+
+    /// Where limb `i`'s foot comes to rest at (x, y) (see [`Terrain::rest`]); a violation
+    /// naming the limb when there is no terrain under it.
+    fn rest_at(&self, i: usize, x: f64, y: f64) -> Result<Rest, Violation> {
+        self.terrain
+            .rest(x, y, self.robot.limb_model.radius)
+            .ok_or_else(|| {
+                violation(
+                    Constraint::TerrainInterference,
+                    format!(
+                        "limb {}: no terrain under the foot at ({x:.4}, {y:.4}) m",
+                        self.robot.limbs[i].id
+                    ),
+                )
+            })
+    }
+
     fn start_state(&self) -> Result<State, SimError> {
         let s = &self.cfg.start;
-        let r = self.robot.limb_model.radius;
-        let body_pos = V3::new(s.x, 0.0, self.terrain.height_at(s.x) + s.height);
-        let body_rot = UnitQuaternion::from_axis_angle(&V3::y_axis(), s.pitch);
-        self.checked_start(body_pos, body_rot, 0.0, |_, home| {
-            Ok(V3::new(home.x, home.y, self.terrain.height_at(home.x) + r))
+        let body_pos = V3::new(s.x, s.y, self.ground_at(s.x, s.y) + s.height);
+        let body_rot = if s.yaw == 0.0 {
+            UnitQuaternion::from_axis_angle(&V3::y_axis(), s.pitch)
+        } else {
+            UnitQuaternion::from_axis_angle(&V3::z_axis(), s.yaw)
+                * UnitQuaternion::from_axis_angle(&V3::y_axis(), s.pitch)
+        };
+        self.checked_start(body_pos, body_rot, 0.0, |m, home| {
+            let i = self
+                .robot
+                .limbs
+                .iter()
+                .position(|l| l.id == m.id)
+                .unwrap_or(0);
+            let rest = self
+                .rest_at(i, home.x, home.y)
+                .map_err(|v| SimError::BadStart {
+                    constraint: v.constraint,
+                    detail: v.detail,
+                })?;
+            Ok((V3::new(home.x, home.y, rest.z), rest.normal))
         })
     }
 
@@ -290,7 +374,7 @@ impl Simulator {
         body_pos: V3,
         body_rot: UnitQuaternion<f64>,
         energy: f64,
-        mut leg_tip: impl FnMut(&crate::robot::LimbMount, V3) -> Result<V3, SimError>,
+        mut leg_tip: impl FnMut(&crate::robot::LimbMount, V3) -> Result<(V3, V3), SimError>,
     ) -> Result<State, SimError> {
         let r = self.robot.limb_model.radius;
         let limbs = self
@@ -300,11 +384,16 @@ impl Simulator {
             .map(|m| {
                 let home = body_pos + body_rot * (V3::from(m.mount) + V3::from(m.home));
                 let contact = m.role == LimbRole::Leg;
-                let tip = if contact { leg_tip(m, home)? } else { home };
+                let (tip, normal) = if contact {
+                    leg_tip(m, home)?
+                } else {
+                    (home, V3::z())
+                };
                 Ok(LimbState {
                     tip,
                     contact,
-                    foothold: V3::new(tip.x, tip.y, tip.z - r),
+                    foothold: foothold_of(&tip, &normal, r),
+                    normal,
                     pose: placeholder_pose(tip),
                     tau: [0.0; 3],
                 })
@@ -485,12 +574,27 @@ impl Simulator {
         (outcome, applied)
     }
 
-    /// Whether the goal holds: every leg stands, the body's centre is at x >= goal_x, and every
-    /// foot is where the feet goal asks (past its line, on the top tread at least its radius
-    /// from the edges); positions compare within 1e-9 m. The checks have established stability.
+    /// Whether the goal holds: every leg stands, the body's centre is at x >= goal_x (or over
+    /// the goal's disk, every foot standing in it), and every foot is where the feet goal asks
+    /// (past its line, on the top tread at least its radius from the edges); positions compare
+    /// within 1e-9 m. The checks have established stability.
     pub fn reached(&self, state: &State) -> bool {
         let r = self.robot.limb_model.radius;
-        if state.body_pos.x < self.cfg.goal_x - POSITION_EPS {
+        if let Some(g) = self.cfg.goal_disk {
+            let inside = |p: &V3| {
+                ((p.x - g.x).powi(2) + (p.y - g.y).powi(2)).sqrt() <= g.radius + POSITION_EPS
+            };
+            let feet_in = self
+                .robot
+                .limbs
+                .iter()
+                .zip(&state.limbs)
+                .filter(|(m, _)| m.role == LimbRole::Leg)
+                .all(|(_, l)| l.contact && inside(&l.foothold));
+            if !(feet_in && inside(&state.body_pos)) {
+                return false;
+            }
+        } else if state.body_pos.x < self.cfg.goal_x - POSITION_EPS {
             return false;
         }
         self.robot
@@ -516,10 +620,17 @@ impl Simulator {
 
     /// The robot's distance to the goal: a blend (`feet_share`) of the body centre's distance to
     /// its target and the feet's distances to theirs (the mean, blended by `laggard_share` with
-    /// the farthest foot's), in the x-z plane. A raised foot counts where it last stood: only
+    /// the farthest foot's), in the x-z plane (in 3D toward a goal in the plane). A raised foot counts where it last stood: only
     /// standing feet make progress.
     pub fn distance(&self, state: &State) -> f64 {
-        let xz = |a: &V3, b: &V3| ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt();
+        let planar = self.cfg.goal_disk.is_some();
+        let xz = |a: &V3, b: &V3| {
+            if planar {
+                (a - b).norm()
+            } else {
+                ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt()
+            }
+        };
         let body = xz(&state.body_pos, &self.body_target);
         let (sum, max, n) = self
             .tip_targets
@@ -641,7 +752,10 @@ impl Simulator {
                         next = self.travel(next, i, &[tip + delta], ctx)?;
                     }
                     (Axis::Z, Sign::Neg, false) => {
-                        let ground = self.terrain.height_at(tip.x) + r;
+                        let ground = self
+                            .terrain
+                            .rest(tip.x, tip.y, r)
+                            .map_or(f64::NEG_INFINITY, |rest| rest.z);
                         let z = (tip.z + delta.z).max(ground);
                         let to = V3::new(tip.x, tip.y, z);
                         let touches = leg && z <= ground;
@@ -676,7 +790,7 @@ impl Simulator {
                         next = self.step_foot(next, i, home, ctx)?;
                     } else {
                         // A raised foot goes over its home, then down to the terrain.
-                        home.z = self.terrain.height_at(home.x) + self.robot.limb_model.radius;
+                        home.z = self.rest_at(i, home.x, home.y).map_err(plain)?.z;
                         let above = V3::new(home.x, home.y, tip.z.max(home.z));
                         next = self.travel(next, i, &[above, home], ctx)?;
                         next = self.touch_down(next, i, ctx)?;
@@ -956,33 +1070,37 @@ impl Simulator {
             path: None,
         });
         let r = self.robot.limb_model.radius;
+        let normal = self
+            .rest_at(i, from.limbs[i].tip.x, from.limbs[i].tip.y)
+            .map_err(|v| (v, Some(Box::new((from.clone(), from.figures)))))?
+            .normal;
         let mut next = from;
         let tip = next.limbs[i].tip;
         next.limbs[i].contact = true;
-        next.limbs[i].foothold = V3::new(tip.x, tip.y, tip.z - r);
+        next.limbs[i].foothold = foothold_of(&tip, &normal, r);
+        next.limbs[i].normal = normal;
         self.check(&mut next, Scope::Support, &mut ctx.memo)
             .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))?;
         Ok(next)
     }
 
-    /// Whether standing foot (or foot about to stand) `i` is at least its radius from every
-    /// change of level.
+    /// Whether standing foot (or foot about to stand) `i` may stand where it rests: at least
+    /// its radius from every change of level, on a face friction holds, clear of creases (see
+    /// [`Terrain::foothold_fault`]).
     fn check_foothold(&self, st: &State, i: usize) -> Result<(), Violation> {
         let r = self.robot.limb_model.radius;
-        let x = st.limbs[i].tip.x;
-        if let Some(edge) = self.terrain.nearest_edge(x)
-            && (x - edge).abs() < r - POSITION_EPS
+        let tip = st.limbs[i].tip;
+        let rest = self.rest_at(i, tip.x, tip.y)?;
+        match self
+            .terrain
+            .foothold_fault(&tip, &rest, r, self.cfg.friction, POSITION_EPS)
         {
-            return Err(violation(
+            Some(why) => Err(violation(
                 Constraint::TerrainInterference,
-                format!(
-                    "limb {} foot {:.4} m from the tread's edge at x = {edge:.4} m, needs its radius {r:.4} m",
-                    self.robot.limbs[i].id,
-                    (x - edge).abs()
-                ),
-            ));
+                format!("limb {} foot {why}", self.robot.limbs[i].id),
+            )),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// A standing foot steps to `to` (x, y; z becomes the terrain's): lift, swing over the
@@ -996,10 +1114,8 @@ impl Simulator {
     ) -> Result<State, Failed> {
         let r = self.robot.limb_model.radius;
         let a = from.limbs[i].tip;
-        let ground = self.terrain.height_at(to.x) + r;
-        let apex = (self
-            .terrain
-            .max_height(a.x.min(to.x) - r, a.x.max(to.x) + r)
+        let ground = self.rest_at(i, to.x, to.y).map_err(|v| (v, None))?.z;
+        let apex = (self.terrain.swing_top(&a, &to, r).unwrap_or(ground - r)
             + self.cfg.increments.swing_clearance
             + r)
             .max(a.z);
@@ -1028,8 +1144,12 @@ impl Simulator {
             let rel = l.tip - old_pos;
             l.tip = next.body_pos + rot * rel;
             if l.contact {
-                l.tip.z = self.terrain.height_at(l.tip.x) + r;
-                l.foothold = V3::new(l.tip.x, l.tip.y, l.tip.z - r);
+                // With no terrain under it the wheel keeps its height (the checks then judge it).
+                if let Some(rest) = self.terrain.rest(l.tip.x, l.tip.y, r) {
+                    l.tip.z = rest.z;
+                    l.normal = rest.normal;
+                }
+                l.foothold = foothold_of(&l.tip, &l.normal, r);
             }
         }
     }
@@ -1144,6 +1264,16 @@ fn placeholder_pose(tip: V3) -> LimbPose {
         q: [0.0; 3],
         yaw_axis: V3::z(),
         pitch_axis: V3::y(),
+    }
+}
+
+/// The contact point of a foot sphere centred at `tip` resting on a face of normal `n`: `r`
+/// against the normal (straight below on level ground, the same bits as `tip.z - r`).
+fn foothold_of(tip: &V3, n: &V3, r: f64) -> V3 {
+    if *n == V3::z() {
+        V3::new(tip.x, tip.y, tip.z - r)
+    } else {
+        tip - n * r
     }
 }
 

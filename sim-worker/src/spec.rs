@@ -3,7 +3,7 @@
 //! coordinator as postcard and read once at start; evaluation is then a pure function of
 //! (this spec, plan), so a plan retried on another worker gets the same answer.
 
-use crate::{RobotModel, SimConfig, SimError, Simulator, Step};
+use crate::{RobotModel, SimConfig, SimError, Simulator, TerrainSpec};
 use selfplan_proto::{Inventory, Layout, PlanRules};
 use serde::{Deserialize, Serialize};
 
@@ -38,7 +38,7 @@ impl WorkerSpec {
 pub struct SimRecipe {
     pub robot: RobotModel,
     pub sim: SimConfig,
-    pub steps: Vec<Step>,
+    pub terrain: TerrainSpec,
     /// Macro modules of the run's augmented inventory (checked by the coordinator).
     pub macros: Vec<selfplan_proto::Macro>,
     /// Modules the robot has executed already (`selfplan replan`): plans run from the state
@@ -54,7 +54,7 @@ impl SimRecipe {
     /// executed prefix leaves it.
     pub fn build(&self) -> Result<Simulator, SimError> {
         let inv = Inventory::with_macros(&self.macros).map_err(SimError::Macro)?;
-        let sim = Simulator::new(self.robot.clone(), self.sim, &self.steps, &inv)?;
+        let sim = Simulator::with_terrain(self.robot.clone(), self.sim, &self.terrain, &inv)?;
         let sim = match &self.start {
             Some(s) => sim.started_from(s)?,
             None => sim,

@@ -24,6 +24,8 @@ pub struct Foot {
     pub w: [V3; 3],
     /// Torques holding the leg's own segments, newton metres.
     pub g: [f64; 3],
+    /// The terrain's normal at the contact (unit): the axis of its friction cone.
+    pub normal: V3,
 }
 
 /// The accepted (or, when none is feasible, the least saturated) distribution of contact forces.
@@ -291,13 +293,14 @@ fn prune_terms(live: &mut smallvec::SmallVec<[(f64, f64); 12]>, lo: f64, hi: f64
     });
 }
 
-/// The general case: forces in the friction pyramid (|fx| + |fy| <= mu fz, inscribed in the cone),
+/// The general case: forces in each foot's friction pyramid (|f.t1| + |f.t2| <= mu f.n about its
+/// contact's normal n, inscribed in the cone; on level ground |fx| + |fy| <= mu fz),
 /// force and moment balance about the centre of mass, every torque within s times its limit;
 /// minimises s. `None` when no pushing distribution balances the robot.
 // `j` indexes three parallel arrays (axes of w, torques g, limits).
 #[allow(clippy::needless_range_loop)]
 fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64) -> Option<Loads> {
-    let gens: Vec<V3> = if mu > 0.0 {
+    let level: Vec<V3> = if mu > 0.0 {
         vec![
             V3::new(mu, 0.0, 1.0),
             V3::new(-mu, 0.0, 1.0),
@@ -307,14 +310,32 @@ fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64
     } else {
         vec![V3::new(0.0, 0.0, 1.0)]
     };
-    let k = gens.len();
+    let k = level.len();
+    // Each foot's generators: the level ones turned onto its normal.
+    let rays: Vec<Vec<V3>> = feet
+        .iter()
+        .map(|f| {
+            if f.normal == V3::z() {
+                level.clone()
+            } else {
+                let n = f.normal;
+                let t1 = if n.x.abs() < 0.9 { V3::x() } else { V3::y() };
+                let t1 = (t1 - n * n.dot(&t1)).normalize();
+                let t2 = n.cross(&t1);
+                level
+                    .iter()
+                    .map(|g| t1 * g.x + t2 * g.y + n * g.z)
+                    .collect()
+            }
+        })
+        .collect();
     let n = feet.len() * k + 1; // lambdas (forces in units of the weight), then s
     let s = n - 1;
     let mut rows: Vec<(Vec<f64>, Row, f64)> = Vec::with_capacity(6 + feet.len() * 6);
     // Force balance (in units of the weight) and moments about the centre of mass (in metres).
     for axis in 0..3 {
         let mut a = vec![0.0; n];
-        for (i, _) in feet.iter().enumerate() {
+        for (i, gens) in rays.iter().enumerate() {
             for (g, ray) in gens.iter().enumerate() {
                 a[i * k + g] = ray[axis];
             }
@@ -323,7 +344,7 @@ fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64
     }
     for axis in 0..3 {
         let mut a = vec![0.0; n];
-        for (i, f) in feet.iter().enumerate() {
+        for (i, (f, gens)) in feet.iter().zip(&rays).enumerate() {
             let r = f.at - com;
             for (g, ray) in gens.iter().enumerate() {
                 a[i * k + g] = r.cross(ray)[axis];
@@ -331,7 +352,7 @@ fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64
         }
         rows.push((a, Row::Equal, 0.0));
     }
-    for (i, f) in feet.iter().enumerate() {
+    for (i, (f, gens)) in feet.iter().zip(&rays).enumerate() {
         for j in 0..3 {
             let mut a = vec![0.0; n];
             for (g, ray) in gens.iter().enumerate() {
@@ -352,7 +373,8 @@ fn with_friction(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3], mu: f64
         .iter()
         .enumerate()
         .map(|(i, _)| {
-            gens.iter()
+            rays[i]
+                .iter()
                 .enumerate()
                 .map(|(g, ray)| ray * (sol.x[i * k + g] * weight))
                 .sum()
@@ -384,6 +406,7 @@ mod tests {
             at: V3::new(x, y, 0.0),
             w: [V3::zeros(), V3::new(0.0, 0.0, 0.05), V3::new(0.0, 0.0, 0.1)],
             g: [0.0; 3],
+            normal: V3::z(),
         }
     }
 
@@ -426,6 +449,7 @@ mod tests {
                 V3::new(if x < 0.5 { -0.1 } else { 0.1 }, 0.0, 0.1),
             ],
             g: [0.0; 3],
+            normal: V3::z(),
         };
         let feet = [mk(0.0, 0.0), mk(1.0, 0.0), mk(0.0, 1.0), mk(1.0, 1.0)];
         let com = V3::new(0.5, 0.5, 0.3);

@@ -131,6 +131,9 @@ pub fn mjcf_model(sc: &Scenario, sim: &Simulator, servos: &MjcfServos) -> String
         "    <default class=\"robot\"><geom contype=\"2\" conaffinity=\"1\" rgba=\"0.25 0.4 0.7 1\"/></default>"
     );
     let _ = writeln!(w, "  </default>");
+    if let Some(g) = sim.terrain().grid() {
+        hfield_asset(w, &g.spec);
+    }
     let _ = writeln!(w, "  <worldbody>");
     let _ = writeln!(
         w,
@@ -327,10 +330,70 @@ fn ball_ankle(m: &selfplan_sim::LimbMount, lm: &selfplan_sim::LimbModel) -> bool
     m.role == LimbRole::Leg && lm.ankle == Ankle::Ball
 }
 
-/// The terrain's profile as boxes, one per stretch of constant height, from behind the start to
-/// past the last change of level and the goal.
+/// The elevation map as an `hfield` asset: MuJoCo's heightfield has the grid's samples at its
+/// vertices (row 0 at the lowest y) and the same two triangles per cell; its heights are given
+/// normalised to [0, 1] over the map's range (a hole at the lowest).
+fn hfield_asset(w: &mut String, g: &selfplan_sim::GridSpec) {
+    let (lo, hi) = g.range();
+    let span = (hi - lo).max(1e-6);
+    let mut elevation = String::new();
+    for (k, h) in g.heights.iter().enumerate() {
+        if k > 0 {
+            elevation.push(' ');
+        }
+        let v = if h.is_nan() { 0.0 } else { (h - lo) / span };
+        let _ = write!(elevation, "{}", f(v));
+    }
+    let _ = writeln!(w, "  <asset>");
+    let _ = writeln!(
+        w,
+        "    <hfield name=\"map\" nrow=\"{}\" ncol=\"{}\" size=\"{} {} {} {}\" elevation=\"{elevation}\"/>",
+        g.rows,
+        g.cols,
+        f((g.cols - 1) as f64 * g.cell / 2.0),
+        f((g.rows - 1) as f64 * g.cell / 2.0),
+        f(span),
+        f(TERRAIN_DEPTH)
+    );
+    let _ = writeln!(w, "  </asset>");
+}
+
+/// The terrain: the profile as boxes, one per stretch of constant height, from behind the start
+/// to past the last change of level and the goal; every box of the scenario; the map as the
+/// heightfield of [`hfield_asset`].
 fn terrain_boxes(w: &mut String, sim: &Simulator) {
-    let segs = sim.terrain().segments();
+    for (k, b) in sim.terrain().blocks().iter().enumerate() {
+        let q = b.obb.rot;
+        let _ = writeln!(
+            w,
+            "    <geom name=\"box{k}\" class=\"terrain\" type=\"box\" pos=\"{} {} {}\" quat=\"{} {} {} {}\" size=\"{} {} {}\"/>",
+            f(b.obb.centre.x),
+            f(b.obb.centre.y),
+            f(b.obb.centre.z),
+            f(q.w),
+            f(q.i),
+            f(q.j),
+            f(q.k),
+            f(b.obb.half.x),
+            f(b.obb.half.y),
+            f(b.obb.half.z)
+        );
+    }
+    if let Some(g) = sim.terrain().grid() {
+        let s = &g.spec;
+        let (lo, _) = s.range();
+        let _ = writeln!(
+            w,
+            "    <geom name=\"map\" class=\"terrain\" type=\"hfield\" hfield=\"map\" pos=\"{} {} {}\"/>",
+            f(s.origin[0] + s.cols as f64 * s.cell / 2.0),
+            f(s.origin[1] + s.rows as f64 * s.cell / 2.0),
+            f(lo)
+        );
+    }
+    let Some(profile) = sim.terrain().profile() else {
+        return;
+    };
+    let segs = profile.segments();
     let lowest = segs.iter().map(|s| s.z).fold(f64::INFINITY, f64::min);
     let bottom = lowest.min(0.0) - TERRAIN_DEPTH;
     let last_edge = segs.iter().skip(1).map(|s| s.x0).fold(0.0, f64::max);

@@ -4,6 +4,7 @@
 //! outputs whole ([`files`]).
 
 pub mod checkpoint;
+pub mod elevation;
 pub mod files;
 pub mod library;
 pub mod mjcf;

@@ -235,7 +235,11 @@ pub fn replay_input(
                 .zip(&sim.robot().limbs)
                 .map(|(f, m)| {
                     m.role == LimbRole::Leg
-                        && (f.contact || (f.z - sim.terrain().height_at(f.x)).abs() < GROUNDED_M)
+                        && (f.contact
+                            || sim
+                                .terrain()
+                                .surface_at(f.x, f.y)
+                                .is_some_and(|h| (f.z - h).abs() < GROUNDED_M))
                 })
                 .collect(),
             targets,
@@ -250,7 +254,14 @@ pub fn replay_input(
                 .zip(&robot.limbs)
                 .filter(|(_, m)| m.role == LimbRole::Leg)
                 .map(|(f, m)| {
-                    let t = sim.terrain().tread_at(f.x);
+                    let t = sim.terrain().profile().map_or(
+                        selfplan_sim::Tread {
+                            x0: f.x,
+                            x1: f.x,
+                            z: f.z,
+                        },
+                        |p| p.tread_at(f.x),
+                    );
                     FinalTread {
                         limb: m.id,
                         x0: t.x0,

@@ -1,12 +1,15 @@
 //! Scenario and robot files: TOML schema, loading, and validation with errors that name the file,
 //! the key, the value and the allowed range. The only I/O of the libraries lives here.
 
+use crate::formats::elevation::{
+    ImageScale, MapError, grid_from_rows, parse_ascii_grid, parse_image,
+};
 use crate::formats::files::{FileKind, InputError, read_input, read_input_text};
 use selfplan_island::{GaParams, MigrationPolicy, StopRules, Topology};
 use selfplan_proto::{Inventory, Macro, MacroError, ModuleId, TaskKind};
 use selfplan_sim::{
-    EnergyModel, FeetGoal, FitnessWeights, Increments, JointModel, RobotModel, SimConfig,
-    SimRecipe, StartPose, StartState, Step,
+    BoxSpec, EnergyModel, FeetGoal, FitnessWeights, GoalDisk, GridSpec, Increments, JointModel,
+    RobotModel, SimConfig, SimRecipe, StartPose, StartState, Step, TerrainSpec as SimTerrain,
 };
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -41,6 +44,9 @@ pub enum ScenarioError {
         value: String,
         reason: String,
     },
+    /// The elevation map cannot be used.
+    #[error(transparent)]
+    Map(crate::formats::elevation::MapError),
     /// A scenario given as text names a file outside the directory it may read, or one there
     /// that cannot be read: the same answer, so it tells nothing of files elsewhere.
     #[error("{key} = {value:?}: no readable regular file of that name inside the allowed directory {}", dir.display())]
@@ -56,8 +62,14 @@ pub enum ScenarioError {
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
     /// Reached when the body's centre is at x >= goal_x, standing stably on its legs (metres),
-    /// with the feet where `feet_past_x` and `feet_on_top_tread` say.
-    pub goal_x: f64,
+    /// with the feet where `feet_past_x` and `feet_on_top_tread` say. Shorthand for a goal
+    /// across the whole plane; one of `goal_x` and `goal` is given.
+    #[serde(default)]
+    pub goal_x: Option<f64>,
+    /// A goal region in the plane: every leg's foot standing inside the disk, the body's centre
+    /// over it (`goal = { x = ..., y = ..., radius = ... }`, metres).
+    #[serde(default)]
+    pub goal: Option<GoalDisk>,
     /// A line every leg's foot must stand past (metres).
     #[serde(default)]
     pub feet_past_x: Option<f64>,
@@ -72,18 +84,67 @@ pub struct TaskSpec {
     /// the physics filter drops modules that turn or step sideways.
     #[serde(default)]
     pub goal_y: Option<f64>,
+    /// Whether the terrain is uniform in y (steps alone): set from `[terrain]` when loaded.
+    #[serde(skip, default = "uniform")]
+    pub uniform_terrain: bool,
+}
+
+fn uniform() -> bool {
+    true
+}
+
+impl TaskSpec {
+    /// Whether the task is planar: no lateral goal, no goal region, a terrain uniform in y (the
+    /// physics filter then drops modules that turn or step sideways).
+    pub fn is_planar(&self) -> bool {
+        self.goal_y.is_none() && self.goal.is_none() && self.uniform_terrain
+    }
+
+    /// The x of the goal: the line's, or the region's centre.
+    pub fn goal_x(&self) -> f64 {
+        self.goal.map_or(self.goal_x.unwrap_or(0.0), |g| g.x)
+    }
 }
 
 fn default_needs() -> Vec<TaskKind> {
     vec![TaskKind::Locomotion]
 }
 
-/// The `[terrain]` table.
+/// The `[terrain]` table: the union of steps, boxes and an elevation map.
 #[derive(Clone, Debug, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TerrainSpec {
     #[serde(default)]
     pub step: Vec<Step>,
+    #[serde(default, rename = "box")]
+    pub boxes: Vec<BoxSpec>,
+    #[serde(default)]
+    pub map: Option<MapSpec>,
+}
+
+/// The `[terrain.map]` table: an elevation map from a file (an ESRI ASCII grid `.asc`, or a
+/// grayscale PNG/PGM with `cell`, `origin`, `z_scale` and `z_offset`) or inline `rows` (north
+/// first) with `cell` and `origin`.
+#[derive(Clone, Debug, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapSpec {
+    /// Relative to the scenario file.
+    #[serde(default)]
+    pub file: Option<PathBuf>,
+    #[serde(default)]
+    pub rows: Option<Vec<Vec<f64>>>,
+    /// Cell size, metres (images and inline rows).
+    #[serde(default)]
+    pub cell: Option<f64>,
+    /// South-west corner of the south-west cell, metres (images and inline rows).
+    #[serde(default)]
+    pub origin: Option<[f64; 2]>,
+    /// Metres per gray level (images).
+    #[serde(default)]
+    pub z_scale: Option<f64>,
+    /// The height of gray level 0, metres (images).
+    #[serde(default)]
+    pub z_offset: Option<f64>,
 }
 
 /// The `[sim]` table: tolerances and constants.
@@ -224,6 +285,12 @@ pub struct Scenario {
     pub robot_path: Option<PathBuf>,
     pub task: TaskSpec,
     pub steps: Vec<Step>,
+    /// Boxes of the terrain (`[[terrain.box]]`).
+    pub boxes: Vec<BoxSpec>,
+    /// The elevation map (`[terrain.map]`), read.
+    pub map: Option<GridSpec>,
+    /// Where the map was read from, when from a file.
+    pub map_path: Option<PathBuf>,
     pub sim: SimConfig,
     pub ga: GaParams,
     pub stop: StopRules,
@@ -250,10 +317,19 @@ impl Scenario {
         SimRecipe {
             robot: self.robot.clone(),
             sim: self.sim,
-            steps: self.steps.clone(),
+            terrain: self.terrain(),
             macros: self.macros.clone(),
             prefix,
             start: self.start_state.clone(),
+        }
+    }
+
+    /// The terrain the simulator is built from.
+    pub fn terrain(&self) -> SimTerrain {
+        SimTerrain {
+            steps: self.steps.clone(),
+            boxes: self.boxes.clone(),
+            map: self.map.clone(),
         }
     }
 
@@ -311,8 +387,15 @@ impl Scenario {
         let base = path.parent().unwrap_or(&root).to_path_buf();
         let parsed: toml::Table = toml::from_str(text).map_err(|e| toml_error(&path, text, &e))?;
         let mut read = Vec::new();
-        for key in ["robot", "inventory"] {
-            let Some(v) = parsed.get(key) else { continue };
+        let map_file = parsed
+            .get("terrain")
+            .and_then(|t| t.get("map"))
+            .and_then(|m| m.get("file"));
+        let named = ["robot", "inventory"]
+            .into_iter()
+            .filter_map(|k| parsed.get(k).map(|v| (k, v)))
+            .chain(map_file.map(|v| ("terrain.map.file", v)));
+        for (key, v) in named {
             let value = v.as_str().map_or_else(|| v.to_string(), str::to_string);
             read.push((key, value.clone(), base.join(&value)));
             // A file that does not exist is read (and not found) only if its name stays
@@ -390,15 +473,28 @@ impl Scenario {
             Some(rel) => robot(rel)?,
             None => (RobotModel::paper(), None),
         };
+        let (map, map_path) = match &file.terrain.map {
+            Some(m) => {
+                let (g, p) = load_map(&v, m, path.parent().unwrap_or(Path::new(".")))?;
+                (Some(g), p)
+            }
+            None => (None, None),
+        };
+        let mut task = file.task.clone();
+        task.uniform_terrain = file.terrain.boxes.is_empty() && map.is_none();
         let sim = SimConfig {
             increments: file.increments,
             energy: file.energy,
             fitness: file.fitness,
             start: file.start,
-            goal_x: file.task.goal_x,
+            goal_x: task.goal_x(),
+            goal_disk: task.goal,
             feet_goal: FeetGoal {
                 past_x: file.task.feet_past_x,
-                on_top_tread: file.task.feet_on_top_tread.unwrap_or(!steps.is_empty()),
+                on_top_tread: file
+                    .task
+                    .feet_on_top_tread
+                    .unwrap_or(!steps.is_empty() && task.goal.is_none() && task.uniform_terrain),
             },
             body_clearance: file.sim.body_clearance,
             limb_clearance: file.sim.limb_clearance,
@@ -413,8 +509,11 @@ impl Scenario {
             sha256,
             robot,
             robot_path,
-            task: file.task,
+            task,
             steps,
+            boxes: file.terrain.boxes.clone(),
+            map,
+            map_path,
             sim,
             ga: file.ga,
             stop: file.stop,
@@ -572,8 +671,101 @@ impl ScenarioError {
                     None => ScenarioError::Read { path, source },
                 }
             }
+            ScenarioError::Map(e) => {
+                let path = match &e {
+                    MapError::Line { path, .. }
+                    | MapError::File { path, .. }
+                    | MapError::Pixel { path, .. } => path.clone(),
+                };
+                ScenarioError::Parse {
+                    path,
+                    message: "not a usable elevation map (its words not quoted)".into(),
+                    redacted: "not a usable elevation map".into(),
+                }
+            }
             other => other,
         }
+    }
+}
+
+/// Reads the `[terrain.map]` a scenario in `base` gives: its grid and the file it came from.
+fn load_map(
+    v: &Validator,
+    m: &MapSpec,
+    base: &Path,
+) -> Result<(GridSpec, Option<PathBuf>), ScenarioError> {
+    let need = |key: &str, value: Option<f64>, what: &str| {
+        value.ok_or_else(|| {
+            v.err(
+                format!("terrain.map.{key}"),
+                "(none)",
+                format!("needed {what}"),
+            )
+        })
+    };
+    let origin = |what: &str| {
+        m.origin
+            .ok_or_else(|| v.err("terrain.map.origin", "(none)", format!("needed {what}")))
+    };
+    match (&m.file, &m.rows) {
+        (Some(rel), None) => {
+            let p = base.join(rel);
+            let bytes =
+                read_input(&p, FileKind::ElevationMap).map_err(|source| ScenarioError::Read {
+                    path: p.clone(),
+                    source,
+                })?;
+            let ascii = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("asc"));
+            let grid = if ascii {
+                for (key, given) in [
+                    ("cell", m.cell.is_some()),
+                    ("origin", m.origin.is_some()),
+                    ("z_scale", m.z_scale.is_some()),
+                    ("z_offset", m.z_offset.is_some()),
+                ] {
+                    if given {
+                        return Err(v.err(
+                            format!("terrain.map.{key}"),
+                            "(given)",
+                            "an ESRI ASCII grid's header gives its origin and cell size",
+                        ));
+                    }
+                }
+                let text = std::str::from_utf8(&bytes).map_err(|_| {
+                    ScenarioError::Map(MapError::File {
+                        path: p.clone(),
+                        message: "an ESRI ASCII grid is text (not UTF-8)".into(),
+                    })
+                })?;
+                parse_ascii_grid(text, &p)
+            } else {
+                let what = "for an image map";
+                let scale = ImageScale {
+                    cell: need("cell", m.cell, what)?,
+                    origin: origin(what)?,
+                    z_scale: need("z_scale", m.z_scale, what)?,
+                    z_offset: m.z_offset.unwrap_or(0.0),
+                };
+                parse_image(&bytes, &p, scale)
+            };
+            Ok((grid.map_err(ScenarioError::Map)?, Some(p)))
+        }
+        (None, Some(rows)) => {
+            let what = "with inline rows";
+            let grid = grid_from_rows(
+                rows.clone(),
+                need("cell", m.cell, what)?,
+                origin(what)?,
+                v.path,
+            )
+            .map_err(ScenarioError::Map)?;
+            Ok((grid, None))
+        }
+        _ => Err(v.err(
+            "terrain.map",
+            "{}",
+            "give one of file = \"maps/NAME.asc\" (or a PNG/PGM) and rows = [[...], ...]",
+        )),
     }
 }
 
@@ -652,7 +844,24 @@ fn validate_scenario(
     if f.name.trim().is_empty() {
         return Err(v.err("name", "\"\"", "must not be empty"));
     }
-    v.range("task.goal_x", f.task.goal_x, -100.0, 100.0, "m")?;
+    match (f.task.goal_x, f.task.goal) {
+        (Some(x), None) => v.range("task.goal_x", x, -100.0, 100.0, "m")?,
+        (None, Some(g)) => {
+            v.range("task.goal.x", g.x, -100.0, 100.0, "m")?;
+            v.range("task.goal.y", g.y, -100.0, 100.0, "m")?;
+            v.positive("task.goal.radius", g.radius, 10.0, "m")?;
+        }
+        (Some(x), Some(_)) => {
+            return Err(v.err("task.goal_x", x, "give one of task.goal_x and task.goal"));
+        }
+        (None, None) => {
+            return Err(v.err(
+                "task",
+                "{}",
+                "needs a goal: goal_x = X or goal = { x = X, y = Y, radius = R }",
+            ));
+        }
+    }
     if let Some(x) = f.task.feet_past_x {
         v.range("task.feet_past_x", x, -100.0, 100.0, "m")?;
     }
@@ -672,6 +881,26 @@ fn validate_scenario(
     v.range("start.x", f.start.x, -100.0, 100.0, "m")?;
     v.positive("start.height", f.start.height, 2.0, "m")?;
     v.range("start.pitch", f.start.pitch, -1.5, 1.5, "rad")?;
+    v.range("start.y", f.start.y, -100.0, 100.0, "m")?;
+    v.range(
+        "start.yaw",
+        f.start.yaw,
+        -std::f64::consts::PI,
+        std::f64::consts::PI,
+        "rad",
+    )?;
+    for (i, b) in f.terrain.boxes.iter().enumerate() {
+        let key = |k: &str| format!("terrain.box[{i}].{k}");
+        for (k, c) in b.center.iter().enumerate() {
+            v.range(&format!("{}[{k}]", key("center")), *c, -100.0, 100.0, "m")?;
+        }
+        for (k, c) in b.size.iter().enumerate() {
+            v.positive(&format!("{}[{k}]", key("size")), *c, 100.0, "m")?;
+        }
+        let pi = std::f64::consts::PI;
+        v.range(&key("yaw"), b.yaw, -pi, pi, "rad")?;
+        v.range(&key("pitch"), b.pitch, -1.5, 1.5, "rad")?;
+    }
     for (i, s) in steps.iter().enumerate() {
         let key = |k: &str| format!("terrain.step[{i}].{k}");
         v.range(&key("at"), s.at, -100.0, 100.0, "m")?;

@@ -327,7 +327,7 @@ pub fn run_closed_loop(
         // MuJoCo's contacts are soft: a loaded sphere sinks about 1.5 mm into the ground. A
         // standing foot is on the terrain; its measured x and y say where.
         for f in &mut next.feet {
-            f[2] = sim.terrain().height_at(f[0]);
+            f[2] = sim.terrain().surface_at(f[0], f[1]).unwrap_or(f[2]);
         }
         let mut sc = c.scenario.clone();
         sc.start_state = Some(next.clone());

@@ -96,7 +96,7 @@ impl Simulator {
             let body = self.body_box(next);
             let mut pts: [V2; 8] = body.corners().map(|c| V2::new(c.x, c.z));
             let hull = convex_hull(&mut pts);
-            fig.body_clearance_m = self.terrain.polygon_distance(&hull);
+            fig.body_clearance_m = self.terrain.body_clearance(&body, &hull);
             if fig.body_clearance_m < self.cfg.body_clearance {
                 return Err(violation(
                     Constraint::TerrainInterference,
@@ -115,9 +115,8 @@ impl Simulator {
             }
             let p = &l.pose;
             for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
-                let (a, c) = (V2::new(a.x, a.z), V2::new(c.x, c.z));
-                if self.terrain.segment_within(a, c, least) {
-                    let d = self.terrain.segment_distance(a, c);
+                if self.terrain.segment_within(&a, &c, least) {
+                    let d = self.terrain.segment_distance(&a, &c);
                     return Err(violation(
                         Constraint::TerrainInterference,
                         format!("limb {} {name} {:.4} m into the terrain", m.id, r - d),
@@ -137,9 +136,8 @@ impl Simulator {
                 };
                 let want = r + clearance - POSITION_EPS;
                 for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, short)] {
-                    let (a, c) = (V2::new(a.x, a.z), V2::new(c.x, c.z));
-                    if self.terrain.segment_within(a, c, want) {
-                        let d = self.terrain.segment_distance(a, c) - r;
+                    if self.terrain.segment_within(&a, &c, want) {
+                        let d = self.terrain.segment_distance(&a, &c) - r;
                         return Err(violation(
                             Constraint::TerrainInterference,
                             format!(
@@ -290,6 +288,7 @@ impl Simulator {
                     at: l.foothold,
                     w,
                     g: gt,
+                    normal: l.normal,
                 });
                 owners.push(k);
             } else {

@@ -65,14 +65,21 @@ impl Simulator {
         let mut feet = s.feet.iter();
         let state = self.checked_start(V3::from(s.body_position), body_rot, s.energy, |m, _| {
             let &[x, y, z] = feet.next().expect("one foot per leg, counted above");
-            let ground = self.terrain.height_at(x);
+            let Some(rest) = self.terrain.rest(x, y, r) else {
+                return Err(bad(format!(
+                    "limb {}'s foot at ({x:.4}, {y:.4}) m: no terrain under it",
+                    m.id
+                )));
+            };
+            // The foot's lowest point where its sphere would rest.
+            let ground = rest.z - r;
             if (z - ground).abs() > tolerance {
                 return Err(bad(format!(
-                    "limb {}'s foot at z = {z:.4} m, the terrain at x = {x:.4} m is at {ground:.4} m (contact_tolerance {tolerance} m)",
+                    "limb {}'s foot at z = {z:.4} m, the terrain at ({x:.4}, {y:.4}) m is at {ground:.4} m (contact_tolerance {tolerance} m)",
                     m.id
                 )));
             }
-            Ok(V3::new(x, y, ground + r))
+            Ok((V3::new(x, y, rest.z), rest.normal))
         })?;
         self.start = state;
         Ok(self)

@@ -28,6 +28,8 @@ pub enum FileKind {
     Library,
     /// Where a robot stands (`plan --start-state`).
     StartState,
+    /// An elevation map (ESRI ASCII grid, PNG or PGM).
+    ElevationMap,
 }
 
 const KIB: u64 = 1024;
@@ -43,7 +45,7 @@ impl FileKind {
             FileKind::Plan => 16 * MIB,
             FileKind::Checkpoint => 1024 * MIB,
             FileKind::RunKey => 4 * KIB,
-            FileKind::Runs => 64 * MIB,
+            FileKind::Runs | FileKind::ElevationMap => 64 * MIB,
         }
     }
 
@@ -60,6 +62,7 @@ impl FileKind {
             FileKind::Runs => "a comparison's runs file",
             FileKind::Library => "a library file",
             FileKind::StartState => "a start state file",
+            FileKind::ElevationMap => "an elevation map",
         }
     }
 

@@ -1,6 +1,6 @@
-//! Terrain: flat ground at z = 0 with steps along +x. The profile is piecewise constant in x and
-//! uniform in y, so the terrain is a union of axis-aligned rectangles in the x-z plane and every
-//! distance to it is exact and closed form in f64 (see `geometry`).
+//! The profile: flat ground at z = 0 with steps along +x (`[[terrain.step]]`). It is piecewise
+//! constant in x and uniform in y, so it is a union of axis-aligned rectangles in the x-z plane
+//! and every distance to it is exact and closed form in f64 (see `geometry`).
 
 use crate::geometry::{Rect, V2, gap_length, polygon_rect_signed_distance, segment_rect_distance};
 use serde::{Deserialize, Serialize};
@@ -29,14 +29,14 @@ pub struct Segment {
 const FAR: f64 = 1.0e3;
 /// How deep the terrain's rectangles go below its lowest level, metres.
 const DEPTH: f64 = 10.0;
-/// How far beyond a threshold a gap must be for [`Terrain::segment_within`] to decide without
+/// How far beyond a threshold a gap must be for [`Profile::segment_within`] to decide without
 /// measuring, metres: far above the rounding of any distance here (coordinates within 1 km,
 /// so below 1e-12 m), so the computed distance is past the threshold too.
 pub const CULL_MARGIN: f64 = 1e-9;
 
-/// The terrain as a height profile and as rectangles in the x-z plane.
+/// The profile as heights and as rectangles in the x-z plane.
 #[derive(Clone, Debug)]
-pub struct Terrain {
+pub struct Profile {
     segments: Vec<Segment>,
     rects: Vec<Rect>,
     /// x of every change of level (risers up and down), ascending.
@@ -51,9 +51,9 @@ pub struct Tread {
     pub z: f64,
 }
 
-impl Terrain {
+impl Profile {
     /// Builds the profile from steps sorted by `at` (the caller validates ordering and values).
-    pub fn new(steps: &[Step]) -> Terrain {
+    pub fn new(steps: &[Step]) -> Profile {
         let mut segments = Vec::new();
         let mut x = -FAR;
         let mut level = 0.0;
@@ -105,7 +105,7 @@ impl Terrain {
             })
             .collect();
         let edges = merged.iter().skip(1).map(|s| s.x0).collect();
-        Terrain {
+        Profile {
             segments: merged,
             rects,
             edges,
@@ -239,7 +239,7 @@ mod tests {
 
     #[test]
     fn one_step_without_run_is_flat_from_there_on() {
-        let t = Terrain::new(&[Step {
+        let t = Profile::new(&[Step {
             at: 0.5,
             rise: 0.127,
             run: None,
@@ -266,7 +266,7 @@ mod tests {
                 run: Some(0.2),
             },
         ];
-        let t = Terrain::new(&steps);
+        let t = Profile::new(&steps);
         assert_eq!(t.height_at(1.1), 0.1);
         assert!((t.height_at(1.3) - 0.2).abs() < 1e-12);
         // The second tread ends at 1.4 and returns to the level before it (0.1).
@@ -281,7 +281,7 @@ mod distance_tests {
     #[test]
     fn a_thigh_clear_of_a_riser_is_as_far_as_it_is() {
         // A 5 in riser at 0.508: a vertical segment 13 mm before it, reaching below its top.
-        let t = Terrain::new(&[Step {
+        let t = Profile::new(&[Step {
             at: 0.508,
             rise: 0.127,
             run: None,
