@@ -704,3 +704,239 @@ fn draw_side_view<DB: DrawingBackend>(
     }
     Ok(())
 }
+
+/// What a top view draws: the terrain's heights, its boxes, the body's path, every foothold and
+/// the goal.
+#[derive(Clone, Debug)]
+pub struct TopView {
+    /// Map cells (x0, y0, x1, y1, height) and boxes' outlines in x-y with their top heights.
+    pub cells: Vec<(f64, f64, f64, f64, f64)>,
+    pub boxes: Vec<(Vec<(f64, f64)>, f64)>,
+    /// The profile's changes of level (x), drawn across.
+    pub edges: Vec<f64>,
+    pub body_path: Vec<(f64, f64)>,
+    pub footholds: Vec<(f64, f64)>,
+    /// A goal region (x, y, radius), or the goal line's x.
+    pub goal_disk: Option<(f64, f64, f64)>,
+    pub goal_x: f64,
+    /// The heights' range, for the shading.
+    pub heights: (f64, f64),
+}
+
+/// The top view of `plan` run on `sim`: the body's centre and the standing feet after every
+/// module.
+pub fn top_view_of(sim: &Simulator, plan: &[ModuleId]) -> TopView {
+    let mut body_path = vec![(sim.start().body_pos.x, sim.start().body_pos.y)];
+    let mut footholds: Vec<(f64, f64)> = sim
+        .start()
+        .limbs
+        .iter()
+        .filter(|l| l.contact)
+        .map(|l| (l.foothold.x, l.foothold.y))
+        .collect();
+    sim.run(plan, |_, st| {
+        body_path.push((st.body_pos.x, st.body_pos.y));
+        for l in st.limbs.iter().filter(|l| l.contact) {
+            let p = (l.foothold.x, l.foothold.y);
+            if !footholds.contains(&p) {
+                footholds.push(p);
+            }
+        }
+    });
+    let t = sim.terrain();
+    let mut cells = Vec::new();
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    if let Some(g) = t.grid() {
+        let s = &g.spec;
+        for j in 0..s.rows {
+            for i in 0..s.cols {
+                let h = s.at(i, j);
+                if h.is_nan() {
+                    continue;
+                }
+                let x = s.origin[0] + i as f64 * s.cell;
+                let y = s.origin[1] + j as f64 * s.cell;
+                cells.push((x, y, x + s.cell, y + s.cell, h));
+                lo = lo.min(h);
+                hi = hi.max(h);
+            }
+        }
+    }
+    let boxes = t
+        .blocks()
+        .iter()
+        .map(|b| {
+            let mut c: Vec<selfplan_sim::geometry::V2> = b
+                .obb
+                .corners()
+                .iter()
+                .map(|p| selfplan_sim::geometry::V2::new(p.x, p.y))
+                .collect();
+            let hull = selfplan_sim::geometry::convex_hull(&mut c);
+            hi = hi.max(b.bounds.hi.z);
+            (hull.iter().map(|p| (p.x, p.y)).collect(), b.bounds.hi.z)
+        })
+        .collect();
+    let edges = t
+        .profile()
+        .map(|p| p.segments().iter().skip(1).map(|s| s.x0).collect())
+        .unwrap_or_default();
+    if let Some(p) = t.profile() {
+        for s in p.segments() {
+            lo = lo.min(s.z);
+            hi = hi.max(s.z);
+        }
+    }
+    TopView {
+        cells,
+        boxes,
+        edges,
+        body_path,
+        footholds,
+        goal_disk: sim.config().goal_disk.map(|g| (g.x, g.y, g.radius)),
+        goal_x: sim.config().goal_x,
+        heights: (lo, hi),
+    }
+}
+
+/// Draws a top view as `stem.svg` and `stem.png`.
+pub fn top_view(stem: &Path, title: &str, view: &TopView) -> Result<Vec<PathBuf>, PictureError> {
+    both(
+        stem,
+        &|backend| on_backend!(backend, root => draw_top_view(&root, title, view)),
+    )
+}
+
+fn draw_top_view<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    view: &TopView,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let pts = view.body_path.iter().chain(&view.footholds);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in pts.chain(view.boxes.iter().flat_map(|b| b.0.iter())) {
+        x0 = x0.min(p.0);
+        x1 = x1.max(p.0);
+        y0 = y0.min(p.1);
+        y1 = y1.max(p.1);
+    }
+    if let Some((gx, gy, r)) = view.goal_disk {
+        x0 = x0.min(gx - r);
+        x1 = x1.max(gx + r);
+        y0 = y0.min(gy - r);
+        y1 = y1.max(gy + r);
+    } else {
+        x1 = x1.max(view.goal_x);
+    }
+    let (x0, x1, y0, y1) = (x0 - 0.1, x1 + 0.1, y0 - 0.1, y1 + 0.1);
+    // Equal scales in x and y.
+    let aspect = f64::from(SIZE.0) / f64::from(SIZE.1);
+    let span = (x1 - x0).max((y1 - y0) * aspect);
+    let yspan = span / aspect;
+    let ym = (y0 + y1) / 2.0;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(20)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..(x0 + span), (ym - yspan / 2.0)..(ym + yspan / 2.0))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .disable_mesh()
+        .draw()
+        .map_err(e)?;
+    let (lo, hi) = view.heights;
+    let shade = |h: f64| {
+        let t = if hi > lo { (h - lo) / (hi - lo) } else { 0.5 };
+        let v = |a: f64, b: f64| (a + (b - a) * t) as u8;
+        RGBColor(v(120.0, 235.0), v(95.0, 215.0), v(70.0, 180.0))
+    };
+    chart
+        .draw_series(
+            view.cells
+                .iter()
+                .map(|&(a, b, c, d, h)| Rectangle::new([(a, b), (c, d)], shade(h).filled())),
+        )
+        .map_err(e)?;
+    chart
+        .draw_series(
+            view.boxes
+                .iter()
+                .map(|(outline, h)| Polygon::new(outline.clone(), shade(*h).mix(0.9).filled())),
+        )
+        .map_err(e)?;
+    chart
+        .draw_series(view.boxes.iter().map(|(outline, _)| {
+            let mut o = outline.clone();
+            o.extend(outline.first().copied());
+            PathElement::new(o, BLACK.stroke_width(1))
+        }))
+        .map_err(e)?;
+    let (ylo, yhi) = (ym - yspan / 2.0, ym + yspan / 2.0);
+    chart
+        .draw_series(view.edges.iter().map(|&x| {
+            PathElement::new(
+                vec![(x, ylo), (x, yhi)],
+                RGBColor(110, 80, 50).stroke_width(2),
+            )
+        }))
+        .map_err(e)?;
+    match view.goal_disk {
+        Some((gx, gy, r)) => {
+            let ring: Vec<(f64, f64)> = (0..=72)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / 72.0;
+                    (gx + r * a.cos(), gy + r * a.sin())
+                })
+                .collect();
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    ring,
+                    GREEN.stroke_width(2),
+                )))
+                .map_err(e)?;
+        }
+        None => {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(view.goal_x, ylo), (view.goal_x, yhi)],
+                    GREEN.stroke_width(2),
+                )))
+                .map_err(e)?;
+        }
+    }
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            view.body_path.clone(),
+            BLUE.stroke_width(2),
+        )))
+        .map_err(e)?
+        .label("body's centre")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    chart
+        .draw_series(
+            view.footholds
+                .iter()
+                .map(|&p| Circle::new(p, 3, RED.filled())),
+        )
+        .map_err(e)?
+        .label("footholds")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, RED.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}

@@ -131,7 +131,8 @@ pub struct FeetGoal {
     /// Every leg's contact point at x >= this line, metres.
     pub past_x: Option<f64>,
     /// Every leg's foot on the top tread (the tread of the last step), at least the foot's
-    /// radius from its edges.
+    /// radius from its edges; on a terrain with boxes or a map, every foot at the height of the
+    /// terrain under the goal (within 5 mm).
     pub on_top_tread: bool,
 }
 

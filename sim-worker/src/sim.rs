@@ -155,6 +155,8 @@ pub enum SimError {
 const DENSE_IDS: usize = 1024;
 /// Length of the thigh near the hip that is not tested against the body, in capsule radii.
 pub(crate) const HIP_CLEARANCE_RADII: f64 = 2.5;
+/// How near the goal's level a foot stands on boxes or a map to count as on the top, metres.
+pub const GOAL_LEVEL_TOLERANCE: f64 = 0.005;
 /// Positions closer than this are the same (sums of increments are not exact in binary).
 pub(crate) const POSITION_EPS: f64 = 1e-9;
 
@@ -186,6 +188,9 @@ pub struct Simulator {
     tip_targets: Vec<Option<V3>>,
     /// The tread every foot must stand on for the goal, when the goal asks for it.
     goal_tread: Option<Tread>,
+    /// On boxes or a map, the height every foot must stand at for the goal (the terrain's under
+    /// the goal), when the goal asks for the feet on the top.
+    goal_level: Option<f64>,
     d0: f64,
     /// Largest distance a sub-step may move a tip or a body corner, metres.
     substep: f64,
@@ -217,7 +222,7 @@ impl Simulator {
         }
         let terrain = Terrain::new(spec);
         let goal_tread = match (
-            cfg.feet_goal.on_top_tread,
+            cfg.feet_goal.on_top_tread && spec.is_profile(),
             spec.steps.last(),
             terrain.profile(),
         ) {
@@ -255,11 +260,19 @@ impl Simulator {
             body_target: V3::zeros(),
             tip_targets: Vec::new(),
             goal_tread,
+            goal_level: None,
             d0: 0.0,
             substep,
             has_solids: !spec.is_profile(),
         };
         let start = sim.start_state()?;
+        if sim.has_solids && sim.cfg.feet_goal.on_top_tread {
+            let (x, y) = sim
+                .cfg
+                .goal_disk
+                .map_or((sim.cfg.goal_x, start.body_pos.y), |g| (g.x, g.y));
+            sim.goal_level = Some(sim.ground_at(x, y));
+        }
         if let Some(g) = sim.cfg.goal_disk {
             sim.targets_in_plane(&start, g);
             sim.d0 = sim.distance(&start);
@@ -610,6 +623,9 @@ impl Simulator {
                         .feet_goal
                         .past_x
                         .is_none_or(|x| p.x >= x - POSITION_EPS)
+                    && self
+                        .goal_level
+                        .is_none_or(|z| (p.z - z).abs() <= GOAL_LEVEL_TOLERANCE)
                     && self.goal_tread.is_none_or(|t| {
                         (p.z - t.z).abs() <= POSITION_EPS
                             && p.x >= t.x0 + r - POSITION_EPS

@@ -123,10 +123,11 @@ pub fn apply_filters(inventory: &Inventory, task: &TaskSpec, robot: &RobotModel)
             }
         }
     }
-    // 3. Physics filters: a planar task (no lateral goal, terrain uniform in y) needs no turning,
+    // 3. Physics filters: a planar task (no lateral goal or goal region, terrain uniform in y:
+    //    no boxes, no map) needs no turning,
     //    rolling or sideways stepping. Body sway along y stays: static walking needs it to move
     //    the centre of mass off the support polygon's diagonals.
-    if task.goal_y.is_none() {
+    if task.is_planar() {
         for m in inventory.iter() {
             let why = match m.kind {
                 ModuleKind::BodyRotate { axis: Axis::Z, .. } => {
@@ -163,11 +164,13 @@ mod tests {
 
     fn step_task() -> TaskSpec {
         TaskSpec {
-            goal_x: 1.0,
+            goal_x: Some(1.0),
+            goal: None,
             needs: vec![TaskKind::Locomotion],
             goal_y: None,
             feet_past_x: None,
             feet_on_top_tread: None,
+            uniform_terrain: true,
         }
     }
 
@@ -191,13 +194,25 @@ mod tests {
     }
 
     #[test]
+    fn a_terrain_with_boxes_or_a_map_keeps_sideways_modules() {
+        let task = TaskSpec {
+            uniform_terrain: false,
+            ..step_task()
+        };
+        let r = apply_filters(&Inventory::paper(), &task, &RobotModel::paper());
+        assert!(r.reduced.contains(ModuleId(103)) && r.reduced.contains(ModuleId(15)));
+    }
+
+    #[test]
     fn a_lateral_goal_keeps_sideways_modules_and_manipulation_keeps_arms() {
         let task = TaskSpec {
-            goal_x: 1.0,
+            goal_x: Some(1.0),
+            goal: None,
             needs: vec![TaskKind::Locomotion, TaskKind::Manipulation],
             goal_y: Some(0.2),
             feet_past_x: None,
             feet_on_top_tread: None,
+            uniform_terrain: true,
         };
         let r = apply_filters(&Inventory::paper(), &task, &RobotModel::paper());
         assert!(r.reduced.contains(ModuleId(503)));

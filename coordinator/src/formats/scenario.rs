@@ -74,7 +74,9 @@ pub struct TaskSpec {
     #[serde(default)]
     pub feet_past_x: Option<f64>,
     /// Whether every leg's foot must stand on the top tread (the last step's), at least its
-    /// radius from the edges; omitted, true when the terrain has steps.
+    /// radius from the edges; on a terrain with boxes or a map, at the height of the terrain
+    /// under the goal (within 5 mm). Omitted, true toward a goal line when the terrain has
+    /// steps, boxes or a map.
     #[serde(default)]
     pub feet_on_top_tread: Option<bool>,
     /// The kinds of task this one needs (task filters keep the modules serving one of them).
@@ -494,7 +496,11 @@ impl Scenario {
                 on_top_tread: file
                     .task
                     .feet_on_top_tread
-                    .unwrap_or(!steps.is_empty() && task.goal.is_none() && task.uniform_terrain),
+                    .unwrap_or(if task.uniform_terrain {
+                        !steps.is_empty() && task.goal.is_none()
+                    } else {
+                        task.goal.is_none()
+                    }),
             },
             body_clearance: file.sim.body_clearance,
             limb_clearance: file.sim.limb_clearance,
@@ -865,11 +871,12 @@ fn validate_scenario(
     if let Some(x) = f.task.feet_past_x {
         v.range("task.feet_past_x", x, -100.0, 100.0, "m")?;
     }
-    if f.task.feet_on_top_tread == Some(true) && steps.is_empty() {
+    let solids = !f.terrain.boxes.is_empty() || f.terrain.map.is_some();
+    if f.task.feet_on_top_tread == Some(true) && steps.is_empty() && !solids {
         return Err(v.err(
             "task.feet_on_top_tread",
             true,
-            "needs a terrain with steps ([[terrain.step]])",
+            "needs a terrain with steps, boxes or a map",
         ));
     }
     if let Some(y) = f.task.goal_y {

@@ -8,3 +8,4 @@ pub mod compare;
 pub mod learn;
 pub mod planners;
 pub mod stats;
+pub mod worlds;

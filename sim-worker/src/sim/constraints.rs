@@ -96,7 +96,9 @@ impl Simulator {
             let body = self.body_box(next);
             let mut pts: [V2; 8] = body.corners().map(|c| V2::new(c.x, c.z));
             let hull = convex_hull(&mut pts);
-            fig.body_clearance_m = self.terrain.body_clearance(&body, &hull);
+            // Boxes and maps are measured up to 2 cm past the clearance asked for.
+            let reach = self.cfg.body_clearance + 0.02;
+            fig.body_clearance_m = self.terrain.body_clearance(&body, &hull, reach);
             if fig.body_clearance_m < self.cfg.body_clearance {
                 return Err(violation(
                     Constraint::TerrainInterference,

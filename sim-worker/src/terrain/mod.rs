@@ -224,8 +224,8 @@ impl Terrain {
     /// The body's clearance from the terrain: the profile's signed distance to the box's
     /// outline in the x-z plane (`outline`, its convex hull there: negative by the depth it
     /// reaches in), and the least distance of the box to the boxes and the map (0 when it
-    /// meets them; at most [`SOLID_REACH`]).
-    pub fn body_clearance(&self, body: &Obb, outline: &[V2]) -> f64 {
+    /// meets them; measured up to `reach`, at least that reported as `reach`).
+    pub fn body_clearance(&self, body: &Obb, outline: &[V2], reach: f64) -> f64 {
         let mut d = self
             .profile
             .as_ref()
@@ -239,12 +239,12 @@ impl Terrain {
             let gap = (0..3)
                 .map(|k| (blk.bounds.lo[k] - bb.hi[k]).max(bb.lo[k] - blk.bounds.hi[k]))
                 .fold(0.0f64, f64::max);
-            if gap < SOLID_REACH.min(d) {
-                d = d.min(solids::box_box_distance(body, &blk.obb));
+            if gap < reach.min(d) {
+                d = d.min(solids::box_box_distance(body, &blk.obb).min(reach));
             }
         }
         if let Some(g) = &self.grid {
-            d = d.min(g.box_distance(body, SOLID_REACH));
+            d = d.min(g.box_distance(body, reach));
         }
         d
     }
@@ -252,7 +252,8 @@ impl Terrain {
     /// Why a foot may not stand where its sphere rests (its centre `tip`, `rest` from
     /// [`Terrain::rest`]), if it may not: on the profile, within its radius of a change of level
     /// (the riser's edge); anywhere, on a face steeper than friction `mu` holds, or within its
-    /// radius of a face turned more than [`CREASE_ANGLE`] from the contact (a crease or an edge).
+    /// radius of a face turned more than [`CREASE_ANGLE`] but at most 90 degrees from the
+    /// contact (a crease, an edge, a wall; a face turned further away lies under the surface).
     pub fn foothold_fault(
         &self,
         tip: &V3,
@@ -302,10 +303,12 @@ impl Terrain {
             g.normals_near(&contact, r - eps, &mut normals);
         }
         let least = CREASE_ANGLE.cos();
+        // A face turned away from the contact (a box's bottom on the ground) is under or behind
+        // the surface the foot stands on: not an edge it can meet.
         normals
             .iter()
             .map(|m| m.dot(&n))
-            .filter(|c| *c < least)
+            .filter(|c| *c < least && *c > -1e-9)
             .reduce(f64::min)
             .map(|c| {
                 format!(

@@ -75,6 +75,8 @@ enum Command {
     /// Replay a plan in MuJoCo and say whether it held: DIR/physics.json and a summary (exit 0
     /// held, 1 not held, 2 bad input).
     Physics(Box<physics::PhysicsArgs>),
+    /// Write a seeded synthetic elevation map as an ESRI ASCII grid (`rocks`, `dem`).
+    Terrain(selfplan_coordinator::study::worlds::TerrainArgs),
     /// Re-simulate a plan file against a scenario.
     Verify {
         scenario: PathBuf,
@@ -124,6 +126,7 @@ fn main() -> ExitCode {
         Command::Probe(a) => probe::probe(&a).map(|()| Exit::Success).map_err(Into::into),
         Command::Export { what } => physics::export(&what),
         Command::Physics(a) => physics::physics(&a),
+        Command::Terrain(a) => study::terrain(&a),
         Command::Verify {
             scenario,
             plan,

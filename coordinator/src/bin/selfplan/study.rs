@@ -216,6 +216,13 @@ pub fn horizon(args: &HorizonArgs) -> Result<Exit, Failure> {
     ))
 }
 
+/// `terrain`: a synthetic map written as an ESRI ASCII grid.
+pub fn terrain(a: &selfplan_coordinator::study::worlds::TerrainArgs) -> Result<Exit, Failure> {
+    selfplan_coordinator::study::worlds::write_world(a).map_err(bad_input)?;
+    selfplan_coordinator::outln!("wrote {}", a.out.display());
+    Ok(Exit::Success)
+}
+
 pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     let sc = load(&args.scenario)?;
     let inv = sc.inventory();
@@ -236,6 +243,10 @@ pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     );
     let mut files =
         pictures::side_view(&args.out.join("side-view"), &title, &view).map_err(picture_failure)?;
+    let top = pictures::top_view_of(&sim, &plan);
+    files.extend(
+        pictures::top_view(&args.out.join("top-view"), &title, &top).map_err(picture_failure)?,
+    );
     let frame_every = args
         .frame_every
         .unwrap_or_else(|| (e.executed as usize).div_ceil(24).max(1));
