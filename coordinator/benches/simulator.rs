@@ -1,5 +1,5 @@
 //! The simulator's speed on one core, in modules applied per second: the shipped plans of the
-//! step, the stairs and the walk, and 200 children of each (a gene replaced near where the
+//! step, the stairs, the walk, the block (boxes), the rocks and the DEM (elevation maps), and 200 children of each (a gene replaced near where the
 //! plan's first modules end, as the GA's children are), every plan simulated from the start.
 //! The corpus is fixed (ChaCha8, seed 13), so a run of this bench at another commit measures
 //! the same plans under that commit's code: `BENCHMARKS.md` keeps both figures of one run.
@@ -50,6 +50,9 @@ fn main() {
         ("scenarios/step-5in.toml", "plans/step-5in.json"),
         ("scenarios/stairs-4x4in.toml", "plans/stairs-4x4in.json"),
         ("scenarios/walk-24in.toml", "plans/walk-24in.json"),
+        ("scenarios/block.toml", "plans/block.json"),
+        ("scenarios/rocks.toml", "plans/rocks.json"),
+        ("scenarios/dem.toml", "plans/dem.json"),
     ] {
         let sc = Scenario::load(&root().join(scenario)).unwrap_or_else(|e| {
             eprintln!("bench: {e}");

@@ -2,7 +2,8 @@
 //! fitness, evaluations per second over the last seconds, migrants), one line for the lockstep
 //! search in process, and operator notes above them. `--quiet` leaves the notes only; with
 //! stderr not a terminal, one plain line every few seconds instead (no escape codes).
-//! [`EventView`] adds the `--progress` events, made from the same reports.
+//! [`EventView`] adds the `--progress` events, made from the same reports. And the text every
+//! command prints of a plan: its figures and the paper's Table 2.
 
 use crate::decide::progress::{Best, Event, Progressor, Rates, Summary};
 use crate::formats::files::{self, OutputError};
@@ -457,4 +458,45 @@ mod tests {
         let line = v.overall(1.0, 100, 10.0, (Some(best), None), None);
         assert!(line.contains("| best 3.500 (island 2)"), "{line}");
     }
+}
+
+/// A plan's figures as `verify` and `plan` print them: executed, reached, fitness, energy,
+/// distance, and where and why it stopped.
+pub fn figures_text(e: &selfplan_proto::Evaluation) -> String {
+    let mut s = format!(
+        "executed {} modules; reached {}; fitness {:.4}; energy {:.2} J; distance to goal {:.4} m",
+        e.executed, e.reached, e.fitness, e.energy, e.distance
+    );
+    if let Some(stop) = &e.stop {
+        s.push_str(&format!(
+            "\nstopped at module #{} ({}): {}: {}",
+            stop.module_index + 1,
+            stop.module,
+            stop.constraint,
+            stop.detail
+        ));
+    }
+    s
+}
+
+/// The executed prefix in the form of the paper's Table 2: (script #, action #) pairs, four
+/// pairs a row, numbered down the columns.
+pub fn table_text(plan: &[selfplan_proto::ModuleId], executed: u32) -> String {
+    let shown = &plan[..(executed as usize).min(plan.len())];
+    let rows = shown.len().div_ceil(4);
+    let mut s = "script #  action #   "
+        .repeat(4.min(shown.len().max(1)))
+        .to_string();
+    for r in 0..rows {
+        let mut line = String::new();
+        for c in 0..4 {
+            let i = c * rows + r;
+            if let Some(id) = shown.get(i) {
+                line.push_str(&format!("{:>8}  {:>8}   ", i + 1, id.get()));
+            }
+        }
+        s.push('\n');
+        s.push_str(line.trim_end());
+    }
+    s
 }

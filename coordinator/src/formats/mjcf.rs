@@ -331,18 +331,23 @@ fn ball_ankle(m: &selfplan_sim::LimbMount, lm: &selfplan_sim::LimbModel) -> bool
 }
 
 /// The elevation map as an `hfield` asset: MuJoCo's heightfield has the grid's samples at its
-/// vertices (row 0 at the lowest y) and the same two triangles per cell; its heights are given
+/// vertices (its `elevation` listed from the highest y down, as an image; checked against
+/// `mj_ray` on `maps/dem.asc`) and two triangles per cell; its heights are given
 /// normalised to [0, 1] over the map's range (a hole at the lowest).
 fn hfield_asset(w: &mut String, g: &selfplan_sim::GridSpec) {
     let (lo, hi) = g.range();
     let span = (hi - lo).max(1e-6);
     let mut elevation = String::new();
-    for (k, h) in g.heights.iter().enumerate() {
-        if k > 0 {
-            elevation.push(' ');
+    // MuJoCo reads `elevation` as an image: its first row at the highest y.
+    for row in (0..g.rows).rev() {
+        for col in 0..g.cols {
+            if !elevation.is_empty() {
+                elevation.push(' ');
+            }
+            let h = g.at(col, row);
+            let v = if h.is_nan() { 0.0 } else { (h - lo) / span };
+            let _ = write!(elevation, "{}", f(v));
         }
-        let v = if h.is_nan() { 0.0 } else { (h - lo) / span };
-        let _ = write!(elevation, "{}", f(v));
     }
     let _ = writeln!(w, "  <asset>");
     let _ = writeln!(
@@ -445,6 +450,29 @@ mod tests {
         let sc = Scenario::load(&root.join(format!("scenarios/{name}.toml"))).expect("scenario");
         let sim = crate::run::prepared::build_sim(&sc).expect("sim");
         mjcf_model(&sc, &sim, &MjcfServos::default())
+    }
+
+    #[test]
+    fn boxes_and_the_map_are_in_the_model_the_map_north_first() {
+        let x = model("block");
+        assert_eq!(x.matches("name=\"box").count(), 1);
+        let x = model("dem");
+        assert!(x.contains("<hfield name=\"map\" nrow=\"100\" ncol=\"100\""));
+        assert!(x.contains("type=\"hfield\" hfield=\"map\""));
+        // The first elevation value is the north-west sample, normalised over the map's range.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("root");
+        let sc = Scenario::load(&root.join("scenarios/dem.toml")).expect("scenario");
+        let g = sc.map.as_ref().expect("a map");
+        let (lo, hi) = g.range();
+        let first: f64 = x
+            .split("elevation=\"")
+            .nth(1)
+            .and_then(|e| e.split(' ').next())
+            .and_then(|v| v.parse().ok())
+            .expect("elevation");
+        assert!((first - (g.at(0, g.rows - 1) - lo) / (hi - lo)).abs() < 1e-12);
     }
 
     #[test]

@@ -297,6 +297,9 @@ impl Grid {
         }
         let i = (u.floor() as usize).min(nc - 1);
         let j = (v.floor() as usize).min(nr - 1);
+        if self.top_of(i, j) == f64::NEG_INFINITY {
+            return None; // a cell with a hole
+        }
         let (fu, fv) = (u - i as f64, v - j as f64);
         let (h00, h10, h01, h11) = (
             s.at(i, j),

@@ -569,44 +569,12 @@ pub fn verify(
 }
 
 pub fn print_figures(e: &Evaluation) {
-    selfplan_coordinator::outln!(
-        "executed {} modules; reached {}; fitness {:.4}; energy {:.2} J; distance to goal {:.4} m",
-        e.executed,
-        e.reached,
-        e.fitness,
-        e.energy,
-        e.distance
-    );
-    if let Some(s) = &e.stop {
-        selfplan_coordinator::outln!(
-            "stopped at module #{} ({}): {}: {}",
-            s.module_index + 1,
-            s.module,
-            s.constraint,
-            s.detail
-        );
-    }
+    selfplan_coordinator::outln!("{}", selfplan_coordinator::view::figures_text(e));
 }
 
-/// The executed prefix in the form of the paper's Table 2: (script #, action #) pairs, four
-/// pairs a row.
+/// The executed prefix in the form of the paper's Table 2.
 pub fn print_table(plan: &[ModuleId], executed: u32) {
-    let shown = &plan[..(executed as usize).min(plan.len())];
-    let rows = shown.len().div_ceil(4);
-    selfplan_coordinator::outln!(
-        "{}",
-        "script #  action #   ".repeat(4.min(shown.len().max(1)))
-    );
-    for r in 0..rows {
-        let mut line = String::new();
-        for c in 0..4 {
-            let i = c * rows + r;
-            if let Some(id) = shown.get(i) {
-                line.push_str(&format!("{:>8}  {:>8}   ", i + 1, id.get()));
-            }
-        }
-        selfplan_coordinator::outln!("{}", line.trim_end());
-    }
+    selfplan_coordinator::outln!("{}", selfplan_coordinator::view::table_text(plan, executed));
 }
 
 /// Checks before a search that `path`, the output of `flag`, can be written (exit 2 if not):
