@@ -431,35 +431,6 @@ impl RunView for EventView {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_overall_best_says_the_generation_it_is_of() {
-        let v = TerminalView::new(ViewOf {
-            quiet: true,
-            ..ViewOf::default()
-        });
-        let best = Best {
-            island: 2,
-            fitness: 3.5,
-            reached: false,
-            executed: 12,
-            distance: 0.25,
-        };
-        // Of the reports of processes: the latest generation every island reported.
-        let line = v.overall(1.0, 100, 10.0, (Some(best), Some(40)), None);
-        assert!(
-            line.contains("best of generation 40 3.500 (island 2)"),
-            "{line}"
-        );
-        // In lockstep every island is at the generation shown: no qualifier.
-        let line = v.overall(1.0, 100, 10.0, (Some(best), None), None);
-        assert!(line.contains("| best 3.500 (island 2)"), "{line}");
-    }
-}
-
 /// A plan's figures as `verify` and `plan` print them: executed, reached, fitness, energy,
 /// distance, and where and why it stopped.
 pub fn figures_text(e: &selfplan_proto::Evaluation) -> String {
@@ -499,4 +470,33 @@ pub fn table_text(plan: &[selfplan_proto::ModuleId], executed: u32) -> String {
         s.push_str(line.trim_end());
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_overall_best_says_the_generation_it_is_of() {
+        let v = TerminalView::new(ViewOf {
+            quiet: true,
+            ..ViewOf::default()
+        });
+        let best = Best {
+            island: 2,
+            fitness: 3.5,
+            reached: false,
+            executed: 12,
+            distance: 0.25,
+        };
+        // Of the reports of processes: the latest generation every island reported.
+        let line = v.overall(1.0, 100, 10.0, (Some(best), Some(40)), None);
+        assert!(
+            line.contains("best of generation 40 3.500 (island 2)"),
+            "{line}"
+        );
+        // In lockstep every island is at the generation shown: no qualifier.
+        let line = v.overall(1.0, 100, 10.0, (Some(best), None), None);
+        assert!(line.contains("| best 3.500 (island 2)"), "{line}");
+    }
 }

@@ -96,8 +96,9 @@ impl Simulator {
             let body = self.body_box(next);
             let mut pts: [V2; 8] = body.corners().map(|c| V2::new(c.x, c.z));
             let hull = convex_hull(&mut pts);
-            // Boxes and maps are measured up to 2 cm past the clearance asked for.
-            let reach = self.cfg.body_clearance + 0.02;
+            // Boxes and maps are measured up to 2 mm past the clearance asked for (a body further
+            // from them passes whatever its distance: cells out of that reach are not measured).
+            let reach = self.cfg.body_clearance + 0.002;
             fig.body_clearance_m = self.terrain.body_clearance(&body, &hull, reach);
             if fig.body_clearance_m < self.cfg.body_clearance {
                 return Err(violation(

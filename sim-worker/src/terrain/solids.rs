@@ -166,6 +166,8 @@ pub struct Grid {
     /// The highest sample of each cell between four samples (`(cols - 1) x (rows - 1)`, row
     /// major), NaN-free: a cell with a hole has no triangles and `-inf` here.
     cell_max: Vec<f64>,
+    /// The lowest sample of each cell (`+inf` for a cell with a hole).
+    cell_min: Vec<f64>,
     floor: f64,
     bounds: Aabb,
 }
@@ -175,6 +177,7 @@ impl Grid {
         let (lo, hi) = spec.range();
         let (nc, nr) = (spec.cols.saturating_sub(1), spec.rows.saturating_sub(1));
         let mut cell_max = vec![f64::NEG_INFINITY; nc * nr];
+        let mut cell_min = vec![f64::INFINITY; nc * nr];
         for j in 0..nr {
             for i in 0..nc {
                 let hs = [
@@ -185,6 +188,7 @@ impl Grid {
                 ];
                 if hs.iter().all(|h| !h.is_nan()) {
                     cell_max[j * nc + i] = hs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    cell_min[j * nc + i] = hs.iter().copied().fold(f64::INFINITY, f64::min);
                 }
             }
         }
@@ -204,6 +208,7 @@ impl Grid {
         Grid {
             spec,
             cell_max,
+            cell_min,
             floor,
             bounds,
         }
@@ -376,8 +381,42 @@ impl Grid {
         let edges = box_edges(&corners);
         let mut d = cap;
         let mut tris = smallvec::SmallVec::new();
+        let inv = obb.rot.inverse();
         for (i, j) in self.cells(&bb, cap) {
             if bb.lo.z - self.top_of(i, j) >= d {
+                continue;
+            }
+            // A lower bound of the distance to the cell's solid part near the surface (its
+            // samples' box, walls down to the floor included at the border): in the box's own
+            // frame, the gap between its extent and the cell's corners' extent.
+            let (x0, y0) = (
+                self.spec.origin[0] + (i as f64 + 0.5) * self.spec.cell,
+                self.spec.origin[1] + (j as f64 + 0.5) * self.spec.cell,
+            );
+            let border = i == 0 || j == 0 || i + 2 == self.spec.cols || j + 2 == self.spec.rows;
+            let zlo = if border {
+                self.floor
+            } else {
+                self.cell_min[j * (self.spec.cols - 1) + i]
+            };
+            let (mut lo, mut hi) = (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY));
+            for k in 0..8 {
+                let p = V3::new(
+                    x0 + if k & 1 == 0 { 0.0 } else { self.spec.cell },
+                    y0 + if k & 2 == 0 { 0.0 } else { self.spec.cell },
+                    if k & 4 == 0 { zlo } else { self.top_of(i, j) },
+                );
+                let q = inv * (p - obb.centre);
+                lo = lo.inf(&q);
+                hi = hi.sup(&q);
+            }
+            let gap2: f64 = (0..3)
+                .map(|k| {
+                    let g = (lo[k] - obb.half[k]).max(-obb.half[k] - hi[k]).max(0.0);
+                    g * g
+                })
+                .sum();
+            if gap2 >= d * d {
                 continue;
             }
             self.tris_of(i, j, &mut tris);
