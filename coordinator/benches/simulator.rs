@@ -58,11 +58,12 @@ fn main() {
             eprintln!("bench: {e}");
             std::process::exit(2);
         });
-        let sim = Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &Inventory::paper())
-            .unwrap_or_else(|e| {
-                eprintln!("bench: {e}");
-                std::process::exit(2);
-            });
+        let sim =
+            Simulator::with_terrain(sc.robot.clone(), sc.sim, &sc.terrain(), &Inventory::paper())
+                .unwrap_or_else(|e| {
+                    eprintln!("bench: {e}");
+                    std::process::exit(2);
+                });
         let base = plan_of(plan);
         let mut genes = base.clone();
         genes.sort_unstable();

@@ -31,7 +31,7 @@ fn main() {
     };
     let inv = Inventory::paper();
     let report = apply_filters(&inv, &sc.task, &sc.robot);
-    let sim = match Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &inv) {
+    let sim = match Simulator::with_terrain(sc.robot.clone(), sc.sim, &sc.terrain(), &inv) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("bench: {e}");

@@ -84,7 +84,7 @@ fn shipped_scenarios_load_and_start() {
         let sc = Scenario::load(&root().join(format!("scenarios/{name}.toml"))).expect(name);
         assert_eq!(sc.name, name);
         assert_eq!(sc.sha256.len(), 64);
-        Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &Inventory::paper())
+        Simulator::with_terrain(sc.robot.clone(), sc.sim, &sc.terrain(), &Inventory::paper())
             .expect("valid start");
     }
 }
@@ -239,8 +239,8 @@ fn small_search(sc: &Scenario) -> SearchSpec {
 #[test]
 fn results_do_not_depend_on_threads_or_incremental_evaluation_and_known_results_are_exact() {
     let sc = Scenario::load(&root().join("scenarios/walk-24in.toml")).expect("loads");
-    let sim =
-        Simulator::new(sc.robot.clone(), sc.sim, &sc.steps, &Inventory::paper()).expect("sim");
+    let sim = Simulator::with_terrain(sc.robot.clone(), sc.sim, &sc.terrain(), &Inventory::paper())
+        .expect("sim");
     let spec = small_search(&sc);
     let full = IncrementalSpec {
         enabled: false,

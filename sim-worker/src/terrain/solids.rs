@@ -322,7 +322,9 @@ impl Grid {
 
     /// Whether `p` is inside the solid.
     pub fn contains(&self, p: &V3) -> bool {
-        p.z >= self.floor && self.height_at(p.x, p.y).is_some_and(|h| p.z <= h)
+        p.z >= self.floor
+            && p.z <= self.bounds.hi.z
+            && self.height_at(p.x, p.y).is_some_and(|h| p.z <= h)
     }
 
     /// Whether the segment comes closer than `least` (> 0) to the grid's solid; cells whose
