@@ -507,12 +507,13 @@ mod tests {
         let scale = ImageScale {
             cell: 0.5,
             origin: [0.0, 0.0],
-            z_scale: 1.0,
+            z_scale: 0.001,
             z_offset: 0.0,
         };
         let g = parse_image(&bytes, Path::new("m.png"), scale).unwrap();
-        assert_eq!(g.at(1, 1), 256.0);
-        assert_eq!(g.at(0, 0), 65535.0);
-        assert_eq!(g.at(1, 0), 10.0);
+        // The image's top row is the north: row 1.
+        assert_eq!(g.at(1, 1), 0.256);
+        assert_eq!(g.at(0, 0), 65.535);
+        assert_eq!(g.at(1, 0), 0.01);
     }
 }
