@@ -245,3 +245,66 @@ fn footholds_on_slopes_and_edges() {
     assert_eq!(t.surface_at(0.3, 0.0), Some(0.1));
     assert_eq!(t.surface_at(0.45, 0.0), Some(0.0));
 }
+
+/// A gentle map under the robot: small waves of 1 cm, 2 cm cells.
+fn gentle() -> GridSpec {
+    let (cols, rows) = (80, 40);
+    let mut heights = Vec::new();
+    for j in 0..rows {
+        for i in 0..cols {
+            let (x, y) = (i as f64 * 0.02, j as f64 * 0.02);
+            heights.push(0.01 * (3.0 * x).sin() * (2.0 * y).cos());
+        }
+    }
+    GridSpec {
+        origin: [-0.4, -0.4],
+        cell: 0.02,
+        cols,
+        rows,
+        heights,
+    }
+}
+
+fn on_gentle(tolerance: f64) -> Simulator {
+    let mut cfg = SimConfig::with_goal(0.5);
+    cfg.contact_tolerance = tolerance;
+    let block = BoxSpec {
+        center: [0.45, 0.0, 0.03],
+        size: [0.1, 0.4, 0.06],
+        yaw: 0.2,
+        pitch: 0.0,
+    };
+    Simulator::with_terrain(
+        RobotModel::paper(),
+        cfg,
+        &TerrainSpec {
+            steps: vec![],
+            boxes: vec![block],
+            map: Some(gentle()),
+        },
+        &Inventory::paper(),
+    )
+    .expect("a start on the gentle map")
+}
+
+const GENES: [u16; 22] = [
+    1, 1, 1, 2, 3, 4, 5, 6, 13, 14, 101, 201, 301, 401, 103, 204, 105, 106, 110, 210, 310, 410,
+];
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// On boxes and a map as on steps, a larger contact tolerance never stops a plan earlier.
+    #[test]
+    fn acceptance_on_a_map_is_monotonic_in_the_contact_tolerance(
+        ids in proptest::collection::vec(prop::sample::select(&GENES[..]), 1..60),
+        a in 0.0f64..0.004,
+        b in 0.0f64..0.004,
+    ) {
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        let p: Vec<ModuleId> = ids.iter().copied().map(ModuleId).collect();
+        let at_lo = on_gentle(lo).evaluate(&p);
+        let at_hi = on_gentle(hi).evaluate(&p);
+        prop_assert!(at_hi.executed >= at_lo.executed, "{} < {}", at_hi.executed, at_lo.executed);
+    }
+}
