@@ -293,18 +293,10 @@ impl Simulator {
             (None, Some(x)) => x,
             (None, None) => f64::NEG_INFINITY,
         };
-        sim.tip_targets = sim
-            .robot
-            .limbs
-            .iter()
-            .zip(&start.limbs)
-            .map(|(m, l)| {
-                (m.role == LimbRole::Leg).then(|| {
-                    let x = (l.foothold.x + dx).max(least_x + r);
-                    V3::new(x, l.foothold.y, sim.ground_at(x, l.foothold.y))
-                })
-            })
-            .collect();
+        sim.tip_targets = sim.leg_targets(&start, |p| {
+            let x = (p.x + dx).max(least_x + r);
+            V3::new(x, p.y, sim.ground_at(x, p.y))
+        });
         sim.d0 = sim.distance(&start);
         sim.start = start;
         Ok(sim)

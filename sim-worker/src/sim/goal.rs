@@ -16,18 +16,20 @@ impl Simulator {
     pub(super) fn targets_in_plane(&mut self, start: &State, g: crate::config::GoalDisk) {
         let (dx, dy) = (g.x - start.body_pos.x, g.y - start.body_pos.y);
         self.body_target = V3::new(g.x, g.y, self.ground_at(g.x, g.y) + self.cfg.start.height);
-        self.tip_targets = self
-            .robot
+        self.tip_targets = self.leg_targets(start, |p| {
+            let (x, y) = (p.x + dx, p.y + dy);
+            V3::new(x, y, self.ground_at(x, y))
+        });
+    }
+
+    /// Every leg's target, `to` of its foothold at `start` (none for a manipulator).
+    pub(super) fn leg_targets(&self, start: &State, to: impl Fn(&V3) -> V3) -> Vec<Option<V3>> {
+        self.robot
             .limbs
             .iter()
             .zip(&start.limbs)
-            .map(|(m, l)| {
-                (m.role == LimbRole::Leg).then(|| {
-                    let (x, y) = (l.foothold.x + dx, l.foothold.y + dy);
-                    V3::new(x, y, self.ground_at(x, y))
-                })
-            })
-            .collect();
+            .map(|(m, l)| (m.role == LimbRole::Leg).then(|| to(&l.foothold)))
+            .collect()
     }
 
     /// The terrain's height under (x, y): the highest surface there, 0 where there is none.
