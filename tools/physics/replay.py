@@ -396,6 +396,11 @@ def replay(spec, m, out_path):
         missed.append("the replay stopped at a fall")
     if not spec.get("check_goal", True):
         pass
+    elif spec.get("goal_disk"):
+        gx, gy, gr = spec["goal_disk"]
+        off = ((pos[0] - gx) ** 2 + (pos[1] - gy) ** 2) ** 0.5
+        if off > gr + th["max_body_error_m"]:
+            missed.append(f"the body {off:.4f} m from the goal's centre ({gx:.4f}, {gy:.4f}), its radius {gr:.4f} m")
     elif pos[0] < spec["goal_x"] - th["max_body_error_m"]:
         missed.append(f"the body at x = {pos[0]:.4f} m, the goal {spec['goal_x']:.4f} m")
     for t in spec["final_treads"] if spec.get("check_goal", True) else []:

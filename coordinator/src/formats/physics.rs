@@ -149,6 +149,9 @@ pub struct ReplayInput {
     pub legs: Vec<u8>,
     pub foot_radius: f64,
     pub goal_x: f64,
+    /// A goal region in the plane (x, y, radius), checked in place of `goal_x`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub goal_disk: Option<[f64; 3]>,
     pub start_joints: Vec<[f64; 3]>,
     pub start_contact: Vec<bool>,
     /// Per limb: the start's contact points.
@@ -254,14 +257,21 @@ pub fn replay_input(
                 .zip(&robot.limbs)
                 .filter(|(_, m)| m.role == LimbRole::Leg)
                 .map(|(f, m)| {
-                    let t = sim.terrain().profile().map_or(
-                        selfplan_sim::Tread {
-                            x0: f.x,
-                            x1: f.x,
-                            z: f.z,
-                        },
-                        |p| p.tread_at(f.x),
-                    );
+                    // On boxes or a map: the foot at its traced height, wherever in x.
+                    let around = selfplan_sim::Tread {
+                        x0: f.x - 1.0,
+                        x1: f.x + 1.0,
+                        z: f.z,
+                    };
+                    let t = match sim.terrain().profile() {
+                        Some(p)
+                            if sim.terrain().blocks().is_empty()
+                                && sim.terrain().grid().is_none() =>
+                        {
+                            p.tread_at(f.x)
+                        }
+                        _ => around,
+                    };
                     FinalTread {
                         limb: m.id,
                         x0: t.x0,
@@ -287,6 +297,7 @@ pub fn replay_input(
             .collect(),
         foot_radius: robot.limb_model.radius,
         goal_x: sim.config().goal_x,
+        goal_disk: sim.config().goal_disk.map(|g| [g.x, g.y, g.radius]),
         start_joints: start.limbs.iter().map(|l| l.pose.q).collect(),
         start_contact: start.limbs.iter().map(|l| l.contact).collect(),
         start_feet: start
