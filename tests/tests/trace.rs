@@ -45,6 +45,11 @@ fn trace(dir: &Path, scenario: &Path, plan: &Path) -> (Option<i32>, Vec<serde_js
 fn top_of(scenario: &Path) -> Option<(f64, f64)> {
     let text = std::fs::read_to_string(scenario).expect("scenario");
     let doc: toml::Value = toml::from_str(&text).expect("toml");
+    // A goal that does not ask for the feet on the top tread (the gap's ditch is its last).
+    let on_top = doc.get("task").and_then(|t| t.get("feet_on_top_tread"));
+    if on_top.and_then(toml::Value::as_bool) == Some(false) {
+        return None;
+    }
     let steps = doc.get("terrain")?.get("step")?.as_array()?;
     let rise: f64 = steps
         .iter()
