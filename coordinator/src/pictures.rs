@@ -458,7 +458,7 @@ pub fn side_view_of(sim: &Simulator, plan: &[ModuleId], every: usize) -> SideVie
     let mut terrain = Vec::new();
     let t = sim.terrain();
     match t.profile() {
-        Some(p) if t.blocks().is_empty() && t.grid().is_none() => {
+        Some(p) if !t.has_solids() => {
             for s in p.segments() {
                 let x0 = s.x0.max(-0.5);
                 let x1 = s.x1.min(sim.config().goal_x + 0.5);

@@ -195,8 +195,6 @@ pub struct Simulator {
     d0: f64,
     /// Largest distance a sub-step may move a tip or a body corner, metres.
     substep: f64,
-    /// Whether the terrain has boxes or a map (else it is the profile alone).
-    has_solids: bool,
 }
 
 impl Simulator {
@@ -264,10 +262,9 @@ impl Simulator {
             goal_level: None,
             d0: 0.0,
             substep,
-            has_solids: !spec.is_profile(),
         };
         let start = sim.start_state()?;
-        if sim.has_solids && sim.cfg.feet_goal.on_top_tread {
+        if sim.terrain.has_solids() && sim.cfg.feet_goal.on_top_tread {
             let (x, y) = sim
                 .cfg
                 .goal_disk
@@ -947,8 +944,10 @@ impl Simulator {
     /// A raised foot at the terrain (its sphere resting on a tread) is placed: the foothold must be
     /// its radius from the tread's edges; then it loads.
     fn touch_down(&self, from: State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
-        self.check_foothold(&from, i)
-            .map_err(|v| (v, Some(Box::new((from.clone(), from.figures)))))?;
+        let normal = self
+            .check_foothold(&from, i)
+            .map_err(|v| (v, Some(Box::new((from.clone(), from.figures)))))?
+            .normal;
         (ctx.observe)(&Probe {
             phase: Phase::Place,
             state: &from,
@@ -958,10 +957,6 @@ impl Simulator {
             path: None,
         });
         let r = self.robot.limb_model.radius;
-        let normal = self
-            .rest_at(i, from.limbs[i].tip.x, from.limbs[i].tip.y)
-            .map_err(|v| (v, Some(Box::new((from.clone(), from.figures)))))?
-            .normal;
         let mut next = from;
         let tip = next.limbs[i].tip;
         next.limbs[i].contact = true;
@@ -974,8 +969,8 @@ impl Simulator {
 
     /// Whether standing foot (or foot about to stand) `i` may stand where it rests: at least
     /// its radius from every change of level, on a face friction holds, clear of creases (see
-    /// [`Terrain::foothold_fault`]).
-    fn check_foothold(&self, st: &State, i: usize) -> Result<(), Violation> {
+    /// [`Terrain::foothold_fault`]). Returns where it rests.
+    fn check_foothold(&self, st: &State, i: usize) -> Result<crate::terrain::Rest, Violation> {
         let r = self.robot.limb_model.radius;
         let tip = st.limbs[i].tip;
         let rest = self.rest_at(i, tip.x, tip.y)?;
@@ -987,7 +982,7 @@ impl Simulator {
                 Constraint::TerrainInterference,
                 format!("limb {} foot {why}", self.robot.limbs[i].id),
             )),
-            None => Ok(()),
+            None => Ok(rest),
         }
     }
 

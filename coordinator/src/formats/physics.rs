@@ -264,12 +264,7 @@ pub fn replay_input(
                         z: f.z,
                     };
                     let t = match sim.terrain().profile() {
-                        Some(p)
-                            if sim.terrain().blocks().is_empty()
-                                && sim.terrain().grid().is_none() =>
-                        {
-                            p.tread_at(f.x)
-                        }
+                        Some(p) if !sim.terrain().has_solids() => p.tread_at(f.x),
                         _ => around,
                     };
                     FinalTread {

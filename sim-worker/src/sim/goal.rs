@@ -35,7 +35,7 @@ impl Simulator {
     /// The terrain's height under (x, y): the highest surface there, 0 where there is none.
     pub(super) fn ground_at(&self, x: f64, y: f64) -> f64 {
         match self.terrain.profile() {
-            Some(p) if !self.has_solids => p.height_at(x),
+            Some(p) if !self.terrain.has_solids() => p.height_at(x),
             _ => self.terrain.surface_at(x, y).unwrap_or(0.0),
         }
     }

@@ -92,8 +92,9 @@ impl Terrain {
         self.grid.as_ref()
     }
 
-    /// Whether the terrain has solids beyond the profile.
-    fn has_solids(&self) -> bool {
+    /// Whether the terrain has solids beyond the profile (boxes or a map); without, every
+    /// query is the profile's.
+    pub fn has_solids(&self) -> bool {
         !self.blocks.is_empty() || self.grid.is_some()
     }
 
