@@ -92,6 +92,9 @@ pub struct LimbState {
     pub pose: LimbPose,
     /// Joint torques at the last checked pose, newton metres.
     pub tau: [f64; 3],
+    /// The contact force the terrain gives a standing foot at the last checked pose, newtons
+    /// (world frame; zero for a limb that does not stand).
+    pub force: V3,
 }
 
 /// A violated constraint while applying a module.
@@ -356,6 +359,7 @@ impl Simulator {
                     normal,
                     pose: placeholder_pose(tip),
                     tau: [0.0; 3],
+                    force: V3::zeros(),
                 })
             })
             .collect::<Result<Limbs, SimError>>()?;

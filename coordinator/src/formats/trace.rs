@@ -86,6 +86,16 @@ pub struct TraceLine {
 
 /// Runs `plan` on `sim` and returns its trace and evaluation.
 pub fn trace_plan(sim: &Simulator, plan: &[ModuleId]) -> (Vec<TraceLine>, Evaluation) {
+    trace_plan_observed(sim, plan, &mut |_| {})
+}
+
+/// [`trace_plan`], showing `observe` the probe of every line as it is made (the start pose's
+/// probe for the line of an empty plan), so a caller can keep more of each pose than a line says.
+pub fn trace_plan_observed(
+    sim: &Simulator,
+    plan: &[ModuleId],
+    observe: &mut dyn FnMut(&Probe),
+) -> (Vec<TraceLine>, Evaluation) {
     let mut lines = Vec::new();
     let outcome = sim.run_traced(plan, &mut |i, p: &Probe| {
         let gene = plan.get(i).copied();
@@ -98,6 +108,7 @@ pub fn trace_plan(sim: &Simulator, plan: &[ModuleId]) -> (Vec<TraceLine>, Evalua
             p.state,
             p,
         ));
+        observe(p);
     });
     let e = outcome.evaluation;
     if lines.is_empty() {
@@ -111,6 +122,7 @@ pub fn trace_plan(sim: &Simulator, plan: &[ModuleId]) -> (Vec<TraceLine>, Evalua
             path: None,
         };
         lines.push(line_of(sim, 0, ModuleId(0), None, "end", st, &probe));
+        observe(&probe);
     }
     if let Some(last) = lines.last_mut() {
         last.stop = Some(match &e.stop {

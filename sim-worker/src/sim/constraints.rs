@@ -296,6 +296,7 @@ impl Simulator {
                 owners.push(k);
             } else {
                 l.tau = gt;
+                l.force = V3::zeros();
                 for j in 0..3 {
                     let ratio = gt[j].abs() / limits[j];
                     if ratio > free_ratio.0 {
@@ -317,6 +318,7 @@ impl Simulator {
                 }
             }
             next.limbs[k].tau = tau;
+            next.limbs[k].force = force;
         }
         fig.max_torque_ratio = worst.0.max(loads.max_torque_ratio);
         fig.min_contact_force_n = loads.min_force;

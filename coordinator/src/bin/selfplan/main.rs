@@ -55,8 +55,10 @@ enum Command {
     /// Search, find the best plan's repeated pattern (Rabin-Karp), make it a macro module, search
     /// again with it and compare (the paper's Figures 8 and 9).
     Learn(study::LearnArgs),
-    /// Draw the robot going through a plan, side view (the paper's Figure 5).
+    /// Draw the robot going through a plan, side view (the paper's Figure 5), top view, frames.
     Show(study::ShowArgs),
+    /// Write a plan's 3D viewer: DIR/index.html, one page that works offline.
+    View(study::ViewArgs),
     /// Run other planners (random plans, hill climbing, beam search, the paper's GA) and the
     /// island GA on one scenario and budget, seed by seed; write the runs, a summary with
     /// confidence intervals and paired tests, and a plot.
@@ -119,6 +121,7 @@ fn main() -> ExitCode {
         Command::Horizon(a) => study::horizon(&a),
         Command::Learn(a) => study::learn(&a),
         Command::Show(a) => study::show(&a),
+        Command::View(a) => study::view(&a),
         Command::Compare(a) => compare::compare(&a, &commands::interrupt()).map_err(Into::into),
         Command::Agent(a) => agent::agent(&a, &commands::interrupt())
             .map(|()| Exit::Success)

@@ -1,24 +1,37 @@
 //! The paper's sections V and VI as commands: `horizon` (the look-ahead horizon histogram),
 //! `learn` (search, mine the best plan for a repeated pattern with Rabin-Karp, make it a macro
-//! module, search again with the augmented inventory, compare) and `show` (a side view of a
-//! plan). Each runs its searches on the island system with the flags of `plan` and writes its
+//! module, search again with the augmented inventory, compare), `show` (a side view of a
+//! plan) and `view` (its 3D viewer page). Each runs its searches on the island system with the flags of `plan` and writes its
 //! files under `--out DIR`.
 
 use crate::commands::{
     Failure, bad_input, build_sim, check_output, internal, interrupt, load, prepare, search,
 };
 use anyhow::Context as _;
+use selfplan_coordinator::Scenario;
 use selfplan_coordinator::formats::library::{EntryKind, Library, Origin};
+use selfplan_coordinator::page;
 use selfplan_coordinator::pictures::{self, Band};
 use selfplan_coordinator::study::learn;
 use selfplan_coordinator::{Outcome, Prepared, SearchFlags};
 use selfplan_coordinator::{read_plan_ids, write_macros};
 use selfplan_island::improvement_size;
+use selfplan_proto::ModuleId;
 use selfplan_proto::{Exit, Macro};
+use selfplan_sim::Simulator;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+
+#[derive(clap::Args, Debug)]
+pub struct ViewArgs {
+    scenario: PathBuf,
+    plan: PathBuf,
+    /// Directory for index.html.
+    #[arg(long, default_value = "view")]
+    out: PathBuf,
+}
 
 #[derive(clap::Args, Debug)]
 pub struct HorizonArgs {
@@ -66,7 +79,7 @@ pub struct LearnArgs {
 pub struct ShowArgs {
     scenario: PathBuf,
     plan: PathBuf,
-    /// Directory for side-view.svg/.png (the overview) and frames.svg/.png (the frame sheet).
+    /// Directory for side-view, top-view and frames (.svg, .png) and the viewer (index.html).
     #[arg(long, default_value = "show")]
     out: PathBuf,
     /// Draw the robot every N modules in the overview; default: about 12 poses over the plan.
@@ -223,12 +236,41 @@ pub fn terrain(a: &selfplan_coordinator::study::worlds::TerrainArgs) -> Result<E
     Ok(Exit::Success)
 }
 
+/// Writes the viewer page of `plan` (read from `path`) run on `sim` as `out/index.html`.
+fn write_page(
+    sc: &Scenario,
+    sim: &Simulator,
+    plan: &[ModuleId],
+    path: &Path,
+    out: &Path,
+) -> Result<PathBuf, Failure> {
+    let scene = page::scene_of(
+        sim,
+        sc.inventory(),
+        plan,
+        &sc.name,
+        &path.display().to_string(),
+    );
+    let file = out.join("index.html");
+    write(&file, &page::page_html(&scene)).map(|()| file)
+}
+
+pub fn view(a: &ViewArgs) -> Result<Exit, Failure> {
+    let sc = load(&a.scenario)?;
+    let plan = read_plan_ids(&a.plan, sc.inventory()).map_err(bad_input)?;
+    make_dir(&a.out)?;
+    let file = write_page(&sc, &build_sim(&sc)?, &plan, &a.plan, &a.out)?;
+    selfplan_coordinator::outln!("wrote {}", file.display());
+    Ok(Exit::Success)
+}
+
 pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
     let sc = load(&args.scenario)?;
     let inv = sc.inventory();
     let plan = read_plan_ids(&args.plan, inv).map_err(bad_input)?;
     let sim = build_sim(&sc)?;
     make_dir(&args.out)?;
+    let mut files = vec![write_page(&sc, &sim, &plan, &args.plan, &args.out)?];
     let e = sim.evaluate(&plan);
     let every = args
         .every
@@ -241,8 +283,9 @@ pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
         plan.len(),
         if e.reached { ", goal reached" } else { "" }
     );
-    let mut files =
-        pictures::side_view(&args.out.join("side-view"), &title, &view).map_err(picture_failure)?;
+    files.extend(
+        pictures::side_view(&args.out.join("side-view"), &title, &view).map_err(picture_failure)?,
+    );
     let top = pictures::top_view_of(&sim, &plan);
     files.extend(
         pictures::top_view(&args.out.join("top-view"), &title, &top).map_err(picture_failure)?,
