@@ -4,10 +4,13 @@
     python3 examples/plan_client.py plan SCENARIO.toml [--seed N] [--out PLAN.json] [--option KEY=VALUE ...]
     python3 examples/plan_client.py replan SCENARIO.toml OLD_PLAN.json --executed K [--out NEW.json] ...
     python3 examples/plan_client.py cancel JOB
+    python3 examples/plan_client.py view --job JOB --out index.html
+    python3 examples/plan_client.py view SCENARIO.toml PLAN.json --out index.html
 
 It sends the scenario's text inline (files it names must lie in the service's --allow-dir),
 prints the job's status replies and its progress (published on selfplan/progress/<job>) on stderr,
-and writes the plan file the service answers with. Exit 0 with a plan, 1 when the service
+and writes the plan file the service answers with; `view` writes the 3D viewer page of a plan the
+service made (its job) or of a plan file sent in. Exit 0 with a plan, 1 when the service
 answered with an error (printed), 2 for bad arguments, 3 when no answer came in --timeout.
 """
 import argparse
@@ -86,6 +89,11 @@ def main():
                        help="a plan option: islands=2, in_process=true, workers=1, ...")
     c = sub.add_parser("cancel")
     c.add_argument("job")
+    v = sub.add_parser("view")
+    v.add_argument("scenario", nargs="?")
+    v.add_argument("plan", nargs="?")
+    v.add_argument("--job")
+    v.add_argument("--out", required=True)
     a = ap.parse_args()
     s = session(a.endpoint)
     try:
@@ -98,6 +106,25 @@ def main():
                 print(f"job {a.job}: {reply.ok.payload.to_string()}", file=sys.stderr)
                 return 0
             print(f"no answer from the service within 10 s", file=sys.stderr)
+            return 3
+        if a.command == "view":
+            if a.job is not None:
+                request = {"job": a.job}
+            elif a.scenario and a.plan:
+                request = {"scenario": open(a.scenario).read(), "path": a.scenario,
+                           "plan": json.load(open(a.plan))["plan"]}
+            else:
+                print("view needs --job JOB, or SCENARIO and PLAN", file=sys.stderr)
+                return 2
+            for reply in s.get("selfplan/view", payload=json.dumps(request).encode(), timeout=a.timeout):
+                if reply.ok is None:
+                    print(f"error: {reply.err.payload.to_string()}", file=sys.stderr)
+                    return 1
+                with open(a.out, "w") as f:
+                    f.write(reply.ok.payload.to_string())
+                print(f"wrote {a.out}", file=sys.stderr)
+                return 0
+            print(f"no answer from the service within {a.timeout} s", file=sys.stderr)
             return 3
         # The scenario's text, and its path as given (relative to the service's --allow-dir,
         # where the files it names are looked for).

@@ -2,7 +2,7 @@
 //! (`examples/plan_client.py`, eclipse-zenoh 1.10): a plan and a re-plan round trip, bad
 //! requests answered with the reason, two jobs at once with one runner (the second queued), a
 //! cancel, SIGTERM answering the running job with its best plan, two jobs at once on two runners,
-//! and plain TCP refused off loopback. The client's virtual
+//! and plain TCP refused off loopback; the viewer pages of `selfplan/view`. The client's virtual
 //! environment is `target/py-venv`; it is made (pip, from PyPI) when missing.
 
 use selfplan_e2e::{
@@ -95,6 +95,18 @@ fn job_of(err: &Path) -> Option<String> {
         .map(str::to_string)
 }
 
+/// The scene data of a viewer page.
+fn scene_in(page: &Path) -> Value {
+    let html = std::fs::read_to_string(page).expect("page");
+    let start = html
+        .find(r#"<script type="application/json" id="scene-data">"#)
+        .expect("the scene's element");
+    let rest = &html[start..];
+    let open = rest.find('>').expect("tag") + 1;
+    let close = rest.find("</script>").expect("end");
+    serde_json::from_str(&rest[open..close]).expect("the scene's JSON")
+}
+
 /// A short walk: 3 in forward, 2 islands.
 fn short_walk(s: String) -> String {
     s.replace("goal_x = 0.6096            # 24 in", "goal_x = 0.0762")
@@ -137,6 +149,8 @@ fn plans_and_replans_round_trip_and_bad_requests_get_the_reason() {
     );
     assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("running (place 0)"), "{err}");
+    std::fs::write(dir.join("served.err"), &err).expect("write");
+    let served_job = job_of(&dir.join("served.err")).expect("the job's id");
     let served = json(&dir.join("served.json"));
     assert_eq!(served["reached"], true);
     assert_eq!(served["verified"], true);
@@ -192,6 +206,55 @@ fn plans_and_replans_round_trip_and_bad_requests_get_the_reason() {
         re["plan"].as_array().expect("plan"),
     );
     assert_eq!(a[..k as usize], b[..k as usize]);
+    // The viewer page of the plan the service made (by its job) and of the same plan sent in:
+    // the poses `selfplan view` draws of the plan file.
+    let (code, err) = client(
+        &dir,
+        &svc,
+        &["view", "--job", &served_job, "--out", "job.html"],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let (code, err) = client(
+        &dir,
+        &svc,
+        &["view", "scenario.toml", "served.json", "--out", "sent.html"],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let r = selfplan_e2e::run(
+        &binary("selfplan"),
+        &["view", "scenario.toml", "served.json", "--out", "cli-view"],
+        &dir,
+        LIMIT,
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let cli = scene_in(&dir.join("cli-view/index.html"));
+    for page in ["job.html", "sent.html"] {
+        let s = scene_in(&dir.join(page));
+        assert_eq!(s["poses"], cli["poses"], "{page}");
+        assert_eq!(s["plan"], cli["plan"], "{page}");
+    }
+    assert_eq!(
+        scene_in(&dir.join("job.html"))["source"],
+        format!("job {served_job}")
+    );
+    for (args, said) in [
+        (vec!["view", "--job", "no-such-job"], "no such job"),
+        (
+            vec!["view", "outside.toml", "served.json"],
+            "inside the allowed directory",
+        ),
+    ] {
+        std::fs::write(
+            dir.join("outside.toml"),
+            text.replace("robot = \"robot.toml\"", "robot = \"/etc/passwd\""),
+        )
+        .expect("write");
+        let mut args = args;
+        args.extend(["--out", "bad.html"]);
+        let (code, err) = client(&dir, &svc, &args);
+        assert_eq!(code, Some(1), "{args:?}: {err}");
+        assert!(err.contains(said), "{args:?}: {err}");
+    }
     // Bad requests: the reason, and the service goes on.
     std::fs::write(
         dir.join("outside.toml"),

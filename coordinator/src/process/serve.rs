@@ -2,7 +2,9 @@
 //! language Zenoh has) asks for plans with queries:
 //!
 //! - `selfplan/plan`, payload JSON `{"scenario": "<TOML text>", "seed": 1, ...plan options}`;
-//! - `selfplan/replan`, the same with `"plan": [ids]` and `"executed": K`.
+//! - `selfplan/replan`, the same with `"plan": [ids]` and `"executed": K`;
+//! - `selfplan/view`, `{"job": "<id>"}` or `{"scenario", "plan"}`: the 3D viewer page of a plan
+//!   the service made or of one sent in ([`super::serve_view`]).
 //!
 //! Each accepted request is a job: its first reply says `{"job", "status": "queued" | "running",
 //! "place"}`, its last is the plan file's JSON (the document `plan --out` writes) or an error
@@ -16,6 +18,7 @@
 //! a run file's first host (`--cluster`). Inline scenarios may name robot and inventory files only
 //! inside `--allow-dir`.
 
+use super::serve_view::{MADE_KEPT, Made, view_page};
 use crate::decide::progress::{Event, Progressor, Summary};
 use crate::error_chain;
 use crate::formats::planfile::{PlanFile, ReplannedFrom};
@@ -176,6 +179,8 @@ struct Jobs {
     /// Running jobs' cancel flags and when they started.
     running: Vec<(String, Arc<AtomicBool>, Instant)>,
     stopping: bool,
+    /// The plans of the last jobs, for `selfplan/view`, newest last.
+    made: VecDeque<Arc<Made>>,
 }
 
 type Shared = Arc<(Mutex<Jobs>, Condvar)>;
@@ -326,7 +331,12 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
         .declare_queryable("selfplan/cancel/*")
         .wait()
         .map_err(zerr("queryable selfplan/cancel/*"))?;
+    let views = session
+        .declare_queryable("selfplan/view")
+        .wait()
+        .map_err(zerr("queryable selfplan/view"))?;
     let shared: Shared = Arc::new((Mutex::new(Jobs::default()), Condvar::new()));
+    let viewing = Arc::new(AtomicU64::new(0));
     let runners: Vec<_> = (0..args.max_jobs)
         .map(|_| {
             let (shared, session) = (Arc::clone(&shared), session.clone());
@@ -334,7 +344,7 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
         })
         .collect();
     crate::errln!(
-        "selfplan serve: listening on {} (selfplan/plan, selfplan/replan; {} job(s) at once)",
+        "selfplan serve: listening on {} (selfplan/plan, selfplan/replan, selfplan/view; {} job(s) at once)",
         args.listen,
         args.max_jobs
     );
@@ -350,6 +360,10 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
             }
         }
         idle &= !finish_preparing(&mut preparing, args, &shared);
+        while let Ok(Some(query)) = views.try_recv() {
+            idle = false;
+            start_view(query, args, &shared, &viewing);
+        }
         // A job past its time is stopped: it answers with its best plan so far.
         for (id, flag, started) in &lock(&shared).running {
             if started.elapsed() > timeout && !flag.swap(true, Ordering::SeqCst) {
@@ -415,6 +429,54 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
     }
     let _ = session.close().wait();
     Ok(Exit::Success)
+}
+
+/// Pages drawn at once; more `selfplan/view` queries are refused as busy.
+const MAX_VIEWING: u64 = 4;
+
+/// Answers a `selfplan/view` query on a thread of its own (a page takes a simulation of the plan
+/// and its scenario may be read from files), refused as busy past [`MAX_VIEWING`].
+fn start_view(
+    query: zenoh::query::Query,
+    args: &ServeArgs,
+    shared: &Shared,
+    viewing: &Arc<AtomicU64>,
+) {
+    if viewing.fetch_add(1, Ordering::SeqCst) >= MAX_VIEWING {
+        viewing.fetch_sub(1, Ordering::SeqCst);
+        let _ = query
+            .reply_err(format!(
+                "busy: {MAX_VIEWING} pages are being drawn; try again"
+            ))
+            .wait();
+        return;
+    }
+    let bytes = query
+        .payload()
+        .map(|p| p.to_bytes().to_vec())
+        .unwrap_or_default();
+    let (shared, viewing, dir) = (
+        Arc::clone(shared),
+        Arc::clone(viewing),
+        args.allow_dir.clone(),
+    );
+    let spawned = std::thread::Builder::new()
+        .name("view".into())
+        .spawn(move || {
+            let made = |job: &str| lock(&shared).made.iter().find(|m| m.job == job).cloned();
+            let key = query.key_expr().clone();
+            let _ = match view_page(&bytes, &made, &dir) {
+                Ok(html) => query.reply(key, html).wait(),
+                Err(e) => {
+                    tracing::warn!("selfplan/view: {}", error_chain(&e));
+                    query.reply_err(error_chain(&e)).wait()
+                }
+            };
+            viewing.fetch_sub(1, Ordering::SeqCst);
+        });
+    if let Err(e) = spawned {
+        tracing::error!("cannot start drawing a page: {e}");
+    }
 }
 
 /// A request being read and checked apart from the service's loop, so no request (a slow
@@ -664,12 +726,12 @@ fn run_jobs(shared: &Shared, session: &zenoh::Session) {
             }
         };
         let id = job.id.clone();
-        run_job(job, session);
+        run_job(job, session, shared);
         lock(shared).running.retain(|(j, _, _)| *j != id);
     }
 }
 
-fn run_job(job: Job, session: &zenoh::Session) {
+fn run_job(job: Job, session: &zenoh::Session, shared: &Shared) {
     let started = Instant::now();
     let mut view = ProgressView {
         session: session.clone(),
@@ -684,6 +746,12 @@ fn run_job(job: Job, session: &zenoh::Session) {
         replanned_from: job.replanned_from.clone(),
         from: None,
     };
+    let (recipe, inventory, scenario) = (
+        job.prepared.recipe.clone(),
+        job.prepared.sc.inventory().clone(),
+        job.prepared.sc.name.clone(),
+    );
+    let mut made_plan = None;
     let outcome = lib::search_resumable(
         &job.flags,
         &job.prepared,
@@ -696,9 +764,23 @@ fn run_job(job: Job, session: &zenoh::Session) {
         .and_then(|o| PlanFile::of_search(job.prepared, job.seed, o, started, res.replanned_from))
         .map_err(ServeError::from)
         .and_then(|file| {
+            made_plan = Some(file.plan.iter().copied().map(ModuleId).collect());
             view.event(&crate::decide::progress::end_of(&file));
             Ok(serde_json::to_string(&file)?)
         });
+    if let Some(plan) = made_plan {
+        let mut jobs = lock(shared);
+        if jobs.made.len() >= MADE_KEPT {
+            jobs.made.pop_front();
+        }
+        jobs.made.push_back(Arc::new(Made {
+            job: job.id.clone(),
+            recipe,
+            inventory,
+            plan,
+            scenario,
+        }));
+    }
     let key = job.query.key_expr().clone();
     let done = match answer {
         Ok(text) => {
