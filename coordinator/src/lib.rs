@@ -4,7 +4,8 @@
 //! ([`formats`]), the pure decisions ([`decide`]: filters, the run tracker, the supervision
 //! state machines, progress events), the studies beside a search ([`study`]: baseline
 //! planners, statistics, the comparison), the search itself ([`search`]: the dispatcher and the
-//! in-process search) and what a user sees ([`view`], [`pictures`], the 3D viewer page [`page`]). The process side
+//! in-process search) and what a user sees ([`view`], [`pictures`], the 3D viewer page
+//! [`page`]). The process side
 //! ([`process`], feature `process`) runs the island and sim-worker processes, the agent of
 //! another host, the bridge between hosts and the planning service.
 //!

@@ -61,10 +61,12 @@
   const viewEl = $('view');
   // The 3D view's pixels per CSS pixel: the screen's (at most 2), lowered while playing when
   // frames come slower than 36 a second (a software renderer, a big window) and full again
-  // when the plan is paused.
+  // when the plan is paused; the next play starts at the resolution the last one settled at.
   const FULL_RATIO = Math.min(window.devicePixelRatio || 1, 2);
   const RESOLUTIONS = [1, 0.8, 0.65, 0.5];
   let resolution = 0;
+  // The resolution the last play settled at: the next starts there (no slow first second).
+  let playResolution = 0;
   let renderer = null;
   let gl = null;
   try {
@@ -261,6 +263,15 @@
   const pathFaint = new THREE.LineBasicMaterial({ color: COLOURS.path, transparent: true, opacity: 0.45 });
   const pathLine = new THREE.Line(pathGeom, pathMat);
   world.add(pathLine);
+  // Its waypoints as beads (a line is one pixel wide).
+  const beadMat = new THREE.MeshBasicMaterial({ color: COLOURS.path });
+  const beads = Array.from({ length: 24 }, () => {
+    const b = new THREE.Mesh(ball, beadMat);
+    b.scale.setScalar(0.004);
+    b.visible = false;
+    world.add(b);
+    return b;
+  });
 
   // ---- camera --------------------------------------------------------------------------------
   const controls = renderer ? new THREE.OrbitControls(camera, renderer.domElement) : null;
@@ -497,6 +508,10 @@
       pathGeom.setDrawRange(0, pts.length);
       pathLine.material = si === i ? pathMat : pathFaint;
     }
+    beads.forEach((b, k) => {
+      b.visible = !!path && k < path.waypoints.length;
+      if (b.visible) b.position.fromArray(path.waypoints[k]);
+    });
     drawPanels(i, now);
     // What is drawn, for scripts and bookmarks.
     body.dataset.pose = String(i);
@@ -648,8 +663,10 @@
   }
   // Lowers the resolution a step when frames have come slower than 36 a second for a while (a
   // margin over 30), raises it when they come faster than 55 (each change waits half a second).
+  let adapting = true;
   function adapt(t, dt) {
     interval = 0.85 * interval + 0.15 * dt;
+    if (!adapting) return;
     if (t - resolvedAt < 500) return;
     if (interval > 1000 / 36 && resolution < RESOLUTIONS.length - 1) {
       setResolution(resolution + 1);
@@ -690,6 +707,7 @@
     lastTime = null;
     interval = 1000 / 60;
     resolvedAt = performance.now();
+    setResolution(adapting ? playResolution : 0);
     carry = 0;
     frameTimes.length = 0;
     $('play').textContent = 'Pause';
@@ -698,6 +716,7 @@
   function pause() {
     if (!playing) return;
     playing = false;
+    playResolution = resolution;
     setResolution(0);
     if (panelsOf !== current) drawPanels(current);
     $('play').textContent = 'Play';
@@ -713,10 +732,12 @@
   }
   // Frames a second while playing from pose 0 for `seconds` (at most the whole plan), measured
   // from requestAnimationFrame's timestamps: what a user sees.
-  function measure(seconds, atSpeed) {
+  // `full`: at full resolution throughout (no adapting), for comparison.
+  function measure(seconds, atSpeed, full) {
     const wanted = (seconds || 3) * 1000;
     return new Promise((resolve) => {
       pause();
+      adapting = !full;
       if (atSpeed) { speed = Number(atSpeed); $('speed').value = String(speed); }
       setPose(0, true);
       const start = frames;
@@ -727,8 +748,10 @@
         tn = t;
         if (playing && t - t0 < wanted) { requestAnimationFrame(watch); return; }
         const drawn = frames - start;
+        const settled = RESOLUTIONS[resolution];
         pause();
-        resolve({ fps: (drawn - 1) / Math.max((tn - t0) / 1000, 1e-3), frames: drawn, seconds: (tn - t0) / 1000, poses: current });
+        adapting = true;
+        resolve({ fps: (drawn - 1) / Math.max((tn - t0) / 1000, 1e-3), frames: drawn, seconds: (tn - t0) / 1000, poses: current, resolution: settled });
       };
       requestAnimationFrame(watch);
     });

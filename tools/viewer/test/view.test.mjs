@@ -25,7 +25,8 @@ before(async () => {
   browser = await chromium.launch({
     executablePath,
     headless: true,
-    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--disable-background-networking',
+    // As a machine without a GPU runs it: software compositing, WebGL through SwiftShader.
+    args: ['--no-sandbox', '--disable-gpu', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--disable-background-networking',
       '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'],
   });
 });
@@ -193,9 +194,11 @@ test('a plan of 1,000 modules plays at 30 frames a second or more', async () => 
   const { url, lines } = pageOf('thousand', 'scenarios/walk-24in.toml', plan);
   assert.equal(lines[lines.length - 1].index, 1000, 'every module executes');
   const { page, problems } = await open(url + (process.env.AA0 ? '#aa=0' : ''));
+  const full = await page.evaluate(() => window.selfplanView.measure(4, 4, true));
+  console.log(`# 1,000 modules (${lines.length} poses) at full resolution: ${full.fps.toFixed(1)} frames a second over ${full.seconds.toFixed(1)} s`);
   const m = await page.evaluate(() => window.selfplanView.measure(4, 4));
   const t = await page.evaluate(() => window.selfplanView.spent());
-  console.log(`# 1,000 modules (${lines.length} poses): ${m.fps.toFixed(1)} frames a second over ${m.seconds.toFixed(1)} s, ${m.frames} frames, to pose ${m.poses}; per frame ${(t.draw / t.draws).toFixed(2)} ms drawing the pose, ${(t.render / t.frames).toFixed(2)} ms rendering`);
+  console.log(`# 1,000 modules (${lines.length} poses): ${m.fps.toFixed(1)} frames a second over ${m.seconds.toFixed(1)} s, ${m.frames} frames, to pose ${m.poses}, settled at ${Math.round(m.resolution * 100)}% resolution; per frame ${(t.draw / t.draws).toFixed(2)} ms drawing the pose, ${(t.render / t.frames).toFixed(2)} ms rendering`);
   assert.ok(m.frames > 30, `only ${m.frames} frames drawn`);
   assert.ok(m.fps >= 30, `plays at ${m.fps.toFixed(1)} frames a second`);
   assert.deepEqual(problems, []);
