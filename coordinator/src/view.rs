@@ -472,6 +472,33 @@ pub fn table_text(plan: &[selfplan_proto::ModuleId], executed: u32) -> String {
     s
 }
 
+/// The executed prefix of `plan` expanded to primitive modules, and every macro of `inv` with the
+/// modules it stands for (`verify --expand`).
+pub fn expanded_text(
+    inv: &selfplan_proto::Inventory,
+    plan: &[selfplan_proto::ModuleId],
+    executed: u32,
+) -> String {
+    let shown = &plan[..(executed as usize).min(plan.len())];
+    let primitive = inv.expand(shown);
+    let ids: Vec<String> = primitive.iter().map(ToString::to_string).collect();
+    let mut s = format!(
+        "executed prefix expanded to {} primitive modules: {}",
+        primitive.len(),
+        ids.join(" ")
+    );
+    for m in inv.macros() {
+        let parts: Vec<String> = m.modules.iter().map(ToString::to_string).collect();
+        s.push_str(&format!(
+            "\nmacro {} ({}): {}",
+            m.id,
+            m.name,
+            parts.join(" ")
+        ));
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -84,6 +84,22 @@ pub struct TraceLine {
     pub stop: Option<TraceStop>,
 }
 
+/// The trace of `plan` on `sim` as JSON lines (`verify --trace`) and its line count, checked to
+/// be the run `e` evaluated (`None` when it is not: the traced run and the evaluation differ).
+pub fn trace_text(sim: &Simulator, plan: &[ModuleId], e: &Evaluation) -> Option<(String, usize)> {
+    let (lines, traced) = trace_plan(sim, plan);
+    if !traced.same_bits(e) {
+        return None;
+    }
+    let mut text = String::new();
+    for l in &lines {
+        // A line holds numbers and strings only (a NaN is written as null): this cannot fail.
+        text.push_str(&serde_json::to_string(l).unwrap_or_default());
+        text.push('\n');
+    }
+    Some((text, lines.len()))
+}
+
 /// Runs `plan` on `sim` and returns its trace and evaluation.
 pub fn trace_plan(sim: &Simulator, plan: &[ModuleId]) -> (Vec<TraceLine>, Evaluation) {
     trace_plan_observed(sim, plan, &mut |_| {})

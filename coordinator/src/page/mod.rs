@@ -1,7 +1,8 @@
 //! The 3D viewer: one self-contained HTML page of a plan ([`page_html`]) that works offline,
 //! opened from disk. It inlines the scene's data ([`scene::Scene`]), three.js (vendored from the
 //! npm registry, `assets/vendor/`) and our viewer script and style (`assets/viewer/`). Pure: a
-//! string from a scene; the binary and the service write or send it.
+//! string from a scene; the binary and the service write or send it ([`ViewArgs`]: the command's
+//! arguments).
 //!
 //! Architecture Invariant: the page loads nothing: no network, no other file. Everything it
 //! draws comes from the scene's data, made by the simulator the plan is verified with.
@@ -9,6 +10,16 @@
 pub mod scene;
 
 pub use scene::{Scene, scene_of};
+
+/// `selfplan view`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct ViewArgs {
+    pub scenario: std::path::PathBuf,
+    pub plan: std::path::PathBuf,
+    /// Directory for index.html.
+    #[arg(long, default_value = "view")]
+    pub out: std::path::PathBuf,
+}
 
 /// The page's skeleton; `@@NAME@@` marks where its parts go.
 const TEMPLATE: &str = include_str!("../../assets/viewer/index.html");
@@ -48,6 +59,16 @@ fn scene_json(scene: &Scene) -> String {
 /// Comment text for the licence: `--` may not appear inside an HTML comment.
 fn comment_text(s: &str) -> String {
     s.replace("--", "- -")
+}
+
+/// The page of `plan` run on `sim`, a simulator of `sc`, drawn from `source` (its file, say).
+pub fn page_of(
+    sc: &crate::formats::scenario::Scenario,
+    sim: &selfplan_sim::Simulator,
+    plan: &[selfplan_proto::ModuleId],
+    source: &str,
+) -> String {
+    page_html(&scene_of(sim, sc.inventory(), plan, &sc.name, source))
 }
 
 /// The page of `scene`: one HTML document with everything inlined.

@@ -176,11 +176,17 @@ fn name_of(inv: &Inventory, id: ModuleId) -> String {
         .map_or_else(|| format!("module {}", id.get()), |m| m.description.clone())
 }
 
+/// What the page draws of a pose beside its trace line (a [`Pose`]'s other fields).
+struct Drawn {
+    limbs: Vec<LimbDraw>,
+    com: [f64; 3],
+    support: Vec<[f64; 3]>,
+    energy: f64,
+    quat: [f64; 4],
+}
+
 /// What the page draws of `probe`'s pose beside its trace line.
-fn pose_of(
-    sim: &Simulator,
-    probe: &Probe,
-) -> (Vec<LimbDraw>, [f64; 3], Vec<[f64; 3]>, f64, [f64; 4]) {
+fn pose_of(sim: &Simulator, probe: &Probe) -> Drawn {
     let st = probe.state;
     let model = &sim.robot().limb_model;
     let limits = [
@@ -219,7 +225,13 @@ fn pose_of(
     };
     let q = st.body_rot.quaternion();
     let quat = [q.w, q.i, q.j, q.k].map(|c| (c * 1e9).round() / 1e9);
-    (limbs, point(&st.com), support, st.energy, quat)
+    Drawn {
+        limbs,
+        com: point(&st.com),
+        support,
+        energy: st.energy,
+        quat,
+    }
 }
 
 /// The ground the page draws: the robot's path (bodies and feet) and the goal, with a margin.
@@ -315,18 +327,18 @@ pub fn scene_of(
     let poses: Vec<Pose> = lines
         .into_iter()
         .zip(drawn)
-        .map(|(line, (limbs, com, support, energy, quat))| Pose {
+        .map(|(line, d)| Pose {
             name: if line.index == 0 {
                 "start".into()
             } else {
                 name_of(inv, ModuleId(line.module))
             },
             line,
-            quat,
-            limbs,
-            com,
-            support,
-            energy,
+            quat: d.quat,
+            limbs: d.limbs,
+            com: d.com,
+            support: d.support,
+            energy: d.energy,
         })
         .collect();
     let extent = extent_of(sim, &poses);

@@ -530,40 +530,22 @@ pub fn verify(
     }
     let e = sim.evaluate(&plan);
     if let Some(out) = trace {
-        let (lines, traced) = selfplan_coordinator::formats::trace::trace_plan(&sim, &plan);
-        if !traced.same_bits(&e) {
-            return Err(internal(anyhow::anyhow!(
-                "the traced run differs from the evaluation"
-            )));
-        }
-        let mut text = String::new();
-        for l in &lines {
-            let json = serde_json::to_string(l).map_err(internal)?;
-            text.push_str(&json);
-            text.push('\n');
-        }
+        let (text, n) = selfplan_coordinator::formats::trace::trace_text(&sim, &plan, &e)
+            .ok_or_else(|| {
+                internal(anyhow::anyhow!(
+                    "the traced run differs from the evaluation"
+                ))
+            })?;
         write_output("--trace", out, text.as_bytes())?;
-        selfplan_coordinator::errln!(
-            "selfplan: wrote {} trace lines to {}",
-            lines.len(),
-            out.display()
-        );
+        selfplan_coordinator::errln!("selfplan: wrote {n} trace lines to {}", out.display());
     }
     print_table(&plan, e.executed);
     print_figures(&e);
     if expand {
-        let shown = &plan[..(e.executed as usize).min(plan.len())];
-        let primitive = inv.expand(shown);
-        let ids: Vec<String> = primitive.iter().map(ToString::to_string).collect();
         selfplan_coordinator::outln!(
-            "executed prefix expanded to {} primitive modules: {}",
-            primitive.len(),
-            ids.join(" ")
+            "{}",
+            selfplan_coordinator::view::expanded_text(inv, &plan, e.executed)
         );
-        for m in inv.macros() {
-            let parts: Vec<String> = m.modules.iter().map(ToString::to_string).collect();
-            selfplan_coordinator::outln!("macro {} ({}): {}", m.id, m.name, parts.join(" "));
-        }
     }
     Ok(reached(e.reached))
 }

@@ -58,7 +58,7 @@ enum Command {
     /// Draw the robot going through a plan, side view (the paper's Figure 5), top view, frames.
     Show(study::ShowArgs),
     /// Write a plan's 3D viewer: DIR/index.html, one page that works offline.
-    View(study::ViewArgs),
+    View(selfplan_coordinator::page::ViewArgs),
     /// Run other planners (random plans, hill climbing, beam search, the paper's GA) and the
     /// island GA on one scenario and budget, seed by seed; write the runs, a summary with
     /// confidence intervals and paired tests, and a plot.

@@ -25,15 +25,6 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 #[derive(clap::Args, Debug)]
-pub struct ViewArgs {
-    scenario: PathBuf,
-    plan: PathBuf,
-    /// Directory for index.html.
-    #[arg(long, default_value = "view")]
-    out: PathBuf,
-}
-
-#[derive(clap::Args, Debug)]
 pub struct HorizonArgs {
     scenario: PathBuf,
     /// Seeds 1..=K.
@@ -244,18 +235,15 @@ fn write_page(
     path: &Path,
     out: &Path,
 ) -> Result<PathBuf, Failure> {
-    let scene = page::scene_of(
-        sim,
-        sc.inventory(),
-        plan,
-        &sc.name,
-        &path.display().to_string(),
-    );
     let file = out.join("index.html");
-    write(&file, &page::page_html(&scene)).map(|()| file)
+    write(
+        &file,
+        &page::page_of(sc, sim, plan, &path.display().to_string()),
+    )
+    .map(|()| file)
 }
 
-pub fn view(a: &ViewArgs) -> Result<Exit, Failure> {
+pub fn view(a: &page::ViewArgs) -> Result<Exit, Failure> {
     let sc = load(&a.scenario)?;
     let plan = read_plan_ids(&a.plan, sc.inventory()).map_err(bad_input)?;
     make_dir(&a.out)?;
