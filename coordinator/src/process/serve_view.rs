@@ -4,9 +4,9 @@
 //! plan sent in (its scenario read as `selfplan/plan` reads one, within `--allow-dir`). The reply
 //! is the page's HTML, the page `selfplan view` writes; an error reply names the problem.
 
-use super::serve::ServeError;
-use crate::formats::scenario::Scenario;
+use crate::formats::scenario::{Scenario, ScenarioError};
 use crate::page::{page_html, scene_of};
+use crate::run::error::SearchError;
 use selfplan_proto::{Inventory, ModuleId};
 use selfplan_sim::SimRecipe;
 use serde::Deserialize;
@@ -44,8 +44,19 @@ fn request_toml() -> String {
     "request.toml".into()
 }
 
-fn bad(why: impl Into<String>) -> ServeError {
-    ServeError::Request(why.into())
+/// Why a `selfplan/view` query is refused (its error reply).
+#[derive(Debug, thiserror::Error)]
+pub enum ViewError {
+    #[error("request: {0}")]
+    Request(String),
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Search(#[from] SearchError),
+}
+
+fn bad(why: impl Into<String>) -> ViewError {
+    ViewError::Request(why.into())
 }
 
 /// The page a `selfplan/view` payload asks for; `made` finds a job's plan.
@@ -53,7 +64,7 @@ pub fn view_page(
     bytes: &[u8],
     made: &dyn Fn(&str) -> Option<Arc<Made>>,
     allow_dir: &Path,
-) -> Result<String, ServeError> {
+) -> Result<String, ViewError> {
     let r: ViewRequest = serde_json::from_slice(bytes).map_err(|e| {
         let why = e.to_string();
         bad(why
