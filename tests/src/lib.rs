@@ -5,6 +5,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
+/// The scene data a viewer page (`selfplan view`, `selfplan/view`) holds.
+pub fn scene_in(page: &Path) -> serde_json::Value {
+    let html = std::fs::read_to_string(page).expect("page");
+    let tag = "id=\"scene-data\">";
+    let start = html.find(tag).expect("the scene's element") + tag.len();
+    let end = start + html[start..].find("</script>").expect("its end");
+    serde_json::from_str(&html[start..end]).expect("the scene's JSON")
+}
+
 /// The workspace root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

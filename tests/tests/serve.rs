@@ -6,8 +6,8 @@
 //! environment is `target/py-venv`; it is made (pip, from PyPI) when missing.
 
 use selfplan_e2e::{
-    binary, fixed_walk, python_venv, root, scenario, scenario_from, scratch, serial, signal, start,
-    wait_for, wait_until,
+    binary, fixed_walk, python_venv, root, scenario, scenario_from, scene_in, scratch, serial,
+    signal, start, wait_for, wait_until,
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -93,18 +93,6 @@ fn job_of(err: &Path) -> Option<String> {
     text.lines()
         .find_map(|l| l.strip_prefix("job ").and_then(|r| r.split(':').next()))
         .map(str::to_string)
-}
-
-/// The scene data of a viewer page.
-fn scene_in(page: &Path) -> Value {
-    let html = std::fs::read_to_string(page).expect("page");
-    let start = html
-        .find(r#"<script type="application/json" id="scene-data">"#)
-        .expect("the scene's element");
-    let rest = &html[start..];
-    let open = rest.find('>').expect("tag") + 1;
-    let close = rest.find("</script>").expect("end");
-    serde_json::from_str(&rest[open..close]).expect("the scene's JSON")
 }
 
 /// A short walk: 3 in forward, 2 islands.

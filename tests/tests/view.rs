@@ -6,24 +6,12 @@
 //! its slider, keys, address, cameras, and that a plan of 1,000 modules plays at 30 frames a
 //! second or more.
 
-use selfplan_e2e::{binary, root, run, scratch};
+use selfplan_e2e::{binary, root, run, scene_in, scratch};
 use serde_json::Value;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const LIMIT: Duration = Duration::from_secs(300);
-
-/// The scene data of a viewer page.
-fn scene_in(page: &Path) -> Value {
-    let html = std::fs::read_to_string(page).expect("page");
-    let start = html
-        .find("id=\"scene-data\">")
-        .expect("the scene's element")
-        + 16;
-    let end = start + html[start..].find("</script>").expect("end");
-    serde_json::from_str(&html[start..end]).expect("the scene's JSON")
-}
 
 #[test]
 fn view_writes_one_page_of_every_traced_pose_and_show_writes_it_too() {

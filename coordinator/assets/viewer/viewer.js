@@ -63,7 +63,7 @@
   // frames come slower than 36 a second (a software renderer, a big window) and full again
   // when the plan is paused; the next play starts at the resolution the last one settled at.
   const FULL_RATIO = Math.min(window.devicePixelRatio || 1, 2);
-  const RESOLUTIONS = [1, 0.8, 0.65, 0.5];
+  const RESOLUTIONS = [1, 0.8, 0.65, 0.5, 0.35];
   let resolution = 0;
   // The resolution the last play settled at: the next starts there (no slow first second).
   let playResolution = 0;

@@ -431,6 +431,19 @@ pub fn serve(args: &ServeArgs, interrupted: &Arc<AtomicBool>) -> Result<Exit, Se
     Ok(Exit::Success)
 }
 
+/// A query's payload (empty without one).
+fn payload_of(query: &zenoh::query::Query) -> Vec<u8> {
+    query
+        .payload()
+        .map(|p| p.to_bytes().to_vec())
+        .unwrap_or_default()
+}
+
+/// Refuses `query` as busy: `what` is at its bound.
+fn refuse_busy(query: &zenoh::query::Query, what: &str) {
+    let _ = query.reply_err(format!("busy: {what}; try again")).wait();
+}
+
 /// Pages drawn at once; more `selfplan/view` queries are refused as busy.
 const MAX_VIEWING: u64 = 4;
 
@@ -444,17 +457,9 @@ fn start_view(
 ) {
     if viewing.fetch_add(1, Ordering::SeqCst) >= MAX_VIEWING {
         viewing.fetch_sub(1, Ordering::SeqCst);
-        let _ = query
-            .reply_err(format!(
-                "busy: {MAX_VIEWING} pages are being drawn; try again"
-            ))
-            .wait();
-        return;
+        return refuse_busy(&query, &format!("{MAX_VIEWING} pages are being drawn"));
     }
-    let bytes = query
-        .payload()
-        .map(|p| p.to_bytes().to_vec())
-        .unwrap_or_default();
+    let bytes = payload_of(&query);
     let (shared, viewing, dir) = (
         Arc::clone(shared),
         Arc::clone(viewing),
@@ -503,17 +508,9 @@ fn start_preparing(
     let n = counter.fetch_add(1, Ordering::Relaxed) + 1;
     let id = format!("{}-{n}", std::process::id());
     if preparing.len() >= MAX_PREPARING {
-        let _ = query
-            .reply_err(format!(
-                "busy: {MAX_PREPARING} requests are being read; try again"
-            ))
-            .wait();
-        return;
+        return refuse_busy(&query, &format!("{MAX_PREPARING} requests are being read"));
     }
-    let bytes = query
-        .payload()
-        .map(|p| p.to_bytes().to_vec())
-        .unwrap_or_default();
+    let bytes = payload_of(&query);
     let (tx, rx) = std::sync::mpsc::channel();
     let args = args.clone();
     let spawned = std::thread::Builder::new()
