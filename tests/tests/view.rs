@@ -135,7 +135,7 @@ fn the_page_works_in_headless_chromium() {
     if !tools.join("node_modules/playwright-core").is_dir() {
         let (ok, log) = run_bounded(
             Command::new("npm")
-                .args(["ci", "--no-audit", "--no-fund"])
+                .args(["ci", "--ignore-scripts", "--no-audit", "--no-fund"])
                 .current_dir(&tools),
             Duration::from_secs(600),
         );
