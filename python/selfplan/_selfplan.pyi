@@ -1,0 +1,46 @@
+"""Type stubs of selfplan's native module (python/src/lib.rs)."""
+from os import PathLike
+from typing import Any, Optional, Sequence
+
+class Error(ValueError):
+    """A scenario, plan or option selfplan refuses; the message is the command line's."""
+
+class Evaluation:
+    """One plan's figures, as `selfplan verify` prints them."""
+    executed: int
+    fitness: float
+    reached: bool
+    energy: float
+    """Joules."""
+    distance: float
+    """Metres to the goal."""
+    stop: Optional[str]
+    """The violated constraint (`static_stability`, ...), or None."""
+    stop_detail: Optional[str]
+    stop_module: Optional[int]
+    """The 1-based module the plan stopped at, or None."""
+
+class Scenario:
+    """A scenario ready to simulate; picklable (as its text and path: its files are read again)."""
+    @staticmethod
+    def load(path: str | PathLike[str]) -> Scenario: ...
+    @staticmethod
+    def from_toml(text: str, base_dir: str | PathLike[str] = ..., name: str = ...) -> Scenario: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def path(self) -> str: ...
+    @property
+    def sha256(self) -> str: ...
+    @property
+    def max_length(self) -> int: ...
+    @property
+    def inventory(self) -> list[tuple[int, str]]:
+        """The reduced inventory: (id, name) of every module the filters leave."""
+    def filters(self) -> list[dict[str, Any]]:
+        """Every removed module: `id`, `name`, `level` (`task`, `robot`, `physics`), `filter`, `reason`."""
+    def simulate(self, plan: Sequence[int]) -> Evaluation: ...
+    def simulate_many(self, plans: Sequence[Sequence[int]], threads: Optional[int] = None) -> list[Evaluation]:
+        """On `threads` threads with the GIL released; results in the plans' order."""
+    def trace(self, plan: Sequence[int]) -> list[dict[str, Any]]:
+        """The lines `selfplan verify --trace` writes."""
