@@ -485,21 +485,25 @@ fn search_and_write(
     Ok(reached(file.reached && file.verified))
 }
 
+const REPLANNED: &str = "starts where its start_state says, not at the scenario's start";
+/// A scenario and a plan file for it: a re-planned plan starts where its `start_state` says.
+pub fn load_plan(scenario: &Path, plan: &Path) -> Result<(Scenario, lib::ReadPlan), Failure> {
+    let mut sc = load(scenario)?;
+    let read = read_plan(plan, sc.inventory()).map_err(bad_input)?;
+    if let Some(s) = &read.start_state {
+        lib::errln!("selfplan: note: {} {REPLANNED}", plan.display());
+        sc.start_state = Some(s.clone());
+    }
+    Ok((sc, read))
+}
+
 pub fn verify(
     scenario: &Path,
     plan_path: &Path,
     expand: bool,
     trace: Option<&Path>,
 ) -> Result<Exit, Failure> {
-    let mut sc = load(scenario)?;
-    let read = read_plan(plan_path, sc.inventory()).map_err(bad_input)?;
-    if let Some(s) = &read.start_state {
-        selfplan_coordinator::errln!(
-            "selfplan: note: {} starts where its start_state says, not at the scenario's start",
-            plan_path.display()
-        );
-        sc.start_state = Some(s.clone());
-    }
+    let (sc, read) = load_plan(scenario, plan_path)?;
     let inv = sc.inventory();
     if let Some(made_for) = &read.scenario_sha256
         && *made_for != sc.sha256

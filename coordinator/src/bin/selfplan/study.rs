@@ -1,11 +1,12 @@
 //! The paper's sections V and VI as commands: `horizon` (the look-ahead horizon histogram),
 //! `learn` (search, mine the best plan for a repeated pattern with Rabin-Karp, make it a macro
 //! module, search again with the augmented inventory, compare), `show` (a side view of a
-//! plan) and `view` (its 3D viewer page). Each runs its searches on the island system with the flags of `plan` and writes its
-//! files under `--out DIR`.
+//! plan) and `view` (its 3D viewer page). Each runs its searches on the island system with the
+//! flags of `plan` and writes its files under `--out DIR`.
 
 use crate::commands::{
-    Failure, bad_input, build_sim, check_output, internal, interrupt, load, prepare, search,
+    Failure, bad_input, build_sim, check_output, internal, interrupt, load, load_plan, prepare,
+    search,
 };
 use anyhow::Context as _;
 use selfplan_coordinator::Scenario;
@@ -13,8 +14,8 @@ use selfplan_coordinator::formats::library::{EntryKind, Library, Origin};
 use selfplan_coordinator::page;
 use selfplan_coordinator::pictures::{self, Band};
 use selfplan_coordinator::study::learn;
+use selfplan_coordinator::write_macros;
 use selfplan_coordinator::{Outcome, Prepared, SearchFlags};
-use selfplan_coordinator::{read_plan_ids, write_macros};
 use selfplan_island::improvement_size;
 use selfplan_proto::ModuleId;
 use selfplan_proto::{Exit, Macro};
@@ -244,18 +245,16 @@ fn write_page(
 }
 
 pub fn view(a: &page::ViewArgs) -> Result<Exit, Failure> {
-    let sc = load(&a.scenario)?;
-    let plan = read_plan_ids(&a.plan, sc.inventory()).map_err(bad_input)?;
+    let (sc, read) = load_plan(&a.scenario, &a.plan)?;
     make_dir(&a.out)?;
-    let file = write_page(&sc, &build_sim(&sc)?, &plan, &a.plan, &a.out)?;
+    let file = write_page(&sc, &build_sim(&sc)?, &read.ids, &a.plan, &a.out)?;
     selfplan_coordinator::outln!("wrote {}", file.display());
     Ok(Exit::Success)
 }
 
 pub fn show(args: &ShowArgs) -> Result<Exit, Failure> {
-    let sc = load(&args.scenario)?;
-    let inv = sc.inventory();
-    let plan = read_plan_ids(&args.plan, inv).map_err(bad_input)?;
+    let (sc, plan) = load_plan(&args.scenario, &args.plan)?;
+    let plan = plan.ids;
     let sim = build_sim(&sc)?;
     make_dir(&args.out)?;
     let mut files = vec![write_page(&sc, &sim, &plan, &args.plan, &args.out)?];
