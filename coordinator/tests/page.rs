@@ -28,6 +28,17 @@ fn inside(hull: &[[f64; 3]], x: f64, y: f64) -> f64 {
     d
 }
 
+/// Whether a pose's figure agrees with its trace line's, `slack` being how much better the
+/// pose's is: equal within `tol`, or on a `swing` line (whose figures are the worst of its swing,
+/// its pose the last) no worse.
+fn agrees(phase: &str, slack: f64, tol: f64) -> bool {
+    if phase == "swing" {
+        slack >= -tol
+    } else {
+        slack.abs() < tol
+    }
+}
+
 #[test]
 fn every_pose_is_the_trace_line_and_its_forces_hold_the_robot() {
     for stem in ["step-5in", "boulder", "dem"] {
@@ -81,11 +92,7 @@ fn every_pose_is_the_trace_line_and_its_forces_hold_the_robot() {
                 }
                 // A swing line's figures are the worst over the swing, its pose the last.
                 let m = inside(&p.support, p.com[0], p.com[1]);
-                let ok = if l.phase == "swing" {
-                    l.com_margin_m <= m + 1e-5
-                } else {
-                    (m - l.com_margin_m).abs() < 1e-5
-                };
+                let ok = agrees(l.phase, m - l.com_margin_m, 1e-5);
                 assert!(
                     ok,
                     "{stem} pose {n} ({}): {m} vs {}",
@@ -93,11 +100,7 @@ fn every_pose_is_the_trace_line_and_its_forces_hold_the_robot() {
                 );
             }
             let worst = p.limbs.iter().flat_map(|d| d.ratio).fold(0.0, f64::max);
-            let ok = if l.phase == "swing" {
-                worst <= l.max_torque_ratio + 2e-4
-            } else {
-                (worst - l.max_torque_ratio).abs() < 2e-4
-            };
+            let ok = agrees(l.phase, l.max_torque_ratio - worst, 2e-4);
             assert!(
                 ok,
                 "{stem} pose {n} ({}): {worst} vs {}",

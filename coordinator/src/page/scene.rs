@@ -6,8 +6,8 @@
 
 use crate::formats::trace::{TraceLine, TraceStop, trace_plan_observed};
 use selfplan_proto::{Inventory, ModuleId};
-use selfplan_sim::geometry::{V2, convex_hull};
 use selfplan_sim::robot::JOINT_NAMES;
+use selfplan_sim::support::support_hull;
 use selfplan_sim::{LimbRole, Probe, Simulator};
 use serde::Serialize;
 
@@ -205,24 +205,20 @@ fn pose_of(sim: &Simulator, probe: &Probe) -> Drawn {
             ratio: [0, 1, 2].map(|j| (l.tau[j].abs() / limits[j] * 1e4).round() / 1e4),
         })
         .collect();
-    let standing: Vec<_> = st.limbs.iter().filter(|l| l.contact).collect();
-    let mut flat: Vec<V2> = standing
+    // The simulator's own support polygon (the one its stability check measures), its corners
+    // given back their heights.
+    let footholds: Vec<_> = st
+        .limbs
         .iter()
-        .map(|l| V2::new(l.foothold.x, l.foothold.y))
+        .filter(|l| l.contact)
+        .map(|l| l.foothold)
         .collect();
-    let hull = convex_hull(&mut flat);
-    let support = if hull.len() >= 3 {
+    let support = support_hull(&footholds).map_or_else(Vec::new, |hull| {
         hull.iter()
-            .filter_map(|p| {
-                standing
-                    .iter()
-                    .find(|l| l.foothold.x == p.x && l.foothold.y == p.y)
-                    .map(|l| point(&l.foothold))
-            })
+            .filter_map(|p| footholds.iter().find(|f| f.x == p.x && f.y == p.y))
+            .map(point)
             .collect()
-    } else {
-        Vec::new()
-    };
+    });
     let q = st.body_rot.quaternion();
     let quat = [q.w, q.i, q.j, q.k].map(|c| (c * 1e9).round() / 1e9);
     Drawn {
