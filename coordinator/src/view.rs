@@ -44,7 +44,7 @@ impl ViewOf {
         ViewOf {
             quiet: flags.quiet,
             generations: p.sc.stop.max_generations,
-            budget: p.sc.stop.max_evaluations,
+            budget: flags.max_evaluations.or(p.sc.stop.max_evaluations),
             workers: if flags.in_process {
                 0
             } else {
@@ -378,7 +378,7 @@ impl EventView {
         view.emit(&Event::Start {
             scenario: p.sc.name.clone(),
             seed,
-            budget: p.sc.stop.max_evaluations,
+            budget: flags.max_evaluations.or(p.sc.stop.max_evaluations),
             max_generations: p.sc.stop.max_generations,
             islands: flags.islands.unwrap_or(p.sc.islands.count),
             workers: of.workers,

@@ -1,6 +1,6 @@
 """Type stubs of selfplan's native module (python/src/lib.rs)."""
 from os import PathLike
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 class Error(ValueError):
     """A scenario, plan or option selfplan refuses; the message is the command line's."""
@@ -31,6 +31,9 @@ class Scenario:
     @property
     def path(self) -> str: ...
     @property
+    def text(self) -> str:
+        """The scenario's TOML text."""
+    @property
     def sha256(self) -> str: ...
     @property
     def max_length(self) -> int: ...
@@ -44,3 +47,13 @@ class Scenario:
         """On `threads` threads with the GIL released; results in the plans' order."""
     def trace(self, plan: Sequence[int]) -> list[dict[str, Any]]:
         """The lines `selfplan verify --trace` writes."""
+
+def _plan_in_process(
+    scenario: Scenario,
+    seed: int = 1,
+    islands: Optional[int] = None,
+    threads: Optional[int] = None,
+    max_evaluations: Optional[int] = None,
+    progress: Optional[Callable[[dict[str, Any]], Any]] = None,
+) -> str:
+    """The search in this process; the plan file as JSON text (`selfplan.plan` wraps it)."""

@@ -15,6 +15,8 @@ use selfplan_sim::{Evaluator, IncrementalSpec, Simulator};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+mod plan;
+
 pyo3::create_exception!(
     _selfplan,
     Error,
@@ -170,6 +172,12 @@ impl Scenario {
         self.source.path.clone()
     }
 
+    /// The scenario's TOML text.
+    #[getter]
+    fn text(&self) -> String {
+        self.source.text.clone()
+    }
+
     /// The scenario text's SHA-256, as plan files record it.
     #[getter]
     fn sha256(&self) -> String {
@@ -294,6 +302,7 @@ fn _selfplan(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Scenario>()?;
     m.add_class::<Evaluation>()?;
     m.add_function(wrap_pyfunction!(_scenario_from_source, m)?)?;
+    m.add_function(wrap_pyfunction!(plan::_plan_in_process, m)?)?;
     m.add("Error", m.py().get_type::<Error>())?;
     Ok(())
 }

@@ -1,6 +1,7 @@
 """selfplan from Python against the command line: the same figures and trace for every shipped
 plan, simulate_many the same as one by one on any number of threads, bad input raising
-selfplan.Error with the CLI's message, and a Scenario through pickle and a process pool.
+selfplan.Error with the CLI's message, a Scenario through pickle and a process pool, and
+selfplan.plan (in process and on processes) giving `selfplan plan`'s plan file for a seed.
 SELFPLAN_BIN names the CLI (default: target/debug/selfplan, else target/release/selfplan)."""
 import json
 import multiprocessing
@@ -123,3 +124,93 @@ def test_a_scenario_pickles_and_crosses_processes():
     with multiprocessing.get_context("spawn").Pool(2) as pool:
         got = pool.map(fitness_of, [(s, p) for p in plans])
     assert got == [s.simulate(p).fitness for p in plans]
+
+
+# The plan file's fields that say what was found (not when or where it ran).
+FOUND = ["plan", "executed", "fitness", "reached", "energy", "distance", "stop", "evaluations", "generations",
+         "verified", "finished", "stop_reason", "islands", "seed", "reduced_inventory", "best_island"]
+
+
+def cli_plan(tmp_path, stem, seed, *flags):
+    out = tmp_path / f"{stem}-{seed}.json"
+    r = subprocess.run([cli(), "plan", str(ROOT / f"scenarios/{stem}.toml"), "--seed", str(seed), "--quiet",
+                        "--out", str(out), *flags], capture_output=True, text=True, timeout=600)
+    assert r.returncode in (0, 1), r.stderr
+    return json.loads(out.read_text())
+
+
+@pytest.mark.parametrize("stem,seed", [("step-5in", 3), ("walk-24in", 2)])
+def test_plan_in_process_is_the_clis_bit_for_bit(stem, seed, tmp_path):
+    events = []
+    r = selfplan.plan(ROOT / f"scenarios/{stem}.toml", seed=seed, progress=events.append)
+    want = cli_plan(tmp_path, stem, seed, "--in-process")
+    assert {k: r.file.get(k) for k in FOUND} == {k: want.get(k) for k in FOUND}
+    assert r.reached and r.verified and r.plan == want["plan"] and r.evaluations == want["evaluations"]
+    # The --progress events: a start, progress that never goes back, the plan file's end.
+    assert events[0]["event"] == "start" and events[0]["seed"] == seed and events[0]["workers"] == 0
+    assert events[-1] == {"event": "end", "evaluations": r.evaluations, "generations": r.generations,
+                          "reached": True, "verified": True, "finished": True, "stop_reason": "goal",
+                          "fitness": r.fitness, "executed": r.executed, "distance": r.distance,
+                          "wall_s": r.wall_seconds}
+    seen = [e["evaluations"] for e in events if e["event"] == "progress"]
+    assert seen and seen == sorted(seen) and seen[-1] <= r.evaluations
+    # The result is a plan file the CLI reads.
+    r.save(tmp_path / "again.json")
+    v = subprocess.run([cli(), "verify", str(ROOT / f"scenarios/{stem}.toml"), str(tmp_path / "again.json")],
+                       capture_output=True, text=True, timeout=300)
+    assert v.returncode == 0, v.stderr
+
+
+def test_plan_on_processes_is_selfplan_plans(tmp_path):
+    events = []
+    r = selfplan.plan(ROOT / "scenarios/step-5in.toml", seed=4, in_process=False, workers=2, binary=cli(),
+                      progress=events.append)
+    assert r.mode == "deterministic" and r.file["workers"] == 2
+    want = cli_plan(tmp_path, "step-5in", 4, "--workers", "2")
+    assert {k: r.file.get(k) for k in FOUND} == {k: want.get(k) for k in FOUND}
+    # The same seed in process: the same plan (determinism across layouts).
+    inp = selfplan.plan(ROOT / "scenarios/step-5in.toml", seed=4)
+    assert inp.plan == r.plan and inp.evaluations == r.evaluations and inp.fitness == r.fitness
+    assert events[0]["event"] == "start" and events[0]["workers"] == 2 and events[-1]["event"] == "end"
+
+
+def test_plan_from_toml_on_processes_uses_a_file_beside_the_robot(tmp_path):
+    text = (ROOT / "scenarios/step-5in.toml").read_text() + "\n# edited in Python\n"
+    s = selfplan.Scenario.from_toml(text, ROOT / "scenarios", "edited.toml")
+    before = set((ROOT / "scenarios").iterdir())
+    r = selfplan.plan(s, seed=2, in_process=False, binary=cli(), max_evaluations=400)
+    assert r.file["scenario"]["sha256"] == s.sha256 and r.evaluations <= 400 + 160
+    assert set((ROOT / "scenarios").iterdir()) == before  # the temporary scenario file is gone
+
+
+def test_plan_budget_options_and_errors(tmp_path):
+    s = selfplan.Scenario.load(ROOT / "scenarios/walk-24in.toml")
+    small = selfplan.plan(s, seed=1, max_evaluations=300)
+    assert small.stop_reason == "evaluations" and 300 <= small.evaluations < 300 + 4 * 40
+    want = cli_plan(tmp_path, "walk-24in", 1, "--in-process", "--max-evaluations", "300")
+    assert {k: small.file.get(k) for k in FOUND} == {k: want.get(k) for k in FOUND}
+    for kwargs, msg in [({"islands": 0}, "--islands 0: must be within"),
+                        ({"max_evaluations": 0}, "--max-evaluations 0: must be within"),
+                        ({"threads": 2, "in_process": False}, "threads is for in_process=True"),
+                        ({"workers": 2}, "workers and binary are for in_process=False"),
+                        ({"in_process": False, "binary": "/nonexistent/selfplan"}, "not an executable")]:
+        with pytest.raises(selfplan.Error, match=msg):
+            selfplan.plan(s, **kwargs)
+    with pytest.raises(selfplan.Error, match="--islands 0: must be within"):
+        selfplan.plan(s, islands=0, in_process=False, binary=cli())
+
+
+def test_a_progress_callable_that_raises_stops_the_search():
+    seen = []
+
+    def stop(e):
+        seen.append(e["event"])
+        if e["event"] == "progress":
+            raise KeyError("enough")
+
+    for in_process in (True, False):
+        seen.clear()
+        kw = {} if in_process else {"in_process": False, "binary": cli()}
+        with pytest.raises(KeyError, match="enough"):
+            selfplan.plan(ROOT / "scenarios/stairs-4x4in.toml", seed=1, progress=stop, **kw)
+        assert seen == ["start", "progress"]

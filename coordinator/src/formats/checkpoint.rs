@@ -285,6 +285,7 @@ mod tests {
                 incremental: selfplan_sim::IncrementalSpec::default(),
                 mode: crate::run::plan::Mode::InProcess { threads: Some(2) },
                 checkpoint: None,
+                max_evaluations: None,
             },
             search,
             prefix: vec![ModuleId(1)],

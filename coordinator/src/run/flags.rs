@@ -13,6 +13,10 @@ pub struct SearchFlags {
     /// [islands] count.
     #[arg(long)]
     pub islands: Option<u32>,
+    /// Evaluations the search may spend, all islands together; default: the scenario's
+    /// [stop] max_evaluations (its other stop rules still apply).
+    #[arg(long, value_name = "N")]
+    pub max_evaluations: Option<u64>,
     /// Migration topology: ring, full, or edges (with --edges); default from the scenario.
     #[arg(long)]
     pub topology: Option<String>,

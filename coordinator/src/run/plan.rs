@@ -27,6 +27,10 @@ pub struct RunPlan {
     pub mode: Mode,
     /// Checkpoints to write, if any.
     pub checkpoint: Option<CheckpointAt>,
+    /// The evaluation budget in place of the scenario's `[stop] max_evaluations`
+    /// (`--max-evaluations`).
+    #[serde(default)]
+    pub max_evaluations: Option<u64>,
 }
 
 /// In this process, or on island and sim-worker processes.
@@ -113,6 +117,9 @@ fn check_flags(flags: &SearchFlags) -> Result<(), SearchError> {
     }
     if let Some(n) = flags.migration_interval {
         within_bound(&INTERVAL, n)?;
+    }
+    if let Some(n) = flags.max_evaluations {
+        within("--max-evaluations", n, 1, u64::MAX)?;
     }
     within("--max-tries", flags.max_tries.into(), 1, MAX_TRIES.into())?;
     within("--state-memory", flags.state_memory, 1, MAX_STATE_MIB)?;
@@ -263,6 +270,7 @@ pub fn resolve(
         incremental: flags.incremental(),
         mode,
         checkpoint,
+        max_evaluations: flags.max_evaluations,
     })
 }
 

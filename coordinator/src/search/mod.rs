@@ -80,7 +80,10 @@ pub fn run_plan(
         seed,
         islands: plan.islands,
         ga: sc.ga,
-        stop: sc.stop,
+        stop: selfplan_island::StopRules {
+            max_evaluations: plan.max_evaluations.or(sc.stop.max_evaluations),
+            ..sc.stop
+        },
         migration: plan.migration.clone(),
         genes: p.genes.clone(),
         warm: p.warm.clone(),
