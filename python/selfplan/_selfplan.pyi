@@ -1,5 +1,6 @@
 """Type stubs of selfplan's native module (python/src/lib.rs)."""
 from os import PathLike
+from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
 class Error(ValueError):
@@ -29,7 +30,8 @@ class Scenario:
     @property
     def name(self) -> str: ...
     @property
-    def path(self) -> str: ...
+    def path(self) -> Path:
+        """The file the scenario was read from (or read as)."""
     @property
     def text(self) -> str:
         """The scenario's TOML text."""
@@ -37,6 +39,15 @@ class Scenario:
     def sha256(self) -> str: ...
     @property
     def max_length(self) -> int: ...
+    @property
+    def ga(self) -> dict[str, Any]:
+        """The `[ga]` settings: population, tournament, crossover_rate, mutation_rate, ..."""
+    @property
+    def stop(self) -> dict[str, Any]:
+        """The `[stop]` rules: max_evaluations, max_generations, stop_on_goal, ..."""
+    @property
+    def islands(self) -> dict[str, Any]:
+        """The `[islands]`: count, topology, interval, migrants, strategies."""
     @property
     def inventory(self) -> list[tuple[int, str]]:
         """The reduced inventory: (id, name) of every module the filters leave."""

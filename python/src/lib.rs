@@ -28,6 +28,12 @@ fn error(e: &dyn std::error::Error) -> PyErr {
     Error::new_err(error_chain(e))
 }
 
+/// A value as Python sees its JSON (dicts, lists, numbers, None).
+fn to_python<'py, T: serde::Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(v).map_err(|e| error(&e))?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
 /// What a scenario is made from, so that a copy (a pickle, another process) is the same one.
 #[derive(Clone, Debug)]
 struct Source {
@@ -182,6 +188,31 @@ impl Scenario {
     #[getter]
     fn sha256(&self) -> String {
         self.sc.sha256.clone()
+    }
+
+    /// The scenario's `[ga]` settings (population, tournament, rates, lengths, ...), as a dict.
+    #[getter]
+    fn ga<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(py, &self.sc.ga)
+    }
+
+    /// The scenario's `[stop]` rules (`max_evaluations`, `max_generations`, `stop_on_goal`, ...).
+    #[getter]
+    fn stop<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(py, &self.sc.stop)
+    }
+
+    /// The scenario's `[islands]`: `count`, `topology`, `interval`, `migrants`, `strategies`.
+    #[getter]
+    fn islands<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let i = &self.sc.islands;
+        let d = PyDict::new(py);
+        d.set_item("count", i.count)?;
+        d.set_item("topology", &i.topology)?;
+        d.set_item("interval", i.interval)?;
+        d.set_item("migrants", i.migrants)?;
+        d.set_item("strategies", to_python(py, &i.strategies)?)?;
+        Ok(d.into_any())
     }
 
     /// The longest plan the search makes.
