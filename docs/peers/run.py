@@ -27,6 +27,9 @@ Methods:
                        violated constraint, so the genes after it are never looked at).
   pygmo-sade           the same archipelago of `sade` (self-adaptive differential evolution) on
                        the continuous relaxation of the encoding (a gene is floor(x)).
+  pygmo-gaco           the same archipelago of `gaco` (extended ant colony, mixed-integer) with
+                       its memory kept between evolves and pygmo's batch fitness evaluation
+                       (`bfe`: a generation's plans in one `simulate_many`).
   selfplan             `selfplan plan`: island and sim-worker processes (the binary: --bin,
                        $SELFPLAN_BIN or PATH), through `selfplan.plan(in_process=False)`.
   selfplan-in-process  `selfplan plan --in-process`, through `selfplan.plan()`.
@@ -52,7 +55,7 @@ from pathlib import Path
 
 import selfplan
 
-METHODS = ["deap", "pygmo", "pygmo-sade", "selfplan", "selfplan-in-process"]
+METHODS = ["deap", "pygmo", "pygmo-sade", "pygmo-gaco", "selfplan", "selfplan-in-process"]
 COLUMNS = ["scenario", "method", "seed", "reached", "evaluations", "wall_s", "evaluations_spent",
            "wall_total_s", "best_fitness", "executed", "distance", "generations", "budget", "settings"]
 
@@ -207,6 +210,26 @@ class PlanProblem:
         return [-e.fitness]
 
 
+class BatchPlanProblem(PlanProblem):
+    """`PlanProblem` with pygmo's batch fitness: a generation's plans in one `simulate_many`
+    (for the algorithms that take a `bfe`: gaco). One thread: the island processes fill the
+    cores."""
+
+    def batch_fitness(self, dvs):
+        import numpy as np
+
+        xs = np.asarray(dvs).reshape(-1, self.length)
+        out = []
+        for e in self.scenario.simulate_many([self.plan_of(x) for x in xs], threads=1):
+            self.count += 1
+            if e.reached and self.reached_at is None:
+                self.reached_at = self.count
+            if self.best is None or e.fitness > self.best[0]:
+                self.best = (e.fitness, e.executed, e.distance)
+            out.append(-e.fitness)
+        return np.array(out)
+
+
 def run_pygmo(sc, seed, budget, algo_name, m=0.02, crossover="single"):
     import pygmo as pg
 
@@ -218,6 +241,12 @@ def run_pygmo(sc, seed, budget, algo_name, m=0.02, crossover="single"):
                                    selection="tournament", seed=seed))
         settings = f"sga gen={gens} cr={ga['crossover_rate']} {crossover} uniform m={m} tournament={ga['tournament']}"
         prob = PlanProblem(sc)
+    elif algo_name == "gaco":
+        g = pg.gaco(gen=gens, ker=pop, memory=True, seed=seed)
+        g.set_bfe(pg.bfe())
+        algo = pg.algorithm(g)
+        settings = f"gaco gen={gens} ker={pop} memory=True bfe"
+        prob = BatchPlanProblem(sc)
     else:
         algo = pg.algorithm(pg.sade(gen=gens, variant=2, variant_adptv=1, seed=seed))
         settings = f"sade gen={gens} variant=2 variant_adptv=1"
@@ -228,7 +257,7 @@ def run_pygmo(sc, seed, budget, algo_name, m=0.02, crossover="single"):
     evolves, reached, evaluations = 0, False, 0
     while True:
         probs = [isl_.get_population().problem for isl_ in archi]
-        udps = [p.extract(PlanProblem) for p in probs]
+        udps = [p.extract(type(prob)) for p in probs]
         counts = [u.count for u in udps]
         evaluations = spent = sum(counts)
         hits = [u.reached_at for u in udps if u.reached_at is not None]
@@ -268,6 +297,8 @@ def run_one(method, sc, seed, budget, threads, binary):
         r = run_pygmo(sc, seed, budget, "sga")
     elif method == "pygmo-sade":
         r = run_pygmo(sc, seed, budget, "sade")
+    elif method == "pygmo-gaco":
+        r = run_pygmo(sc, seed, budget, "gaco")
     else:
         r = run_selfplan(sc, seed, budget, method == "selfplan-in-process", binary)
     wall = time.perf_counter() - t0
@@ -316,7 +347,7 @@ def summary(rows):
     return "\n".join(out) + "\n"
 
 
-COLOURS = {"deap": "#1f77b4", "pygmo": "#ff7f0e", "pygmo-sade": "#9467bd", "selfplan": "#2ca02c",
+COLOURS = {"deap": "#1f77b4", "pygmo": "#ff7f0e", "pygmo-sade": "#9467bd", "pygmo-gaco": "#8c564b", "selfplan": "#2ca02c",
            "selfplan-in-process": "#17becf"}
 
 

@@ -336,8 +336,9 @@ mod tests {
     #[test]
     fn every_ranged_flag_is_refused_out_of_range_naming_the_flag() {
         let sc = step();
-        let cases: [(&[&str], &str); 12] = [
+        let cases: [(&[&str], &str); 13] = [
             (&["--islands", "10000"], "--islands 10000"),
+            (&["--max-evaluations", "0"], "--max-evaluations 0"),
             (&["--islands", "0"], "--islands 0"),
             (&["--workers", "1000"], "--workers 1000"),
             (&["--migrants", "100000000"], "--migrants 100000000"),
@@ -363,6 +364,24 @@ mod tests {
         assert_eq!(
             parse_edges("0-1, 1-0").expect("edges"),
             vec![[0, 1], [1, 0]]
+        );
+    }
+
+    #[test]
+    fn max_evaluations_replaces_the_scenarios_budget_only_when_given() {
+        let sc = step();
+        assert_eq!(
+            resolve(&SearchFlags::default(), &sc, None)
+                .expect("resolves")
+                .max_evaluations,
+            None
+        );
+        let flags = Cli::try_parse_from(["selfplan", "--max-evaluations", "500"])
+            .expect("parses")
+            .flags;
+        assert_eq!(
+            resolve(&flags, &sc, None).expect("resolves").max_evaluations,
+            Some(500)
         );
     }
 
