@@ -9,18 +9,12 @@ ran, a seed a planner missed counting as worse than any success (as `compare`'s 
 misses on both sides drop out)."""
 import csv
 import math
+import os
 import statistics
 import sys
 
-
-def wilson(k, n, z=1.959963984540054):
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from stats import wilson  # noqa: E402
 
 
 def wilcoxon_p(x, y):

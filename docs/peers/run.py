@@ -48,12 +48,14 @@ import csv
 import math
 import os
 import random
-import statistics
 import sys
 import time
 from pathlib import Path
 
 import selfplan
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from stats import bootstrap_median, wilson  # noqa: E402  (docs/stats.py)
 
 METHODS = ["deap", "pygmo", "pygmo-sade", "pygmo-gaco", "selfplan", "selfplan-in-process"]
 COLUMNS = ["scenario", "method", "seed", "reached", "evaluations", "wall_s", "evaluations_spent",
@@ -308,26 +310,6 @@ def run_one(method, sc, seed, budget, threads, binary):
 # ---------------------------------------------------------------- statistics and the plot
 
 
-def wilson(k, n, z=1.96):
-    """The Wilson score interval of k successes in n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
-
-
-def bootstrap_median(xs, rounds=2000, seed=12345):
-    """The median of xs and the 2.5-97.5 percentile interval of bootstrapped medians."""
-    if not xs:
-        return (math.nan, math.nan, math.nan)
-    rng = random.Random(seed)
-    meds = sorted(statistics.median(rng.choices(xs, k=len(xs))) for _ in range(rounds))
-    return (statistics.median(xs), meds[int(0.025 * rounds)], meds[int(0.975 * rounds) - 1])
-
-
 def summary(rows):
     out = ["| scenario | method | reached | success rate (95% Wilson) | evaluations to success: median [95% bootstrap] | wall s to success: median [95% bootstrap] |",
            "|---|---|---|---|---|---|"]
@@ -351,23 +333,67 @@ COLOURS = {"deap": "#1f77b4", "pygmo": "#ff7f0e", "pygmo-sade": "#9467bd", "pygm
            "selfplan-in-process": "#17becf"}
 
 
+DASHED = {"selfplan-in-process": ' stroke-dasharray="6,3"'}
+
+
+def ecdf_panel(svg, rs, methods, key, budget_key, x0, y0, w, h, title):
+    """One ECDF (log x) of `key` over the runs that reached the goal, a line per method; the
+    fraction is of all its runs, so a line ends at its success rate."""
+    svg.append(f'<text x="{x0}" y="{y0 + 12}" font-weight="bold">{title}</text>')
+    ok = [r for r in rs if str(r["reached"]) == "True"]
+    vals = [float(r[key]) for r in ok] + [float(r[budget_key]) for r in rs]
+    vals = [v for v in vals if v > 0] or [1.0]
+    lo_e, hi_e = math.floor(math.log10(min(vals))), math.log10(max(vals) * 1.05)
+    hi_e = max(hi_e, lo_e + 1e-6)
+
+    def X(v):
+        return x0 + w * (math.log10(max(v, 10 ** lo_e)) - lo_e) / (hi_e - lo_e)
+
+    def Y(f):
+        return y0 + 20 + h * (1 - f)
+
+    svg.append(f'<rect x="{x0}" y="{y0 + 20}" width="{w}" height="{h}" fill="none" stroke="#333"/>')
+    for d in range(lo_e, math.floor(hi_e) + 1):
+        for k in (1, 2, 5):
+            v = k * 10 ** d
+            if v <= 10 ** hi_e:
+                svg.append(f'<line x1="{X(v):.1f}" y1="{Y(0):.1f}" x2="{X(v):.1f}" y2="{Y(0) + (5 if k == 1 else 3):.1f}" stroke="#333"/>')
+                label = f"{v:g}" if abs(d) < 4 else (f"1e{d}" if k == 1 else "")
+                if label and (k == 1 or hi_e - lo_e < 3):
+                    svg.append(f'<text x="{X(v):.1f}" y="{Y(0) + 16:.1f}" text-anchor="middle">{label}</text>')
+    for f in (0.5, 1.0):
+        svg.append(f'<text x="{x0 - 4}" y="{Y(f) + 4:.1f}" text-anchor="end">{f}</text>')
+    for m in methods:
+        mr = [r for r in rs if r["method"] == m]
+        if not mr:
+            continue
+        xs = sorted(float(r[key]) for r in mr if str(r["reached"]) == "True")
+        pts, f = [(x0, Y(0))], 0.0
+        for v in xs:
+            pts.append((X(v), Y(f)))
+            f += 1 / len(mr)
+            pts.append((X(v), Y(f)))
+        pts.append((x0 + w, Y(f)))
+        svg.append(f'<polyline fill="none" stroke-width="2" stroke="{COLOURS.get(m, "#000")}"{DASHED.get(m, "")} points="'
+                   + " ".join(f"{a:.1f},{b:.1f}" for a, b in pts) + '"/>')
+
+
 def plot_svg(rows, path):
-    """Per scenario: success rate with Wilson intervals (bars) and the ECDF of evaluations to
-    success (log x), one colour per method. Plain SVG: no plotting library needed."""
+    """Per scenario: success rate with Wilson intervals (bars), and the ECDFs of evaluations and
+    of wall seconds to success (log x), one colour per method. Plain SVG: no plotting library."""
     scens = list(dict.fromkeys(r["scenario"] for r in rows))
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    W, H, pad = 900, 260, 50
+    methods = [m for m in METHODS if any(r["method"] == m for r in rows)]
+    W, H, pad = 1180, 250, 50
     svg = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H * len(scens) + 40}" '
            f'font-family="sans-serif" font-size="11">', '<rect width="100%" height="100%" fill="white"/>']
     for i, m in enumerate(methods):
-        svg.append(f'<rect x="{pad + i * 150}" y="8" width="12" height="12" fill="{COLOURS.get(m, "#000")}"/>'
-                   f'<text x="{pad + i * 150 + 16}" y="18">{m}</text>')
+        svg.append(f'<rect x="{pad + i * 160}" y="8" width="12" height="12" fill="{COLOURS.get(m, "#000")}"/>'
+                   f'<text x="{pad + i * 160 + 16}" y="18">{m}</text>')
     for si, scen in enumerate(scens):
         y0 = 40 + si * H
         rs = [r for r in rows if r["scenario"] == scen]
-        # Success rate bars.
-        bx, bw, bh = pad, 250, H - 70
-        svg.append(f'<text x="{bx}" y="{y0 + 12}" font-weight="bold">{scen}: success rate</text>')
+        bx, bw, bh = pad, 260, H - 70
+        svg.append(f'<text x="{bx}" y="{y0 + 12}" font-weight="bold">{scen}: success rate (95% Wilson)</text>')
         svg.append(f'<line x1="{bx}" y1="{y0 + 20 + bh}" x2="{bx + bw}" y2="{y0 + 20 + bh}" stroke="#333"/>')
         for k, m in enumerate(methods):
             mr = [r for r in rs if r["method"] == m]
@@ -383,38 +409,10 @@ def plot_svg(rows, path):
             svg.append(f'<line x1="{cx:.1f}" y1="{y0 + 20 + bh * (1 - hi):.1f}" x2="{cx:.1f}" '
                        f'y2="{y0 + 20 + bh * (1 - lo):.1f}" stroke="#000"/>')
             svg.append(f'<text x="{cx:.1f}" y="{y0 + 34 + bh}" text-anchor="middle">{ok}/{len(mr)}</text>')
-        # ECDF of evaluations to success, log x.
-        ex, ew = pad + 330, W - pad - 330 - 20
-        svg.append(f'<text x="{ex}" y="{y0 + 12}" font-weight="bold">{scen}: ECDF of evaluations to success (log)</text>')
-        evs = [float(r["evaluations"]) for r in rs if str(r["reached"]) == "True"] + [float(r["budget"]) for r in rs]
-        lo_e, hi_e = math.log10(max(1.0, min(evs))), math.log10(max(evs) * 1.05)
-        hi_e = max(hi_e, lo_e + 1e-6)
-
-        def X(v):
-            return ex + ew * (math.log10(max(v, 1.0)) - lo_e) / (hi_e - lo_e)
-
-        def Y(f):
-            return y0 + 20 + bh * (1 - f)
-
-        svg.append(f'<rect x="{ex}" y="{y0 + 20}" width="{ew}" height="{bh}" fill="none" stroke="#333"/>')
-        for d in range(math.ceil(lo_e), math.floor(hi_e) + 1):
-            svg.append(f'<line x1="{X(10 ** d):.1f}" y1="{y0 + 20 + bh}" x2="{X(10 ** d):.1f}" y2="{y0 + 24 + bh}" stroke="#333"/>'
-                       f'<text x="{X(10 ** d):.1f}" y="{y0 + 36 + bh}" text-anchor="middle">1e{d}</text>')
-        for f in (0.5, 1.0):
-            svg.append(f'<text x="{ex - 4}" y="{Y(f) + 4:.1f}" text-anchor="end">{f}</text>')
-        for m in methods:
-            mr = [r for r in rs if r["method"] == m]
-            if not mr:
-                continue
-            xs = sorted(float(r["evaluations"]) for r in mr if str(r["reached"]) == "True")
-            pts, f = [(X(10 ** lo_e), Y(0))], 0.0
-            for v in xs:
-                pts.append((X(v), Y(f)))
-                f += 1 / len(mr)
-                pts.append((X(v), Y(f)))
-            pts.append((ex + ew, Y(f)))
-            svg.append(f'<polyline fill="none" stroke-width="2" stroke="{COLOURS.get(m, "#000")}" points="'
-                       + " ".join(f"{a:.1f},{b:.1f}" for a, b in pts) + '"/>')
+        ecdf_panel(svg, rs, methods, "evaluations", "budget", pad + 320, y0, 370, bh,
+                   f"{scen}: ECDF of evaluations to success")
+        ecdf_panel(svg, rs, methods, "wall_s", "wall_total_s", pad + 750, y0, 370, bh,
+                   f"{scen}: ECDF of wall seconds to success (2 cores)")
     svg.append("</svg>")
     Path(path).write_text("\n".join(svg) + "\n")
 
@@ -425,7 +423,9 @@ def plot_svg(rows, path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--method", default=",".join(METHODS), help=f"comma-separated, of {METHODS}")
-    ap.add_argument("--scenario", required=True, help="comma-separated scenario files")
+    ap.add_argument("--scenario", help="comma-separated scenario files")
+    ap.add_argument("--merge", help="comma-separated peers.csv files: no runs; their rows merged into "
+                                    "--out's peers.csv, summary and plot")
     ap.add_argument("--seeds", type=int, default=10, help="seeds first-seed .. first-seed+K-1")
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--method-seeds", default="",
@@ -447,6 +447,22 @@ def main(argv=None):
         few[m] = int(k)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.merge:
+        rows = [row for p in a.merge.split(",") if p for row in csv.DictReader(open(p))]
+        # Scenario by scenario, in the order given; a method's rows by seed.
+        order = {m: i for i, m in enumerate(METHODS)}
+        scen = list(dict.fromkeys(r["scenario"] for r in rows))
+        rows.sort(key=lambda r: (scen.index(r["scenario"]), int(r["seed"]), order.get(r["method"], 99)))
+        with open(out / "peers.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=COLUMNS)
+            w.writeheader()
+            w.writerows({k: r.get(k, "") for k in COLUMNS} for r in rows)
+        (out / "peers.md").write_text(summary(rows))
+        plot_svg(rows, out / "peers.svg")
+        print(summary(rows))
+        return
+    if not a.scenario:
+        ap.error("--scenario: give the scenario files to run (or --merge CSV files)")
     scenarios = [selfplan.Scenario.load(p) for p in a.scenario.split(",") if p]
     binary = selfplan.find_binary(a.bin) if any(m == "selfplan" for m in methods) else None
     if any(m.startswith("pygmo") for m in methods):

@@ -93,7 +93,7 @@ def test_the_script_writes_a_row_per_method_and_seed(tmp_path):
     md = (tmp_path / "peers.md").read_text()
     assert all(f"| step-5in | {m} |" in md for m in run.METHODS)
     svg = (tmp_path / "peers.svg").read_text()
-    assert svg.startswith("<svg") and svg.count("<polyline") == len(run.METHODS)
+    assert svg.startswith("<svg") and svg.count("<polyline") == 2 * len(run.METHODS)  # two ECDFs
     bad = subprocess.run([sys.executable, str(ROOT / "docs/peers/run.py"), "--scenario", "x.toml",
                           "--method", "nope", "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "nope" in bad.stderr
