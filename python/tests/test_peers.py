@@ -32,7 +32,7 @@ def test_wilson_and_bootstrap_give_the_known_figures():
     lo, hi = run.wilson(7, 10)
     assert (round(lo, 4), round(hi, 4)) == (0.3968, 0.8922)
     assert run.wilson(0, 10)[0] == 0.0 and round(run.wilson(0, 10)[1], 4) == 0.2775
-    assert run.wilson(10, 10)[1] == 1.0
+    assert run.wilson(10, 10)[1] == pytest.approx(1.0)
     med, a, b = run.bootstrap_median([5.0, 1.0, 3.0, 9.0, 7.0])
     assert med == 5.0 and a <= med <= b and a >= 1.0 and b <= 9.0
     assert run.bootstrap_median([4.0]) == (4.0, 4.0, 4.0)

@@ -380,7 +380,9 @@ mod tests {
             .expect("parses")
             .flags;
         assert_eq!(
-            resolve(&flags, &sc, None).expect("resolves").max_evaluations,
+            resolve(&flags, &sc, None)
+                .expect("resolves")
+                .max_evaluations,
             Some(500)
         );
     }
