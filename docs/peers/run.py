@@ -31,7 +31,8 @@ Methods:
                        its memory kept between evolves and pygmo's batch fitness evaluation
                        (`bfe`: a generation's plans in one `simulate_many`).
   selfplan             `selfplan plan`: island and sim-worker processes (the binary: --bin,
-                       $SELFPLAN_BIN or PATH), through `selfplan.plan(in_process=False)`.
+                       $SELFPLAN_BIN, PATH, or this checkout's target/release, target/debug),
+                       through `selfplan.plan(in_process=False)`.
   selfplan-in-process  `selfplan plan --in-process`, through `selfplan.plan()`.
 
 Evaluations to success count every plan evaluated until the end of the generation in which a
@@ -420,6 +421,22 @@ def plot_svg(rows, path):
 # ---------------------------------------------------------------- the command
 
 
+def repo_binary(named):
+    """`--bin`, else $SELFPLAN_BIN or `selfplan` on PATH, else this checkout's own build
+    (target/release, then target/debug: `cargo build --release --bin selfplan`)."""
+    try:
+        return selfplan.find_binary(named)
+    except selfplan.Error:
+        if named:
+            raise
+        root = Path(__file__).resolve().parents[2]
+        for build in ("release", "debug"):
+            exe = root / "target" / build / "selfplan"
+            if exe.is_file() and os.access(exe, os.X_OK):
+                return str(exe)
+        raise
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--method", default=",".join(METHODS), help=f"comma-separated, of {METHODS}")
@@ -432,7 +449,8 @@ def main(argv=None):
                     help="METHOD=K,...: run METHOD on the first K seeds only (a slow peer on a long budget)")
     ap.add_argument("--budget", type=int, help="evaluations per run; default the scenario's max_evaluations")
     ap.add_argument("--threads", type=int, default=os.cpu_count(), help="DEAP's simulate_many threads")
-    ap.add_argument("--bin", help="the selfplan binary for `selfplan` (default $SELFPLAN_BIN or PATH)")
+    ap.add_argument("--bin", help="the selfplan binary for `selfplan` (default $SELFPLAN_BIN, PATH, "
+                                  "then this checkout's target/release or target/debug)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     methods = [m for m in a.method.split(",") if m]
@@ -464,7 +482,7 @@ def main(argv=None):
     if not a.scenario:
         ap.error("--scenario: give the scenario files to run (or --merge CSV files)")
     scenarios = [selfplan.Scenario.load(p) for p in a.scenario.split(",") if p]
-    binary = selfplan.find_binary(a.bin) if any(m == "selfplan" for m in methods) else None
+    binary = repo_binary(a.bin) if any(m == "selfplan" for m in methods) else None
     if any(m.startswith("pygmo") for m in methods):
         import pygmo as pg
         pg.mp_island.init_pool(os.cpu_count())  # started once, outside every run's time
