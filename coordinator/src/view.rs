@@ -330,6 +330,20 @@ impl RunView for TerminalView {
     }
 }
 
+/// The `start` event of a search on `p` with `seed` as `flags` say, on `workers` sim-workers
+/// (0 in process): the one every `--progress` stream and Python's `progress` callable begin with.
+pub fn start_event(flags: &SearchFlags, p: &Prepared, seed: u64, workers: u32) -> Event {
+    Event::Start {
+        scenario: p.sc.name.clone(),
+        seed,
+        budget: flags.max_evaluations.or(p.sc.stop.max_evaluations),
+        max_generations: p.sc.stop.max_generations,
+        islands: flags.islands.unwrap_or(p.sc.islands.count),
+        workers,
+        evaluations: 0,
+    }
+}
+
 /// The terminal view and the `--progress` events of one search, from the same reports.
 pub struct EventView {
     term: TerminalView,
@@ -375,15 +389,7 @@ impl EventView {
         };
         let of = ViewOf::of(flags, p);
         let mut view = EventView::new(TerminalView::new(of), out, started);
-        view.emit(&Event::Start {
-            scenario: p.sc.name.clone(),
-            seed,
-            budget: flags.max_evaluations.or(p.sc.stop.max_evaluations),
-            max_generations: p.sc.stop.max_generations,
-            islands: flags.islands.unwrap_or(p.sc.islands.count),
-            workers: of.workers,
-            evaluations: 0,
-        });
+        view.emit(&start_event(flags, p, seed, of.workers));
         Ok(view)
     }
 

@@ -204,13 +204,16 @@ class PlanProblem:
     def fitness(self, x):
         # One plan at a time (sga and sade ask so), through the incremental state store: a child
         # resumes from the states of the plans before it that share its beginning.
-        e = self.scenario.simulate_many([self.plan_of(x)], threads=1)[0]
+        return [self.record(self.scenario.simulate_many([self.plan_of(x)], threads=1)[0])]
+
+    def record(self, e):
+        """Counts an evaluation, notes the first reach and the best; -fitness, pygmo's."""
         self.count += 1
         if e.reached and self.reached_at is None:
             self.reached_at = self.count
         if self.best is None or e.fitness > self.best[0]:
             self.best = (e.fitness, e.executed, e.distance)
-        return [-e.fitness]
+        return -e.fitness
 
 
 class BatchPlanProblem(PlanProblem):
@@ -222,15 +225,8 @@ class BatchPlanProblem(PlanProblem):
         import numpy as np
 
         xs = np.asarray(dvs).reshape(-1, self.length)
-        out = []
-        for e in self.scenario.simulate_many([self.plan_of(x) for x in xs], threads=1):
-            self.count += 1
-            if e.reached and self.reached_at is None:
-                self.reached_at = self.count
-            if self.best is None or e.fitness > self.best[0]:
-                self.best = (e.fitness, e.executed, e.distance)
-            out.append(-e.fitness)
-        return np.array(out)
+        evals = self.scenario.simulate_many([self.plan_of(x) for x in xs], threads=1)
+        return np.array([self.record(e) for e in evals])
 
 
 def run_pygmo(sc, seed, budget, algo_name, m=0.02, crossover="single"):

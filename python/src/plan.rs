@@ -111,15 +111,7 @@ pub fn _plan_in_process(
         failed: None,
         interrupted: Arc::new(AtomicBool::new(false)),
     };
-    view.emit(&[Event::Start {
-        scenario: p.sc.name.clone(),
-        seed,
-        budget: max_evaluations.or(p.sc.stop.max_evaluations),
-        max_generations: p.sc.stop.max_generations,
-        islands: islands.unwrap_or(p.sc.islands.count),
-        workers: 0,
-        evaluations: 0,
-    }]);
+    view.emit(&[selfplan_coordinator::view::start_event(&flags, &p, seed, 0)]);
     let interrupted = Arc::clone(&view.interrupted);
     let (outcome, mut view) = py.detach(move || {
         let out = selfplan_coordinator::search(&flags, &p, seed, &interrupted, &mut view);
