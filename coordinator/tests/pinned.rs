@@ -11,7 +11,10 @@ use std::sync::atomic::AtomicBool;
 /// (plan hash, fitness bits, evaluations) of seed 7 after 40 generations.
 /// Changed with the default mix of strategies (ga, gait, memetic, memetic): the best is now a
 /// gait island's crawl (fitness 36.995, at the riser).
-const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_442_924_936_405, 6166);
+/// Changed with conservative advancement on a grid 4x finer (issue 31): the same plan and
+/// evaluations; its fitness moved in the 10th digit, the energy being integrated over the poses
+/// checked (36.99529358391013).
+const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_442_009_466_885, 6166);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {

@@ -3,7 +3,7 @@
 //! an oriented box (the body). No iterations, no tolerances inside: callers compare the distances
 //! with their own margins, so acceptance is monotonic in every margin.
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Rotation3, Vector2, Vector3};
 
 /// A point or vector in the x-z plane (`x`, `z`), metres.
 pub type V2 = Vector2<f64>;
@@ -247,7 +247,8 @@ pub fn segment_segment_distance(p1: &V3, q1: &V3, p2: &V3, q2: &V3) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obb {
     pub centre: V3,
-    pub rot: UnitQuaternion<f64>,
+    /// Its orientation as a matrix (every test turns points into the box's frame).
+    pub rot: Rotation3<f64>,
     pub half: V3,
 }
 
@@ -268,9 +269,8 @@ impl Obb {
 /// `segment_obb_distance(a, b, obb) < r`, with cheap early answers (the segment's bounding box
 /// in the box's frame, then its endpoints) before the exact test.
 pub fn segment_obb_within(a: &V3, b: &V3, obb: &Obb, r: f64) -> bool {
-    let inv = obb.rot.inverse();
-    let pa = inv * (a - obb.centre);
-    let pb = inv * (b - obb.centre);
+    let pa = obb.rot.inverse_transform_vector(&(a - obb.centre));
+    let pb = obb.rot.inverse_transform_vector(&(b - obb.centre));
     let h = obb.half;
     let mut gap2 = 0.0;
     for k in 0..3 {
@@ -289,9 +289,8 @@ pub fn segment_obb_within(a: &V3, b: &V3, obb: &Obb, r: f64) -> bool {
 /// the closest pair involves an endpoint of the segment or an edge of the box (a segment parallel
 /// to a face is as close at an endpoint or where it crosses above an edge).
 pub fn segment_obb_distance(a: &V3, b: &V3, obb: &Obb) -> f64 {
-    let inv = obb.rot.inverse();
-    let pa = inv * (a - obb.centre);
-    let pb = inv * (b - obb.centre);
+    let pa = obb.rot.inverse_transform_vector(&(a - obb.centre));
+    let pb = obb.rot.inverse_transform_vector(&(b - obb.centre));
     let h = obb.half;
     // Slab clipping: does the segment enter the box?
     let d = pb - pa;
@@ -428,7 +427,7 @@ mod tests {
     fn segment_against_a_turned_box() {
         let obb = Obb {
             centre: V3::zeros(),
-            rot: UnitQuaternion::from_axis_angle(&V3::z_axis(), std::f64::consts::FRAC_PI_4),
+            rot: Rotation3::from_axis_angle(&V3::z_axis(), std::f64::consts::FRAC_PI_4),
             half: V3::new(1.0, 1.0, 1.0),
         };
         // A vertical segment off the box's turned corner along x.
@@ -459,7 +458,7 @@ mod properties {
         ) {
             let obb = Obb {
                 centre: V3::new(0.1, -0.2, 0.3),
-                rot: UnitQuaternion::from_axis_angle(&V3::y_axis(), angle),
+                rot: Rotation3::from_axis_angle(&V3::y_axis(), angle),
                 half: V3::new(0.5, 0.25, 0.3),
             };
             let (a, b) = (V3::from(a), V3::from(b));

@@ -3,7 +3,7 @@
 //! loads.
 
 use crate::robot::{JOINT_NAMES, LimbModel, LimbMount};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 /// A 3-vector in metres (world or body frame as stated).
 pub type V3 = Vector3<f64>;
@@ -55,16 +55,17 @@ impl std::fmt::Display for IkError {
     }
 }
 
-/// Solves limb `mount` for a tip at `tip` (world) with the body at `body_pos`, `body_rot`.
+/// Solves limb `mount` for a tip at `tip` (world) with the body at `body_pos`, turned `body_rot`
+/// (a rotation matrix: a pose's limbs each turn five vectors with it).
 pub fn solve_limb(
     model: &LimbModel,
     mount: &LimbMount,
     body_pos: &V3,
-    body_rot: &UnitQuaternion<f64>,
+    body_rot: &Rotation3<f64>,
     tip: &V3,
 ) -> Result<LimbPose, IkError> {
     let hip = body_pos + body_rot * V3::from(mount.mount);
-    let p = body_rot.inverse() * (tip - hip);
+    let p = body_rot.inverse_transform_vector(&(tip - hip));
     let [ox, oy] = mount.outward_dir();
     let rho = (p.x * p.x + p.y * p.y).sqrt();
     let (yaw, u) = if rho < 1e-9 {
@@ -83,11 +84,22 @@ pub fn solve_limb(
             reach: l1 + l2,
         });
     }
+    // The knee's flexion is pi less the triangle's inner angle at the knee: its cosine is minus
+    // the inner angle's, its sine the same (no sine or cosine computed).
     let cos_inner = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
     let knee = std::f64::consts::PI - cos_inner.acos();
-    let alpha = p.z.atan2(rho);
-    let beta = (l2 * knee.sin()).atan2(l1 + l2 * knee.cos());
-    let pitch = alpha + beta;
+    let (sk, ck) = ((1.0 - cos_inner * cos_inner).max(0.0).sqrt(), -cos_inner);
+    // Pitch: the elevation of the hip-to-tip line plus the thigh's angle above that line, summed
+    // as one angle (its sine and cosine by the sum identities, one arctangent).
+    let (ex, ey) = (l1 + l2 * ck, l2 * sk);
+    let (x, y) = (rho * ex - p.z * ey, p.z * ex + rho * ey);
+    let pitch = y.atan2(x);
+    let h = (x * x + y * y).sqrt();
+    let (sp, cp) = if h > 1e-12 {
+        (y / h, x / h)
+    } else {
+        pitch.sin_cos()
+    };
     let q = [yaw, pitch, knee];
     for (i, joint) in model.joints().iter().enumerate() {
         if q[i] < joint.min || q[i] > joint.max || !q[i].is_finite() {
@@ -100,7 +112,7 @@ pub fn solve_limb(
         }
     }
     let z = V3::z();
-    let knee_body = (u * pitch.cos() + z * pitch.sin()) * l1;
+    let knee_body = (u * cp + z * sp) * l1;
     Ok(LimbPose {
         hip,
         knee: hip + body_rot * knee_body,
@@ -212,7 +224,7 @@ mod tests {
         let robot = RobotModel::paper();
         let mount = &robot.limbs[0];
         let body = V3::new(0.0, 0.0, 0.15);
-        let rot = UnitQuaternion::identity();
+        let rot = Rotation3::identity();
         let tip = V3::new(0.09, 0.13, 0.0);
         let pose = solve_limb(&robot.limb_model, mount, &body, &rot, &tip).expect("reachable");
         assert!(((pose.knee - pose.hip).norm() - robot.limb_model.thigh).abs() < 1e-9);
@@ -238,7 +250,7 @@ mod tests {
             let body = V3::new(0.1, -0.05, 0.15);
             let rot = UnitQuaternion::from_euler_angles(roll, body_pitch, body_yaw);
             let fk = forward_limb(model, mount, &body, &rot, [yaw, pitch, knee]);
-            let ik = solve_limb(model, mount, &body, &rot, &fk.tip).expect("within reach and range");
+            let ik = solve_limb(model, mount, &body, &rot.to_rotation_matrix(), &fk.tip).expect("within reach and range");
             for (a, b) in ik.q.iter().zip([yaw, pitch, knee]) {
                 proptest::prop_assert!((a - b).abs() < 1e-7, "{:?} against {:?}", ik.q, [yaw, pitch, knee]);
             }
@@ -251,7 +263,7 @@ mod tests {
     fn a_tip_beyond_reach_is_refused() {
         let robot = RobotModel::paper();
         let body = V3::new(0.0, 0.0, 0.15);
-        let rot = UnitQuaternion::identity();
+        let rot = Rotation3::identity();
         let tip = V3::new(0.0762, 0.5, 0.0);
         let err = solve_limb(&robot.limb_model, &robot.limbs[0], &body, &rot, &tip);
         assert!(matches!(err, Err(IkError::OutOfReach { .. })));
@@ -261,7 +273,7 @@ mod tests {
     fn a_tip_behind_the_yaw_range_hits_the_joint_limit() {
         let robot = RobotModel::paper();
         let body = V3::new(0.0, 0.0, 0.15);
-        let rot = UnitQuaternion::identity();
+        let rot = Rotation3::identity();
         // Limb 1 (front left) reaching far forward along the body: yaw near -90 degrees.
         let tip = V3::new(0.0762 + 0.15, 0.0508 + 0.01, 0.0);
         let err = solve_limb(&robot.limb_model, &robot.limbs[0], &body, &rot, &tip);

@@ -7,13 +7,13 @@
 //! Module semantics (each a fixed increment from [`Increments`]):
 //! - body translation (001-006): along the world axes turned by the body's yaw; body rotation
 //!   (011-016): about the body's own axes through its centre. Supporting feet stay put, raised
-//!   limbs move with the body. The motion is checked at sub-steps.
+//!   limbs move with the body. The motion is checked along a grid (see below).
 //! - limb N +-x, +-y (N01-N04) and to initial position (N10) on a standing foot: a step, in four
 //!   phases, each checked with the same constraints as any pose: **lift** (the foot unloads: the
 //!   other legs alone hold the robot in the pose it had), **swing** (the foot rises to
-//!   `swing_clearance` above the highest terrain under its path, travels, and descends; checked at
-//!   sub-steps no longer than half the limb radius, against terrain, body and the other limbs,
-//!   with the three-legged stance at every sub-step), **place** (the foot touches its target,
+//!   `swing_clearance` above the highest terrain under its path, travels, and descends; checked
+//!   along the grid against terrain, body and the other limbs, with the three-legged stance at
+//!   every checked pose), **place** (the foot touches its target,
 //!   still unloaded; the foothold must be r from the tread's edges) and **end** (all feet load).
 //!   A raised foot or a manipulator's tip moves straight at its height (a swing).
 //! - limb N +z (N05): lifts a standing foot off (lift, then swing up) or raises a raised tip.
@@ -22,6 +22,11 @@
 //! - drive and turn (051-056) move the whole robot on wheels; grasp/release toggle holding an
 //!   object; video on/off, laser scan, recharge, communicate and sleep only spend (or regain)
 //!   energy. Each is inapplicable when the robot lacks what it needs or the state forbids it.
+//!
+//! Motions (the body's, a tip's) are laid on a grid of poses an eighth of the limb radius apart
+//! (the distance the fastest tip or body corner moves); every grid pose passes the checks, but
+//! only those [`advance`]'s certificates do not cover are checked: from a checked pose, the poses
+//! that motion bounds prove clear of every constraint are skipped (conservative advancement).
 //!
 //! Every checked pose runs these checks in order, stopping at the first violation: kinematic
 //! limits, terrain interference (exact distances in f64: limb capsules at least r less the
@@ -42,6 +47,7 @@ use crate::terrain::{Step, Terrain, TerrainSpec, Tread};
 use nalgebra::UnitQuaternion;
 use selfplan_proto::{Axis, Constraint, Evaluation, Inventory, ModuleId, ModuleKind, Sign, Stop};
 
+mod advance;
 mod constraints;
 mod goal;
 mod probe;
@@ -52,6 +58,7 @@ pub use goal::GOAL_LEVEL_TOLERANCE;
 pub use probe::{Figures, Phase, Probe};
 pub use start::StartState;
 
+use advance::{Motion, Pace};
 use constraints::Memo;
 
 /// The state of the robot between modules.
@@ -196,8 +203,14 @@ pub struct Simulator {
     /// the goal), when the goal asks for the feet on the top.
     goal_level: Option<f64>,
     d0: f64,
-    /// Largest distance a sub-step may move a tip or a body corner, metres.
+    /// The grid of a motion: the distance a tip or a body corner moves between two grid poses,
+    /// metres (see [`advance`]).
     substep: f64,
+    /// Whether motions skip the grid poses a certificate covers ([`advance`]); otherwise every
+    /// grid pose is checked.
+    advance: bool,
+    /// The hip-to-tip distances of the knee at the ends of its range: most folded, most open.
+    knee_reach: (f64, f64),
 }
 
 impl Simulator {
@@ -242,7 +255,7 @@ impl Simulator {
             .macros()
             .map(|m| (m.id, m.modules.clone()))
             .collect();
-        let substep = robot.limb_model.radius / 2.0;
+        let substep = robot.limb_model.radius * advance::GRID_RADII;
         let mut sim = Simulator {
             macros,
             start: State {
@@ -265,7 +278,16 @@ impl Simulator {
             goal_level: None,
             d0: 0.0,
             substep,
+            advance: true,
+            knee_reach: (0.0, 0.0),
         };
+        let m = &sim.robot.limb_model;
+        let reach = |k: f64| {
+            (m.thigh * m.thigh + m.shank * m.shank + 2.0 * m.thigh * m.shank * k.cos())
+                .max(0.0)
+                .sqrt()
+        };
+        sim.knee_reach = (reach(m.knee.max), reach(m.knee.min));
         let start = sim.start_state()?;
         if sim.terrain.has_solids() && sim.cfg.feet_goal.on_top_tread {
             let (x, y) = sim
@@ -407,6 +429,20 @@ impl Simulator {
         }
         self.start = outcome.state;
         Ok(self)
+    }
+
+    /// This simulator checking every grid pose of every motion, skipping none: the reference
+    /// conservative advancement is held to ([`advance`]). Slower; the same constraints.
+    pub fn with_every_grid_pose(mut self) -> Simulator {
+        self.advance = false;
+        self
+    }
+
+    /// This simulator with its motions' grid `radii` limb radii apart (the default is
+    /// an eighth); a finer grid checks more poses.
+    pub fn with_grid(mut self, radii: f64) -> Simulator {
+        self.substep = self.robot.limb_model.radius * radii;
+        self
     }
 
     /// The robot, terrain and settings.
@@ -840,21 +876,38 @@ impl Simulator {
             .map(|l| (l.tip - from.body_pos).norm())
             .fold(reach, f64::max);
         let travel = delta.norm() + angle.abs() * far_tip;
-        let n = self.substeps(travel);
+        let n = self.grid_steps(travel);
+        let motion = Motion::Body {
+            delta,
+            angle: angle.abs(),
+        };
         // One state moved in place through the sub-steps (a copy per sub-step would cost more
         // than some checks): what the work needs of the pose before is kept aside.
         let mut next = from.clone();
-        for k in 1..=n {
+        let inv = from.body_rot.inverse();
+        let locals: Limbs = from
+            .limbs
+            .iter()
+            .map(|l0| {
+                let mut l = *l0;
+                l.tip = inv * (l0.tip - from.body_pos);
+                l
+            })
+            .collect();
+        let (mut k, mut pace) = (0, Pace::default());
+        while k < n {
+            let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+            k += m;
             let s = k as f64 / n as f64;
             let rot = from.body_rot * UnitQuaternion::from_axis_angle(&axis, angle * s);
             let pos = from.body_pos + delta * s;
             let prev = Before::of(&next);
+            let ratio = next.figures.max_torque_ratio;
             next.body_pos = pos;
             next.body_rot = rot;
-            for (l, l0) in next.limbs.iter_mut().zip(&from.limbs) {
+            for (l, l0) in next.limbs.iter_mut().zip(&locals) {
                 if !l0.contact {
-                    let local = from.body_rot.inverse() * (l0.tip - from.body_pos);
-                    l.tip = pos + rot * local;
+                    l.tip = pos + rot * l0.tip;
                 }
             }
             self.checked(&mut next, Scope::All, &prev, &mut ctx.memo)
@@ -869,6 +922,7 @@ impl Simulator {
                     };
                     (v, p)
                 })?;
+            pace.record(m, n, ratio, next.figures.max_torque_ratio);
         }
         Ok(next)
     }
@@ -910,11 +964,20 @@ impl Simulator {
         // One state moved in place through the sub-steps (see `move_body`).
         let mut next = from;
         let mut worst: Option<Figures> = None;
+        let mut pace = Pace::default();
         for &to in waypoints {
             let a = next.limbs[i].tip;
-            let n = self.substeps((to - a).norm());
-            for k in 1..=n {
+            let n = self.grid_steps((to - a).norm());
+            let motion = Motion::Swing {
+                limb: i,
+                delta: to - a,
+            };
+            let mut k = 0;
+            while k < n {
+                let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+                k += m;
                 let prev = Before::of(&next);
+                let ratio = next.figures.max_torque_ratio;
                 next.limbs[i].tip = if k == n {
                     to
                 } else {
@@ -928,6 +991,7 @@ impl Simulator {
                         };
                         (v, p)
                     })?;
+                pace.record(m, n, ratio, next.figures.max_torque_ratio);
                 worst = Some(worst.map_or(next.figures, |w| w.worst(next.figures)));
             }
         }
@@ -1039,10 +1103,6 @@ impl Simulator {
                 l.foothold = foothold_of(&l.tip, &l.normal, r);
             }
         }
-    }
-
-    fn substeps(&self, travel: f64) -> usize {
-        ((travel / self.substep).ceil() as usize).clamp(1, 10_000)
     }
 
     /// The work of the motion from `a` to `b` (both checked): the larger of the joint work and

@@ -144,7 +144,7 @@ fn vertical_three(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opt
 
 /// Four feet: f = f0 + t v over the interval of t where every force pushes and every torque is
 /// within its limit; the t that minimises the largest torque ratio (a convex, piecewise linear
-/// function of t: bisection on its slope).
+/// function of t, minimised exactly by [`minimise_convex`]).
 fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Option<Loads> {
     let cols: [V3; 4] = std::array::from_fn(|i| {
         let f = &feet[i];
@@ -227,70 +227,58 @@ fn vertical_four(feet: &[Foot], com: &V3, weight: f64, limits: [f64; 3]) -> Opti
     None
 }
 
-/// argmin over [lo, hi] of max_k |alpha_k + beta_k t| (convex): bisection on the slope of the
-/// active term. Every few halvings the terms that cannot be the largest anywhere in what is
-/// left of the interval are dropped ([`prune_terms`]): the same midpoints, the same bits as
-/// bisecting over all of them, with fewer terms to look at.
+/// argmin over [lo, hi] of F(t) = max_k |alpha_k + beta_k t|, exactly: F is convex and piecewise
+/// linear, the upper envelope of the 2n lines +-(alpha_k + beta_k t). From `lo` the walk follows
+/// the envelope rightwards: while the line that rises fastest among those attaining F (its right
+/// slope) falls, it jumps to the nearest point where a line of greater slope overtakes it. The
+/// slope grows at every jump, so at most 2n jumps; the minimum is the first point where the right
+/// slope is not negative, or `hi`.
 fn minimise_convex(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
-    let mut live: smallvec::SmallVec<[(f64, f64); 12]> = terms.iter().copied().collect();
-    let (mut lo, mut hi) = (lo, hi);
-    for step in 0..48 {
-        if step % PRUNE_EVERY == 0 && live.len() > 1 {
-            prune_terms(&mut live, lo, hi);
-        }
-        let mid = 0.5 * (lo + hi);
-        let slope = slope_at(&live, mid);
-        if slope > 0.0 {
-            hi = mid;
-        } else if slope < 0.0 {
-            lo = mid;
+    let line = |k: usize| -> (f64, f64) {
+        let (a, b) = terms[k / 2];
+        if k.is_multiple_of(2) {
+            (a, b)
         } else {
-            return mid;
+            (-a, -b)
+        }
+    };
+    let lines = 2 * terms.len();
+    if lines == 0 || lo >= hi || lo.is_nan() || hi.is_nan() {
+        return lo;
+    }
+    // The active line at `lo`: the largest value, then the largest slope.
+    let (mut best, mut a_act, mut b_act) = (f64::NEG_INFINITY, 0.0, f64::NEG_INFINITY);
+    for k in 0..lines {
+        let (a, b) = line(k);
+        let v = a + b * lo;
+        if v > best || (v == best && b > b_act) {
+            (best, a_act, b_act) = (v, a, b);
         }
     }
-    0.5 * (lo + hi)
-}
-
-/// The slope at `t` of max_k |alpha_k + beta_k t|: that of the first term with the largest
-/// value (0 when none is finite and larger than -inf).
-fn slope_at(terms: &[(f64, f64)], t: f64) -> f64 {
-    let (mut best, mut slope) = (f64::NEG_INFINITY, 0.0);
-    for &(a, b) in terms {
-        let v = (a + b * t).abs();
-        if v > best {
-            best = v;
-            slope = if a + b * t >= 0.0 { b } else { -b };
+    let mut t = lo;
+    for _ in 0..=lines {
+        if b_act >= 0.0 || !b_act.is_finite() {
+            return t;
         }
+        // The nearest point right of t where a steeper line reaches the active one.
+        let mut next = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for k in 0..lines {
+            let (a, b) = line(k);
+            if b <= b_act {
+                continue;
+            }
+            let x = ((a_act - a) / (b - b_act)).max(t);
+            if x < next.0 || (x == next.0 && b > next.1) {
+                next = (x, b, a);
+            }
+        }
+        if next.0 >= hi {
+            return hi;
+        }
+        t = next.0;
+        (a_act, b_act) = (next.2, next.1);
     }
-    slope
-}
-
-/// Halvings of [`minimise_convex`] between two prunings.
-const PRUNE_EVERY: usize = 4;
-
-/// Drops, keeping the order of the rest, every term that is below some other term at every
-/// point of `[lo, hi]` as the bisection computes them, so it is never the (first) largest
-/// there. The computed `a + b t` is monotone in `t` (rounding is monotone), so a term's
-/// largest |value| over the interval is at an end, and the least of one whose sign is the same
-/// at both ends is at an end too: a term whose largest is below another's least is dropped.
-/// Nothing is dropped unless both ends are finite.
-fn prune_terms(live: &mut smallvec::SmallVec<[(f64, f64); 12]>, lo: f64, hi: f64) {
-    if !(lo.is_finite() && hi.is_finite()) {
-        return;
-    }
-    let ends = |&(a, b): &(f64, f64)| (a + b * lo, a + b * hi);
-    let floor = live
-        .iter()
-        .map(ends)
-        .filter(|&(x, y)| (x > 0.0 && y > 0.0) || (x < 0.0 && y < 0.0))
-        .map(|(x, y)| x.abs().min(y.abs()))
-        .fold(f64::NEG_INFINITY, f64::max);
-    live.retain(|t| {
-        let (x, y) = ends(t);
-        let top = x.abs().max(y.abs());
-        // A NaN is kept: nothing is known of it.
-        top >= floor || top.is_nan()
-    });
+    t
 }
 
 /// The general case: forces in each foot's friction pyramid (|f.t1| + |f.t2| <= mu f.n about its
@@ -477,27 +465,19 @@ mod tests {
         assert_eq!(support_margin(&sq[..2], &V3::zeros()), f64::NEG_INFINITY);
     }
 
-    /// [`minimise_convex`] without pruning, every term scanned at every halving: the reference
-    /// its bits are held to.
-    fn minimise_scanning(terms: &[(f64, f64)], lo: f64, hi: f64) -> f64 {
-        let (mut lo, mut hi) = (lo, hi);
-        for _ in 0..48 {
-            let mid = 0.5 * (lo + hi);
-            let slope = slope_at(terms, mid);
-            if slope > 0.0 {
-                hi = mid;
-            } else if slope < 0.0 {
-                lo = mid;
-            } else {
-                return mid;
-            }
-        }
-        0.5 * (lo + hi)
+    /// max_k |alpha_k + beta_k t|.
+    fn envelope(terms: &[(f64, f64)], t: f64) -> f64 {
+        terms
+            .iter()
+            .map(|&(a, b)| (a + b * t).abs())
+            .fold(0.0, f64::max)
     }
 
     proptest::proptest! {
+        /// The walk's point is in [lo, hi] and no worse than any candidate a minimum can be at:
+        /// the ends and every crossing of two of the lines +-(alpha + beta t) inside.
         #[test]
-        fn pruned_bisection_is_the_same_bits(
+        fn the_exact_minimiser_finds_the_least_largest_term(
             terms in proptest::collection::vec(
                 (
                     proptest::prop_oneof![-2.0f64..2.0, proptest::strategy::Just(0.0), proptest::strategy::Just(0.5)],
@@ -509,9 +489,26 @@ mod tests {
             width in proptest::prop_oneof![0.0f64..1e-6, 0.0f64..1.0, 0.0f64..1e4],
         ) {
             let hi = lo + width;
-            let got = minimise_convex(&terms, lo, hi);
-            let want = minimise_scanning(&terms, lo, hi);
-            proptest::prop_assert_eq!(got.to_bits(), want.to_bits(), "{:?} on [{}, {}]", terms, lo, hi);
+            let t = minimise_convex(&terms, lo, hi);
+            proptest::prop_assert!(lo <= t && t <= hi, "{} outside [{}, {}]", t, lo, hi);
+            let got = envelope(&terms, t);
+            let mut candidates = vec![lo, hi];
+            let lines: Vec<(f64, f64)> = terms.iter().flat_map(|&(a, b)| [(a, b), (-a, -b)]).collect();
+            for (i, &(a1, b1)) in lines.iter().enumerate() {
+                for &(a2, b2) in &lines[i + 1..] {
+                    if b1 != b2 {
+                        let x = (a2 - a1) / (b1 - b2);
+                        if lo < x && x < hi {
+                            candidates.push(x);
+                        }
+                    }
+                }
+            }
+            let scale = terms.iter().map(|&(a, b)| a.abs() + b.abs() * (lo.abs() + width)).fold(1.0, f64::max);
+            for x in candidates {
+                let v = envelope(&terms, x);
+                proptest::prop_assert!(got <= v + 1e-12 * scale, "{} at {} beats {} at {}: {:?}", v, x, got, t, terms);
+            }
         }
     }
 }

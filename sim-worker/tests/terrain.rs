@@ -94,7 +94,7 @@ proptest! {
         let grid = Grid::new(rough());
         let obb = selfplan_sim::geometry::Obb {
             centre: c,
-            rot: nalgebra::UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw),
+            rot: nalgebra::Rotation3::from_axis_angle(&V3::z_axis(), yaw),
             half: V3::new(0.05, 0.03, 0.02),
         };
         let corners = obb.corners();

@@ -368,7 +368,7 @@ fn hfield_asset(w: &mut String, g: &selfplan_sim::GridSpec) {
 /// heightfield of [`hfield_asset`].
 fn terrain_boxes(w: &mut String, sim: &Simulator) {
     for (k, b) in sim.terrain().blocks().iter().enumerate() {
-        let q = b.obb.rot;
+        let q = b.rotation;
         let _ = writeln!(
             w,
             "    <geom name=\"box{k}\" class=\"terrain\" type=\"box\" pos=\"{} {} {}\" quat=\"{} {} {} {}\" size=\"{} {} {}\"/>",
@@ -530,10 +530,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("selfplan-mjcf-rigid-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let robot = std::fs::read_to_string(root.join("robots/paper-robot.toml")).expect("robot");
-        assert!(robot.contains("ankle = \"ball\""));
+        // The shipped robot leaves the ankle to its default (ball): add the key to its limb model.
+        let knee = "knee = { min = 0.1, max = 2.8, torque = 4.0 }";
+        assert!(robot.contains(knee) && !robot.contains("\nankle"));
         std::fs::write(
             dir.join("rigid.toml"),
-            robot.replace("ankle = \"ball\"", "ankle = \"rigid\""),
+            robot.replace(knee, &format!("{knee}\nankle = \"rigid\"")),
         )
         .expect("written");
         let sc = std::fs::read_to_string(root.join("scenarios/step-5in.toml")).expect("scenario");

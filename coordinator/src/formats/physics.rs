@@ -403,7 +403,7 @@ pub fn targets_between(sim: &Simulator, a: &TraceLine, b: &TraceLine) -> Vec<Vec
                     Tip::Body(la, lb) => pos + rot * (la + (lb - la) * u),
                     Tip::Path(pts, len) => along(pts, len * u),
                 };
-                match solve_limb(&robot.limb_model, m, &pos, &rot, &at) {
+                match solve_limb(&robot.limb_model, m, &pos, &rot.to_rotation_matrix(), &at) {
                     Ok(p) => p.q,
                     Err(_) => std::array::from_fn(|i| ja[k][i] + (jb[k][i] - ja[k][i]) * u),
                 }

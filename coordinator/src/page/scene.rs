@@ -275,7 +275,7 @@ fn terrain_of(sim: &Simulator, extent: [f64; 4]) -> TerrainView {
         .blocks()
         .iter()
         .map(|b| {
-            let q = b.obb.rot.quaternion();
+            let q = b.rotation.quaternion();
             BoxView {
                 center: [b.obb.centre.x, b.obb.centre.y, b.obb.centre.z],
                 size: [2.0 * b.obb.half.x, 2.0 * b.obb.half.y, 2.0 * b.obb.half.z],

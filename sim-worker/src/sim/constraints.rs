@@ -56,6 +56,7 @@ impl Simulator {
     /// the limb's posture).
     pub(super) fn kinematic_limits(&self, next: &mut State, scope: Scope) -> Result<(), Violation> {
         let model = &self.robot.limb_model;
+        let rot = next.body_rot.to_rotation_matrix();
         for (k, (m, l)) in self
             .robot
             .limbs
@@ -66,7 +67,7 @@ impl Simulator {
             if !moved(scope, k) {
                 continue;
             }
-            l.pose = solve_limb(model, m, &next.body_pos, &next.body_rot, &l.tip).map_err(|e| {
+            l.pose = solve_limb(model, m, &next.body_pos, &rot, &l.tip).map_err(|e| {
                 violation(Constraint::KinematicLimit, format!("limb {}: {e}", m.id))
             })?;
         }
@@ -74,11 +75,11 @@ impl Simulator {
     }
 
     /// The body's box as an oriented box.
-    fn body_box(&self, next: &State) -> Obb {
+    pub(super) fn body_box(&self, next: &State) -> Obb {
         let b = &self.robot.body;
         Obb {
             centre: next.body_pos,
-            rot: next.body_rot,
+            rot: next.body_rot.to_rotation_matrix(),
             half: V3::new(b.length / 2.0, b.width / 2.0, b.height / 2.0),
         }
     }

@@ -94,6 +94,8 @@ impl Aabb {
 #[derive(Clone, Debug)]
 pub struct Block {
     pub obb: Obb,
+    /// Its orientation as the scenario gives it (exports write it as a quaternion).
+    pub rotation: UnitQuaternion<f64>,
     /// Its faces, two triangles each, normals outward.
     pub tris: [Tri; 12],
     pub bounds: Aabb,
@@ -101,9 +103,10 @@ pub struct Block {
 
 impl Block {
     pub fn new(spec: &BoxSpec) -> Block {
+        let rotation = spec.rotation();
         let obb = Obb {
             centre: V3::from(spec.center),
-            rot: spec.rotation(),
+            rot: rotation.to_rotation_matrix(),
             half: V3::from(spec.size) / 2.0,
         };
         let c = obb.corners();
@@ -125,6 +128,7 @@ impl Block {
         }
         Block {
             obb,
+            rotation,
             tris: tris.try_into().expect("twelve triangles"),
             bounds: Aabb::of(&c),
         }

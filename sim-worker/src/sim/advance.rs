@@ -1,0 +1,533 @@
+//! Conservative advancement: how far a motion may go from a checked pose before anything could
+//! change, so the poses in between need no check. A motion (the body moving, or one tip
+//! swinging) is laid on a grid of [`GRID_RADII`] limb radii; a fixed-step run checks every grid
+//! pose. From a checked pose, [`Simulator::certified_steps`] bounds how far every point of every
+//! limb and of the body can move over the next `m` grid steps, and the joint angles with them,
+//! and skips the `m - 1` poses in between when every margin of the pose exceeds what that motion
+//! could take away:
+//!
+//! - kinematic limits: the hip-to-tip vector moves at most `P`; the yaw's gradient is `1 / rho`,
+//!   the knee's `d / (l1 l2 sin k)` and the pitch's `1 / d + |d^2 - l1^2 + l2^2| / (2 l1 l2 d sin
+//!   k)`, each bounded over the ball of radius `P` (the reach, `rho` and `d` at least their value
+//!   less `P`, the knee's sine at its least at an end of its range);
+//! - terrain, body and limb interference: the margins of the segments (tested with the
+//!   thresholds raised by their endpoints' bounds; a standing shank pivots about its fixed foot,
+//!   so its pieces near the foot move less) and of the body's clearance;
+//! - static stability: the centre of mass moves at most the mass-weighted bound of its parts,
+//!   and the margin is 1-Lipschitz in it (the feet do not move);
+//! - actuator saturation: the one margin without a closed-form bound: the torque ratio's change
+//!   over the last step, times [`TORQUE_RATE_FACTOR`], must fit in what is left below 1 (the
+//!   first step of a motion is never skipped). The property tests hold the whole against a
+//!   run that checks every grid pose.
+//!
+//! A certificate is a function of the pose's bits alone, so runs stay deterministic and
+//! incremental evaluation exact.
+
+use super::{HIP_CLEARANCE_RADII, POSITION_EPS, Simulator, State};
+use crate::geometry::segment_segment_distance;
+use crate::kinematics::V3;
+use nalgebra::Rotation3;
+
+/// `a > b`: false when either is NaN (an unknown margin certifies nothing).
+fn above(a: f64, b: f64) -> bool {
+    a > b
+}
+
+/// Whether two limbs' segments are `gap` apart along some axis (their bounding boxes).
+fn apart(a: &[(V3, V3); 2], b: &[(V3, V3); 2], gap: f64) -> bool {
+    let bounds = |s: &[(V3, V3); 2]| {
+        let (mut lo, mut hi) = (s[0].0, s[0].0);
+        for p in [s[0].1, s[1].0, s[1].1] {
+            lo = lo.inf(&p);
+            hi = hi.sup(&p);
+        }
+        (lo, hi)
+    };
+    let ((alo, ahi), (blo, bhi)) = (bounds(a), bounds(b));
+    (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap)
+}
+
+/// The least and the largest distance from the origin to the segment `a`-`b`.
+fn segment_span(a: &V3, b: &V3) -> (f64, f64) {
+    let d = b - a;
+    let len2 = d.norm_squared();
+    let t = if len2 > 0.0 {
+        (-a.dot(&d) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((a + d * t).norm(), a.norm().max(b.norm()))
+}
+
+/// The grid of a motion: its poses this many limb radii apart (a fixed-step run checks each).
+pub(crate) const GRID_RADII: f64 = 0.125;
+/// The most grid steps one certificate covers.
+pub(crate) const MOST_STEPS: usize = 64;
+/// Safety factor on the torque ratio's observed rate of change.
+pub(crate) const TORQUE_RATE_FACTOR: f64 = 4.0;
+/// The torque ratio a skipped stretch may start from, at most.
+const TORQUE_RATIO_CEILING: f64 = 0.98;
+
+/// What moves in a motion, per unit of its parameter s in [0, 1].
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Motion {
+    /// The body translates by `translation` metres and turns by `angle` radians about its
+    /// centre; standing feet stay, raised limbs move with it.
+    Body { delta: V3, angle: f64 },
+    /// Limb `limb`'s tip moves by `delta` (world) in a straight line; nothing else moves.
+    Swing { limb: usize, delta: V3 },
+}
+
+/// Bounds on one limb's motion over a stretch: world motion of its hip, knee and tip, and of
+/// knee and tip relative to the body.
+#[derive(Clone, Copy, Debug, Default)]
+struct LimbMove {
+    hip: f64,
+    knee: f64,
+    tip: f64,
+    knee_rel: f64,
+    tip_rel: f64,
+}
+
+impl LimbMove {
+    fn most(&self) -> f64 {
+        self.hip.max(self.knee).max(self.tip)
+    }
+}
+
+/// What the stretches of one motion carry from step to step: the last step's length in grid
+/// steps and the torque ratio's rate of change per unit of s.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Pace {
+    last: usize,
+    /// Whether the last step took the first length tried (the next may try twice as long).
+    grew: bool,
+    /// Whether only the first step of the motion has been taken.
+    fresh: bool,
+    /// Steps to take one at a time before asking for a certificate again, and how many the
+    /// last wait was (each certificate refused in a row doubles it, up to [`MOST_WAIT`]).
+    wait: usize,
+    waited: usize,
+    torque_rate: Option<f64>,
+}
+
+/// The most grid steps taken one at a time between two certificates asked for.
+const MOST_WAIT: usize = 4;
+
+impl Pace {
+    /// Records a checked step of `steps` of the motion's `n` grid steps, from ratio `before` to
+    /// `after`.
+    pub(super) fn record(&mut self, steps: usize, n: usize, before: f64, after: f64) {
+        if self.torque_rate.is_none() {
+            self.fresh = true;
+        }
+        self.last = steps;
+        let ds = steps as f64 / n as f64;
+        let observed = (after - before).abs() / ds;
+        self.torque_rate = if observed.is_finite() {
+            Some(self.torque_rate.map_or(observed, |r| observed.max(0.5 * r)))
+        } else {
+            None
+        };
+    }
+}
+
+impl Simulator {
+    /// Grid steps of a motion covering `travel` metres of its fastest point.
+    pub(super) fn grid_steps(&self, travel: f64) -> usize {
+        ((travel / self.substep).ceil() as usize).clamp(1, 100_000)
+    }
+
+    /// How many grid steps (1 to `left`) the motion may take from the checked pose `st`, the
+    /// poses in between certified to pass every check; `n` is the motion's grid steps in all.
+    pub(super) fn certified_steps(
+        &self,
+        st: &State,
+        motion: Motion,
+        n: usize,
+        left: usize,
+        pace: &mut Pace,
+    ) -> usize {
+        if !self.advance || left <= 1 {
+            return 1;
+        }
+        let Some(rate) = pace.torque_rate else {
+            return 1;
+        };
+        if pace.wait > 0 {
+            pace.wait -= 1;
+            return 1;
+        }
+        // After the first step, ask for the rest; after a step as long as asked, for twice as
+        // long; after a shorter one, as much again.
+        let ask = if pace.fresh {
+            left
+        } else if pace.grew {
+            2 * pace.last
+        } else {
+            pace.last
+        };
+        pace.fresh = false;
+        let first = left.min(MOST_STEPS).min(ask.max(2));
+        let mut m = first;
+        while m > 1 {
+            if self.certifies(st, motion, m as f64 / n as f64, rate) {
+                pace.grew = m == first;
+                pace.waited = 0;
+                return m;
+            }
+            m /= 2;
+        }
+        pace.grew = false;
+        pace.waited = (2 * pace.waited).clamp(1, MOST_WAIT);
+        pace.wait = pace.waited;
+        1
+    }
+
+    /// Whether every pose of the next `ds` of the motion from `st` passes the checks.
+    fn certifies(&self, st: &State, motion: Motion, ds: f64, torque_rate: f64) -> bool {
+        let f = &st.figures;
+        let headroom = TORQUE_RATIO_CEILING - f.max_torque_ratio;
+        if !above(headroom, TORQUE_RATE_FACTOR * torque_rate * ds) {
+            return false;
+        }
+        let (t, phi) = match motion {
+            Motion::Body { delta, angle } => (delta.norm() * ds, angle * ds),
+            Motion::Swing { .. } => (0.0, 0.0),
+        };
+        let rot = st.body_rot.to_rotation_matrix();
+        let mut moves: smallvec::SmallVec<[Option<LimbMove>; super::INLINE_LIMBS]> =
+            smallvec::SmallVec::new();
+        for k in 0..st.limbs.len() {
+            let mv = match motion {
+                Motion::Body { delta, .. } => self.body_move_of(st, &rot, k, delta * ds, phi),
+                Motion::Swing { limb, delta } if limb == k => {
+                    self.swing_move_of(st, &rot, k, delta * ds)
+                }
+                Motion::Swing { .. } => Some(None),
+            };
+            match mv {
+                Some(m) => moves.push(m),
+                None => return false,
+            }
+        }
+        // Static stability: the centre of mass moves at most the weighted bound of its parts.
+        let model = &self.robot.limb_model;
+        let mut moment = self.robot.body.mass * t;
+        for m in moves.iter().flatten() {
+            moment += model.thigh_mass * 0.5 * (m.hip + m.knee)
+                + model.shank_mass * 0.5 * (m.knee + m.tip);
+        }
+        let com_move = moment / self.robot.mass();
+        if !above(f.com_margin_m - self.cfg.stability_margin, com_move) {
+            return false;
+        }
+        if let Motion::Body { .. } = motion
+            && !self.body_clear(st, t, phi)
+        {
+            return false;
+        }
+        self.limbs_clear(st, &moves)
+    }
+
+    /// Limb `k`'s motion bounds while the body moves `delta` and turns `phi` (one or the other);
+    /// `None` when its joints might leave their ranges.
+    fn body_move_of(
+        &self,
+        st: &State,
+        rot: &Rotation3<f64>,
+        k: usize,
+        delta: V3,
+        phi: f64,
+    ) -> Option<Option<LimbMove>> {
+        let l = &st.limbs[k];
+        let p = &l.pose;
+        let t = delta.norm();
+        let from = |x: &V3| t + phi * (x - st.body_pos).norm();
+        if !l.contact {
+            // Rigid with the body: its joints keep their angles.
+            let mv = LimbMove {
+                hip: from(&p.hip),
+                knee: from(&p.knee),
+                tip: from(&p.tip),
+                knee_rel: 0.0,
+                tip_rel: 0.0,
+            };
+            return Some(Some(mv));
+        }
+        let reach = t + phi * (l.tip - st.body_pos).norm();
+        let turn = if phi == 0.0 {
+            // The hip moves in a straight line, the foot stays: so does the hip-to-tip vector.
+            self.joint_span_linear(st, rot, k, -delta)?
+        } else {
+            self.joint_turn(st, k, reach)?
+        };
+        let knee_rel = self.robot.limb_model.thigh * turn;
+        Some(Some(LimbMove {
+            hip: from(&p.hip),
+            knee: from(&p.knee) + knee_rel,
+            tip: 0.0,
+            knee_rel,
+            tip_rel: reach,
+        }))
+    }
+
+    /// Limb `k`'s motion bounds while its tip moves by `delta`.
+    fn swing_move_of(
+        &self,
+        st: &State,
+        rot: &Rotation3<f64>,
+        k: usize,
+        delta: V3,
+    ) -> Option<Option<LimbMove>> {
+        let h = delta.norm();
+        let turn = self.joint_span_linear(st, rot, k, delta)?;
+        let knee = self.robot.limb_model.thigh * turn;
+        Some(Some(LimbMove {
+            hip: 0.0,
+            knee,
+            tip: h,
+            knee_rel: knee,
+            tip_rel: h,
+        }))
+    }
+
+    /// The exact ranges of limb `k`'s joints while its hip-to-tip vector moves by `delta`
+    /// (world) in a straight line: the yaw is monotone along a line clear of the yaw axis, the
+    /// reach runs between the segment's nearest point to the hip and its farther end, the knee is
+    /// monotone in the reach; the pitch, the elevation (monotone in height and in horizontal
+    /// distance, so at a corner of their box) plus the thigh's angle above the line (a function
+    /// of the reach), within the sum of their ranges. Returns how far the thigh's direction can
+    /// turn (the pitch's and the yaw's spans), `None` when a joint might leave its range.
+    fn joint_span_linear(
+        &self,
+        st: &State,
+        rot: &Rotation3<f64>,
+        k: usize,
+        delta: V3,
+    ) -> Option<f64> {
+        let model = &self.robot.limb_model;
+        let pose = &st.limbs[k].pose;
+        let (l1, l2) = (model.thigh, model.shank);
+        let p0 = rot.inverse_transform_vector(&(pose.tip - pose.hip));
+        let p1 = p0 + rot.inverse_transform_vector(&delta);
+        // Horizontal distance from the yaw axis, and the reach, over the segment.
+        let (rho_lo, rho_hi) = segment_span(&V3::new(p0.x, p0.y, 0.0), &V3::new(p1.x, p1.y, 0.0));
+        let (d_lo, d_hi) = segment_span(&p0, &p1);
+        if !(rho_lo > 1e-6 && d_hi <= l1 + l2 && d_lo > 1e-6) {
+            return None;
+        }
+        let q = pose.q;
+        let turned = (p0.x * p1.y - p0.y * p1.x).atan2(p0.x * p1.x + p0.y * p1.y);
+        let (y_lo, y_hi) = (q[0].min(q[0] + turned), q[0].max(q[0] + turned));
+        // The knee within its range is the reach within the reaches of the range's ends.
+        let (d_folded, d_open) = self.knee_reach;
+        // The thigh's angle above the hip-to-tip line, by the law of cosines.
+        let lean = |d: f64| {
+            ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d))
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        let (mut b_lo, mut b_hi) = (lean(d_lo).min(lean(d_hi)), lean(d_lo).max(lean(d_hi)));
+        if l1 > l2 {
+            let turn_at = (l1 * l1 - l2 * l2).sqrt();
+            if d_lo < turn_at && turn_at < d_hi {
+                let b = lean(turn_at);
+                (b_lo, b_hi) = (b_lo.min(b), b_hi.max(b));
+            }
+        }
+        // The elevation atan2(z, rho) rises with z; with rho it falls above the hip and rises
+        // below: its extremes are at two corners of the (z, rho) box.
+        let (z_lo, z_hi) = (p0.z.min(p1.z), p0.z.max(p1.z));
+        let a_lo = z_lo.atan2(if z_lo < 0.0 { rho_lo } else { rho_hi });
+        let a_hi = z_hi.atan2(if z_hi < 0.0 { rho_hi } else { rho_lo });
+        let (p_lo, p_hi) = (a_lo + b_lo, a_hi + b_hi);
+        let inside = |lo: f64, hi: f64, j: &crate::robot::JointModel| lo >= j.min && hi <= j.max;
+        (inside(y_lo, y_hi, &model.hip_yaw)
+            && inside(p_lo, p_hi, &model.hip_pitch)
+            && d_lo >= d_folded
+            && d_hi <= d_open)
+            .then_some((p_hi - p_lo) + (y_hi - y_lo))
+    }
+
+    /// The most the thigh's direction turns (pitch plus yaw, radians) while limb `k`'s
+    /// hip-to-tip vector moves along any path at most `reach` long; `None` when a joint might
+    /// leave its range, the tip its reach, or the yaw its regular region. The yaw's gradient is
+    /// `1 / rho`, the pitch's `1 / d + |d^2 - l1^2 + l2^2| / (2 l1 l2 d sin k)`, each bounded over
+    /// the ball of radius `reach` (`rho` and `d` at least their value less it, the knee's sine at
+    /// its least at an end of its range); the knee stays in range when the reach does.
+    fn joint_turn(&self, st: &State, k: usize, reach: f64) -> Option<f64> {
+        if reach == 0.0 {
+            return Some(0.0);
+        }
+        let model = &self.robot.limb_model;
+        let pose = &st.limbs[k].pose;
+        let (l1, l2) = (model.thigh, model.shank);
+        let v = pose.tip - pose.hip;
+        let d0 = v.norm();
+        let up = v.dot(&pose.yaw_axis);
+        let rho0 = (d0 * d0 - up * up).max(0.0).sqrt();
+        let (dlo, dhi) = (d0 - reach, d0 + reach);
+        let (d_folded, d_open) = self.knee_reach;
+        if !(dhi <= d_open && dlo >= d_folded && rho0 > reach && dlo > 0.0) {
+            return None;
+        }
+        let sine = |d: f64| {
+            let c = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+            (1.0 - c * c).max(0.0).sqrt()
+        };
+        let sin_min = sine(dlo).min(sine(dhi));
+        if !above(sin_min, 1e-9) {
+            return None;
+        }
+        let yaw = reach / (rho0 - reach);
+        let lean = |d: f64| (d * d - l1 * l1 + l2 * l2).abs();
+        let pitch =
+            reach * (1.0 / dlo + lean(dlo).max(lean(dhi)) / (2.0 * l1 * l2 * dlo * sin_min));
+        let q = pose.q;
+        let inside =
+            |x: f64, dx: f64, j: &crate::robot::JointModel| x - dx >= j.min && x + dx <= j.max;
+        (inside(q[0], yaw, &model.hip_yaw) && inside(q[1], pitch, &model.hip_pitch))
+            .then_some(pitch + yaw)
+    }
+
+    /// The body keeps its clearance while it moves `t` and turns `phi` about its centre.
+    fn body_clear(&self, st: &State, t: f64, phi: f64) -> bool {
+        let b = &self.robot.body;
+        let half_diag = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
+        let want = self.cfg.body_clearance + t + phi * half_diag;
+        let known = st.figures.body_clearance_m;
+        if known >= want {
+            return true;
+        }
+        if !self.terrain.has_solids() || !above(known, self.cfg.body_clearance) {
+            return false;
+        }
+        // Boxes and maps measure only up to a reach: measure again up to what is wanted.
+        let body = self.body_box(st);
+        let mut pts: [crate::geometry::V2; 8] =
+            body.corners().map(|c| crate::geometry::V2::new(c.x, c.z));
+        let hull = crate::geometry::convex_hull(&mut pts);
+        self.terrain.body_clearance(&body, &hull, want + 0.001) >= want
+    }
+
+    /// Every moved limb keeps its margins to the terrain, the body and the other limbs.
+    fn limbs_clear(&self, st: &State, moves: &[Option<LimbMove>]) -> bool {
+        let r = self.robot.limb_model.radius;
+        let least = r - self.cfg.contact_tolerance - POSITION_EPS;
+        let clearance = self.cfg.limb_clearance;
+        let body = self.body_box(st);
+        let l2 = self.robot.limb_model.shank;
+        for (k, mv) in moves.iter().enumerate() {
+            let Some(mv) = mv else { continue };
+            let l = &st.limbs[k];
+            let p = &l.pose;
+            let within = |a: &V3, c: &V3, thr: f64| self.terrain.segment_within(a, c, thr);
+            if within(&p.hip, &p.knee, least + mv.hip.max(mv.knee)) {
+                return false;
+            }
+            if mv.tip == 0.0 && l.contact {
+                // The shank pivots about its standing foot: a point s from the foot moves s / l2
+                // of the knee's bound. Pieces growing from the foot, each tested with its far end's bound.
+                let dir = (p.knee - p.tip) / l2.max(1e-12);
+                let mut near = p.tip;
+                for s in [0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2] {
+                    let s = s.min(l2);
+                    let far = if s >= l2 { p.knee } else { p.tip + dir * s };
+                    if within(&near, &far, least + mv.knee * (s / l2)) {
+                        return false;
+                    }
+                    near = far;
+                    if s >= l2 {
+                        break;
+                    }
+                }
+            } else if within(&p.knee, &p.tip, least + mv.knee.max(mv.tip)) {
+                return false;
+            }
+            if clearance > 0.0 {
+                let shank = p.tip - p.knee;
+                let len = shank.norm();
+                let spare = r + clearance;
+                let short = if len > spare {
+                    p.knee + shank * ((len - spare) / len)
+                } else {
+                    p.knee
+                };
+                let want = r + clearance - POSITION_EPS;
+                if within(&p.hip, &p.knee, want + mv.hip.max(mv.knee))
+                    || within(&p.knee, &short, want + mv.knee.max(mv.tip))
+                {
+                    return false;
+                }
+            }
+            // Against the body, by the motion relative to it.
+            if mv.knee_rel > 0.0 || mv.tip_rel > 0.0 {
+                // The thigh turns about its hip, fixed to the body: a point l from the hip moves l
+                // / l1 of the knee's bound. Pieces from where the test starts, each tested with
+                // its far end's bound.
+                let l1 = self.robot.limb_model.thigh;
+                let d = p.knee - p.hip;
+                let n = d.norm().max(1e-12);
+                let dir = d / n;
+                let mut near = HIP_CLEARANCE_RADII * r;
+                if near < n {
+                    for far in [2.0 * near, 4.0 * near, n] {
+                        let far = far.min(n);
+                        let (a, c) = (p.hip + dir * near, p.hip + dir * far);
+                        let bound = mv.knee_rel * (far / l1);
+                        if crate::geometry::segment_obb_within(&a, &c, &body, r + bound) {
+                            return false;
+                        }
+                        near = far;
+                        if far >= n {
+                            break;
+                        }
+                    }
+                }
+                if crate::geometry::segment_obb_within(
+                    &p.knee,
+                    &p.tip,
+                    &body,
+                    r + mv.knee_rel.max(mv.tip_rel),
+                ) {
+                    return false;
+                }
+            }
+        }
+        // Against each other: pairs with a moving limb, unless both move rigidly with the body.
+        let rigid = |k: usize| moves[k].is_some_and(|m| m.knee_rel == 0.0 && m.tip_rel == 0.0);
+        let segs = |k: usize| {
+            let p = &st.limbs[k].pose;
+            let d = p.knee - p.hip;
+            let n = d.norm().max(1e-12);
+            let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
+            [(start, p.knee), (p.knee, p.tip)]
+        };
+        for i in 0..moves.len() {
+            for j in (i + 1)..moves.len() {
+                let (mi, mj) = (moves[i], moves[j]);
+                if mi.is_none() && mj.is_none() {
+                    continue;
+                }
+                let both_rigid = rigid(i) && rigid(j);
+                if both_rigid {
+                    continue;
+                }
+                let gap = 2.0 * r + mi.map_or(0.0, |m| m.most()) + mj.map_or(0.0, |m| m.most());
+                let (a, b) = (segs(i), segs(j));
+                if apart(&a, &b, gap) {
+                    continue;
+                }
+                for sa in &a {
+                    for sb in &b {
+                        if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
+                            return false;
+                        }
+                    }
+                }
+            }
+        }
+        true
+    }
+}
