@@ -106,7 +106,7 @@ fn pair(name: &str) -> (Simulator, Simulator, Vec<ModuleId>) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(ProptestConfig::with_cases(64))]
     #[test]
     fn random_plans_stop_alike_skipping_and_checking_every_pose(
         which in 0usize..5,

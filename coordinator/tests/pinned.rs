@@ -12,9 +12,9 @@ use std::sync::atomic::AtomicBool;
 /// Changed with the default mix of strategies (ga, gait, memetic, memetic): the best is now a
 /// gait island's crawl (fitness 36.995, at the riser).
 /// Changed with conservative advancement on a grid 4x finer (issue 31): the same plan and
-/// evaluations; its fitness moved in the 10th digit, the energy being integrated over the poses
-/// checked (36.99529358391013).
-const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_442_009_466_885, 6166);
+/// evaluations; its fitness moved in the 7th digit, the energy being integrated over the poses
+/// checked, which the certificates choose (36.99529947008936).
+const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_442_837_872_965, 6166);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {

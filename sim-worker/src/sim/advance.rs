@@ -11,8 +11,10 @@
 //!   k)`, each bounded over the ball of radius `P` (the reach, `rho` and `d` at least their value
 //!   less `P`, the knee's sine at its least at an end of its range);
 //! - terrain, body and limb interference: the margins of the segments (tested with the
-//!   thresholds raised by their endpoints' bounds; a standing shank pivots about its fixed foot,
-//!   so its pieces near the foot move less) and of the body's clearance;
+//!   thresholds raised by their endpoints' bounds; a standing shank pivots about its fixed foot
+//!   and a thigh about its hip, so their pieces near the pivot move less; on the profile a
+//!   swinging shank's pieces are swept along the tip's straight path, a parallelogram each in
+//!   the x-z plane) and of the body's clearance;
 //! - static stability: the centre of mass moves at most the mass-weighted bound of its parts,
 //!   and the margin is 1-Lipschitz in it (the feet do not move);
 //! - actuator saturation: the one margin without a closed-form bound: the torque ratio's change
@@ -24,7 +26,7 @@
 //! incremental evaluation exact.
 
 use super::{HIP_CLEARANCE_RADII, POSITION_EPS, Simulator, State};
-use crate::geometry::segment_segment_distance;
+use crate::geometry::{V2, segment_segment_distance};
 use crate::kinematics::V3;
 use nalgebra::Rotation3;
 
@@ -87,6 +89,9 @@ struct LimbMove {
     tip: f64,
     knee_rel: f64,
     tip_rel: f64,
+    /// When the tip moves in a straight line: its displacement (world), and a bound on how far
+    /// the shank's unit direction can turn (radians).
+    sweep: Option<(V3, f64)>,
 }
 
 impl LimbMove {
@@ -252,6 +257,8 @@ impl Simulator {
                 tip: from(&p.tip),
                 knee_rel: 0.0,
                 tip_rel: 0.0,
+                // Translated with the body, it keeps its direction.
+                sweep: (phi == 0.0).then_some((delta, 0.0)),
             };
             return Some(Some(mv));
         }
@@ -269,6 +276,7 @@ impl Simulator {
             tip: 0.0,
             knee_rel,
             tip_rel: reach,
+            sweep: None,
         }))
     }
 
@@ -289,6 +297,7 @@ impl Simulator {
             tip: h,
             knee_rel: knee,
             tip_rel: h,
+            sweep: Some((delta, (knee + h) / self.robot.limb_model.shank)),
         }))
     }
 
@@ -439,6 +448,54 @@ impl Simulator {
                     }
                     near = far;
                     if s >= l2 {
+                        break;
+                    }
+                }
+            } else if let (Some((delta, turn)), Some(profile), false) =
+                (mv.sweep, self.terrain.profile(), self.terrain.has_solids())
+            {
+                // A tip moving straight: a point s from it stays within s times the shank's turn
+                // of where the piece's translation along the tip's path takes it. On the profile
+                // (uniform in y) each translated piece sweeps a parallelogram in the x-z plane,
+                // measured exactly.
+                let dir = (p.knee - p.tip) / l2.max(1e-12);
+                let mut near = 0.0;
+                for far in [0.5 * r, 2.0 * r, 8.0 * r, l2] {
+                    let far = far.min(l2);
+                    let (a, c) = (p.tip + dir * near, p.tip + dir * far);
+                    let [a, c, e] = [a, c, a + delta].map(|q| V2::new(q.x, q.z));
+                    let (u, w) = (c - a, e - a);
+                    let turning = u.x * w.y - u.y * w.x;
+                    let thr = least + far * turn;
+                    let near_terrain = if turning.abs() > 1e-15 {
+                        // The parallelogram a, c, c + delta, a + delta, counter-clockwise.
+                        let quad = if turning > 0.0 {
+                            [a, c, c + w, e]
+                        } else {
+                            [a, e, c + w, c]
+                        };
+                        profile.polygon_within(&quad, thr)
+                    } else {
+                        // Flat: the piece and its path on one line; the four points' span.
+                        let pts = [a, c, c + w, e];
+                        let along = if u.norm_squared() >= w.norm_squared() {
+                            u
+                        } else {
+                            w
+                        };
+                        let key = |q: &V2| q.x * along.x + q.y * along.y;
+                        let lo = pts.iter().copied().min_by(|p, q| key(p).total_cmp(&key(q)));
+                        let hi = pts.iter().copied().max_by(|p, q| key(p).total_cmp(&key(q)));
+                        match (lo, hi) {
+                            (Some(lo), Some(hi)) => profile.segment_within(lo, hi, thr),
+                            _ => true,
+                        }
+                    };
+                    if near_terrain {
+                        return false;
+                    }
+                    near = far;
+                    if far >= l2 {
                         break;
                     }
                 }

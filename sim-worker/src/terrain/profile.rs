@@ -203,6 +203,27 @@ impl Profile {
         false
     }
 
+    /// Whether a convex polygon (x, z, counter-clockwise) comes closer than `least` to the
+    /// terrain (or into it): the same answer as `polygon_distance(poly) < least`, rectangles
+    /// whose gap in x or below in z is `least` and [`CULL_MARGIN`] more decided without a
+    /// distance.
+    pub fn polygon_within(&self, poly: &[V2], least: f64) -> bool {
+        let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
+        let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
+        let zmin = poly.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        let clear = least + CULL_MARGIN;
+        for r in &self.rects {
+            let gap_x = (r.x0 - hi).max(lo - r.x1);
+            let gap_z = zmin - r.z1;
+            // Written so that a NaN is measured, not passed.
+            if !(gap_x >= clear || gap_z >= clear) && polygon_rect_signed_distance(poly, r) < least
+            {
+                return true;
+            }
+        }
+        false
+    }
+
     /// Signed distance in the x-z plane from a convex polygon (counter-clockwise) to the
     /// terrain: negative by the least penetration depth when it reaches into the terrain.
     pub fn polygon_distance(&self, poly: &[V2]) -> f64 {

@@ -1,0 +1,140 @@
+//! The two motions checked along a grid (see [`super::advance`]): the body moving with the
+//! standing feet put, and one tip travelling through waypoints in straight lines. Each checks
+//! the grid poses no certificate covers, in place on one state.
+
+use super::advance::{Motion, Pace};
+use super::{
+    Before, Ctx, Failed, Figures, Limbs, Phase, Probe, Scope, Simulator, State, Violation,
+};
+use crate::kinematics::V3;
+use nalgebra::UnitQuaternion;
+
+impl Simulator {
+    /// Moves the body by `delta` and turns it by `angle` about its own `axis`, along the grid;
+    /// standing feet stay, other tips keep their place relative to the body.
+    pub(super) fn move_body(
+        &self,
+        from: State,
+        delta: V3,
+        axis: nalgebra::Unit<V3>,
+        angle: f64,
+        ctx: &mut Ctx<'_, '_>,
+    ) -> Result<State, Failed> {
+        let b = &self.robot.body;
+        let reach = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
+        let far_tip = from
+            .limbs
+            .iter()
+            .filter(|l| !l.contact)
+            .map(|l| (l.tip - from.body_pos).norm())
+            .fold(reach, f64::max);
+        let travel = delta.norm() + angle.abs() * far_tip;
+        let n = self.grid_steps(travel);
+        let motion = Motion::Body {
+            delta,
+            angle: angle.abs(),
+        };
+        // One state moved in place through the sub-steps (a copy per sub-step would cost more
+        // than some checks): what the work needs of the pose before is kept aside.
+        let mut next = from.clone();
+        let inv = from.body_rot.inverse();
+        let locals: Limbs = from
+            .limbs
+            .iter()
+            .map(|l0| {
+                let mut l = *l0;
+                l.tip = inv * (l0.tip - from.body_pos);
+                l
+            })
+            .collect();
+        let (mut k, mut pace) = (0, Pace::default());
+        while k < n {
+            let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+            k += m;
+            let s = k as f64 / n as f64;
+            let rot = from.body_rot * UnitQuaternion::from_axis_angle(&axis, angle * s);
+            let pos = from.body_pos + delta * s;
+            let prev = Before::of(&next);
+            let ratio = next.figures.max_torque_ratio;
+            next.body_pos = pos;
+            next.body_rot = rot;
+            for (l, l0) in next.limbs.iter_mut().zip(&locals) {
+                if !l0.contact {
+                    l.tip = pos + rot * l0.tip;
+                }
+            }
+            self.checked(&mut next, Scope::All, &prev, &mut ctx.memo)
+                .map_err(|(v, p)| {
+                    let v = if n > 1 && k < n {
+                        Violation {
+                            detail: format!("{} (at {k}/{n} of the motion)", v.detail),
+                            ..v
+                        }
+                    } else {
+                        v
+                    };
+                    (v, p)
+                })?;
+            pace.record(m, n, ratio, next.figures.max_torque_ratio);
+        }
+        Ok(next)
+    }
+
+    /// Limb `i`'s tip travels through `waypoints` in straight lines, checked along the grid; reports
+    /// one swing probe with the worst figures.
+    pub(super) fn travel(
+        &self,
+        from: State,
+        i: usize,
+        waypoints: &[V3],
+        ctx: &mut Ctx<'_, '_>,
+    ) -> Result<State, Failed> {
+        let limb = self.robot.limbs[i].id;
+        // One state moved in place through the sub-steps (see `move_body`).
+        let mut next = from;
+        let mut worst: Option<Figures> = None;
+        let mut pace = Pace::default();
+        for &to in waypoints {
+            let a = next.limbs[i].tip;
+            let n = self.grid_steps((to - a).norm());
+            let motion = Motion::Swing {
+                limb: i,
+                delta: to - a,
+            };
+            let mut k = 0;
+            while k < n {
+                let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+                k += m;
+                let prev = Before::of(&next);
+                let ratio = next.figures.max_torque_ratio;
+                next.limbs[i].tip = if k == n {
+                    to
+                } else {
+                    a + (to - a) * (k as f64 / n as f64)
+                };
+                self.checked(&mut next, Scope::Limb(i), &prev, &mut ctx.memo)
+                    .map_err(|(v, p)| {
+                        let v = Violation {
+                            detail: format!("while limb {limb} swings: {}", v.detail),
+                            ..v
+                        };
+                        (v, p)
+                    })?;
+                pace.record(m, n, ratio, next.figures.max_torque_ratio);
+                worst = Some(worst.map_or(next.figures, |w| w.worst(next.figures)));
+            }
+        }
+        let prev = next;
+        if let Some(figures) = worst {
+            (ctx.observe)(&Probe {
+                phase: Phase::Swing,
+                state: &prev,
+                figures,
+                module: ctx.id,
+                violated: false,
+                path: Some((i, waypoints)),
+            });
+        }
+        Ok(prev)
+    }
+}
