@@ -503,14 +503,7 @@ impl Simulator {
                 return false;
             }
             if clearance > 0.0 {
-                let shank = p.tip - p.knee;
-                let len = shank.norm();
-                let spare = r + clearance;
-                let short = if len > spare {
-                    p.knee + shank * ((len - spare) / len)
-                } else {
-                    p.knee
-                };
+                let short = super::constraints::clearance_end(p, r + clearance);
                 let want = r + clearance - POSITION_EPS;
                 if within(&p.hip, &p.knee, want + mv.hip.max(mv.knee))
                     || within(&p.knee, &short, want + mv.knee.max(mv.tip))

@@ -14,6 +14,18 @@ use crate::support::{Foot, distribute, hull_margin, support_hull};
 use selfplan_proto::Constraint;
 use smallvec::SmallVec;
 
+/// Where a shank's stretch that keeps `limb_clearance` ends: `spare` short of its tip (the
+/// knee when the shank is shorter).
+pub(super) fn clearance_end(p: &crate::kinematics::LimbPose, spare: f64) -> V3 {
+    let shank = p.tip - p.knee;
+    let len = shank.norm();
+    if len > spare {
+        p.knee + shank * ((len - spare) / len)
+    } else {
+        p.knee
+    }
+}
+
 /// Whether limb `k` moved in `scope` (its posture must be solved and checked again).
 fn moved(scope: Scope, k: usize) -> bool {
     match scope {
@@ -130,14 +142,7 @@ impl Simulator {
             if clearance > 0.0 {
                 // The segments keep `limb_clearance` but for the shank's last `r +
                 // limb_clearance` (the foot, which rests on the terrain, and what is next to it).
-                let shank = p.tip - p.knee;
-                let len = shank.norm();
-                let spare = r + clearance;
-                let short = if len > spare {
-                    p.knee + shank * ((len - spare) / len)
-                } else {
-                    p.knee
-                };
+                let short = clearance_end(p, r + clearance);
                 let want = r + clearance - POSITION_EPS;
                 for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, short)] {
                     if self.terrain.segment_within(&a, &c, want) {
