@@ -1004,10 +1004,13 @@ impl Simulator {
             ..Figures::UNKNOWN
         };
         let at = |v: Violation, fig: Figures| (v, fig);
-        self.kinematic_limits(next, scope).map_err(|v| at(v, fig))?;
-        self.terrain_interference(next, scope, &mut fig)
+        // One rotation matrix for every check of the pose (the body does not move in them).
+        let body = self.body_box(next);
+        self.kinematic_limits(next, scope, &body)
             .map_err(|v| at(v, fig))?;
-        self.limb_interference(next, scope)
+        self.terrain_interference(next, scope, &body, &mut fig)
+            .map_err(|v| at(v, fig))?;
+        self.limb_interference(next, scope, &body)
             .map_err(|v| at(v, fig))?;
         let mass = self
             .static_stability(next, &mut fig, memo)

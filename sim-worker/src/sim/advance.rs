@@ -25,28 +25,15 @@
 //! A certificate is a function of the pose's bits alone, so runs stay deterministic and
 //! incremental evaluation exact.
 
+use super::constraints::{LimbSegments, body_outline, interference_segments, segments_apart};
 use super::{HIP_CLEARANCE_RADII, POSITION_EPS, Simulator, State};
-use crate::geometry::{V2, segment_segment_distance};
+use crate::geometry::{Obb, V2, segment_segment_distance};
 use crate::kinematics::V3;
 use nalgebra::Rotation3;
 
 /// `a > b`: false when either is NaN (an unknown margin certifies nothing).
 fn above(a: f64, b: f64) -> bool {
     a > b
-}
-
-/// Whether two limbs' segments are `gap` apart along some axis (their bounding boxes).
-fn apart(a: &[(V3, V3); 2], b: &[(V3, V3); 2], gap: f64) -> bool {
-    let bounds = |s: &[(V3, V3); 2]| {
-        let (mut lo, mut hi) = (s[0].0, s[0].0);
-        for p in [s[0].1, s[1].0, s[1].1] {
-            lo = lo.inf(&p);
-            hi = hi.sup(&p);
-        }
-        (lo, hi)
-    };
-    let ((alo, ahi), (blo, bhi)) = (bounds(a), bounds(b));
-    (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap)
 }
 
 /// The least and the largest distance from the origin to the segment `a`-`b`.
@@ -98,6 +85,13 @@ impl LimbMove {
     fn most(&self) -> f64 {
         self.hip.max(self.knee).max(self.tip)
     }
+}
+
+/// What every certificate asked at one pose shares: the body's box (with the rotation matrix)
+/// and the limbs' interference segments, computed once however many lengths are tried.
+struct Frame {
+    body: Obb,
+    segs: smallvec::SmallVec<[LimbSegments; super::INLINE_LIMBS]>,
 }
 
 /// What the stretches of one motion carry from step to step: the last step's length in grid
@@ -174,9 +168,18 @@ impl Simulator {
         };
         pace.fresh = false;
         let first = left.min(MOST_STEPS).min(ask.max(2));
+        let r = self.robot.limb_model.radius;
+        let frame = Frame {
+            body: self.body_box(st),
+            segs: st
+                .limbs
+                .iter()
+                .map(|l| interference_segments(&l.pose, r))
+                .collect(),
+        };
         let mut m = first;
         while m > 1 {
-            if self.certifies(st, motion, m as f64 / n as f64, rate) {
+            if self.certifies(st, &frame, motion, m as f64 / n as f64, rate) {
                 pace.grew = m == first;
                 pace.waited = 0;
                 return m;
@@ -190,7 +193,14 @@ impl Simulator {
     }
 
     /// Whether every pose of the next `ds` of the motion from `st` passes the checks.
-    fn certifies(&self, st: &State, motion: Motion, ds: f64, torque_rate: f64) -> bool {
+    fn certifies(
+        &self,
+        st: &State,
+        frame: &Frame,
+        motion: Motion,
+        ds: f64,
+        torque_rate: f64,
+    ) -> bool {
         let f = &st.figures;
         let headroom = TORQUE_RATIO_CEILING - f.max_torque_ratio;
         if !above(headroom, TORQUE_RATE_FACTOR * torque_rate * ds) {
@@ -200,14 +210,14 @@ impl Simulator {
             Motion::Body { delta, angle } => (delta.norm() * ds, angle * ds),
             Motion::Swing { .. } => (0.0, 0.0),
         };
-        let rot = st.body_rot.to_rotation_matrix();
+        let rot = &frame.body.rot;
         let mut moves: smallvec::SmallVec<[Option<LimbMove>; super::INLINE_LIMBS]> =
             smallvec::SmallVec::new();
         for k in 0..st.limbs.len() {
             let mv = match motion {
-                Motion::Body { delta, .. } => self.body_move_of(st, &rot, k, delta * ds, phi),
+                Motion::Body { delta, .. } => self.body_move_of(st, rot, k, delta * ds, phi),
                 Motion::Swing { limb, delta } if limb == k => {
-                    self.swing_move_of(st, &rot, k, delta * ds)
+                    self.swing_move_of(st, rot, k, delta * ds)
                 }
                 Motion::Swing { .. } => Some(None),
             };
@@ -228,11 +238,11 @@ impl Simulator {
             return false;
         }
         if let Motion::Body { .. } = motion
-            && !self.body_clear(st, t, phi)
+            && !self.body_clear(st, &frame.body, t, phi)
         {
             return false;
         }
-        self.limbs_clear(st, &moves)
+        self.limbs_clear(st, frame, &moves)
     }
 
     /// Limb `k`'s motion bounds while the body moves `delta` and turns `phi` (one or the other);
@@ -401,7 +411,7 @@ impl Simulator {
     }
 
     /// The body keeps its clearance while it moves `t` and turns `phi` about its centre.
-    fn body_clear(&self, st: &State, t: f64, phi: f64) -> bool {
+    fn body_clear(&self, st: &State, body: &Obb, t: f64, phi: f64) -> bool {
         let b = &self.robot.body;
         let half_diag = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
         let want = self.cfg.body_clearance + t + phi * half_diag;
@@ -413,19 +423,17 @@ impl Simulator {
             return false;
         }
         // Boxes and maps measure only up to a reach: measure again up to what is wanted.
-        let body = self.body_box(st);
-        let mut pts: [crate::geometry::V2; 8] =
-            body.corners().map(|c| crate::geometry::V2::new(c.x, c.z));
-        let hull = crate::geometry::convex_hull(&mut pts);
-        self.terrain.body_clearance(&body, &hull, want + 0.001) >= want
+        self.terrain
+            .body_clearance(body, &body_outline(body), want + 0.001)
+            >= want
     }
 
     /// Every moved limb keeps its margins to the terrain, the body and the other limbs.
-    fn limbs_clear(&self, st: &State, moves: &[Option<LimbMove>]) -> bool {
+    fn limbs_clear(&self, st: &State, frame: &Frame, moves: &[Option<LimbMove>]) -> bool {
         let r = self.robot.limb_model.radius;
         let least = r - self.cfg.contact_tolerance - POSITION_EPS;
         let clearance = self.cfg.limb_clearance;
-        let body = self.body_box(st);
+        let body = &frame.body;
         let l2 = self.robot.limb_model.shank;
         for (k, mv) in moves.iter().enumerate() {
             let Some(mv) = mv else { continue };
@@ -526,7 +534,7 @@ impl Simulator {
                         let far = far.min(n);
                         let (a, c) = (p.hip + dir * near, p.hip + dir * far);
                         let bound = mv.knee_rel * (far / l1);
-                        if crate::geometry::segment_obb_within(&a, &c, &body, r + bound) {
+                        if crate::geometry::segment_obb_within(&a, &c, body, r + bound) {
                             return false;
                         }
                         near = far;
@@ -538,7 +546,7 @@ impl Simulator {
                 if crate::geometry::segment_obb_within(
                     &p.knee,
                     &p.tip,
-                    &body,
+                    body,
                     r + mv.knee_rel.max(mv.tip_rel),
                 ) {
                     return false;
@@ -547,13 +555,6 @@ impl Simulator {
         }
         // Against each other: pairs with a moving limb, unless both move rigidly with the body.
         let rigid = |k: usize| moves[k].is_some_and(|m| m.knee_rel == 0.0 && m.tip_rel == 0.0);
-        let segs = |k: usize| {
-            let p = &st.limbs[k].pose;
-            let d = p.knee - p.hip;
-            let n = d.norm().max(1e-12);
-            let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
-            [(start, p.knee), (p.knee, p.tip)]
-        };
         for i in 0..moves.len() {
             for j in (i + 1)..moves.len() {
                 let (mi, mj) = (moves[i], moves[j]);
@@ -565,12 +566,12 @@ impl Simulator {
                     continue;
                 }
                 let gap = 2.0 * r + mi.map_or(0.0, |m| m.most()) + mj.map_or(0.0, |m| m.most());
-                let (a, b) = (segs(i), segs(j));
-                if apart(&a, &b, gap) {
+                let (a, b) = (&frame.segs[i], &frame.segs[j]);
+                if segments_apart(a, b, gap) {
                     continue;
                 }
-                for sa in &a {
-                    for sb in &b {
+                for sa in a {
+                    for sb in b {
                         if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
                             return false;
                         }

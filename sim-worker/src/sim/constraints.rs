@@ -14,6 +14,40 @@ use crate::support::{Foot, distribute, hull_margin, support_hull};
 use selfplan_proto::Constraint;
 use smallvec::SmallVec;
 
+/// A limb's two segments as limb interference tests them: the thigh from
+/// [`HIP_CLEARANCE_RADII`] radii past the hip (where it leaves the body), the shank.
+pub(super) type LimbSegments = [(V3, V3); 2];
+
+/// The segments limb interference tests of a limb in pose `p` (capsule radius `r`).
+pub(super) fn interference_segments(p: &crate::kinematics::LimbPose, r: f64) -> LimbSegments {
+    let d = p.knee - p.hip;
+    let n = d.norm().max(1e-12);
+    let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
+    [(start, p.knee), (p.knee, p.tip)]
+}
+
+/// Whether two limbs' segments are more than `gap` apart along some world axis (their bounding
+/// boxes): then no two of their points are within `gap`.
+pub(super) fn segments_apart(a: &LimbSegments, b: &LimbSegments, gap: f64) -> bool {
+    let bounds = |s: &LimbSegments| {
+        let (mut lo, mut hi) = (s[0].0, s[0].0);
+        for p in [s[0].1, s[1].0, s[1].1] {
+            lo = lo.inf(&p);
+            hi = hi.sup(&p);
+        }
+        (lo, hi)
+    };
+    let ((alo, ahi), (blo, bhi)) = (bounds(a), bounds(b));
+    (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap)
+}
+
+/// The body's outline in the x-z plane (the convex hull of its corners there), which the
+/// profile's clearance is measured to.
+pub(super) fn body_outline(body: &Obb) -> crate::geometry::Hull {
+    let mut pts: [V2; 8] = body.corners().map(|c| V2::new(c.x, c.z));
+    convex_hull(&mut pts)
+}
+
 /// Where a shank's stretch that keeps `limb_clearance` ends: `spare` short of its tip (the
 /// knee when the shank is shorter).
 pub(super) fn clearance_end(p: &crate::kinematics::LimbPose, spare: f64) -> V3 {
@@ -66,9 +100,14 @@ impl Memo {
 impl Simulator {
     /// Kinematic limits: every moved limb reaches its tip within its joints' ranges (solving
     /// the limb's posture).
-    pub(super) fn kinematic_limits(&self, next: &mut State, scope: Scope) -> Result<(), Violation> {
+    pub(super) fn kinematic_limits(
+        &self,
+        next: &mut State,
+        scope: Scope,
+        body: &Obb,
+    ) -> Result<(), Violation> {
         let model = &self.robot.limb_model;
-        let rot = next.body_rot.to_rotation_matrix();
+        let rot = &body.rot;
         for (k, (m, l)) in self
             .robot
             .limbs
@@ -79,14 +118,15 @@ impl Simulator {
             if !moved(scope, k) {
                 continue;
             }
-            l.pose = solve_limb(model, m, &next.body_pos, &rot, &l.tip).map_err(|e| {
+            l.pose = solve_limb(model, m, &next.body_pos, rot, &l.tip).map_err(|e| {
                 violation(Constraint::KinematicLimit, format!("limb {}: {e}", m.id))
             })?;
         }
         Ok(())
     }
 
-    /// The body's box as an oriented box.
+    /// The body's box as an oriented box (its rotation matrix is the one every check of the
+    /// pose turns vectors with).
     pub(super) fn body_box(&self, next: &State) -> Obb {
         let b = &self.robot.body;
         Obb {
@@ -102,17 +142,16 @@ impl Simulator {
         &self,
         next: &State,
         scope: Scope,
+        body: &Obb,
         fig: &mut Figures,
     ) -> Result<(), Violation> {
         let r = self.robot.limb_model.radius;
         if scope == Scope::All {
-            let body = self.body_box(next);
-            let mut pts: [V2; 8] = body.corners().map(|c| V2::new(c.x, c.z));
-            let hull = convex_hull(&mut pts);
+            let hull = body_outline(body);
             // Boxes and maps are measured up to 2 mm past the clearance asked for (a body further
             // from them passes whatever its distance: cells out of that reach are not measured).
             let reach = self.cfg.body_clearance + 0.002;
-            fig.body_clearance_m = self.terrain.body_clearance(&body, &hull, reach);
+            fig.body_clearance_m = self.terrain.body_clearance(body, &hull, reach);
             if fig.body_clearance_m < self.cfg.body_clearance {
                 return Err(violation(
                     Constraint::TerrainInterference,
@@ -162,22 +201,21 @@ impl Simulator {
     }
 
     /// Limb interference: moved limbs against the body and against every other limb.
-    pub(super) fn limb_interference(&self, next: &State, scope: Scope) -> Result<(), Violation> {
+    pub(super) fn limb_interference(
+        &self,
+        next: &State,
+        scope: Scope,
+        body: &Obb,
+    ) -> Result<(), Violation> {
         let r = self.robot.limb_model.radius;
-        let body = self.body_box(next);
-        let segs: SmallVec<[[(V3, V3); 2]; INLINE_LIMBS]> = map_limbs(&next.limbs, |l| {
-            let p = &l.pose;
-            let d = p.knee - p.hip;
-            let n = d.norm().max(1e-12);
-            let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
-            [(start, p.knee), (p.knee, p.tip)]
-        });
+        let segs: SmallVec<[LimbSegments; INLINE_LIMBS]> =
+            map_limbs(&next.limbs, |l| interference_segments(&l.pose, r));
         for (k, (m, s)) in self.robot.limbs.iter().zip(&segs).enumerate() {
             if !moved(scope, k) {
                 continue;
             }
             for (name, (a, c)) in [("thigh", s[0]), ("shank", s[1])] {
-                if segment_obb_within(&a, &c, &body, r) {
+                if segment_obb_within(&a, &c, body, r) {
                     return Err(violation(
                         Constraint::LimbInterference,
                         format!("limb {} {name} hits the body", m.id),
@@ -202,23 +240,12 @@ impl Simulator {
         &self,
         i: usize,
         j: usize,
-        a: &[(V3, V3); 2],
-        b: &[(V3, V3); 2],
+        a: &LimbSegments,
+        b: &LimbSegments,
         r: f64,
     ) -> Option<String> {
-        let bounds = |s: &[(V3, V3); 2]| {
-            let mut lo = s[0].0;
-            let mut hi = s[0].0;
-            for p in [s[0].1, s[1].0, s[1].1] {
-                lo = lo.inf(&p);
-                hi = hi.sup(&p);
-            }
-            (lo, hi)
-        };
-        let (alo, ahi) = bounds(a);
-        let (blo, bhi) = bounds(b);
         let gap = 2.0 * r;
-        if (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap) {
+        if segments_apart(a, b, gap) {
             return None;
         }
         for (sa, na) in a.iter().zip(["thigh", "shank"]) {
