@@ -18,9 +18,11 @@
 //! - static stability: the centre of mass moves at most the mass-weighted bound of its parts,
 //!   and the margin is 1-Lipschitz in it (the feet do not move);
 //! - actuator saturation: the one margin without a closed-form bound: the torque ratio's change
-//!   over the last step, times [`TORQUE_RATE_FACTOR`], must fit in what is left below 1 (the
-//!   first step of a motion is never skipped). The property tests hold the whole against a
-//!   run that checks every grid pose.
+//!   over the last step, times [`TORQUE_RATE_FACTOR`], must fit in what is left below 1. A
+//!   motion's first stretch has no last step: it is certified for everything else, its end
+//!   checked, and its own change put to the same test; when that fails (or the end fails a
+//!   check) the stretch is taken back and its first grid step checked alone. The property
+//!   tests hold the whole against a run that checks every grid pose.
 //!
 //! A certificate is a function of the pose's bits alone, so runs stay deterministic and
 //! incremental evaluation exact.
@@ -99,35 +101,59 @@ struct Frame {
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct Pace {
     last: usize,
-    /// Whether the last step took the first length tried (the next may try twice as long).
-    grew: bool,
-    /// Whether only the first step of the motion has been taken.
+    /// Whether the next stretch asks for the rest of the motion (at its start, and after its
+    /// first stretch) rather than twice the last.
     fresh: bool,
     /// Steps to take one at a time before asking for a certificate again, and how many the
     /// last wait was (each certificate refused in a row doubles it, up to [`MOST_WAIT`]).
     wait: usize,
     waited: usize,
     torque_rate: Option<f64>,
+    /// Whether the motion's first stretch, taken before any rate was known, has been tried.
+    tried: bool,
+    /// Whether the stretch just given awaits its torque verdict ([`Pace::verdict`]).
+    pending: bool,
 }
 
 /// The most grid steps taken one at a time between two certificates asked for.
 const MOST_WAIT: usize = 4;
 
 impl Pace {
+    /// Whether the stretch just given was certified before the torque ratio's rate was known:
+    /// the caller keeps the pose it starts from, to take it back if [`Pace::verdict`] says so.
+    pub(super) fn pending(&self) -> bool {
+        self.pending
+    }
+
     /// Records a checked step of `steps` of the motion's `n` grid steps, from ratio `before` to
-    /// `after`.
-    pub(super) fn record(&mut self, steps: usize, n: usize, before: f64, after: f64) {
-        if self.torque_rate.is_none() {
+    /// `after` (NaN when the pose failed before its torques were known). Returns false when
+    /// the step must be taken back: it was certified before the rate was known, and its own
+    /// change (or its failure) does not pass the test a known rate would have had to.
+    pub(super) fn verdict(&mut self, steps: usize, n: usize, before: f64, after: f64) -> bool {
+        let pending = std::mem::take(&mut self.pending);
+        let ds = steps as f64 / n as f64;
+        let observed = (after - before).abs() / ds;
+        if pending {
+            // Accepted: the next stretch asks for the rest again.
+            self.fresh = true;
+            if !above(
+                TORQUE_RATIO_CEILING - before,
+                TORQUE_RATE_FACTOR * observed * ds,
+            ) {
+                self.torque_rate = observed.is_finite().then_some(observed);
+                self.fresh = self.torque_rate.is_some();
+                return false;
+            }
+        } else if self.torque_rate.is_none() {
             self.fresh = true;
         }
         self.last = steps;
-        let ds = steps as f64 / n as f64;
-        let observed = (after - before).abs() / ds;
         self.torque_rate = if observed.is_finite() {
             Some(self.torque_rate.map_or(observed, |r| observed.max(0.5 * r)))
         } else {
             None
         };
+        true
     }
 }
 
@@ -150,22 +176,25 @@ impl Simulator {
         if !self.advance || left <= 1 {
             return 1;
         }
-        let Some(rate) = pace.torque_rate else {
-            return 1;
+        // A motion's first stretch goes before the rate is known, its torque judged by its own
+        // change once its end is checked (and taken back if that fails); after a take-back,
+        // the first step is checked alone, which gives the rate.
+        let rate = match pace.torque_rate {
+            Some(rate) => rate,
+            None if !pace.tried => {
+                pace.tried = true;
+                pace.fresh = true;
+                0.0
+            }
+            None => return 1,
         };
         if pace.wait > 0 {
             pace.wait -= 1;
             return 1;
         }
-        // After the first step, ask for the rest; after a step as long as asked, for twice as
-        // long; after a shorter one, as much again.
-        let ask = if pace.fresh {
-            left
-        } else if pace.grew {
-            2 * pace.last
-        } else {
-            pace.last
-        };
+        // At the start (and after the first stretch), ask for the rest; after another, for
+        // twice the last.
+        let ask = if pace.fresh { left } else { 2 * pace.last };
         pace.fresh = false;
         let first = left.min(MOST_STEPS).min(ask.max(2));
         let r = self.robot.limb_model.radius;
@@ -180,13 +209,12 @@ impl Simulator {
         let mut m = first;
         while m > 1 {
             if self.certifies(st, &frame, motion, m as f64 / n as f64, rate) {
-                pace.grew = m == first;
                 pace.waited = 0;
+                pace.pending = pace.torque_rate.is_none();
                 return m;
             }
             m /= 2;
         }
-        pace.grew = false;
         pace.waited = (2 * pace.waited).clamp(1, MOST_WAIT);
         pace.wait = pace.waited;
         1
@@ -221,7 +249,10 @@ impl Simulator {
                 }
                 Motion::Swing { .. } => Some(None),
             };
+            // Each limb's own margins as soon as its motion is bounded: most refusals are
+            // one limb's, and the others' bounds cost as much as its tests.
             match mv {
+                Some(Some(m)) if !self.limb_clear(st, frame, k, &m) => return false,
                 Some(m) => moves.push(m),
                 None => return false,
             }
@@ -242,7 +273,7 @@ impl Simulator {
         {
             return false;
         }
-        self.limbs_clear(st, frame, &moves)
+        self.pairs_clear(frame, &moves)
     }
 
     /// Limb `k`'s motion bounds while the body moves `delta` and turns `phi` (one or the other);
@@ -428,132 +459,135 @@ impl Simulator {
             >= want
     }
 
-    /// Every moved limb keeps its margins to the terrain, the body and the other limbs.
-    fn limbs_clear(&self, st: &State, frame: &Frame, moves: &[Option<LimbMove>]) -> bool {
+    /// Limb `k`, moving within `mv`, keeps its margins to the terrain and the body.
+    fn limb_clear(&self, st: &State, frame: &Frame, k: usize, mv: &LimbMove) -> bool {
         let r = self.robot.limb_model.radius;
         let least = r - self.cfg.contact_tolerance - POSITION_EPS;
         let clearance = self.cfg.limb_clearance;
         let body = &frame.body;
         let l2 = self.robot.limb_model.shank;
-        for (k, mv) in moves.iter().enumerate() {
-            let Some(mv) = mv else { continue };
-            let l = &st.limbs[k];
-            let p = &l.pose;
-            let within = |a: &V3, c: &V3, thr: f64| self.terrain.segment_within(a, c, thr);
-            if within(&p.hip, &p.knee, least + mv.hip.max(mv.knee)) {
-                return false;
-            }
-            if mv.tip == 0.0 && l.contact {
-                // The shank pivots about its standing foot: a point s from the foot moves s / l2
-                // of the knee's bound. Pieces growing from the foot, each tested with its far end's bound.
-                let dir = (p.knee - p.tip) / l2.max(1e-12);
-                let mut near = p.tip;
-                for s in [0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2] {
-                    let s = s.min(l2);
-                    let far = if s >= l2 { p.knee } else { p.tip + dir * s };
-                    if within(&near, &far, least + mv.knee * (s / l2)) {
-                        return false;
-                    }
-                    near = far;
-                    if s >= l2 {
-                        break;
-                    }
+        let l = &st.limbs[k];
+        let p = &l.pose;
+        let within = |a: &V3, c: &V3, thr: f64| self.terrain.segment_within(a, c, thr);
+        if within(&p.hip, &p.knee, least + mv.hip.max(mv.knee)) {
+            return false;
+        }
+        if mv.tip == 0.0 && l.contact {
+            // The shank pivots about its standing foot: a point s from the foot moves s / l2
+            // of the knee's bound. Pieces growing from the foot, each tested with its far end's bound.
+            let dir = (p.knee - p.tip) / l2.max(1e-12);
+            let mut near = p.tip;
+            for s in [0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2] {
+                let s = s.min(l2);
+                let far = if s >= l2 { p.knee } else { p.tip + dir * s };
+                if within(&near, &far, least + mv.knee * (s / l2)) {
+                    return false;
                 }
-            } else if let (Some((delta, turn)), Some(profile), false) =
-                (mv.sweep, self.terrain.profile(), self.terrain.has_solids())
-            {
-                // A tip moving straight: a point s from it stays within s times the shank's turn
-                // of where the piece's translation along the tip's path takes it. On the profile
-                // (uniform in y) each translated piece sweeps a parallelogram in the x-z plane,
-                // measured exactly.
-                let dir = (p.knee - p.tip) / l2.max(1e-12);
-                let mut near = 0.0;
-                for far in [0.5 * r, 2.0 * r, 8.0 * r, l2] {
-                    let far = far.min(l2);
-                    let (a, c) = (p.tip + dir * near, p.tip + dir * far);
-                    let [a, c, e] = [a, c, a + delta].map(|q| V2::new(q.x, q.z));
-                    let (u, w) = (c - a, e - a);
-                    let turning = u.x * w.y - u.y * w.x;
-                    let thr = least + far * turn;
-                    let near_terrain = if turning.abs() > 1e-15 {
-                        // The parallelogram a, c, c + delta, a + delta, counter-clockwise.
-                        let quad = if turning > 0.0 {
-                            [a, c, c + w, e]
-                        } else {
-                            [a, e, c + w, c]
-                        };
-                        profile.polygon_within(&quad, thr)
+                near = far;
+                if s >= l2 {
+                    break;
+                }
+            }
+        } else if let (Some((delta, turn)), Some(profile), false) =
+            (mv.sweep, self.terrain.profile(), self.terrain.has_solids())
+        {
+            // A tip moving straight: a point s from it stays within s times the shank's turn
+            // of where the piece's translation along the tip's path takes it. On the profile
+            // (uniform in y) each translated piece sweeps a parallelogram in the x-z plane,
+            // measured exactly.
+            let dir = (p.knee - p.tip) / l2.max(1e-12);
+            let mut near = 0.0;
+            for far in [0.5 * r, 2.0 * r, 8.0 * r, l2] {
+                let far = far.min(l2);
+                let (a, c) = (p.tip + dir * near, p.tip + dir * far);
+                let [a, c, e] = [a, c, a + delta].map(|q| V2::new(q.x, q.z));
+                let (u, w) = (c - a, e - a);
+                let turning = u.x * w.y - u.y * w.x;
+                let thr = least + far * turn;
+                let near_terrain = if turning.abs() > 1e-15 {
+                    // The parallelogram a, c, c + delta, a + delta, counter-clockwise.
+                    let quad = if turning > 0.0 {
+                        [a, c, c + w, e]
                     } else {
-                        // Flat: the piece and its path on one line; the four points' span.
-                        let pts = [a, c, c + w, e];
-                        let along = if u.norm_squared() >= w.norm_squared() {
-                            u
-                        } else {
-                            w
-                        };
-                        let key = |q: &V2| q.x * along.x + q.y * along.y;
-                        let lo = pts.iter().copied().min_by(|p, q| key(p).total_cmp(&key(q)));
-                        let hi = pts.iter().copied().max_by(|p, q| key(p).total_cmp(&key(q)));
-                        match (lo, hi) {
-                            (Some(lo), Some(hi)) => profile.segment_within(lo, hi, thr),
-                            _ => true,
-                        }
+                        [a, e, c + w, c]
                     };
-                    if near_terrain {
-                        return false;
+                    profile.polygon_within(&quad, thr)
+                } else {
+                    // Flat: the piece and its path on one line; the four points' span.
+                    let pts = [a, c, c + w, e];
+                    let along = if u.norm_squared() >= w.norm_squared() {
+                        u
+                    } else {
+                        w
+                    };
+                    let key = |q: &V2| q.x * along.x + q.y * along.y;
+                    let lo = pts.iter().copied().min_by(|p, q| key(p).total_cmp(&key(q)));
+                    let hi = pts.iter().copied().max_by(|p, q| key(p).total_cmp(&key(q)));
+                    match (lo, hi) {
+                        (Some(lo), Some(hi)) => profile.segment_within(lo, hi, thr),
+                        _ => true,
                     }
-                    near = far;
-                    if far >= l2 {
-                        break;
-                    }
+                };
+                if near_terrain {
+                    return false;
                 }
-            } else if within(&p.knee, &p.tip, least + mv.knee.max(mv.tip)) {
+                near = far;
+                if far >= l2 {
+                    break;
+                }
+            }
+        } else if within(&p.knee, &p.tip, least + mv.knee.max(mv.tip)) {
+            return false;
+        }
+        if clearance > 0.0 {
+            let short = super::constraints::clearance_end(p, r + clearance);
+            let want = r + clearance - POSITION_EPS;
+            if within(&p.hip, &p.knee, want + mv.hip.max(mv.knee))
+                || within(&p.knee, &short, want + mv.knee.max(mv.tip))
+            {
                 return false;
-            }
-            if clearance > 0.0 {
-                let short = super::constraints::clearance_end(p, r + clearance);
-                let want = r + clearance - POSITION_EPS;
-                if within(&p.hip, &p.knee, want + mv.hip.max(mv.knee))
-                    || within(&p.knee, &short, want + mv.knee.max(mv.tip))
-                {
-                    return false;
-                }
-            }
-            // Against the body, by the motion relative to it.
-            if mv.knee_rel > 0.0 || mv.tip_rel > 0.0 {
-                // The thigh turns about its hip, fixed to the body: a point l from the hip moves l
-                // / l1 of the knee's bound. Pieces from where the test starts, each tested with
-                // its far end's bound.
-                let l1 = self.robot.limb_model.thigh;
-                let d = p.knee - p.hip;
-                let n = d.norm().max(1e-12);
-                let dir = d / n;
-                let mut near = HIP_CLEARANCE_RADII * r;
-                if near < n {
-                    for far in [2.0 * near, 4.0 * near, n] {
-                        let far = far.min(n);
-                        let (a, c) = (p.hip + dir * near, p.hip + dir * far);
-                        let bound = mv.knee_rel * (far / l1);
-                        if crate::geometry::segment_obb_within(&a, &c, body, r + bound) {
-                            return false;
-                        }
-                        near = far;
-                        if far >= n {
-                            break;
-                        }
-                    }
-                }
-                if crate::geometry::segment_obb_within(
-                    &p.knee,
-                    &p.tip,
-                    body,
-                    r + mv.knee_rel.max(mv.tip_rel),
-                ) {
-                    return false;
-                }
             }
         }
-        // Against each other: pairs with a moving limb, unless both move rigidly with the body.
+        // Against the body, by the motion relative to it.
+        if mv.knee_rel > 0.0 || mv.tip_rel > 0.0 {
+            // The thigh turns about its hip, fixed to the body: a point l from the hip moves l
+            // / l1 of the knee's bound. Pieces from where the test starts, each tested with
+            // its far end's bound.
+            let l1 = self.robot.limb_model.thigh;
+            let d = p.knee - p.hip;
+            let n = d.norm().max(1e-12);
+            let dir = d / n;
+            let mut near = HIP_CLEARANCE_RADII * r;
+            if near < n {
+                for far in [2.0 * near, 4.0 * near, n] {
+                    let far = far.min(n);
+                    let (a, c) = (p.hip + dir * near, p.hip + dir * far);
+                    let bound = mv.knee_rel * (far / l1);
+                    if crate::geometry::segment_obb_within(&a, &c, body, r + bound) {
+                        return false;
+                    }
+                    near = far;
+                    if far >= n {
+                        break;
+                    }
+                }
+            }
+            if crate::geometry::segment_obb_within(
+                &p.knee,
+                &p.tip,
+                body,
+                r + mv.knee_rel.max(mv.tip_rel),
+            ) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// The limbs keep their margins to each other: pairs with a moving limb, unless both move
+    /// rigidly with the body.
+    fn pairs_clear(&self, frame: &Frame, moves: &[Option<LimbMove>]) -> bool {
+        let r = self.robot.limb_model.radius;
         let rigid = |k: usize| moves[k].is_some_and(|m| m.knee_rel == 0.0 && m.tip_rel == 0.0);
         for i in 0..moves.len() {
             for j in (i + 1)..moves.len() {
@@ -570,8 +604,8 @@ impl Simulator {
                 if segments_apart(a, b, gap) {
                     continue;
                 }
-                for sa in a {
-                    for sb in b {
+                for sa in &a.segs {
+                    for sb in &b.segs {
                         if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
                             return false;
                         }

@@ -15,30 +15,37 @@ use selfplan_proto::Constraint;
 use smallvec::SmallVec;
 
 /// A limb's two segments as limb interference tests them: the thigh from
-/// [`HIP_CLEARANCE_RADII`] radii past the hip (where it leaves the body), the shank.
-pub(super) type LimbSegments = [(V3, V3); 2];
+/// [`HIP_CLEARANCE_RADII`] radii past the hip (where it leaves the body), the shank; with their
+/// bounding box, which most pairs of limbs are told apart by.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct LimbSegments {
+    pub(super) segs: [(V3, V3); 2],
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
 
 /// The segments limb interference tests of a limb in pose `p` (capsule radius `r`).
 pub(super) fn interference_segments(p: &crate::kinematics::LimbPose, r: f64) -> LimbSegments {
     let d = p.knee - p.hip;
     let n = d.norm().max(1e-12);
     let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
-    [(start, p.knee), (p.knee, p.tip)]
+    let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
+    for k in 0..3 {
+        // Plain comparisons: nalgebra's componentwise `inf`/`sup` cost several times more.
+        lo[k] = start[k].min(p.knee[k]).min(p.tip[k]);
+        hi[k] = start[k].max(p.knee[k]).max(p.tip[k]);
+    }
+    LimbSegments {
+        segs: [(start, p.knee), (p.knee, p.tip)],
+        lo,
+        hi,
+    }
 }
 
 /// Whether two limbs' segments are more than `gap` apart along some world axis (their bounding
 /// boxes): then no two of their points are within `gap`.
 pub(super) fn segments_apart(a: &LimbSegments, b: &LimbSegments, gap: f64) -> bool {
-    let bounds = |s: &LimbSegments| {
-        let (mut lo, mut hi) = (s[0].0, s[0].0);
-        for p in [s[0].1, s[1].0, s[1].1] {
-            lo = lo.inf(&p);
-            hi = hi.sup(&p);
-        }
-        (lo, hi)
-    };
-    let ((alo, ahi), (blo, bhi)) = (bounds(a), bounds(b));
-    (0..3).any(|k| alo[k] > bhi[k] + gap || blo[k] > ahi[k] + gap)
+    (0..3).any(|k| a.lo[k] > b.hi[k] + gap || b.lo[k] > a.hi[k] + gap)
 }
 
 /// The body's outline in the x-z plane (the convex hull of its corners there), which the
@@ -214,7 +221,7 @@ impl Simulator {
             if !moved(scope, k) {
                 continue;
             }
-            for (name, (a, c)) in [("thigh", s[0]), ("shank", s[1])] {
+            for (name, (a, c)) in [("thigh", s.segs[0]), ("shank", s.segs[1])] {
                 if segment_obb_within(&a, &c, body, r) {
                     return Err(violation(
                         Constraint::LimbInterference,
@@ -248,8 +255,8 @@ impl Simulator {
         if segments_apart(a, b, gap) {
             return None;
         }
-        for (sa, na) in a.iter().zip(["thigh", "shank"]) {
-            for (sb, nb) in b.iter().zip(["thigh", "shank"]) {
+        for (sa, na) in a.segs.iter().zip(["thigh", "shank"]) {
+            for (sb, nb) in b.segs.iter().zip(["thigh", "shank"]) {
                 if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
                     return Some(format!(
                         "limb {} {na} hits limb {} {nb}",

@@ -50,6 +50,7 @@ impl Simulator {
         let (mut k, mut pace) = (0, Pace::default());
         while k < n {
             let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+            let start = pace.pending().then(|| next.clone());
             k += m;
             let s = k as f64 / n as f64;
             let rot = from.body_rot * UnitQuaternion::from_axis_angle(&axis, angle * s);
@@ -63,19 +64,30 @@ impl Simulator {
                     l.tip = pos + rot * l0.tip;
                 }
             }
-            self.checked(&mut next, Scope::All, &prev, &mut ctx.memo)
-                .map_err(|(v, p)| {
-                    let v = if n > 1 && k < n {
-                        Violation {
-                            detail: format!("{} (at {k}/{n} of the motion)", v.detail),
-                            ..v
-                        }
-                    } else {
-                        v
-                    };
-                    (v, p)
-                })?;
-            pace.record(m, n, ratio, next.figures.max_torque_ratio);
+            let checked = self.checked(&mut next, Scope::All, &prev, &mut ctx.memo);
+            let after = checked
+                .as_ref()
+                .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
+            if !pace.verdict(m, n, ratio, after)
+                && let Some(start) = start
+            {
+                // Certified before the torque's rate was known, and its change says it should not
+                // have been: taken back, and taken again with the rate.
+                next = start;
+                k -= m;
+                continue;
+            }
+            checked.map_err(|(v, p)| {
+                let v = if n > 1 && k < n {
+                    Violation {
+                        detail: format!("{} (at {k}/{n} of the motion)", v.detail),
+                        ..v
+                    }
+                } else {
+                    v
+                };
+                (v, p)
+            })?;
         }
         Ok(next)
     }
@@ -104,6 +116,7 @@ impl Simulator {
             let mut k = 0;
             while k < n {
                 let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+                let start = pace.pending().then(|| next.clone());
                 k += m;
                 let prev = Before::of(&next);
                 let ratio = next.figures.max_torque_ratio;
@@ -112,15 +125,25 @@ impl Simulator {
                 } else {
                     a + (to - a) * (k as f64 / n as f64)
                 };
-                self.checked(&mut next, Scope::Limb(i), &prev, &mut ctx.memo)
-                    .map_err(|(v, p)| {
-                        let v = Violation {
-                            detail: format!("while limb {limb} swings: {}", v.detail),
-                            ..v
-                        };
-                        (v, p)
-                    })?;
-                pace.record(m, n, ratio, next.figures.max_torque_ratio);
+                let checked = self.checked(&mut next, Scope::Limb(i), &prev, &mut ctx.memo);
+                let after = checked
+                    .as_ref()
+                    .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
+                if !pace.verdict(m, n, ratio, after)
+                    && let Some(start) = start
+                {
+                    // Taken back (see `move_body`).
+                    next = start;
+                    k -= m;
+                    continue;
+                }
+                checked.map_err(|(v, p)| {
+                    let v = Violation {
+                        detail: format!("while limb {limb} swings: {}", v.detail),
+                        ..v
+                    };
+                    (v, p)
+                })?;
                 worst = Some(worst.map_or(next.figures, |w| w.worst(next.figures)));
             }
         }
