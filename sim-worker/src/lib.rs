@@ -4,6 +4,7 @@
 //! The sim-worker process (module `process`, feature `process`) wraps [`Simulator::evaluate`]
 //! in iceoryx2; [`WorkerSpec`] is what it is built from.
 
+pub mod angle;
 pub mod config;
 pub mod geometry;
 pub mod incremental;

@@ -29,6 +29,7 @@
 
 use super::constraints::{LimbSegments, body_outline, interference_segments, segments_apart};
 use super::{HIP_CLEARANCE_RADII, POSITION_EPS, Simulator, State};
+use crate::angle::{self, ANGLE_ERROR};
 use crate::geometry::{Obb, V2, segment_segment_distance};
 use crate::kinematics::V3;
 use nalgebra::Rotation3;
@@ -368,16 +369,16 @@ impl Simulator {
             return None;
         }
         let q = pose.q;
-        let turned = (p0.x * p1.y - p0.y * p1.x).atan2(p0.x * p1.x + p0.y * p1.y);
-        let (y_lo, y_hi) = (q[0].min(q[0] + turned), q[0].max(q[0] + turned));
+        // Angles within `ANGLE_ERROR` of the exact ones (a third of libm's cost), each range
+        // widened by that much.
+        let e = ANGLE_ERROR;
+        let turned = angle::atan2(p0.x * p1.y - p0.y * p1.x, p0.x * p1.x + p0.y * p1.y);
+        let (y_lo, y_hi) = (q[0].min(q[0] + turned) - e, q[0].max(q[0] + turned) + e);
         // The knee within its range is the reach within the reaches of the range's ends.
         let (d_folded, d_open) = self.knee_reach;
         // The thigh's angle above the hip-to-tip line, by the law of cosines.
-        let lean = |d: f64| {
-            ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d))
-                .clamp(-1.0, 1.0)
-                .acos()
-        };
+        let lean =
+            |d: f64| angle::acos(((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0));
         let (mut b_lo, mut b_hi) = (lean(d_lo).min(lean(d_hi)), lean(d_lo).max(lean(d_hi)));
         if l1 > l2 {
             let turn_at = (l1 * l1 - l2 * l2).sqrt();
@@ -389,9 +390,9 @@ impl Simulator {
         // The elevation atan2(z, rho) rises with z; with rho it falls above the hip and rises
         // below: its extremes are at two corners of the (z, rho) box.
         let (z_lo, z_hi) = (p0.z.min(p1.z), p0.z.max(p1.z));
-        let a_lo = z_lo.atan2(if z_lo < 0.0 { rho_lo } else { rho_hi });
-        let a_hi = z_hi.atan2(if z_hi < 0.0 { rho_hi } else { rho_lo });
-        let (p_lo, p_hi) = (a_lo + b_lo, a_hi + b_hi);
+        let a_lo = angle::atan2(z_lo, if z_lo < 0.0 { rho_lo } else { rho_hi });
+        let a_hi = angle::atan2(z_hi, if z_hi < 0.0 { rho_hi } else { rho_lo });
+        let (p_lo, p_hi) = (a_lo + b_lo - 2.0 * e, a_hi + b_hi + 2.0 * e);
         let inside = |lo: f64, hi: f64, j: &crate::robot::JointModel| lo >= j.min && hi <= j.max;
         (inside(y_lo, y_hi, &model.hip_yaw)
             && inside(p_lo, p_hi, &model.hip_pitch)
