@@ -6,15 +6,18 @@
 //! and skips the `m - 1` poses in between when every margin of the pose exceeds what that motion
 //! could take away:
 //!
-//! - kinematic limits: the hip-to-tip vector moves at most `P`; the yaw's gradient is `1 / rho`,
-//!   the knee's `d / (l1 l2 sin k)` and the pitch's `1 / d + |d^2 - l1^2 + l2^2| / (2 l1 l2 d sin
-//!   k)`, each bounded over the ball of radius `P` (the reach, `rho` and `d` at least their value
-//!   less `P`, the knee's sine at its least at an end of its range);
+//! - kinematic limits: along a straight hip-to-tip path, the joints' exact ranges (yaw monotone,
+//!   reach between the nearest point and the far end, pitch as elevation plus the thigh's angle
+//!   above the line, each at the ends of its own range); under a body turn the hip-to-tip
+//!   vector moves at most `P`, the yaw's gradient is `1 / rho` and the pitch's `1 / d + |d^2 -
+//!   l1^2 + l2^2| / (2 l1 l2 d sin k)`, each bounded over the ball of radius `P`. The ranges
+//!   give how far the thigh's and the shank's directions can turn;
 //! - terrain, body and limb interference: the margins of the segments (tested with the
 //!   thresholds raised by their endpoints' bounds; a standing shank pivots about its fixed foot
-//!   and a thigh about its hip, so their pieces near the pivot move less; on the profile a
-//!   swinging shank's pieces are swept along the tip's straight path, a parallelogram each in
-//!   the x-z plane) and of the body's clearance;
+//!   by at most its turn and a thigh about its hip, so their pieces near the pivot move less; a
+//!   thigh that leaves the body clears it by its distance past the box's faces, linear along
+//!   it; on the profile a swinging shank's pieces are swept along the tip's straight path, a
+//!   parallelogram each in the x-z plane) and of the body's clearance;
 //! - static stability: the centre of mass moves at most the mass-weighted bound of its parts,
 //!   and the margin is 1-Lipschitz in it (the feet do not move);
 //! - actuator saturation: the one margin without a closed-form bound: the torque ratio's change
@@ -33,6 +36,24 @@ use crate::angle::{self, ANGLE_ERROR};
 use crate::geometry::{Obb, V2, segment_segment_distance};
 use crate::kinematics::V3;
 use nalgebra::Rotation3;
+
+/// Whether every point `s` in [`near`, `far`] along a thigh from `hip` in direction `dir`
+/// stays `r` from the body's box however the direction turns by `turn` radians: in the box's
+/// frame a point is as far from the box as it is past any face's plane, and past a face of
+/// normal `n` it is at least `n . (hip - centre) - half + s (n . dir - turn)`, linear in `s`.
+/// Six dot products in place of the pieces' exact distances, when the thigh leaves the body.
+fn thigh_beside(body: &Obb, hip: &V3, dir: &V3, near: f64, far: f64, turn: f64, r: f64) -> bool {
+    let h = body.rot.inverse_transform_vector(&(hip - body.centre));
+    let u = body.rot.inverse_transform_vector(dir);
+    let mut past = f64::NEG_INFINITY;
+    for k in 0..3 {
+        for sign in [1.0, -1.0] {
+            let (a, b) = (sign * h[k] - body.half[k], sign * u[k] - turn);
+            past = past.max((a + near * b).min(a + far * b));
+        }
+    }
+    above(past, r + POSITION_EPS)
+}
 
 /// `a > b`: false when either is NaN (an unknown margin certifies nothing).
 fn above(a: f64, b: f64) -> bool {
@@ -79,9 +100,17 @@ struct LimbMove {
     tip: f64,
     knee_rel: f64,
     tip_rel: f64,
-    /// When the tip moves in a straight line: its displacement (world), and a bound on how far
-    /// the shank's unit direction can turn (radians).
-    sweep: Option<(V3, f64)>,
+    /// How far the shank's unit direction can turn (radians).
+    shank_turn: f64,
+    /// When the tip moves in a straight line: its displacement (world).
+    sweep: Option<V3>,
+}
+
+/// How far a limb's thigh and shank directions can turn over a stretch (radians).
+#[derive(Clone, Copy, Debug)]
+struct Turns {
+    thigh: f64,
+    shank: f64,
 }
 
 impl LimbMove {
@@ -299,25 +328,34 @@ impl Simulator {
                 tip: from(&p.tip),
                 knee_rel: 0.0,
                 tip_rel: 0.0,
+                shank_turn: phi,
                 // Translated with the body, it keeps its direction.
-                sweep: (phi == 0.0).then_some((delta, 0.0)),
+                sweep: (phi == 0.0).then_some(delta),
             };
             return Some(Some(mv));
         }
         let reach = t + phi * (l.tip - st.body_pos).norm();
-        let turn = if phi == 0.0 {
+        let (l1, l2) = (self.robot.limb_model.thigh, self.robot.limb_model.shank);
+        let (knee_rel, knee, shank_turn) = if phi == 0.0 {
             // The hip moves in a straight line, the foot stays: so does the hip-to-tip vector.
-            self.joint_span_linear(st, rot, k, -delta)?
+            // The knee moves with the hip and the thigh's turn, and at most the shank's turn
+            // about the foot: whichever is less.
+            let turns = self.joint_span_linear(st, rot, k, -delta)?;
+            let knee_rel = l1 * turns.thigh;
+            let knee = (from(&p.knee) + knee_rel).min(l2 * turns.shank);
+            (knee_rel, knee, turns.shank.min(knee / l2))
         } else {
-            self.joint_turn(st, k, reach)?
+            let knee_rel = l1 * self.joint_turn(st, k, reach)?;
+            let knee = from(&p.knee) + knee_rel;
+            (knee_rel, knee, knee / l2)
         };
-        let knee_rel = self.robot.limb_model.thigh * turn;
         Some(Some(LimbMove {
             hip: from(&p.hip),
-            knee: from(&p.knee) + knee_rel,
+            knee,
             tip: 0.0,
             knee_rel,
             tip_rel: reach,
+            shank_turn,
             sweep: None,
         }))
     }
@@ -331,15 +369,16 @@ impl Simulator {
         delta: V3,
     ) -> Option<Option<LimbMove>> {
         let h = delta.norm();
-        let turn = self.joint_span_linear(st, rot, k, delta)?;
-        let knee = self.robot.limb_model.thigh * turn;
+        let turns = self.joint_span_linear(st, rot, k, delta)?;
+        let knee = self.robot.limb_model.thigh * turns.thigh;
         Some(Some(LimbMove {
             hip: 0.0,
             knee,
             tip: h,
             knee_rel: knee,
             tip_rel: h,
-            sweep: Some((delta, (knee + h) / self.robot.limb_model.shank)),
+            shank_turn: turns.shank.min((knee + h) / self.robot.limb_model.shank),
+            sweep: Some(delta),
         }))
     }
 
@@ -349,14 +388,15 @@ impl Simulator {
     /// monotone in the reach; the pitch, the elevation (monotone in height and in horizontal
     /// distance, so at a corner of their box) plus the thigh's angle above the line (a function
     /// of the reach), within the sum of their ranges. Returns how far the thigh's direction can
-    /// turn (the pitch's and the yaw's spans), `None` when a joint might leave its range.
+    /// turn (the pitch's and the yaw's spans) and the shank's (the elevation's, the shank's
+    /// angle below the line and the yaw's), `None` when a joint might leave its range.
     fn joint_span_linear(
         &self,
         st: &State,
         rot: &Rotation3<f64>,
         k: usize,
         delta: V3,
-    ) -> Option<f64> {
+    ) -> Option<Turns> {
         let model = &self.robot.limb_model;
         let pose = &st.limbs[k].pose;
         let (l1, l2) = (model.thigh, model.shank);
@@ -376,29 +416,42 @@ impl Simulator {
         let (y_lo, y_hi) = (q[0].min(q[0] + turned) - e, q[0].max(q[0] + turned) + e);
         // The knee within its range is the reach within the reaches of the range's ends.
         let (d_folded, d_open) = self.knee_reach;
-        // The thigh's angle above the hip-to-tip line, by the law of cosines.
-        let lean =
-            |d: f64| angle::acos(((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0));
-        let (mut b_lo, mut b_hi) = (lean(d_lo).min(lean(d_hi)), lean(d_lo).max(lean(d_hi)));
-        if l1 > l2 {
-            let turn_at = (l1 * l1 - l2 * l2).sqrt();
-            if d_lo < turn_at && turn_at < d_hi {
-                let b = lean(turn_at);
-                (b_lo, b_hi) = (b_lo.min(b), b_hi.max(b));
+        // The thigh's angle above the hip-to-tip line and the shank's below it, by the law of
+        // cosines (each monotone in the reach but past a turning point when the other segment
+        // is shorter).
+        let angle_at = |near: f64, far: f64, d: f64| {
+            angle::acos(((near * near + d * d - far * far) / (2.0 * near * d)).clamp(-1.0, 1.0))
+        };
+        let range_over = |near: f64, far: f64| {
+            let (lo, hi) = (angle_at(near, far, d_lo), angle_at(near, far, d_hi));
+            let (mut lo, mut hi) = (lo.min(hi), lo.max(hi));
+            if near > far {
+                let turn_at = (near * near - far * far).sqrt();
+                if d_lo < turn_at && turn_at < d_hi {
+                    let b = angle_at(near, far, turn_at);
+                    (lo, hi) = (lo.min(b), hi.max(b));
+                }
             }
-        }
+            (lo - e, hi + e)
+        };
+        let (b_lo, b_hi) = range_over(l1, l2);
+        let (c_lo, c_hi) = range_over(l2, l1);
         // The elevation atan2(z, rho) rises with z; with rho it falls above the hip and rises
         // below: its extremes are at two corners of the (z, rho) box.
         let (z_lo, z_hi) = (p0.z.min(p1.z), p0.z.max(p1.z));
-        let a_lo = angle::atan2(z_lo, if z_lo < 0.0 { rho_lo } else { rho_hi });
-        let a_hi = angle::atan2(z_hi, if z_hi < 0.0 { rho_hi } else { rho_lo });
-        let (p_lo, p_hi) = (a_lo + b_lo - 2.0 * e, a_hi + b_hi + 2.0 * e);
+        let a_lo = angle::atan2(z_lo, if z_lo < 0.0 { rho_lo } else { rho_hi }) - e;
+        let a_hi = angle::atan2(z_hi, if z_hi < 0.0 { rho_hi } else { rho_lo }) + e;
+        let (p_lo, p_hi) = (a_lo + b_lo, a_hi + b_hi);
         let inside = |lo: f64, hi: f64, j: &crate::robot::JointModel| lo >= j.min && hi <= j.max;
         (inside(y_lo, y_hi, &model.hip_yaw)
             && inside(p_lo, p_hi, &model.hip_pitch)
             && d_lo >= d_folded
             && d_hi <= d_open)
-            .then_some((p_hi - p_lo) + (y_hi - y_lo))
+            .then_some(Turns {
+                thigh: (p_hi - p_lo) + (y_hi - y_lo),
+                // The shank's elevation is the line's less the shank's angle below it.
+                shank: (a_hi - a_lo) + (c_hi - c_lo) + (y_hi - y_lo),
+            })
     }
 
     /// The most the thigh's direction turns (pitch plus yaw, radians) while limb `k`'s
@@ -481,7 +534,7 @@ impl Simulator {
             for s in [0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2] {
                 let s = s.min(l2);
                 let far = if s >= l2 { p.knee } else { p.tip + dir * s };
-                if within(&near, &far, least + mv.knee * (s / l2)) {
+                if within(&near, &far, least + mv.shank_turn * s) {
                     return false;
                 }
                 near = far;
@@ -489,16 +542,18 @@ impl Simulator {
                     break;
                 }
             }
-        } else if let (Some((delta, turn)), Some(profile), false) =
-            (mv.sweep, self.terrain.profile(), self.terrain.has_solids())
-        {
+        } else if let (Some((delta, turn)), Some(profile), false) = (
+            mv.sweep.map(|d| (d, mv.shank_turn)),
+            self.terrain.profile(),
+            self.terrain.has_solids(),
+        ) {
             // A tip moving straight: a point s from it stays within s times the shank's turn
             // of where the piece's translation along the tip's path takes it. On the profile
             // (uniform in y) each translated piece sweeps a parallelogram in the x-z plane,
             // measured exactly.
             let dir = (p.knee - p.tip) / l2.max(1e-12);
             let mut near = 0.0;
-            for far in [0.5 * r, 2.0 * r, 8.0 * r, l2] {
+            for far in [0.125 * r, 0.5 * r, 2.0 * r, 8.0 * r, l2] {
                 let far = far.min(l2);
                 let (a, c) = (p.tip + dir * near, p.tip + dir * far);
                 let [a, c, e] = [a, c, a + delta].map(|q| V2::new(q.x, q.z));
@@ -559,7 +614,7 @@ impl Simulator {
             let n = d.norm().max(1e-12);
             let dir = d / n;
             let mut near = HIP_CLEARANCE_RADII * r;
-            if near < n {
+            if near < n && !thigh_beside(body, &p.hip, &dir, near, n, mv.knee_rel / l1, r) {
                 for far in [2.0 * near, 4.0 * near, n] {
                     let far = far.min(n);
                     let (a, c) = (p.hip + dir * near, p.hip + dir * far);
@@ -615,5 +670,61 @@ impl Simulator {
             }
         }
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::segment_obb_distance;
+    use nalgebra::{Unit, UnitQuaternion};
+    use proptest::prelude::*;
+
+    proptest! {
+        /// When `thigh_beside` says a thigh clears the body, every direction within the turn
+        /// does: the thigh from `near` to `far` is at least `r` from the box.
+        #[test]
+        fn a_thigh_beside_the_body_clears_it_turned_anywhere_within_its_bound(
+            (hx, hy, hz) in (-0.2f64..0.2, -0.12f64..0.12, -0.1f64..0.1),
+            (ux, uy, uz) in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0),
+            (vx, vy, vz) in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0),
+            turn in 0.0f64..0.5,
+            yaw in -3.2f64..3.2,
+            t in 0.0f64..1.0,
+        ) {
+            let u = V3::new(ux, uy, uz);
+            let v = V3::new(vx, vy, vz);
+            prop_assume!(u.norm() > 0.1 && v.cross(&u).norm() > 1e-3);
+            let u = u.normalize();
+            let body = Obb {
+                centre: V3::new(0.3, -0.2, 0.1),
+                rot: UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw).to_rotation_matrix(),
+                half: V3::new(0.1016, 0.0508, 0.0508),
+            };
+            let hip = body.centre + body.rot * V3::new(hx, hy, hz);
+            let (near, far, r) = (0.02, 0.1143, 0.008);
+            prop_assume!(thigh_beside(&body, &hip, &u, near, far, turn, r));
+            // The direction turned by `t` of the bound about an axis normal to it.
+            let axis = Unit::new_normalize(v.cross(&u));
+            let turned = UnitQuaternion::from_axis_angle(&axis, t * turn) * u;
+            let d = segment_obb_distance(&(hip + turned * near), &(hip + turned * far), &body);
+            prop_assert!(d >= r, "distance {d} with turn {}", t * turn);
+        }
+    }
+
+    #[test]
+    fn a_thigh_out_of_a_side_face_is_beside_it_and_one_along_the_face_is_not() {
+        let body = Obb {
+            centre: V3::zeros(),
+            rot: nalgebra::Rotation3::identity(),
+            half: V3::new(0.1016, 0.0508, 0.0508),
+        };
+        let hip = V3::new(0.1016, 0.0508, 0.0);
+        let out = V3::new(0.0, 0.8, -0.6);
+        assert!(thigh_beside(&body, &hip, &out, 0.02, 0.1143, 0.1, 0.008));
+        // Turned by as much as it leans out, it might graze the face: refused.
+        assert!(!thigh_beside(&body, &hip, &out, 0.02, 0.1143, 0.8, 0.008));
+        let along = V3::new(-0.6, 0.0, -0.8);
+        assert!(!thigh_beside(&body, &hip, &along, 0.02, 0.1143, 0.0, 0.008));
     }
 }
