@@ -4,7 +4,7 @@
 
 use super::advance::{Motion, Pace};
 use super::{
-    Before, Ctx, Failed, Figures, Limbs, Phase, Probe, Scope, Simulator, State, Violation,
+    Before, Ctx, Failed, Figures, INLINE_LIMBS, Phase, Probe, Scope, Simulator, State, Violation,
 };
 use crate::kinematics::V3;
 use nalgebra::UnitQuaternion;
@@ -36,32 +36,30 @@ impl Simulator {
         };
         // One state moved in place through the sub-steps (a copy per sub-step would cost more
         // than some checks): what the work needs of the pose before is kept aside.
-        let mut next = from.clone();
+        let (rot0, pos0) = (from.body_rot, from.body_pos);
         let inv = from.body_rot.inverse();
-        let locals: Limbs = from
+        // Raised tips in the body's frame (standing feet stay where they are).
+        let locals: smallvec::SmallVec<[Option<V3>; INLINE_LIMBS]> = from
             .limbs
             .iter()
-            .map(|l0| {
-                let mut l = *l0;
-                l.tip = inv * (l0.tip - from.body_pos);
-                l
-            })
+            .map(|l| (!l.contact).then(|| inv * (l.tip - from.body_pos)))
             .collect();
+        let mut next = from;
         let (mut k, mut pace) = (0, Pace::default());
         while k < n {
             let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
             let start = pace.pending().then(|| next.clone());
             k += m;
             let s = k as f64 / n as f64;
-            let rot = from.body_rot * UnitQuaternion::from_axis_angle(&axis, angle * s);
-            let pos = from.body_pos + delta * s;
+            let rot = rot0 * UnitQuaternion::from_axis_angle(&axis, angle * s);
+            let pos = pos0 + delta * s;
             let prev = Before::of(&next);
             let ratio = next.figures.max_torque_ratio;
             next.body_pos = pos;
             next.body_rot = rot;
-            for (l, l0) in next.limbs.iter_mut().zip(&locals) {
-                if !l0.contact {
-                    l.tip = pos + rot * l0.tip;
+            for (l, local) in next.limbs.iter_mut().zip(&locals) {
+                if let Some(tip) = local {
+                    l.tip = pos + rot * tip;
                 }
             }
             let checked = self.checked(&mut next, Scope::All, &prev, &mut ctx.memo);
