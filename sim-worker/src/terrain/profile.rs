@@ -229,7 +229,12 @@ impl Profile {
     pub fn polygon_distance(&self, poly: &[V2]) -> f64 {
         let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
         let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
-        let zmin = poly.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        // The lowest vertex (the first of equals).
+        let low = poly
+            .iter()
+            .copied()
+            .reduce(|a, b| if b.y < a.y { b } else { a });
+        let zmin = low.map_or(f64::INFINITY, |p| p.y);
         let mut d = f64::INFINITY;
         for r in &self.rects {
             let gap_x = (r.x0 - hi).max(lo - r.x1).max(0.0);
@@ -237,7 +242,14 @@ impl Profile {
             if d >= 0.0 && gap_length(gap_x, gap_z) >= d {
                 continue;
             }
-            d = d.min(polygon_rect_signed_distance(poly, r));
+            // Above the rectangle's top with the lowest vertex over it: every point is at least
+            // as high above the top as that vertex, which is that far from it.
+            let over = low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1);
+            d = d.min(if over {
+                zmin - r.z1
+            } else {
+                polygon_rect_signed_distance(poly, r)
+            });
         }
         d
     }
@@ -252,6 +264,34 @@ fn end_tread(segments: &mut Vec<Segment>, x: &mut f64, level: &mut f64, end: f64
     });
     *x = end;
     *level = back;
+}
+
+#[cfg(test)]
+mod polygon_properties {
+    use super::*;
+    use crate::geometry::convex_hull;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The lowest vertex's shortcut gives the distance the separating-axis test gives.
+        #[test]
+        fn polygon_distance_is_the_least_rectangle_distance(
+            pts in proptest::collection::vec((-0.3f64..0.9, -0.05f64..0.4), 3..9),
+            rise in 0.0f64..0.2,
+        ) {
+            let t = Profile::new(&[Step { at: 0.5, rise, run: Some(0.3) }]);
+            let mut v: Vec<V2> = pts.iter().map(|&(x, z)| V2::new(x, z)).collect();
+            let hull = convex_hull(&mut v);
+            prop_assume!(hull.len() >= 3);
+            let want = t
+                .rects
+                .iter()
+                .map(|r| polygon_rect_signed_distance(&hull, r))
+                .fold(f64::INFINITY, f64::min);
+            let got = t.polygon_distance(&hull);
+            prop_assert!((got - want).abs() <= 1e-12, "{got} against {want}");
+        }
+    }
 }
 
 #[cfg(test)]
