@@ -15,8 +15,10 @@ use std::sync::atomic::AtomicBool;
 /// evaluations; its fitness moved in the 7th digit, the energy being integrated over the poses
 /// checked, which the certificates choose (36.99529947008936).
 /// Changed again when a motion's first stretch went certified before its torque rate was known
-/// (issue 31): the same plan and evaluations, other poses checked (36.99531765134883).
-const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_445_396_657_758, 6166);
+/// (issue 31): the same plan and evaluations, other poses checked (36.99531765134883); and
+/// with tighter certificates (the shank's own turn, the thigh past the body's faces) and the
+/// profile's body clearance from its lowest vertex: again other poses checked (36.995347558845836).
+const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_449_605_763_770, 6166);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {
