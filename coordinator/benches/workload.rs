@@ -1,0 +1,69 @@
+//! A fixed workload for instruction-counting profilers (this VM has no hardware counters, and
+//! wall time moves by 20% between runs): plans near a shipped plan, as a search's children are
+//! (a prefix of the shipped plan, up to two genes of it changed, up to 40 genes of the filtered
+//! inventory after it; ChaCha8, seed 7), each simulated from the start. Prints the modules
+//! executed (the same for two builds that simulate alike) and the wall time.
+//!
+//! Run: `cargo bench -p selfplan-coordinator --bench workload --no-run`, then
+//! `N=300 valgrind --tool=callgrind target/release/deps/workload-*` (`SC` names the scenario,
+//! default `step-5in`, which needs `plans/SC.json`; `N` the plans, default 300).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use selfplan_coordinator::{Scenario, prepare};
+use selfplan_proto::ModuleId;
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn fail(msg: impl std::fmt::Display) -> ! {
+    eprintln!("bench: {msg}");
+    std::process::exit(2)
+}
+
+fn main() {
+    let name = std::env::var("SC").unwrap_or_else(|_| "step-5in".into());
+    let n: usize = std::env::var("N")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let sc = Scenario::load(&root.join("scenarios").join(format!("{name}.toml")))
+        .unwrap_or_else(|e| fail(format!("{e:#}")));
+    let p = prepare(sc).unwrap_or_else(|e| fail(format!("{e:#}")));
+    let file = root.join("plans").join(format!("{name}.json"));
+    let text = std::fs::read_to_string(&file)
+        .unwrap_or_else(|e| fail(format!("{}: {e}", file.display())));
+    let v: serde_json::Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("{}: {e}", file.display())));
+    let shipped: Vec<ModuleId> = v["plan"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|x| x.as_u64().and_then(|x| u16::try_from(x).ok()))
+        .map(ModuleId)
+        .collect();
+    if shipped.is_empty() || p.genes.is_empty() {
+        fail(format!("{}: no plan, or no genes", file.display()));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let t = Instant::now();
+    let mut modules = 0u64;
+    for _ in 0..n {
+        let cut = rng.random_range(0..shipped.len());
+        let mut plan = shipped[..cut].to_vec();
+        for _ in 0..rng.random_range(0..3) {
+            if !plan.is_empty() {
+                let i = rng.random_range(0..plan.len());
+                plan[i] = p.genes[rng.random_range(0..p.genes.len())];
+            }
+        }
+        for _ in 0..rng.random_range(0..40) {
+            plan.push(p.genes[rng.random_range(0..p.genes.len())]);
+        }
+        modules += u64::from(p.sim.evaluate(&plan).executed);
+    }
+    println!(
+        "{name}: {n} plans, {modules} modules executed, {:.3} s",
+        t.elapsed().as_secs_f64()
+    );
+}
