@@ -9,7 +9,42 @@ use super::{
 use crate::kinematics::V3;
 use nalgebra::UnitQuaternion;
 
+/// A stretch of `m` of a motion's `n` grid steps, from a pose whose torque ratio was `ratio`;
+/// `start` is that pose when the stretch may be taken back ([`Pace::pending`]).
+struct Stretch {
+    m: usize,
+    n: usize,
+    ratio: f64,
+    start: Option<State>,
+}
+
 impl Simulator {
+    /// Checks the pose `next` a stretch reached (`prev` what the work needs of where it began).
+    /// `Ok(false)` when the stretch is taken back: certified before the torque's rate was known,
+    /// its change (or its failure) says it should not have been; `next` is its start again, to
+    /// be taken again with the rate.
+    fn check_stretch(
+        &self,
+        next: &mut State,
+        scope: Scope,
+        prev: &Before,
+        stretch: Stretch,
+        pace: &mut Pace,
+        ctx: &mut Ctx<'_, '_>,
+    ) -> Result<bool, Failed> {
+        let checked = self.checked(next, scope, prev, &mut ctx.memo);
+        let after = checked
+            .as_ref()
+            .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
+        if !pace.verdict(stretch.m, stretch.n, stretch.ratio, after)
+            && let Some(start) = stretch.start
+        {
+            *next = start;
+            return Ok(false);
+        }
+        checked.map(|()| true)
+    }
+
     /// Moves the body by `delta` and turns it by `angle` about its own `axis`, along the grid;
     /// standing feet stay, other tips keep their place relative to the body.
     pub(super) fn move_body(
@@ -62,20 +97,13 @@ impl Simulator {
                     l.tip = pos + rot * tip;
                 }
             }
-            let checked = self.checked(&mut next, Scope::All, &prev, &mut ctx.memo);
-            let after = checked
-                .as_ref()
-                .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
-            if !pace.verdict(m, n, ratio, after)
-                && let Some(start) = start
-            {
-                // Certified before the torque's rate was known, and its change says it should not
-                // have been: taken back, and taken again with the rate.
-                next = start;
+            let stretch = Stretch { m, n, ratio, start };
+            let kept = self.check_stretch(&mut next, Scope::All, &prev, stretch, &mut pace, ctx);
+            if let Ok(false) = kept {
                 k -= m;
                 continue;
             }
-            checked.map_err(|(v, p)| {
+            kept.map_err(|(v, p)| {
                 let v = if n > 1 && k < n {
                     Violation {
                         detail: format!("{} (at {k}/{n} of the motion)", v.detail),
@@ -123,19 +151,14 @@ impl Simulator {
                 } else {
                     a + (to - a) * (k as f64 / n as f64)
                 };
-                let checked = self.checked(&mut next, Scope::Limb(i), &prev, &mut ctx.memo);
-                let after = checked
-                    .as_ref()
-                    .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
-                if !pace.verdict(m, n, ratio, after)
-                    && let Some(start) = start
-                {
-                    // Taken back (see `move_body`).
-                    next = start;
+                let stretch = Stretch { m, n, ratio, start };
+                let kept =
+                    self.check_stretch(&mut next, Scope::Limb(i), &prev, stretch, &mut pace, ctx);
+                if let Ok(false) = kept {
                     k -= m;
                     continue;
                 }
-                checked.map_err(|(v, p)| {
+                kept.map_err(|(v, p)| {
                     let v = Violation {
                         detail: format!("while limb {limb} swings: {}", v.detail),
                         ..v
