@@ -31,8 +31,8 @@ fn main() {
         .unwrap_or_else(|e| fail(format!("{e:#}")));
     let p = prepare(sc).unwrap_or_else(|e| fail(format!("{e:#}")));
     let file = root.join("plans").join(format!("{name}.json"));
-    let text = std::fs::read_to_string(&file)
-        .unwrap_or_else(|e| fail(format!("{}: {e}", file.display())));
+    let text =
+        std::fs::read_to_string(&file).unwrap_or_else(|e| fail(format!("{}: {e}", file.display())));
     let v: serde_json::Value =
         serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("{}: {e}", file.display())));
     let shipped: Vec<ModuleId> = v["plan"]
