@@ -38,6 +38,13 @@ pub struct BodyModel {
     pub mass: f64,
 }
 
+impl BodyModel {
+    /// Half the box's diagonal: how far any point of the body is from its centre, metres.
+    pub fn half_diagonal(&self) -> f64 {
+        0.5 * (self.length.powi(2) + self.width.powi(2) + self.height.powi(2)).sqrt()
+    }
+}
+
 /// One joint's range (radians) and torque limit (newton metres).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -497,9 +497,7 @@ impl Simulator {
 
     /// The body keeps its clearance while it moves `t` and turns `phi` about its centre.
     fn body_clear(&self, st: &State, body: &Obb, t: f64, phi: f64) -> bool {
-        let b = &self.robot.body;
-        let half_diag = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
-        let want = self.cfg.body_clearance + t + phi * half_diag;
+        let want = self.cfg.body_clearance + t + phi * self.robot.body.half_diagonal();
         let known = st.figures.body_clearance_m;
         if known >= want {
             return true;

@@ -55,8 +55,7 @@ impl Simulator {
         angle: f64,
         ctx: &mut Ctx<'_, '_>,
     ) -> Result<State, Failed> {
-        let b = &self.robot.body;
-        let reach = 0.5 * (b.length.powi(2) + b.width.powi(2) + b.height.powi(2)).sqrt();
+        let reach = self.robot.body.half_diagonal();
         let far_tip = from
             .limbs
             .iter()
