@@ -2,7 +2,8 @@
 //! wall time moves by 20% between runs): plans near a shipped plan, as a search's children are
 //! (a prefix of the shipped plan, up to two genes of it changed, up to 40 genes of the filtered
 //! inventory after it; ChaCha8, seed 7), each simulated from the start. Prints the modules
-//! executed (the same for two builds that simulate alike) and the wall time.
+//! executed, a fingerprint of every evaluation's fitness and energy bits (both the same for two
+//! builds that simulate alike, bit for bit) and the wall time.
 //!
 //! Run: `cargo bench -p selfplan-coordinator --bench workload --no-run`, then
 //! `N=300 valgrind --tool=callgrind target/release/deps/workload-*` (`SC` names the scenario,
@@ -47,7 +48,7 @@ fn main() {
     }
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let t = Instant::now();
-    let mut modules = 0u64;
+    let (mut modules, mut print) = (0u64, 0xcbf2_9ce4_8422_2325u64);
     for _ in 0..n {
         let cut = rng.random_range(0..shipped.len());
         let mut plan = shipped[..cut].to_vec();
@@ -60,10 +61,15 @@ fn main() {
         for _ in 0..rng.random_range(0..40) {
             plan.push(p.genes[rng.random_range(0..p.genes.len())]);
         }
-        modules += u64::from(p.sim.evaluate(&plan).executed);
+        let e = p.sim.evaluate(&plan);
+        modules += u64::from(e.executed);
+        // FNV-1a over the bits that must not move.
+        for word in [e.fitness.to_bits(), e.energy.to_bits(), u64::from(e.executed)] {
+            print = (print ^ word).wrapping_mul(0x0000_0100_0000_01b3);
+        }
     }
     println!(
-        "{name}: {n} plans, {modules} modules executed, {:.3} s",
+        "{name}: {n} plans, {modules} modules executed, fingerprint {print:016x}, {:.3} s",
         t.elapsed().as_secs_f64()
     );
 }

@@ -640,7 +640,7 @@ impl Simulator {
                 d[axis.index()] = sign.factor() * inc.body_translation;
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw) * d;
-                next = self.move_body(next, delta, V3::z_axis(), 0.0, ctx)?;
+                self.move_body(&mut next, delta, V3::z_axis(), 0.0, ctx)?;
             }
             ModuleKind::BodyRotate { axis, sign } => {
                 let ax = match axis {
@@ -648,8 +648,8 @@ impl Simulator {
                     Axis::Y => V3::y_axis(),
                     Axis::Z => V3::z_axis(),
                 };
-                next = self.move_body(
-                    next,
+                self.move_body(
+                    &mut next,
                     V3::zeros(),
                     ax,
                     sign.factor() * inc.body_rotation,
@@ -673,8 +673,8 @@ impl Simulator {
                         )));
                     }
                     (Axis::Z, _, true) => {
-                        next = self.lift_off(next, i, ctx)?;
-                        next = self.travel(next, i, &[tip + delta], ctx)?;
+                        self.lift_off(&mut next, i, ctx)?;
+                        self.travel(&mut next, i, &[tip + delta], ctx)?;
                     }
                     (Axis::Z, Sign::Neg, false) => {
                         let ground = self
@@ -684,16 +684,16 @@ impl Simulator {
                         let z = (tip.z + delta.z).max(ground);
                         let to = V3::new(tip.x, tip.y, z);
                         let touches = leg && z <= ground;
-                        next = self.travel(next, i, &[to], ctx)?;
+                        self.travel(&mut next, i, &[to], ctx)?;
                         if touches {
-                            next = self.touch_down(next, i, ctx)?;
+                            self.touch_down(&mut next, i, ctx)?;
                         }
                     }
                     (Axis::Z, Sign::Pos, false) | (_, _, false) => {
-                        next = self.travel(next, i, &[tip + delta], ctx)?;
+                        self.travel(&mut next, i, &[tip + delta], ctx)?;
                     }
                     (_, _, true) => {
-                        next = self.step_foot(next, i, tip + delta, ctx)?;
+                        self.step_foot(&mut next, i, tip + delta, ctx)?;
                     }
                 }
             }
@@ -712,13 +712,13 @@ impl Simulator {
                         )));
                     }
                     if state.limbs[i].contact {
-                        next = self.step_foot(next, i, home, ctx)?;
+                        self.step_foot(&mut next, i, home, ctx)?;
                     } else {
                         // A raised foot goes over its home, then down to the terrain.
                         home.z = self.rest_at(i, home.x, home.y).map_err(plain)?.z;
                         let above = V3::new(home.x, home.y, tip.z.max(home.z));
-                        next = self.travel(next, i, &[above, home], ctx)?;
-                        next = self.touch_down(next, i, ctx)?;
+                        self.travel(&mut next, i, &[above, home], ctx)?;
+                        self.touch_down(&mut next, i, ctx)?;
                     }
                 } else {
                     if (home - tip).norm() < 1e-3 {
@@ -727,7 +727,7 @@ impl Simulator {
                             format!("limb {limb} is already at its initial position"),
                         )));
                     }
-                    next = self.travel(next, i, &[home], ctx)?;
+                    self.travel(&mut next, i, &[home], ctx)?;
                 }
             }
             ModuleKind::Drive { sign } => {
@@ -858,11 +858,10 @@ impl Simulator {
     }
 
     /// A standing foot unloads: the other legs hold the robot in the pose it had.
-    fn lift_off(&self, from: State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
-        let mut next = from;
+    fn lift_off(&self, next: &mut State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<(), Failed> {
         next.limbs[i].contact = false;
         let limb = self.robot.limbs[i].id;
-        self.check(&mut next, Scope::Support, &mut ctx.memo)
+        self.check(next, Scope::Support, &mut ctx.memo)
             .map_err(|(v, f)| {
                 let v = Violation {
                     detail: format!("lifting limb {limb}: {}", v.detail),
@@ -872,39 +871,37 @@ impl Simulator {
             })?;
         (ctx.observe)(&Probe {
             phase: Phase::Lift,
-            state: &next,
+            state: next,
             figures: next.figures,
             module: ctx.id,
             violated: false,
             path: None,
         });
-        Ok(next)
+        Ok(())
     }
 
     /// A raised foot at the terrain (its sphere resting on a tread) is placed: the foothold must be
     /// its radius from the tread's edges; then it loads.
-    fn touch_down(&self, from: State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
+    fn touch_down(&self, next: &mut State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<(), Failed> {
         let normal = self
-            .check_foothold(&from, i)
-            .map_err(|v| (v, Some(Box::new((from.clone(), from.figures)))))?
+            .check_foothold(next, i)
+            .map_err(|v| (v, Some(Box::new((next.clone(), next.figures)))))?
             .normal;
         (ctx.observe)(&Probe {
             phase: Phase::Place,
-            state: &from,
-            figures: from.figures,
+            state: next,
+            figures: next.figures,
             module: ctx.id,
             violated: false,
             path: None,
         });
         let r = self.robot.limb_model.radius;
-        let mut next = from;
         let tip = next.limbs[i].tip;
         next.limbs[i].contact = true;
         next.limbs[i].foothold = foothold_of(&tip, &normal, r);
         next.limbs[i].normal = normal;
-        self.check(&mut next, Scope::Support, &mut ctx.memo)
-            .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))?;
-        Ok(next)
+        self.check(next, Scope::Support, &mut ctx.memo)
+            .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))
     }
 
     /// Whether standing foot (or foot about to stand) `i` may stand where it rests: at least
@@ -930,20 +927,20 @@ impl Simulator {
     /// highest terrain under its path, place, load.
     fn step_foot(
         &self,
-        from: State,
+        next: &mut State,
         i: usize,
         to: V3,
         ctx: &mut Ctx<'_, '_>,
-    ) -> Result<State, Failed> {
+    ) -> Result<(), Failed> {
         let r = self.robot.limb_model.radius;
-        let a = from.limbs[i].tip;
+        let a = next.limbs[i].tip;
         let ground = self.rest_at(i, to.x, to.y).map_err(|v| (v, None))?.z;
         let apex = (self.terrain.swing_top(&a, &to, r).unwrap_or(ground - r)
             + self.cfg.increments.swing_clearance
             + r)
             .max(a.z);
-        let next = self.lift_off(from, i, ctx)?;
-        let next = self.travel(
+        self.lift_off(next, i, ctx)?;
+        self.travel(
             next,
             i,
             &[

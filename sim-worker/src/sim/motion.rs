@@ -49,12 +49,13 @@ impl Simulator {
     /// standing feet stay, other tips keep their place relative to the body.
     pub(super) fn move_body(
         &self,
-        from: State,
+        next: &mut State,
         delta: V3,
         axis: nalgebra::Unit<V3>,
         angle: f64,
         ctx: &mut Ctx<'_, '_>,
-    ) -> Result<State, Failed> {
+    ) -> Result<(), Failed> {
+        let from = &*next;
         let reach = self.robot.body.half_diagonal();
         let far_tip = from
             .limbs
@@ -78,16 +79,15 @@ impl Simulator {
             .iter()
             .map(|l| (!l.contact).then(|| inv * (l.tip - from.body_pos)))
             .collect();
-        let mut next = from;
         let (mut k, mut pace) = (0, Pace::default());
         while k < n {
-            let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+            let m = self.certified_steps(next, motion, n, n - k, &mut pace);
             let start = pace.pending().then(|| next.clone());
             k += m;
             let s = k as f64 / n as f64;
             let rot = rot0 * UnitQuaternion::from_axis_angle(&axis, angle * s);
             let pos = pos0 + delta * s;
-            let prev = Before::of(&next);
+            let prev = Before::of(next);
             let ratio = next.figures.max_torque_ratio;
             next.body_pos = pos;
             next.body_rot = rot;
@@ -97,7 +97,7 @@ impl Simulator {
                 }
             }
             let stretch = Stretch { m, n, ratio, start };
-            let kept = self.check_stretch(&mut next, Scope::All, &prev, stretch, &mut pace, ctx);
+            let kept = self.check_stretch(next, Scope::All, &prev, stretch, &mut pace, ctx);
             if let Ok(false) = kept {
                 k -= m;
                 continue;
@@ -114,21 +114,20 @@ impl Simulator {
                 (v, p)
             })?;
         }
-        Ok(next)
+        Ok(())
     }
 
     /// Limb `i`'s tip travels through `waypoints` in straight lines, checked along the grid; reports
     /// one swing probe with the worst figures.
     pub(super) fn travel(
         &self,
-        from: State,
+        next: &mut State,
         i: usize,
         waypoints: &[V3],
         ctx: &mut Ctx<'_, '_>,
-    ) -> Result<State, Failed> {
+    ) -> Result<(), Failed> {
         let limb = self.robot.limbs[i].id;
         // One state moved in place through the sub-steps (see `move_body`).
-        let mut next = from;
         let mut worst: Option<Figures> = None;
         let mut pace = Pace::default();
         for &to in waypoints {
@@ -140,10 +139,10 @@ impl Simulator {
             };
             let mut k = 0;
             while k < n {
-                let m = self.certified_steps(&next, motion, n, n - k, &mut pace);
+                let m = self.certified_steps(next, motion, n, n - k, &mut pace);
                 let start = pace.pending().then(|| next.clone());
                 k += m;
-                let prev = Before::of(&next);
+                let prev = Before::of(next);
                 let ratio = next.figures.max_torque_ratio;
                 next.limbs[i].tip = if k == n {
                     to
@@ -151,8 +150,7 @@ impl Simulator {
                     a + (to - a) * (k as f64 / n as f64)
                 };
                 let stretch = Stretch { m, n, ratio, start };
-                let kept =
-                    self.check_stretch(&mut next, Scope::Limb(i), &prev, stretch, &mut pace, ctx);
+                let kept = self.check_stretch(next, Scope::Limb(i), &prev, stretch, &mut pace, ctx);
                 if let Ok(false) = kept {
                     k -= m;
                     continue;
@@ -167,17 +165,16 @@ impl Simulator {
                 worst = Some(worst.map_or(next.figures, |w| w.worst(next.figures)));
             }
         }
-        let prev = next;
         if let Some(figures) = worst {
             (ctx.observe)(&Probe {
                 phase: Phase::Swing,
-                state: &prev,
+                state: next,
                 figures,
                 module: ctx.id,
                 violated: false,
                 path: Some((i, waypoints)),
             });
         }
-        Ok(prev)
+        Ok(())
     }
 }
