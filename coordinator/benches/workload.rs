@@ -64,7 +64,11 @@ fn main() {
         let e = p.sim.evaluate(&plan);
         modules += u64::from(e.executed);
         // FNV-1a over the bits that must not move.
-        for word in [e.fitness.to_bits(), e.energy.to_bits(), u64::from(e.executed)] {
+        for word in [
+            e.fitness.to_bits(),
+            e.energy.to_bits(),
+            u64::from(e.executed),
+        ] {
             print = (print ^ word).wrapping_mul(0x0000_0100_0000_01b3);
         }
     }

@@ -1035,33 +1035,53 @@ impl Simulator {
 /// What the work of a motion needs of the pose it starts from: each limb's joint torques and
 /// angles, and the centre of mass's height.
 struct Before {
-    joints: smallvec::SmallVec<[([f64; 3], [f64; 3]); INLINE_LIMBS]>,
+    joints: PerLimb<([f64; 3], [f64; 3])>,
     com_z: f64,
 }
 
 impl Before {
     fn of(s: &State) -> Before {
         Before {
-            joints: map_limbs(&s.limbs, |l| (l.tau, l.pose.q)),
+            joints: PerLimb::of(&s.limbs, |l| (l.tau, l.pose.q)),
             com_z: s.com.z,
         }
     }
 }
 
-/// `limbs.iter().map(f).collect()` into an inline vector, without the general `collect`'s
-/// bookkeeping (it runs at every sub-step).
-pub(crate) fn map_limbs<T: Copy + Default>(
-    limbs: &[LimbState],
-    f: impl Fn(&LimbState) -> T,
-) -> smallvec::SmallVec<[T; INLINE_LIMBS]> {
-    if limbs.len() > INLINE_LIMBS {
-        return limbs.iter().map(f).collect();
+/// One value per limb, on the stack for up to [`INLINE_LIMBS`] limbs (on the heap past
+/// them), built in place: it is made at every sub-step, where moving an inline vector out of a
+/// builder costs a copy of it.
+#[derive(Clone, Debug)]
+pub(crate) enum PerLimb<T> {
+    Inline([T; INLINE_LIMBS], usize),
+    Heap(Vec<T>),
+}
+
+impl<T: Copy + Default> PerLimb<T> {
+    /// `limbs.iter().map(f)`, kept.
+    #[inline(always)]
+    pub(crate) fn of(limbs: &[LimbState], f: impl Fn(&LimbState) -> T) -> PerLimb<T> {
+        if limbs.len() > INLINE_LIMBS {
+            return PerLimb::Heap(limbs.iter().map(f).collect());
+        }
+        let mut out = PerLimb::Inline([T::default(); INLINE_LIMBS], limbs.len());
+        if let PerLimb::Inline(buf, _) = &mut out {
+            for (b, l) in buf.iter_mut().zip(limbs) {
+                *b = f(l);
+            }
+        }
+        out
     }
-    let mut buf = [T::default(); INLINE_LIMBS];
-    for (b, l) in buf.iter_mut().zip(limbs) {
-        *b = f(l);
+}
+
+impl<T> std::ops::Deref for PerLimb<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        match self {
+            PerLimb::Inline(buf, n) => &buf[..*n],
+            PerLimb::Heap(v) => v,
+        }
     }
-    smallvec::SmallVec::from_buf_and_len(buf, limbs.len())
 }
 
 /// A violation with the pose that violated it (and its figures so far), when there was one.

@@ -123,7 +123,7 @@ impl LimbMove {
 /// and the limbs' interference segments, computed once however many lengths are tried.
 struct Frame {
     body: Obb,
-    segs: smallvec::SmallVec<[LimbSegments; super::INLINE_LIMBS]>,
+    segs: super::PerLimb<LimbSegments>,
 }
 
 /// What the stretches of one motion carry from step to step: the last step's length in grid
@@ -230,11 +230,7 @@ impl Simulator {
         let r = self.robot.limb_model.radius;
         let frame = Frame {
             body: self.body_box(st),
-            segs: st
-                .limbs
-                .iter()
-                .map(|l| interference_segments(&l.pose, r))
-                .collect(),
+            segs: super::PerLimb::of(&st.limbs, |l| interference_segments(&l.pose, r)),
         };
         let mut m = first;
         while m > 1 {

@@ -6,7 +6,7 @@
 use super::{
     Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
 };
-use super::{INLINE_LIMBS, map_limbs};
+use super::{INLINE_LIMBS, PerLimb};
 use crate::geometry::{Hull, Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
 use crate::kinematics::{V3, solve_limb};
 use crate::robot::JOINT_NAMES;
@@ -214,10 +214,12 @@ impl Simulator {
         scope: Scope,
         body: &Obb,
     ) -> Result<(), Violation> {
+        if scope == Scope::Support {
+            return Ok(());
+        }
         let r = self.robot.limb_model.radius;
-        let segs: SmallVec<[LimbSegments; INLINE_LIMBS]> =
-            map_limbs(&next.limbs, |l| interference_segments(&l.pose, r));
-        for (k, (m, s)) in self.robot.limbs.iter().zip(&segs).enumerate() {
+        let segs = PerLimb::of(&next.limbs, |l| interference_segments(&l.pose, r));
+        for (k, (m, s)) in self.robot.limbs.iter().zip(segs.iter()).enumerate() {
             if !moved(scope, k) {
                 continue;
             }
