@@ -116,7 +116,8 @@ pub type Hull = smallvec::SmallVec<[V2; 10]>;
 pub fn convex_hull(pts: &mut [V2]) -> Hull {
     pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     let cross = |o: V2, a: V2, b: V2| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
-    let mut hull = Hull::with_capacity(pts.len() + 1);
+    // Grown as needed: the chains of a few hull vertices stay inline however many points.
+    let mut hull = Hull::new();
     for pass in 0..2 {
         let start = hull.len();
         let push = |p: V2, hull: &mut Hull| {

@@ -60,6 +60,23 @@ fn above(a: f64, b: f64) -> bool {
     a > b
 }
 
+/// The least clearance from the profile of the body translating by `delta` from `body`: the
+/// profile's distance to the body's outline (x-z) swept along the path, the convex hull of the
+/// outline and the outline moved (a convex shape swept straight is convex).
+fn swept_clearance(profile: &crate::terrain::Profile, body: &Obb, delta: &V3) -> f64 {
+    let outline = body_outline(body);
+    let d = V2::new(delta.x, delta.z);
+    let mut pts: smallvec::SmallVec<[V2; 16]> = outline.iter().flat_map(|&p| [p, p + d]).collect();
+    profile.polygon_distance(&crate::geometry::convex_hull(&mut pts))
+}
+
+/// What a motion moves its body or tip by over its whole length.
+fn motion_delta(motion: Motion) -> V3 {
+    match motion {
+        Motion::Body { delta, .. } | Motion::Swing { delta, .. } => delta,
+    }
+}
+
 /// The least and the largest distance from the origin to the segment `a`-`b`.
 fn segment_span(a: &V3, b: &V3) -> (f64, f64) {
     let d = b - a;
@@ -295,7 +312,7 @@ impl Simulator {
             return false;
         }
         if let Motion::Body { .. } = motion
-            && !self.body_clear(st, &frame.body, t, phi)
+            && !self.body_clear(st, &frame.body, motion_delta(motion) * ds, phi)
         {
             return false;
         }
@@ -491,15 +508,27 @@ impl Simulator {
             .then_some(pitch + yaw)
     }
 
-    /// The body keeps its clearance while it moves `t` and turns `phi` about its centre.
-    fn body_clear(&self, st: &State, body: &Obb, t: f64, phi: f64) -> bool {
-        let want = self.cfg.body_clearance + t + phi * self.robot.body.half_diagonal();
+    /// The body keeps its clearance while it moves by `delta` and turns `phi` about its centre.
+    fn body_clear(&self, st: &State, body: &Obb, delta: V3, phi: f64) -> bool {
+        let want = self.cfg.body_clearance + delta.norm() + phi * self.robot.body.half_diagonal();
         let known = st.figures.body_clearance_m;
         if known >= want {
             return true;
         }
-        if !self.terrain.has_solids() || !above(known, self.cfg.body_clearance) {
+        if !above(known, self.cfg.body_clearance) {
             return false;
+        }
+        if !self.terrain.has_solids() {
+            // On the profile (uniform in y) a body that translates sweeps its outline along
+            // the straight path: the convex hull of the outline and the outline moved, whose
+            // distance is the least over the stretch. A turn has no such shape: bounded above.
+            let Some(profile) = self.terrain.profile().filter(|_| phi == 0.0) else {
+                return false;
+            };
+            return above(
+                swept_clearance(profile, body, &delta),
+                self.cfg.body_clearance + POSITION_EPS,
+            );
         }
         // Boxes and maps measure only up to a reach: measure again up to what is wanted.
         self.terrain
@@ -703,6 +732,42 @@ mod tests {
             let turned = UnitQuaternion::from_axis_angle(&axis, t * turn) * u;
             let d = segment_obb_distance(&(hip + turned * near), &(hip + turned * far), &body);
             prop_assert!(d >= r, "distance {d} with turn {}", t * turn);
+        }
+    }
+
+    proptest! {
+        /// The swept outline's clearance is at most the body's clearance at every pose of the
+        /// straight translation (here 65 of them, both ends included), and the least of them
+        /// within rounding when the body's lowest point stays over one tread.
+        #[test]
+        fn a_translating_body_is_never_nearer_the_profile_than_its_swept_outline(
+            (x, z) in (-0.3f64..0.3, 0.06f64..0.3),
+            (yaw, pitch) in (-3.2f64..3.2, -0.4f64..0.4),
+            (dx, dy, dz) in (-0.05f64..0.05, -0.05f64..0.05, -0.05f64..0.05),
+            (at, rise, run) in (-0.2f64..0.2, prop_oneof![Just(0.0), -0.15f64..0.15], 0.05f64..0.4),
+        ) {
+            let profile = crate::terrain::Profile::new(&[
+                crate::terrain::Step { at, rise, run: Some(run) },
+            ]);
+            let rot = (UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
+                * UnitQuaternion::from_axis_angle(&V3::y_axis(), pitch))
+            .to_rotation_matrix();
+            let half = V3::new(0.1016, 0.0508, 0.0508);
+            let at_pose = |c: V3| Obb { centre: c, rot, half };
+            let start = V3::new(x, 0.02, z);
+            let delta = V3::new(dx, dy, dz);
+            let swept = swept_clearance(&profile, &at_pose(start), &delta);
+            let mut least = f64::INFINITY;
+            for k in 0..=64 {
+                let body = at_pose(start + delta * (k as f64 / 64.0));
+                let d = profile.polygon_distance(&body_outline(&body));
+                prop_assert!(d >= swept - 1e-12, "pose {k}: {d} against swept {swept}");
+                least = least.min(d);
+            }
+            // Over flat ground the least is at an end, which the poses include.
+            if rise == 0.0 {
+                prop_assert!((least - swept).abs() < 1e-9, "least {least}, swept {swept}");
+            }
         }
     }
 
