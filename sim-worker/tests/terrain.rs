@@ -152,9 +152,23 @@ fn level_ground_as_a_map_walks_as_level_ground() {
     let (a, b) = (on_map.evaluate(&plan), on_profile.evaluate(&plan));
     assert_eq!(a.executed, b.executed);
     assert_eq!(a.stop.map(|s| s.constraint), b.stop.map(|s| s.constraint));
+    // The work is integrated over the poses checked, which the certificates choose by the
+    // terrain's own tests (the profile's are exact for more motions): the energies differ in
+    // the sixth digit. With every grid pose checked the two are the same poses.
     assert!(
-        (a.fitness - b.fitness).abs() < 1e-6,
+        (a.fitness - b.fitness).abs() < 1e-4 * b.fitness.abs(),
         "{} vs {}",
+        a.fitness,
+        b.fitness
+    );
+    let (a, b) = (
+        on_map.with_every_grid_pose().evaluate(&plan),
+        on_profile.with_every_grid_pose().evaluate(&plan),
+    );
+    assert_eq!(a.executed, b.executed);
+    assert!(
+        (a.fitness - b.fitness).abs() < 1e-9,
+        "every grid pose: {} vs {}",
         a.fitness,
         b.fitness
     );

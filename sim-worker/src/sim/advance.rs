@@ -121,6 +121,10 @@ struct LimbMove {
     shank_turn: f64,
     /// When the tip moves in a straight line: its displacement (world).
     sweep: Option<V3>,
+    /// How far the thigh's unit direction can turn (radians, world).
+    thigh_turn: f64,
+    /// When the hip moves in a straight line (or stays): its displacement (world).
+    hip_path: Option<V3>,
 }
 
 /// How far a limb's thigh and shank directions can turn over a stretch (radians).
@@ -344,23 +348,27 @@ impl Simulator {
                 shank_turn: phi,
                 // Translated with the body, it keeps its direction.
                 sweep: (phi == 0.0).then_some(delta),
+                thigh_turn: phi,
+                hip_path: (phi == 0.0).then_some(delta),
             };
             return Some(Some(mv));
         }
         let reach = t + phi * (l.tip - st.body_pos).norm();
         let (l1, l2) = (self.robot.limb_model.thigh, self.robot.limb_model.shank);
-        let (knee_rel, knee, shank_turn) = if phi == 0.0 {
+        let (knee_rel, knee, shank_turn, thigh_turn) = if phi == 0.0 {
             // The hip moves in a straight line, the foot stays: so does the hip-to-tip vector.
             // The knee moves with the hip and the thigh's turn, and at most the shank's turn
             // about the foot: whichever is less.
             let turns = self.joint_span_linear(st, rot, k, -delta)?;
             let knee_rel = l1 * turns.thigh;
             let knee = (from(&p.knee) + knee_rel).min(l2 * turns.shank);
-            (knee_rel, knee, turns.shank.min(knee / l2))
+            (knee_rel, knee, turns.shank.min(knee / l2), turns.thigh)
         } else {
-            let knee_rel = l1 * self.joint_turn(st, k, reach)?;
+            let turn = self.joint_turn(st, k, reach)?;
+            let knee_rel = l1 * turn;
             let knee = from(&p.knee) + knee_rel;
-            (knee_rel, knee, knee / l2)
+            // In the world the thigh turns with its joints and with the body.
+            (knee_rel, knee, knee / l2, turn + phi)
         };
         Some(Some(LimbMove {
             hip: from(&p.hip),
@@ -370,6 +378,8 @@ impl Simulator {
             tip_rel: reach,
             shank_turn,
             sweep: None,
+            thigh_turn,
+            hip_path: (phi == 0.0).then_some(delta),
         }))
     }
 
@@ -392,6 +402,8 @@ impl Simulator {
             tip_rel: h,
             shank_turn: turns.shank.min((knee + h) / self.robot.limb_model.shank),
             sweep: Some(delta),
+            thigh_turn: turns.thigh,
+            hip_path: Some(V3::zeros()),
         }))
     }
 
@@ -546,15 +558,48 @@ impl Simulator {
         let l = &st.limbs[k];
         let p = &l.pose;
         let within = |a: &V3, c: &V3, thr: f64| self.terrain.segment_within(a, c, thr);
-        if within(&p.hip, &p.knee, least + mv.hip.max(mv.knee)) {
+        // On the profile alone, a segment from a point moving straight (or within a bound)
+        // and turning within a bound is cleared by the faces it is past (see
+        // `Profile::moving_segment_clear`); where that refuses, the pieces' tests below.
+        let profile = self
+            .terrain
+            .profile()
+            .filter(|_| !self.terrain.has_solids());
+        let moving_clear =
+            |from: &V3, to: &V3, len: f64, path: Option<V3>, slack: f64, turn: f64| {
+                profile.is_some_and(|profile| {
+                    let dir = (to - from) / len.max(1e-12);
+                    let path = path.unwrap_or_else(V3::zeros);
+                    profile.moving_segment_clear(
+                        V2::new(from.x, from.z),
+                        V2::new(path.x, path.z),
+                        slack,
+                        V2::new(dir.x, dir.z),
+                        len,
+                        turn,
+                        least,
+                    )
+                })
+            };
+        let l1 = self.robot.limb_model.thigh;
+        let hip_slack = if mv.hip_path.is_some() { 0.0 } else { mv.hip };
+        if !moving_clear(&p.hip, &p.knee, l1, mv.hip_path, hip_slack, mv.thigh_turn)
+            && within(&p.hip, &p.knee, least + mv.hip.max(mv.knee))
+        {
             return false;
         }
         if mv.tip == 0.0 && l.contact {
-            // The shank pivots about its standing foot: a point s from the foot moves s / l2
-            // of the knee's bound. Pieces growing from the foot, each tested with its far end's bound.
+            // The shank pivots about its standing foot, its direction turning by at most its
+            // turn. On the profile, by the faces it is past (linear along it); else (or when
+            // that refuses) a point s from the foot moves at most s times the turn: pieces
+            // growing from the foot, each tested with its far end's bound.
             let dir = (p.knee - p.tip) / l2.max(1e-12);
+            let pivots = moving_clear(&p.tip, &p.knee, l2, None, 0.0, mv.shank_turn);
             let mut near = p.tip;
             for s in [0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2] {
+                if pivots {
+                    break;
+                }
                 let s = s.min(l2);
                 let far = if s >= l2 { p.knee } else { p.tip + dir * s };
                 if within(&near, &far, least + mv.shank_turn * s) {
@@ -565,10 +610,11 @@ impl Simulator {
                     break;
                 }
             }
-        } else if let (Some((delta, turn)), Some(profile), false) = (
-            mv.sweep.map(|d| (d, mv.shank_turn)),
-            self.terrain.profile(),
-            self.terrain.has_solids(),
+        } else if let (Some((delta, turn)), Some(profile)) = (
+            mv.sweep
+                .map(|d| (d, mv.shank_turn))
+                .filter(|&(d, turn)| !moving_clear(&p.tip, &p.knee, l2, Some(d), 0.0, turn)),
+            profile,
         ) {
             // A tip moving straight: a point s from it stays within s times the shank's turn
             // of where the piece's translation along the tip's path takes it. On the profile
@@ -615,7 +661,10 @@ impl Simulator {
                     break;
                 }
             }
-        } else if within(&p.knee, &p.tip, least + mv.knee.max(mv.tip)) {
+        } else if (mv.sweep.is_none() || profile.is_none())
+            && !moving_clear(&p.tip, &p.knee, l2, None, mv.tip, mv.shank_turn)
+            && within(&p.knee, &p.tip, least + mv.knee.max(mv.tip))
+        {
             return false;
         }
         if clearance > 0.0 {

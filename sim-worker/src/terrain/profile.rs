@@ -203,6 +203,41 @@ impl Profile {
         false
     }
 
+    /// Whether a moving segment stays farther than `least` from the terrain: it starts at a
+    /// point within `slack` of `pivot` + λ `path` (x, z; some λ in [0, 1]) and runs `len` along
+    /// a unit direction within `turn` radians of one with x and z components `dir`. Past a
+    /// rectangle's face a point is at least as far from the rectangle as it is past the face's
+    /// line, which is linear in λ and in the distance along the segment; a unit vector turned by
+    /// at most `turn` moves each component by at most that. So a rectangle is cleared by a face
+    /// the four corners of (λ, distance) are past by more than `least`. Refuses (never wrongly
+    /// accepts) when no face does.
+    pub fn moving_segment_clear(
+        &self,
+        pivot: V2,
+        path: V2,
+        slack: f64,
+        dir: V2,
+        len: f64,
+        turn: f64,
+        least: f64,
+    ) -> bool {
+        let least = least + slack + CULL_MARGIN;
+        self.rects.iter().all(|r| {
+            [
+                (r.x0 - pivot.x, -path.x, -dir.x),
+                (pivot.x - r.x1, path.x, dir.x),
+                (pivot.y - r.z1, path.y, dir.y),
+                (r.z0 - pivot.y, -path.y, -dir.y),
+            ]
+            .iter()
+            // Written so that a NaN refuses.
+            .any(|&(a, along, out)| {
+                let a = a + along.min(0.0);
+                a > least && a + len * (out - turn) > least
+            })
+        })
+    }
+
     /// Whether a convex polygon (x, z, counter-clockwise) comes closer than `least` to the
     /// terrain (or into it): the same answer as `polygon_distance(poly) < least`, rectangles
     /// whose gap in x or below in z is `least` and [`CULL_MARGIN`] more decided without a
@@ -291,6 +326,78 @@ mod polygon_properties {
             let got = t.polygon_distance(&hull);
             prop_assert!((got - want).abs() <= 1e-12, "{got} against {want}");
         }
+
+        /// What `moving_segment_clear` accepts stays clear: starts within the slack of points
+        /// of the path, directions turned by up to the turn about axes all round, points along
+        /// the segment, all farther than `least` from the terrain.
+        #[test]
+        fn a_moving_segment_said_clear_is_clear_wherever_it_moves(
+            (px, pz) in (0.2f64..0.8, -0.05f64..0.35),
+            (gx, gz) in (-0.04f64..0.04, -0.04f64..0.04),
+            slack in prop_oneof![Just(0.0), 0.0f64..0.01],
+            (ux, uy, uz) in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0),
+            (len, turn, least) in (0.01f64..0.12, 0.0f64..0.4, 0.001f64..0.01),
+            (rise, second) in (-0.15f64..0.2, -0.1f64..0.15),
+        ) {
+            let t_profile = Profile::new(&[
+                Step { at: 0.45, rise, run: Some(0.12) },
+                Step { at: 0.57, rise: second, run: None },
+            ]);
+            let u = nalgebra::Vector3::new(ux, uy, uz);
+            prop_assume!(u.norm() > 0.1);
+            let u = u.normalize();
+            let (pivot, path) = (V2::new(px, pz), V2::new(gx, gz));
+            prop_assume!(t_profile.moving_segment_clear(
+                pivot, path, slack, V2::new(u.x, u.z), len, turn, least
+            ));
+            // Two axes normal to the direction, and the axes between them.
+            let e1 = u.cross(&nalgebra::Vector3::x()).try_normalize(1e-6)
+                .unwrap_or_else(|| u.cross(&nalgebra::Vector3::y()).normalize());
+            let e2 = u.cross(&e1);
+            for k in 0..12 {
+                let phi = k as f64 * std::f64::consts::PI / 6.0;
+                let axis = nalgebra::Unit::new_normalize(e1 * phi.cos() + e2 * phi.sin());
+                for amount in [0.5, 1.0] {
+                    let turned = nalgebra::UnitQuaternion::from_axis_angle(&axis, amount * turn) * u;
+                    for o in 0..9 {
+                        let off = if o == 8 {
+                            V2::zeros()
+                        } else {
+                            let a = o as f64 * std::f64::consts::PI / 4.0;
+                            V2::new(a.cos(), a.sin()) * slack
+                        };
+                        for lambda in [0.0, 0.5, 1.0] {
+                            for along in [0.0, 0.25, 0.5, 0.75, 1.0] {
+                                let q = pivot + path * lambda + off
+                                    + V2::new(turned.x, turned.z) * (along * len);
+                                let d = t_profile.segment_distance(q, q);
+                                prop_assert!(d > least, "distance {d}, least {least}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// A shank standing on a tread is clear of it by the tread's face while its turn is below
+    /// its direction's upward component; beyond, refused (the bound is per component).
+    #[test]
+    fn a_standing_shank_turning_less_than_its_elevation_clears_its_tread() {
+        let t = Profile::new(&[Step {
+            at: 0.5,
+            rise: 0.127,
+            run: None,
+        }]);
+        let (r, least) = (0.008, 0.0069);
+        let foot = V2::new(0.3, r);
+        let up = V2::new(0.5, 0.866);
+        assert!(t.moving_segment_clear(foot, V2::zeros(), 0.0, up, 0.1143, 0.5, least));
+        assert!(!t.moving_segment_clear(foot, V2::zeros(), 0.0, up, 0.1143, 0.9, least));
+        // Towards the riser, 0.2 m ahead: clear for a short segment, not for one reaching it.
+        let ahead = V2::new(1.0, 0.0);
+        assert!(t.moving_segment_clear(foot, V2::zeros(), 0.0, ahead, 0.1, 0.0, least));
+        assert!(!t.moving_segment_clear(foot, V2::zeros(), 0.0, ahead, 0.25, 0.0, least));
     }
 }
 
