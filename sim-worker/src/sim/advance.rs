@@ -570,15 +570,15 @@ impl Simulator {
                 profile.is_some_and(|profile| {
                     let dir = (to - from) / len.max(1e-12);
                     let path = path.unwrap_or_else(V3::zeros);
-                    profile.moving_segment_clear(
-                        V2::new(from.x, from.z),
-                        V2::new(path.x, path.z),
+                    let seg = crate::terrain::MovingSegment {
+                        pivot: V2::new(from.x, from.z),
+                        path: V2::new(path.x, path.z),
                         slack,
-                        V2::new(dir.x, dir.z),
+                        dir: V2::new(dir.x, dir.z),
                         len,
                         turn,
-                        least,
-                    )
+                    };
+                    profile.moving_segment_clear(&seg, least)
                 })
             };
         let l1 = self.robot.limb_model.thigh;

@@ -13,7 +13,7 @@ pub mod triangle;
 
 use crate::geometry::{Obb, V2, segment_obb_distance, segment_obb_within};
 use crate::kinematics::V3;
-pub use profile::{CULL_MARGIN, Profile, Segment, Step, Tread};
+pub use profile::{CULL_MARGIN, MovingSegment, Profile, Segment, Step, Tread};
 use serde::{Deserialize, Serialize};
 pub use solids::{Aabb, Block, BoxSpec, Grid, GridSpec};
 

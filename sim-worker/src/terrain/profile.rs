@@ -17,6 +17,19 @@ pub struct Step {
     pub run: Option<f64>,
 }
 
+/// A segment that moves (in the x-z plane): it starts at a point within `slack` of `pivot` +
+/// λ `path` (some λ in [0, 1]) and runs `len` along a unit direction within `turn` radians of
+/// one with x and z components `dir`. See [`Profile::moving_segment_clear`].
+#[derive(Clone, Copy, Debug)]
+pub struct MovingSegment {
+    pub pivot: V2,
+    pub path: V2,
+    pub slack: f64,
+    pub dir: V2,
+    pub len: f64,
+    pub turn: f64,
+}
+
 /// A stretch of constant height: `x0 <= x < x1` at height `z`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Segment {
@@ -203,24 +216,22 @@ impl Profile {
         false
     }
 
-    /// Whether a moving segment stays farther than `least` from the terrain: it starts at a
-    /// point within `slack` of `pivot` + λ `path` (x, z; some λ in [0, 1]) and runs `len` along
-    /// a unit direction within `turn` radians of one with x and z components `dir`. Past a
+    /// Whether a moving segment ([`MovingSegment`]) stays farther than `least` from the
+    /// terrain. Past a
     /// rectangle's face a point is at least as far from the rectangle as it is past the face's
     /// line, which is linear in λ and in the distance along the segment; a unit vector turned by
     /// at most `turn` moves each component by at most that. So a rectangle is cleared by a face
     /// the four corners of (λ, distance) are past by more than `least`. Refuses (never wrongly
     /// accepts) when no face does.
-    pub fn moving_segment_clear(
-        &self,
-        pivot: V2,
-        path: V2,
-        slack: f64,
-        dir: V2,
-        len: f64,
-        turn: f64,
-        least: f64,
-    ) -> bool {
+    pub fn moving_segment_clear(&self, seg: &MovingSegment, least: f64) -> bool {
+        let MovingSegment {
+            pivot,
+            path,
+            slack,
+            dir,
+            len,
+            turn,
+        } = *seg;
         let least = least + slack + CULL_MARGIN;
         self.rects.iter().all(|r| {
             [
@@ -347,9 +358,8 @@ mod polygon_properties {
             prop_assume!(u.norm() > 0.1);
             let u = u.normalize();
             let (pivot, path) = (V2::new(px, pz), V2::new(gx, gz));
-            prop_assume!(t_profile.moving_segment_clear(
-                pivot, path, slack, V2::new(u.x, u.z), len, turn, least
-            ));
+            let seg = MovingSegment { pivot, path, slack, dir: V2::new(u.x, u.z), len, turn };
+            prop_assume!(t_profile.moving_segment_clear(&seg, least));
             // Two axes normal to the direction, and the axes between them.
             let e1 = u.cross(&nalgebra::Vector3::x()).try_normalize(1e-6)
                 .unwrap_or_else(|| u.cross(&nalgebra::Vector3::y()).normalize());
@@ -391,13 +401,21 @@ mod polygon_properties {
         }]);
         let (r, least) = (0.008, 0.0069);
         let foot = V2::new(0.3, r);
+        let pivoting = |dir: V2, len: f64, turn: f64| MovingSegment {
+            pivot: foot,
+            path: V2::zeros(),
+            slack: 0.0,
+            dir,
+            len,
+            turn,
+        };
         let up = V2::new(0.5, 0.866);
-        assert!(t.moving_segment_clear(foot, V2::zeros(), 0.0, up, 0.1143, 0.5, least));
-        assert!(!t.moving_segment_clear(foot, V2::zeros(), 0.0, up, 0.1143, 0.9, least));
+        assert!(t.moving_segment_clear(&pivoting(up, 0.1143, 0.5), least));
+        assert!(!t.moving_segment_clear(&pivoting(up, 0.1143, 0.9), least));
         // Towards the riser, 0.2 m ahead: clear for a short segment, not for one reaching it.
         let ahead = V2::new(1.0, 0.0);
-        assert!(t.moving_segment_clear(foot, V2::zeros(), 0.0, ahead, 0.1, 0.0, least));
-        assert!(!t.moving_segment_clear(foot, V2::zeros(), 0.0, ahead, 0.25, 0.0, least));
+        assert!(t.moving_segment_clear(&pivoting(ahead, 0.1, 0.0), least));
+        assert!(!t.moving_segment_clear(&pivoting(ahead, 0.25, 0.0), least));
     }
 }
 
