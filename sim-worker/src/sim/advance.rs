@@ -60,14 +60,20 @@ fn above(a: f64, b: f64) -> bool {
     a > b
 }
 
-/// The least clearance from the profile of the body translating by `delta` from `body`: the
-/// profile's distance to the body's outline (x-z) swept along the path, the convex hull of the
-/// outline and the outline moved (a convex shape swept straight is convex).
-fn swept_clearance(profile: &crate::terrain::Profile, body: &Obb, delta: &V3) -> f64 {
+/// The body's outline (x-z) swept along its translation by `delta` from `body`: the convex
+/// hull of the outline and the outline moved (a convex shape swept straight is convex), whose
+/// distance from the profile is the least over the path.
+fn swept_outline(body: &Obb, delta: &V3) -> crate::geometry::Hull {
     let outline = body_outline(body);
     let d = V2::new(delta.x, delta.z);
     let mut pts: smallvec::SmallVec<[V2; 16]> = outline.iter().flat_map(|&p| [p, p + d]).collect();
-    profile.polygon_distance(&crate::geometry::convex_hull(&mut pts))
+    crate::geometry::convex_hull(&mut pts)
+}
+
+/// Whether the body translating by `delta` from `body` stays at least `least` from the
+/// profile all along ([`swept_outline`]).
+fn swept_clear(profile: &crate::terrain::Profile, body: &Obb, delta: &V3, least: f64) -> bool {
+    !profile.polygon_within(&swept_outline(body, delta), least)
 }
 
 /// What a motion moves its body or tip by over its whole length.
@@ -537,8 +543,10 @@ impl Simulator {
             let Some(profile) = self.terrain.profile().filter(|_| phi == 0.0) else {
                 return false;
             };
-            return above(
-                swept_clearance(profile, body, &delta),
+            return swept_clear(
+                profile,
+                body,
+                &delta,
                 self.cfg.body_clearance + POSITION_EPS,
             );
         }
@@ -805,7 +813,11 @@ mod tests {
             let at_pose = |c: V3| Obb { centre: c, rot, half };
             let start = V3::new(x, 0.02, z);
             let delta = V3::new(dx, dy, dz);
-            let swept = swept_clearance(&profile, &at_pose(start), &delta);
+            let swept = profile.polygon_distance(&swept_outline(&at_pose(start), &delta));
+            // The test the certificate asks agrees with the distance.
+            for least in [swept - 1e-6, swept + 1e-6] {
+                prop_assert_eq!(swept_clear(&profile, &at_pose(start), &delta, least), swept >= least);
+            }
             let mut least = f64::INFINITY;
             for k in 0..=64 {
                 let body = at_pose(start + delta * (k as f64 / 64.0));

@@ -256,14 +256,29 @@ impl Profile {
     pub fn polygon_within(&self, poly: &[V2], least: f64) -> bool {
         let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
         let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
-        let zmin = poly.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        // The lowest vertex (the first of equals).
+        let low = poly
+            .iter()
+            .copied()
+            .reduce(|a, b| if b.y < a.y { b } else { a });
+        let zmin = low.map_or(f64::INFINITY, |p| p.y);
         let clear = least + CULL_MARGIN;
         for r in &self.rects {
             let gap_x = (r.x0 - hi).max(lo - r.x1);
             let gap_z = zmin - r.z1;
             // Written so that a NaN is measured, not passed.
-            if !(gap_x >= clear || gap_z >= clear) && polygon_rect_signed_distance(poly, r) < least
-            {
+            if gap_x >= clear || gap_z >= clear {
+                continue;
+            }
+            // Above the rectangle's top with the lowest vertex over it: that vertex's height
+            // above the top (as in `polygon_distance`).
+            let over = low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1);
+            let d = if over {
+                zmin - r.z1
+            } else {
+                polygon_rect_signed_distance(poly, r)
+            };
+            if !(d >= least) {
                 return true;
             }
         }
