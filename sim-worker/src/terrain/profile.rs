@@ -296,17 +296,23 @@ impl Profile {
             .copied()
             .reduce(|a, b| if b.y < a.y { b } else { a });
         let zmin = low.map_or(f64::INFINITY, |p| p.y);
-        let mut d = f64::INFINITY;
-        for r in &self.rects {
+        // Above the rectangle's top with the lowest vertex over it: every point is at least as
+        // high above the top as that vertex, which is that far from it.
+        let over = |r: &Rect| low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1);
+        // The rectangle under the lowest vertex first: its distance is that cheap shortcut,
+        // and most others then fall to the gap test (the least is the same in any order).
+        let first = self.rects.iter().position(over);
+        let mut d = first.map_or(f64::INFINITY, |k| zmin - self.rects[k].z1);
+        for (k, r) in self.rects.iter().enumerate() {
+            if Some(k) == first {
+                continue;
+            }
             let gap_x = (r.x0 - hi).max(lo - r.x1).max(0.0);
             let gap_z = (zmin - r.z1).max(0.0);
             if d >= 0.0 && gap_length(gap_x, gap_z) >= d {
                 continue;
             }
-            // Above the rectangle's top with the lowest vertex over it: every point is at least
-            // as high above the top as that vertex, which is that far from it.
-            let over = low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1);
-            d = d.min(if over {
+            d = d.min(if over(r) {
                 zmin - r.z1
             } else {
                 polygon_rect_signed_distance(poly, r)
