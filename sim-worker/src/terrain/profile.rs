@@ -278,7 +278,7 @@ impl Profile {
             } else {
                 polygon_rect_signed_distance(poly, r)
             };
-            if !(d >= least) {
+            if d.is_nan() || d < least {
                 return true;
             }
         }
