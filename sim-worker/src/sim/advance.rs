@@ -602,12 +602,13 @@ impl Simulator {
             // that refuses) a point s from the foot moves at most s times the turn: pieces
             // growing from the foot, each tested with its far end's bound.
             let dir = (p.knee - p.tip) / l2.max(1e-12);
-            let pivots = moving_clear(&p.tip, &p.knee, l2, None, 0.0, mv.shank_turn);
+            let pieces = if moving_clear(&p.tip, &p.knee, l2, None, 0.0, mv.shank_turn) {
+                &[][..]
+            } else {
+                &[0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2][..]
+            };
             let mut near = p.tip;
-            for s in [0.5 * r, 2.0 * r, 4.0 * r, 8.0 * r, l2] {
-                if pivots {
-                    break;
-                }
+            for &s in pieces {
                 let s = s.min(l2);
                 let far = if s >= l2 { p.knee } else { p.tip + dir * s };
                 if within(&near, &far, least + mv.shank_turn * s) {
@@ -794,8 +795,8 @@ mod tests {
 
     proptest! {
         /// The swept outline's clearance is at most the body's clearance at every pose of the
-        /// straight translation (here 65 of them, both ends included), and the least of them
-        /// within rounding when the body's lowest point stays over one tread.
+        /// straight translation (here 65 of them, both ends included), and over flat ground
+        /// the least of them within rounding.
         #[test]
         fn a_translating_body_is_never_nearer_the_profile_than_its_swept_outline(
             (x, z) in (-0.3f64..0.3, 0.06f64..0.3),
