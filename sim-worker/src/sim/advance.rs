@@ -76,13 +76,6 @@ fn swept_clear(profile: &crate::terrain::Profile, body: &Obb, delta: &V3, least:
     !profile.polygon_within(&swept_outline(body, delta), least)
 }
 
-/// What a motion moves its body or tip by over its whole length.
-fn motion_delta(motion: Motion) -> V3 {
-    match motion {
-        Motion::Body { delta, .. } | Motion::Swing { delta, .. } => delta,
-    }
-}
-
 /// The least and the largest distance from the origin to the segment `a`-`b`.
 fn segment_span(a: &V3, b: &V3) -> (f64, f64) {
     let d = b - a;
@@ -321,8 +314,8 @@ impl Simulator {
         if !above(f.com_margin_m - self.cfg.stability_margin, com_move) {
             return false;
         }
-        if let Motion::Body { .. } = motion
-            && !self.body_clear(st, &frame.body, motion_delta(motion) * ds, phi)
+        if let Motion::Body { delta, .. } = motion
+            && !self.body_clear(st, &frame.body, delta * ds, phi)
         {
             return false;
         }

@@ -30,6 +30,35 @@ pub struct MovingSegment {
     pub turn: f64,
 }
 
+/// A convex polygon's extent in x and its lowest vertex (the first of equals), which the
+/// profile's polygon tests cull and shortcut by.
+struct Extent {
+    lo: f64,
+    hi: f64,
+    low: Option<V2>,
+    zmin: f64,
+}
+
+impl Extent {
+    fn of(poly: &[V2]) -> Extent {
+        let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
+        let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
+        let low = poly
+            .iter()
+            .copied()
+            .reduce(|a, b| if b.y < a.y { b } else { a });
+        let zmin = low.map_or(f64::INFINITY, |p| p.y);
+        Extent { lo, hi, low, zmin }
+    }
+}
+
+/// Whether a convex polygon whose lowest vertex is `low` lies above `r`'s top with that vertex
+/// over it: then every point is at least as high above the top as that vertex, which is that
+/// far from it (its distance, exactly).
+fn over(r: &Rect, low: Option<V2>) -> bool {
+    low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1)
+}
+
 /// A stretch of constant height: `x0 <= x < x1` at height `z`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Segment {
@@ -254,14 +283,7 @@ impl Profile {
     /// whose gap in x or below in z is `least` and [`CULL_MARGIN`] more decided without a
     /// distance.
     pub fn polygon_within(&self, poly: &[V2], least: f64) -> bool {
-        let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
-        let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
-        // The lowest vertex (the first of equals).
-        let low = poly
-            .iter()
-            .copied()
-            .reduce(|a, b| if b.y < a.y { b } else { a });
-        let zmin = low.map_or(f64::INFINITY, |p| p.y);
+        let Extent { lo, hi, low, zmin } = Extent::of(poly);
         let clear = least + CULL_MARGIN;
         for r in &self.rects {
             let gap_x = (r.x0 - hi).max(lo - r.x1);
@@ -270,10 +292,7 @@ impl Profile {
             if gap_x >= clear || gap_z >= clear {
                 continue;
             }
-            // Above the rectangle's top with the lowest vertex over it: that vertex's height
-            // above the top (as in `polygon_distance`).
-            let over = low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1);
-            let d = if over {
+            let d = if over(r, low) {
                 zmin - r.z1
             } else {
                 polygon_rect_signed_distance(poly, r)
@@ -288,20 +307,10 @@ impl Profile {
     /// Signed distance in the x-z plane from a convex polygon (counter-clockwise) to the
     /// terrain: negative by the least penetration depth when it reaches into the terrain.
     pub fn polygon_distance(&self, poly: &[V2]) -> f64 {
-        let lo = poly.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
-        let hi = poly.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
-        // The lowest vertex (the first of equals).
-        let low = poly
-            .iter()
-            .copied()
-            .reduce(|a, b| if b.y < a.y { b } else { a });
-        let zmin = low.map_or(f64::INFINITY, |p| p.y);
-        // Above the rectangle's top with the lowest vertex over it: every point is at least as
-        // high above the top as that vertex, which is that far from it.
-        let over = |r: &Rect| low.is_some_and(|p| r.x0 <= p.x && p.x <= r.x1 && p.y >= r.z1);
+        let Extent { lo, hi, low, zmin } = Extent::of(poly);
         // The rectangle under the lowest vertex first: its distance is that cheap shortcut,
         // and most others then fall to the gap test (the least is the same in any order).
-        let first = self.rects.iter().position(over);
+        let first = self.rects.iter().position(|r| over(r, low));
         let mut d = first.map_or(f64::INFINITY, |k| zmin - self.rects[k].z1);
         for (k, r) in self.rects.iter().enumerate() {
             if Some(k) == first {
@@ -312,7 +321,7 @@ impl Profile {
             if d >= 0.0 && gap_length(gap_x, gap_z) >= d {
                 continue;
             }
-            d = d.min(if over(r) {
+            d = d.min(if over(r, low) {
                 zmin - r.z1
             } else {
                 polygon_rect_signed_distance(poly, r)
