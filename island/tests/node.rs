@@ -394,6 +394,12 @@ fn absorb(
 /// Two nodes in a ring run to generation `until` under a schedule: `pick(n)` chooses which of
 /// `n` pending things happens next (a result answered, a migrant delivered, a node ticked). A
 /// node that has reported `until` is left alone.
+///
+/// The schedule is made fair: a pick that changes nothing (a tick with nothing to do, or of a
+/// node left alone) is followed by the next thing in turn, so a pending thing is taken within
+/// `2n` picks whatever `pick` says (`pick` always 0 would otherwise tick one node for ever while
+/// the other is never started). The loop's bound then only catches a real deadlock: both nodes
+/// waiting with nothing pending that moves them.
 fn run_pair(until: u64, pick: &mut dyn FnMut(usize) -> usize) -> (IslandNode, IslandNode) {
     let mut nodes = [
         IslandNode::new(spec(2, 2, 2, 2), 0, None).expect("node 0"),
@@ -402,6 +408,7 @@ fn run_pair(until: u64, pick: &mut dyn FnMut(usize) -> usize) -> (IslandNode, Is
     let mut asks: Vec<(usize, Ask)> = Vec::new();
     let mut mail: Vec<(PlanHeader, Vec<u16>)> = Vec::new();
     let mut done = [false, false];
+    let (mut idle, mut turn) = (false, 0usize);
     for _ in 0..100_000 {
         if done == [true, true] {
             break;
@@ -410,7 +417,13 @@ fn run_pair(until: u64, pick: &mut dyn FnMut(usize) -> usize) -> (IslandNode, Is
         mail.retain(|(h, _)| !done[h.to as usize]);
         // Choices: every pending result, every migrant, a tick of either node.
         let n = asks.len() + mail.len() + 2;
-        let k = pick(n);
+        let k = if idle {
+            turn += 1;
+            turn % n
+        } else {
+            pick(n)
+        };
+        idle = false;
         let (i, actions) = if k < asks.len() {
             let (i, a) = asks.swap_remove(k);
             (i, answer(&mut nodes[i], &[a]))
@@ -420,10 +433,13 @@ fn run_pair(until: u64, pick: &mut dyn FnMut(usize) -> usize) -> (IslandNode, Is
             (i, offer(&mut nodes[i], &m))
         } else {
             let i = k - asks.len() - mail.len();
-            if done[i] {
-                continue;
-            }
-            (i, tick(&mut nodes[i], 0))
+            let actions = if done[i] {
+                Vec::new()
+            } else {
+                tick(&mut nodes[i], 0)
+            };
+            idle = actions.is_empty();
+            (i, actions)
         };
         done[i] |= absorb(i, &actions, until, &mut asks, &mut mail);
     }
