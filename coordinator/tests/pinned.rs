@@ -18,7 +18,10 @@ use std::sync::atomic::AtomicBool;
 /// (issue 31): the same plan and evaluations, other poses checked (36.99531765134883); and
 /// with tighter certificates (the shank's own turn, the thigh past the body's faces) and the
 /// profile's body clearance from its lowest vertex: again other poses checked (36.995347558845836).
-const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_449_605_763_770, 6166);
+/// And when the thigh's faces were bounded by the cosine of angle plus turn and stability by
+/// horizontal motion (issue 31): the same plan and evaluations, other poses checked
+/// (36.99536036781833).
+const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_451_408_466_387, 6166);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {

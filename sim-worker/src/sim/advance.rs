@@ -16,10 +16,12 @@
 //!   thresholds raised by their endpoints' bounds; a standing shank pivots about its fixed foot
 //!   by at most its turn and a thigh about its hip, so their pieces near the pivot move less; a
 //!   thigh that leaves the body clears it by its distance past the box's faces, linear along
-//!   it; on the profile a swinging shank's pieces are swept along the tip's straight path, a
-//!   parallelogram each in the x-z plane) and of the body's clearance;
-//! - static stability: the centre of mass moves at most the mass-weighted bound of its parts,
-//!   and the margin is 1-Lipschitz in it (the feet do not move);
+//!   it, each face's normal component of the thigh's direction bounded by the cosine of its
+//!   angle plus the turn; on the profile a swinging shank's pieces are swept along the tip's
+//!   straight path, a parallelogram each in the x-z plane) and of the body's clearance;
+//! - static stability: the centre of mass moves horizontally at most the mass-weighted bound
+//!   of its parts' horizontal motion (a straight path's level part), and the margin is
+//!   1-Lipschitz in its projection (the feet do not move);
 //! - actuator saturation: the one margin without a closed-form bound: the torque ratio's change
 //!   over the last step, times [`TORQUE_RATE_FACTOR`], must fit in what is left below 1. A
 //!   motion's first stretch has no last step: it is certified for everything else, its end
@@ -40,16 +42,32 @@ use nalgebra::Rotation3;
 /// Whether every point `s` in [`near`, `far`] along a thigh from `hip` in direction `dir`
 /// stays `r` from the body's box however the direction turns by `turn` radians: in the box's
 /// frame a point is as far from the box as it is past any face's plane, and past a face of
-/// normal `n` it is at least `n . (hip - centre) - half + s (n . dir - turn)`, linear in `s`.
+/// normal `n` it is at least `n . (hip - centre) - half + s min(n . u)`, linear in `s`. A unit
+/// `u` within `turn` of `dir` is at most the angle `dir` makes with `n` plus `turn` from `n`
+/// (the triangle inequality on the sphere), so `n . u` is at least the cosine of that sum (-1
+/// past a half turn): `c cos(turn) - sqrt(1 - c^2) sin(turn)` with `c = n . dir`, at least
+/// `c (1 - turn^2 / 2) - sqrt(1 - c^2) turn` (`c` when `c < 0`), which is at most -1 where the
+/// sum passes a half turn while `turn < 1` (`cos b + b sin b >= 1` for `b` within a quarter
+/// turn); for larger turns, `c - turn` (a unit vector's components move at most its turn).
 /// Six dot products in place of the pieces' exact distances, when the thigh leaves the body.
 fn thigh_beside(body: &Obb, hip: &V3, dir: &V3, near: f64, far: f64, turn: f64, r: f64) -> bool {
     let h = body.rot.inverse_transform_vector(&(hip - body.centre));
     let u = body.rot.inverse_transform_vector(dir);
+    let small = turn < 1.0;
     let mut past = f64::NEG_INFINITY;
     for k in 0..3 {
+        let across = (1.0 - u[k] * u[k]).max(0.0).sqrt();
         for sign in [1.0, -1.0] {
-            let (a, b) = (sign * h[k] - body.half[k], sign * u[k] - turn);
-            past = past.max((a + near * b).min(a + far * b));
+            let c = sign * u[k];
+            let least = if !small {
+                c - turn
+            } else if c >= 0.0 {
+                c * (1.0 - 0.5 * turn * turn) - across * turn
+            } else {
+                c - across * turn
+            };
+            let a = sign * h[k] - body.half[k];
+            past = past.max((a + near * least).min(a + far * least));
         }
     }
     above(past, r + POSITION_EPS)
@@ -124,6 +142,9 @@ struct LimbMove {
     thigh_turn: f64,
     /// When the hip moves in a straight line (or stays): its displacement (world).
     hip_path: Option<V3>,
+    /// Bounds on the horizontal motion of hip, knee and tip (world x-y), what static
+    /// stability sees: each at most the motion's bound, less where a straight path is level.
+    level: [f64; 3],
 }
 
 /// How far a limb's thigh and shank directions can turn over a stretch (radians).
@@ -280,8 +301,8 @@ impl Simulator {
         if !above(headroom, TORQUE_RATE_FACTOR * torque_rate * ds) {
             return false;
         }
-        let (t, phi) = match motion {
-            Motion::Body { delta, angle } => (delta.norm() * ds, angle * ds),
+        let (t_level, phi) = match motion {
+            Motion::Body { delta, angle } => (delta.xy().norm() * ds, angle * ds),
             Motion::Swing { .. } => (0.0, 0.0),
         };
         let rot = &frame.body.rot;
@@ -303,12 +324,13 @@ impl Simulator {
                 None => return false,
             }
         }
-        // Static stability: the centre of mass moves at most the weighted bound of its parts.
+        // Static stability: the centre of mass moves at most the weighted bound of its parts,
+        // horizontally (the margin is the projection's distance from the support's edges).
         let model = &self.robot.limb_model;
-        let mut moment = self.robot.body.mass * t;
+        let mut moment = self.robot.body.mass * t_level;
         for m in moves.iter().flatten() {
-            moment += model.thigh_mass * 0.5 * (m.hip + m.knee)
-                + model.shank_mass * 0.5 * (m.knee + m.tip);
+            let [hip, knee, tip] = m.level;
+            moment += model.thigh_mass * 0.5 * (hip + knee) + model.shank_mass * 0.5 * (knee + tip);
         }
         let com_move = moment / self.robot.mass();
         if !above(f.com_margin_m - self.cfg.stability_margin, com_move) {
@@ -336,6 +358,9 @@ impl Simulator {
         let p = &l.pose;
         let t = delta.norm();
         let from = |x: &V3| t + phi * (x - st.body_pos).norm();
+        // Horizontally the translation moves a point its level part.
+        let t_level = delta.xy().norm();
+        let level = |x: &V3| t_level + phi * (x - st.body_pos).norm();
         if !l.contact {
             // Rigid with the body: its joints keep their angles.
             let mv = LimbMove {
@@ -349,25 +374,33 @@ impl Simulator {
                 sweep: (phi == 0.0).then_some(delta),
                 thigh_turn: phi,
                 hip_path: (phi == 0.0).then_some(delta),
+                level: [level(&p.hip), level(&p.knee), level(&p.tip)],
             };
             return Some(Some(mv));
         }
         let reach = t + phi * (l.tip - st.body_pos).norm();
         let (l1, l2) = (self.robot.limb_model.thigh, self.robot.limb_model.shank);
-        let (knee_rel, knee, shank_turn, thigh_turn) = if phi == 0.0 {
+        let (knee_rel, knee, knee_level, shank_turn, thigh_turn) = if phi == 0.0 {
             // The hip moves in a straight line, the foot stays: so does the hip-to-tip vector.
             // The knee moves with the hip and the thigh's turn, and at most the shank's turn
             // about the foot: whichever is less.
             let turns = self.joint_span_linear(st, rot, k, -delta)?;
             let knee_rel = l1 * turns.thigh;
             let knee = (from(&p.knee) + knee_rel).min(l2 * turns.shank);
-            (knee_rel, knee, turns.shank.min(knee / l2), turns.thigh)
+            let knee_level = (level(&p.knee) + knee_rel).min(knee);
+            (
+                knee_rel,
+                knee,
+                knee_level,
+                turns.shank.min(knee / l2),
+                turns.thigh,
+            )
         } else {
             let turn = self.joint_turn(st, k, reach)?;
             let knee_rel = l1 * turn;
             let knee = from(&p.knee) + knee_rel;
             // In the world the thigh turns with its joints and with the body.
-            (knee_rel, knee, knee / l2, turn + phi)
+            (knee_rel, knee, knee, knee / l2, turn + phi)
         };
         Some(Some(LimbMove {
             hip: from(&p.hip),
@@ -379,6 +412,7 @@ impl Simulator {
             sweep: None,
             thigh_turn,
             hip_path: (phi == 0.0).then_some(delta),
+            level: [level(&p.hip), knee_level, 0.0],
         }))
     }
 
@@ -403,6 +437,8 @@ impl Simulator {
             sweep: Some(delta),
             thigh_turn: turns.thigh,
             hip_path: Some(V3::zeros()),
+            // The hip stays; the tip moves along its path's level part.
+            level: [0.0, knee, delta.xy().norm()],
         }))
     }
 
@@ -755,8 +791,15 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 256,
+            max_global_rejects: 1_000_000,
+            ..ProptestConfig::default()
+        })]
         /// When `thigh_beside` says a thigh clears the body, every direction within the turn
-        /// does: the thigh from `near` to `far` is at least `r` from the box.
+        /// does: the thigh from `near` to `far` is at least `r` from the box, turned by part of
+        /// the bound about a random axis, and by all of it towards each face's normal (the
+        /// worst for that face).
         #[test]
         fn a_thigh_beside_the_body_clears_it_turned_anywhere_within_its_bound(
             (hx, hy, hz) in (-0.2f64..0.2, -0.12f64..0.12, -0.1f64..0.1),
@@ -783,6 +826,18 @@ mod tests {
             let turned = UnitQuaternion::from_axis_angle(&axis, t * turn) * u;
             let d = segment_obb_distance(&(hip + turned * near), &(hip + turned * far), &body);
             prop_assert!(d >= r, "distance {d} with turn {}", t * turn);
+            for k in 0..3 {
+                for sign in [1.0, -1.0] {
+                    let normal = body.rot * (V3::ith(k, 1.0) * sign);
+                    let Some(axis) = Unit::try_new(u.cross(&normal), 1e-9) else {
+                        continue;
+                    };
+                    let toward = UnitQuaternion::from_axis_angle(&axis, turn) * u;
+                    let d =
+                        segment_obb_distance(&(hip + toward * near), &(hip + toward * far), &body);
+                    prop_assert!(d >= r, "distance {d} turned {turn} towards face {k} {sign}");
+                }
+            }
         }
     }
 
