@@ -254,6 +254,11 @@ pub struct Obb {
 }
 
 impl Obb {
+    /// The point `p` (world) in the box's frame: from its centre, along its axes.
+    pub fn local(&self, p: &V3) -> V3 {
+        self.rot.inverse_transform_vector(&(p - self.centre))
+    }
+
     /// The eight corners, world frame.
     pub fn corners(&self) -> [V3; 8] {
         let mut out = [V3::zeros(); 8];
@@ -266,42 +271,58 @@ impl Obb {
     }
 }
 
+/// How far past a threshold (metres) a bounding box's gap must be for a distance test to be
+/// skipped: far more than the distances' rounding, far less than anything they measure.
+const CULL_SLACK: f64 = 1e-12;
+
 /// Whether the 3D segment `a`-`b` comes closer than `r` to the oriented box: the same answer as
 /// `segment_obb_distance(a, b, obb) < r`, with cheap early answers (the segment's bounding box
-/// in the box's frame, then its endpoints) before the exact test.
+/// in the box's frame, then its endpoints) before the exact test, and each of the box's edges
+/// measured only when the segment's bounding box comes within `r` of it.
 pub fn segment_obb_within(a: &V3, b: &V3, obb: &Obb, r: f64) -> bool {
-    let pa = obb.rot.inverse_transform_vector(&(a - obb.centre));
-    let pb = obb.rot.inverse_transform_vector(&(b - obb.centre));
+    let (pa, pb) = (obb.local(a), obb.local(b));
     let h = obb.half;
+    let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
     let mut gap2 = 0.0;
     for k in 0..3 {
-        let lo = pa[k].min(pb[k]);
-        let hi = pa[k].max(pb[k]);
-        let g = (lo - h[k]).max(-h[k] - hi).max(0.0);
+        lo[k] = pa[k].min(pb[k]);
+        hi[k] = pa[k].max(pb[k]);
+        let g = (lo[k] - h[k]).max(-h[k] - hi[k]).max(0.0);
         gap2 += g * g;
     }
-    if gap2 >= r * r {
+    // A bounding box's gap is at most the distance; its square is compared a picometre past
+    // `r`, so that rounding never culls what the exact distance would find within.
+    let rr = (r + CULL_SLACK) * (r + CULL_SLACK);
+    let cull = r > 0.0;
+    if cull && gap2 >= rr {
         return false;
     }
-    segment_obb_distance(a, b, obb) < r
+    if local_segment_meets_box(&pa, &pb, &h) {
+        return 0.0 < r;
+    }
+    if local_point_box(&pa, &h) < r || local_point_box(&pb, &h) < r {
+        return true;
+    }
+    // An edge along `axis` at `u`, `v`: its bounding box against the segment's.
+    let beyond = |k: usize, at: f64| (lo[k] - at).max(at - hi[k]).max(0.0);
+    box_edges(&h).any(|(axis, e0, e1)| {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        let g = (lo[axis] - h[axis]).max(-h[axis] - hi[axis]).max(0.0);
+        let (gu, gv) = (beyond(u, e0[u]), beyond(v, e0[v]));
+        (!cull || g * g + gu * gu + gv * gv < rr)
+            && segment_segment_distance(&pa, &pb, &e0, &e1) < r
+    })
 }
 
-/// Distance from the 3D segment `a`-`b` to the oriented box (0 when they meet). Exact: when apart,
-/// the closest pair involves an endpoint of the segment or an edge of the box (a segment parallel
-/// to a face is as close at an endpoint or where it crosses above an edge).
-pub fn segment_obb_distance(a: &V3, b: &V3, obb: &Obb) -> f64 {
-    let pa = obb.rot.inverse_transform_vector(&(a - obb.centre));
-    let pb = obb.rot.inverse_transform_vector(&(b - obb.centre));
-    let h = obb.half;
-    // Slab clipping: does the segment enter the box?
+/// Whether the segment `pa`-`pb` (in a box's frame, half extents `h`) enters the box: slab
+/// clipping.
+fn local_segment_meets_box(pa: &V3, pb: &V3, h: &V3) -> bool {
     let d = pb - pa;
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    let mut meets = true;
     for k in 0..3 {
         if d[k] == 0.0 {
             if pa[k] < -h[k] || pa[k] > h[k] {
-                meets = false;
-                break;
+                return false;
             }
         } else {
             let (mut ta, mut tb) = ((-h[k] - pa[k]) / d[k], (h[k] - pa[k]) / d[k]);
@@ -311,38 +332,52 @@ pub fn segment_obb_distance(a: &V3, b: &V3, obb: &Obb) -> f64 {
             t0 = t0.max(ta);
             t1 = t1.min(tb);
             if t0 > t1 {
-                meets = false;
-                break;
+                return false;
             }
         }
     }
-    if meets {
+    true
+}
+
+/// Distance from the point `p` (in a box's frame, half extents `h`) to the box.
+fn local_point_box(p: &V3, h: &V3) -> f64 {
+    let mut s = 0.0;
+    for k in 0..3 {
+        let e = (p[k].abs() - h[k]).max(0.0);
+        s += e * e;
+    }
+    s.sqrt()
+}
+
+/// The twelve edges of the box of half extents `h` (its own frame): (axis, start, end).
+fn box_edges(h: &V3) -> impl Iterator<Item = (usize, V3, V3)> + '_ {
+    (0..3).flat_map(move |axis| {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)].map(move |(su, sv)| {
+            let mut e0 = V3::zeros();
+            e0[axis] = -h[axis];
+            e0[u] = su * h[u];
+            e0[v] = sv * h[v];
+            let mut e1 = e0;
+            e1[axis] = h[axis];
+            (axis, e0, e1)
+        })
+    })
+}
+
+/// Distance from the 3D segment `a`-`b` to the oriented box (0 when they meet). Exact: when apart,
+/// the closest pair involves an endpoint of the segment or an edge of the box (a segment parallel
+/// to a face is as close at an endpoint or where it crosses above an edge).
+pub fn segment_obb_distance(a: &V3, b: &V3, obb: &Obb) -> f64 {
+    let (pa, pb) = (obb.local(a), obb.local(b));
+    let h = obb.half;
+    if local_segment_meets_box(&pa, &pb, &h) {
         return 0.0;
     }
-    let point_box = |p: &V3| {
-        let mut s = 0.0;
-        for k in 0..3 {
-            let e = (p[k].abs() - h[k]).max(0.0);
-            s += e * e;
-        }
-        s.sqrt()
-    };
-    let mut best = point_box(&pa).min(point_box(&pb));
-    for axis in 0..3 {
-        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-        for su in [-1.0, 1.0] {
-            for sv in [-1.0, 1.0] {
-                let mut e0 = V3::zeros();
-                e0[axis] = -h[axis];
-                e0[u] = su * h[u];
-                e0[v] = sv * h[v];
-                let mut e1 = e0;
-                e1[axis] = h[axis];
-                best = best.min(segment_segment_distance(&pa, &pb, &e0, &e1));
-            }
-        }
-    }
-    best
+    let best = local_point_box(&pa, &h).min(local_point_box(&pb, &h));
+    box_edges(&h).fold(best, |best, (_, e0, e1)| {
+        best.min(segment_segment_distance(&pa, &pb, &e0, &e1))
+    })
 }
 
 #[cfg(test)]
@@ -464,6 +499,30 @@ mod properties {
             };
             let (a, b) = (V3::from(a), V3::from(b));
             prop_assert_eq!(segment_obb_within(&a, &b, &obb, r), segment_obb_distance(&a, &b, &obb) < r);
+        }
+
+        /// Each edge measured only when the segment's bounding box comes near it gives the
+        /// exact distance's answer at the distance itself and a hair either side, however the
+        /// box is turned.
+        #[test]
+        fn within_agrees_with_the_distance_at_the_distance(
+            a in proptest::array::uniform3(-1.0f64..1.0),
+            b in proptest::array::uniform3(-1.0f64..1.0),
+            axis in proptest::array::uniform3(-1.0f64..1.0),
+            angle in -3.2f64..3.2,
+        ) {
+            let axis = nalgebra::Unit::try_new(V3::from(axis), 1e-6);
+            prop_assume!(axis.is_some());
+            let obb = Obb {
+                centre: V3::new(0.1, -0.2, 0.3),
+                rot: Rotation3::from_axis_angle(&axis.expect("an axis"), angle),
+                half: V3::new(0.5, 0.25, 0.3),
+            };
+            let (a, b) = (V3::from(a), V3::from(b));
+            let d = segment_obb_distance(&a, &b, &obb);
+            for r in [d, d + 1e-9, d - 1e-9, d.next_up()] {
+                prop_assert_eq!(segment_obb_within(&a, &b, &obb, r), d < r, "r {} d {}", r, d);
+            }
         }
     }
 }
