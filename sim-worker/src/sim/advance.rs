@@ -154,12 +154,6 @@ struct Turns {
     shank: f64,
 }
 
-impl LimbMove {
-    fn most(&self) -> f64 {
-        self.hip.max(self.knee).max(self.tip)
-    }
-}
-
 /// What every certificate asked at one pose shares: the body's box (with the rotation matrix)
 /// and the limbs' interference segments, computed once however many lengths are tried.
 struct Frame {
@@ -750,29 +744,43 @@ impl Simulator {
         true
     }
 
-    /// The limbs keep their margins to each other: pairs with a moving limb, unless both move
-    /// rigidly with the body.
+    /// The limbs keep their margins to each other: each pair of segments by how far their points
+    /// can move apart or together: first in the world (one bound per limb, its fastest point),
+    /// and where that refuses, per segment the lesser of the world's and the body frame's bound
+    /// (a rigid motion keeps distances, so the body's own motion cancels; a thigh's hip is
+    /// fixed there). Two limbs rigid with the body keep theirs.
     fn pairs_clear(&self, frame: &Frame, moves: &[Option<LimbMove>]) -> bool {
         let r = self.robot.limb_model.radius;
         let rigid = |k: usize| moves[k].is_some_and(|m| m.knee_rel == 0.0 && m.tip_rel == 0.0);
+        let most = |m: &Option<LimbMove>| m.map_or(0.0, |m| m.hip.max(m.knee).max(m.tip));
+        // Per limb: [thigh, shank] in the world, then in the body's frame.
+        let bounds = |m: &Option<LimbMove>| {
+            m.map_or([[0.0; 2]; 2], |m| {
+                [
+                    [m.hip.max(m.knee), m.knee.max(m.tip)],
+                    [m.knee_rel, m.knee_rel.max(m.tip_rel)],
+                ]
+            })
+        };
         for i in 0..moves.len() {
             for j in (i + 1)..moves.len() {
                 let (mi, mj) = (moves[i], moves[j]);
-                if mi.is_none() && mj.is_none() {
+                if (mi.is_none() && mj.is_none()) || (rigid(i) && rigid(j)) {
                     continue;
                 }
-                let both_rigid = rigid(i) && rigid(j);
-                if both_rigid {
-                    continue;
-                }
-                let gap = 2.0 * r + mi.map_or(0.0, |m| m.most()) + mj.map_or(0.0, |m| m.most());
+                let gap = 2.0 * r + most(&mi) + most(&mj);
                 let (a, b) = (&frame.segs[i], &frame.segs[j]);
                 if segments_apart(a, b, gap) {
                     continue;
                 }
-                for sa in &a.segs {
-                    for sb in &b.segs {
-                        if segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1) < gap {
+                for (x, sa) in a.segs.iter().enumerate() {
+                    for (y, sb) in b.segs.iter().enumerate() {
+                        let d = segment_segment_distance(&sa.0, &sa.1, &sb.0, &sb.1);
+                        if d >= gap {
+                            continue;
+                        }
+                        let ([wi, ri], [wj, rj]) = (bounds(&mi), bounds(&mj));
+                        if d < 2.0 * r + (wi[x] + wj[y]).min(ri[x] + rj[y]) {
                             return false;
                         }
                     }
