@@ -282,13 +282,14 @@ const CULL_SLACK: f64 = 1e-12;
 pub fn segment_obb_within(a: &V3, b: &V3, obb: &Obb, r: f64) -> bool {
     let (pa, pb) = (obb.local(a), obb.local(b));
     let h = obb.half;
-    let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
+    // The segment's bounding box and its gap from the box's along each axis.
+    let (mut lo, mut hi, mut gap) = ([0.0; 3], [0.0; 3], [0.0; 3]);
     let mut gap2 = 0.0;
     for k in 0..3 {
         lo[k] = pa[k].min(pb[k]);
         hi[k] = pa[k].max(pb[k]);
-        let g = (lo[k] - h[k]).max(-h[k] - hi[k]).max(0.0);
-        gap2 += g * g;
+        gap[k] = (lo[k] - h[k]).max(-h[k] - hi[k]).max(0.0);
+        gap2 += gap[k] * gap[k];
     }
     // A bounding box's gap is at most the distance; its square is compared a picometre past
     // `r`, so that rounding never culls what the exact distance would find within.
@@ -307,8 +308,7 @@ pub fn segment_obb_within(a: &V3, b: &V3, obb: &Obb, r: f64) -> bool {
     let beyond = |k: usize, at: f64| (lo[k] - at).max(at - hi[k]).max(0.0);
     box_edges(&h).any(|(axis, e0, e1)| {
         let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-        let g = (lo[axis] - h[axis]).max(-h[axis] - hi[axis]).max(0.0);
-        let (gu, gv) = (beyond(u, e0[u]), beyond(v, e0[v]));
+        let (g, gu, gv) = (gap[axis], beyond(u, e0[u]), beyond(v, e0[v]));
         (!cull || g * g + gu * gu + gv * gv < rr)
             && segment_segment_distance(&pa, &pb, &e0, &e1) < r
     })

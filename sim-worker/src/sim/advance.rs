@@ -147,6 +147,22 @@ struct LimbMove {
     level: [f64; 3],
 }
 
+impl LimbMove {
+    /// How far its fastest point moves (world).
+    fn most(&self) -> f64 {
+        self.hip.max(self.knee).max(self.tip)
+    }
+
+    /// How far the points of its thigh and of its shank move: `[thigh, shank]` in the world,
+    /// then in the body's frame (where the hip stays).
+    fn segment_bounds(&self) -> [[f64; 2]; 2] {
+        [
+            [self.hip.max(self.knee), self.knee.max(self.tip)],
+            [self.knee_rel, self.knee_rel.max(self.tip_rel)],
+        ]
+    }
+}
+
 /// How far a limb's thigh and shank directions can turn over a stretch (radians).
 #[derive(Clone, Copy, Debug)]
 struct Turns {
@@ -351,16 +367,22 @@ impl Simulator {
         let l = &st.limbs[k];
         let p = &l.pose;
         let t = delta.norm();
-        let from = |x: &V3| t + phi * (x - st.body_pos).norm();
-        // Horizontally the translation moves a point its level part.
+        // How far a point rigid with the body moves: in all, and horizontally (the
+        // translation's level part), the turn's share once for both.
         let t_level = delta.xy().norm();
-        let level = |x: &V3| t_level + phi * (x - st.body_pos).norm();
+        let moved = |x: &V3| {
+            let turned = phi * (x - st.body_pos).norm();
+            (t + turned, t_level + turned)
+        };
+        let (hip, hip_level) = moved(&p.hip);
+        let (knee_rigid, knee_rigid_level) = moved(&p.knee);
         if !l.contact {
             // Rigid with the body: its joints keep their angles.
+            let (tip, tip_level) = moved(&p.tip);
             let mv = LimbMove {
-                hip: from(&p.hip),
-                knee: from(&p.knee),
-                tip: from(&p.tip),
+                hip,
+                knee: knee_rigid,
+                tip,
                 knee_rel: 0.0,
                 tip_rel: 0.0,
                 shank_turn: phi,
@@ -368,7 +390,7 @@ impl Simulator {
                 sweep: (phi == 0.0).then_some(delta),
                 thigh_turn: phi,
                 hip_path: (phi == 0.0).then_some(delta),
-                level: [level(&p.hip), level(&p.knee), level(&p.tip)],
+                level: [hip_level, knee_rigid_level, tip_level],
             };
             return Some(Some(mv));
         }
@@ -380,8 +402,8 @@ impl Simulator {
             // about the foot: whichever is less.
             let turns = self.joint_span_linear(st, rot, k, -delta)?;
             let knee_rel = l1 * turns.thigh;
-            let knee = (from(&p.knee) + knee_rel).min(l2 * turns.shank);
-            let knee_level = (level(&p.knee) + knee_rel).min(knee);
+            let knee = (knee_rigid + knee_rel).min(l2 * turns.shank);
+            let knee_level = (knee_rigid_level + knee_rel).min(knee);
             (
                 knee_rel,
                 knee,
@@ -392,12 +414,12 @@ impl Simulator {
         } else {
             let turn = self.joint_turn(st, k, reach)?;
             let knee_rel = l1 * turn;
-            let knee = from(&p.knee) + knee_rel;
+            let knee = knee_rigid + knee_rel;
             // In the world the thigh turns with its joints and with the body.
             (knee_rel, knee, knee, knee / l2, turn + phi)
         };
         Some(Some(LimbMove {
-            hip: from(&p.hip),
+            hip,
             knee,
             tip: 0.0,
             knee_rel,
@@ -406,7 +428,7 @@ impl Simulator {
             sweep: None,
             thigh_turn,
             hip_path: (phi == 0.0).then_some(delta),
-            level: [level(&p.hip), knee_level, 0.0],
+            level: [hip_level, knee_level, 0.0],
         }))
     }
 
@@ -752,16 +774,8 @@ impl Simulator {
     fn pairs_clear(&self, frame: &Frame, moves: &[Option<LimbMove>]) -> bool {
         let r = self.robot.limb_model.radius;
         let rigid = |k: usize| moves[k].is_some_and(|m| m.knee_rel == 0.0 && m.tip_rel == 0.0);
-        let most = |m: &Option<LimbMove>| m.map_or(0.0, |m| m.hip.max(m.knee).max(m.tip));
-        // Per limb: [thigh, shank] in the world, then in the body's frame.
-        let bounds = |m: &Option<LimbMove>| {
-            m.map_or([[0.0; 2]; 2], |m| {
-                [
-                    [m.hip.max(m.knee), m.knee.max(m.tip)],
-                    [m.knee_rel, m.knee_rel.max(m.tip_rel)],
-                ]
-            })
-        };
+        let most = |m: &Option<LimbMove>| m.map_or(0.0, |m| m.most());
+        let bounds = |m: &Option<LimbMove>| m.map_or([[0.0; 2]; 2], |m| m.segment_bounds());
         for i in 0..moves.len() {
             for j in (i + 1)..moves.len() {
                 let (mi, mj) = (moves[i], moves[j]);
