@@ -20,8 +20,10 @@ use std::sync::atomic::AtomicBool;
 /// profile's body clearance from its lowest vertex: again other poses checked (36.995347558845836).
 /// And when the thigh's faces were bounded by the cosine of angle plus turn and stability by
 /// horizontal motion (issue 31): the same plan and evaluations, other poses checked
-/// (36.99536036781833).
-const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_451_408_466_387, 6166);
+/// (36.99536036781833). And when the thigh's directions were bounded by a cone about the middle
+/// of its joint ranges and the knee's horizontal motion by its own bound (issue 31): the same
+/// plan and evaluations, other poses checked (36.995462051714235).
+const PINNED: (u64, u64, u64) = (11_824_243_904_886_504_994, 4_630_403_465_719_202_503, 6166);
 
 #[test]
 fn a_short_fixed_seed_search_gives_the_pinned_plan() {

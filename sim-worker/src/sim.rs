@@ -62,7 +62,7 @@ pub use start::StartState;
 use constraints::Memo;
 
 /// The state of the robot between modules.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct State {
     pub body_pos: V3,
     pub body_rot: UnitQuaternion<f64>,
@@ -77,6 +77,17 @@ pub struct State {
     pub com: V3,
     /// The figures of the last checked pose.
     pub figures: Figures,
+}
+
+impl Clone for State {
+    /// One copy of the limbs' block (the derived clone copies them one field at a time, and a
+    /// state is cloned for every module and every stretch that may be taken back).
+    fn clone(&self) -> State {
+        State {
+            limbs: Limbs::from_slice(&self.limbs),
+            ..*self
+        }
+    }
 }
 
 /// The limbs of a [`State`].
@@ -504,14 +515,19 @@ impl Simulator {
         observe: &mut dyn FnMut(usize, &Probe),
         passed: &mut dyn FnMut(usize, &State),
     ) -> (Outcome, u64) {
-        let (mut state, first) = match from {
+        let (mut a, first) = match from {
             Resume::Start => (self.start.clone(), 0),
             Resume::After { genes, state } => (state.clone(), genes.min(plan.len())),
         };
+        // Two states, each module applied from one into the other: a module's state is copied
+        // once, never moved.
+        let mut b = a.clone();
+        let (mut state, mut spare) = (&mut a, &mut b);
         let mut executed = u32::try_from(first).unwrap_or(u32::MAX);
         let mut applied = 0u64;
         let mut stop = None;
-        let mut reached = first == 0 && self.reached(&state);
+        let mut reached = first == 0 && self.reached(state);
+        let mut memo = Memo::default();
         if !reached {
             'genes: for (i, &id) in plan.iter().enumerate().skip(first) {
                 // A macro runs as its constituents in order; it stops at the first that violates
@@ -523,10 +539,12 @@ impl Simulator {
                 };
                 for (k, &part) in parts.iter().enumerate() {
                     applied += 1;
-                    match self.apply_observed(&state, part, &mut |p| observe(i, p)) {
-                        Ok(next) => {
-                            state = next;
-                            if self.reached(&state) {
+                    spare.clone_from(state);
+                    let observe = &mut |p: &Probe| observe(i, p);
+                    match self.apply_memo_into(state, spare, part, observe, &mut memo) {
+                        Ok(()) => {
+                            std::mem::swap(&mut state, &mut spare);
+                            if self.reached(state) {
                                 executed += 1;
                                 reached = true;
                                 break 'genes;
@@ -553,10 +571,10 @@ impl Simulator {
                     }
                 }
                 executed += 1;
-                passed(i + 1, &state);
+                passed(i + 1, state);
             }
         }
-        let distance = self.distance(&state);
+        let distance = self.distance(state);
         let w = &self.cfg.fitness;
         let fitness = w.distance * (self.d0 - distance) - w.power * state.energy
             + if reached { w.goal } else { 0.0 };
@@ -569,7 +587,7 @@ impl Simulator {
                 distance,
                 stop,
             },
-            state,
+            state: state.clone(),
         };
         (outcome, applied)
     }
@@ -595,12 +613,34 @@ impl Simulator {
         id: ModuleId,
         observe: &mut Observer<'_>,
     ) -> Result<State, Violation> {
-        let mut ctx = Ctx {
-            id,
-            observe,
-            memo: Memo::default(),
-        };
-        let result = self.apply_inner(state, &mut ctx);
+        self.apply_memo(state, id, observe, &mut Memo::default())
+    }
+
+    /// [`Simulator::apply_observed`] with what the checks of earlier modules left to reuse
+    /// (keyed by bits, so the same result as a fresh memo).
+    fn apply_memo(
+        &self,
+        state: &State,
+        id: ModuleId,
+        observe: &mut Observer<'_>,
+        memo: &mut Memo,
+    ) -> Result<State, Violation> {
+        let mut next = state.clone();
+        self.apply_memo_into(state, &mut next, id, observe, memo)
+            .map(|()| next)
+    }
+
+    /// [`Simulator::apply_memo`] into `next`, a copy of `state` (left as the module left it).
+    fn apply_memo_into(
+        &self,
+        state: &State,
+        next: &mut State,
+        id: ModuleId,
+        observe: &mut Observer<'_>,
+        memo: &mut Memo,
+    ) -> Result<(), Violation> {
+        let mut ctx = Ctx { id, observe, memo };
+        let result = self.apply_into(state, next, &mut ctx);
         if let Err((_, pose)) = &result {
             let (st, figures) = match pose {
                 Some(b) => (&b.0, b.1),
@@ -618,7 +658,14 @@ impl Simulator {
         result.map_err(|(v, _)| v)
     }
 
-    fn apply_inner(&self, state: &State, ctx: &mut Ctx<'_, '_>) -> Result<State, Failed> {
+    /// Applies `ctx.id` to `state` in `next`, which holds a copy of `state` (the caller's
+    /// buffer: a run moves no state from module to module).
+    fn apply_into(
+        &self,
+        state: &State,
+        next: &mut State,
+        ctx: &mut Ctx<'_, '_>,
+    ) -> Result<(), Failed> {
         let id = ctx.id;
         let kind = self.kind_of(id).ok_or_else(|| {
             (
@@ -631,7 +678,6 @@ impl Simulator {
         })?;
         let inc = &self.cfg.increments;
         let en = &self.cfg.energy;
-        let mut next = state.clone();
         next.energy += en.per_module;
         let plain = |v: Violation| (v, None);
         match kind {
@@ -640,7 +686,7 @@ impl Simulator {
                 d[axis.index()] = sign.factor() * inc.body_translation;
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw) * d;
-                self.move_body(&mut next, delta, V3::z_axis(), 0.0, ctx)?;
+                self.move_body(next, delta, V3::z_axis(), 0.0, ctx)?;
             }
             ModuleKind::BodyRotate { axis, sign } => {
                 let ax = match axis {
@@ -649,7 +695,7 @@ impl Simulator {
                     Axis::Z => V3::z_axis(),
                 };
                 self.move_body(
-                    &mut next,
+                    next,
                     V3::zeros(),
                     ax,
                     sign.factor() * inc.body_rotation,
@@ -673,8 +719,8 @@ impl Simulator {
                         )));
                     }
                     (Axis::Z, _, true) => {
-                        self.lift_off(&mut next, i, ctx)?;
-                        self.travel(&mut next, i, &[tip + delta], ctx)?;
+                        self.lift_off(next, i, ctx)?;
+                        self.travel(next, i, &[tip + delta], ctx)?;
                     }
                     (Axis::Z, Sign::Neg, false) => {
                         let ground = self
@@ -684,16 +730,16 @@ impl Simulator {
                         let z = (tip.z + delta.z).max(ground);
                         let to = V3::new(tip.x, tip.y, z);
                         let touches = leg && z <= ground;
-                        self.travel(&mut next, i, &[to], ctx)?;
+                        self.travel(next, i, &[to], ctx)?;
                         if touches {
-                            self.touch_down(&mut next, i, ctx)?;
+                            self.touch_down(next, i, ctx)?;
                         }
                     }
                     (Axis::Z, Sign::Pos, false) | (_, _, false) => {
-                        self.travel(&mut next, i, &[tip + delta], ctx)?;
+                        self.travel(next, i, &[tip + delta], ctx)?;
                     }
                     (_, _, true) => {
-                        self.step_foot(&mut next, i, tip + delta, ctx)?;
+                        self.step_foot(next, i, tip + delta, ctx)?;
                     }
                 }
             }
@@ -712,13 +758,13 @@ impl Simulator {
                         )));
                     }
                     if state.limbs[i].contact {
-                        self.step_foot(&mut next, i, home, ctx)?;
+                        self.step_foot(next, i, home, ctx)?;
                     } else {
                         // A raised foot goes over its home, then down to the terrain.
                         home.z = self.rest_at(i, home.x, home.y).map_err(plain)?.z;
                         let above = V3::new(home.x, home.y, tip.z.max(home.z));
-                        self.travel(&mut next, i, &[above, home], ctx)?;
-                        self.touch_down(&mut next, i, ctx)?;
+                        self.travel(next, i, &[above, home], ctx)?;
+                        self.touch_down(next, i, ctx)?;
                     }
                 } else {
                     if (home - tip).norm() < 1e-3 {
@@ -727,7 +773,7 @@ impl Simulator {
                             format!("limb {limb} is already at its initial position"),
                         )));
                     }
-                    self.travel(&mut next, i, &[home], ctx)?;
+                    self.travel(next, i, &[home], ctx)?;
                 }
             }
             ModuleKind::Drive { sign } => {
@@ -736,15 +782,15 @@ impl Simulator {
                 let yaw = yaw_of(&state.body_rot);
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
                     * V3::new(sign.factor() * inc.drive, 0.0, 0.0);
-                self.move_whole(&mut next, delta, UnitQuaternion::identity());
-                self.checked(&mut next, Scope::All, &Before::of(state), &mut ctx.memo)?;
+                self.move_whole(next, delta, UnitQuaternion::identity());
+                self.checked(next, Scope::All, &Before::of(state), ctx.memo)?;
             }
             ModuleKind::Turn { sign } => {
                 self.need(self.robot.equipment.wheels, "wheels")
                     .map_err(plain)?;
                 let r = UnitQuaternion::from_axis_angle(&V3::z_axis(), sign.factor() * inc.turn);
-                self.move_whole(&mut next, V3::zeros(), r);
-                self.checked(&mut next, Scope::All, &Before::of(state), &mut ctx.memo)?;
+                self.move_whole(next, V3::zeros(), r);
+                self.checked(next, Scope::All, &Before::of(state), ctx.memo)?;
             }
             ModuleKind::Grasp | ModuleKind::Release => {
                 self.need(self.robot.equipment.gripper, "a gripper")
@@ -802,19 +848,19 @@ impl Simulator {
             ModuleKind::Sleep => next.energy += en.sleep,
         }
         // Power, at the end of the module.
-        if let Err(v) = self.power(&next) {
+        if let Err(v) = self.power(next) {
             let f = next.figures;
-            return Err((v, Some(Box::new((next, f)))));
+            return Err((v, Some(Box::new((next.clone(), f)))));
         }
         (ctx.observe)(&Probe {
             phase: Phase::End,
-            state: &next,
+            state: next,
             figures: next.figures,
             module: id,
             violated: false,
             path: None,
         });
-        Ok(next)
+        Ok(())
     }
 
     fn need(&self, has: bool, what: &str) -> Result<(), Violation> {
@@ -861,7 +907,7 @@ impl Simulator {
     fn lift_off(&self, next: &mut State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<(), Failed> {
         next.limbs[i].contact = false;
         let limb = self.robot.limbs[i].id;
-        self.check(next, Scope::Support, &mut ctx.memo)
+        self.check(next, Scope::Support, ctx.memo)
             .map_err(|(v, f)| {
                 let v = Violation {
                     detail: format!("lifting limb {limb}: {}", v.detail),
@@ -900,7 +946,7 @@ impl Simulator {
         next.limbs[i].contact = true;
         next.limbs[i].foothold = foothold_of(&tip, &normal, r);
         next.limbs[i].normal = normal;
-        self.check(next, Scope::Support, &mut ctx.memo)
+        self.check(next, Scope::Support, ctx.memo)
             .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))
     }
 
@@ -1012,7 +1058,7 @@ impl Simulator {
         let mass = self
             .static_stability(next, &mut fig, memo)
             .map_err(|v| at(v, fig))?;
-        self.actuator_saturation(next, mass, &mut fig)
+        self.actuator_saturation(next, mass, &mut fig, memo)
             .map_err(|v| at(v, fig))?;
         next.figures = fig;
         Ok(())
@@ -1091,8 +1137,8 @@ type Failed = (Violation, Option<Box<(State, Figures)>>);
 struct Ctx<'a, 'o> {
     id: ModuleId,
     observe: &'a mut Observer<'o>,
-    /// What the module's checks may reuse from one pose to the next.
-    memo: Memo,
+    /// What the checks may reuse from one pose to the next (and from module to module).
+    memo: &'a mut Memo,
 }
 
 fn placeholder_pose(tip: V3) -> LimbPose {

@@ -11,7 +11,8 @@
 //!   above the line, each at the ends of its own range); under a body turn the hip-to-tip
 //!   vector moves at most `P`, the yaw's gradient is `1 / rho` and the pitch's `1 / d + |d^2 -
 //!   l1^2 + l2^2| / (2 l1 l2 d sin k)`, each bounded over the ball of radius `P`. The ranges
-//!   give how far the thigh's and the shank's directions can turn;
+//!   give how far the thigh's and the shank's directions can turn, and (along a straight path)
+//!   a cone about the middle of the thigh's ranges, half as wide as the turn from its own;
 //! - terrain, body and limb interference: the margins of the segments (tested with the
 //!   thresholds raised by their endpoints' bounds; a standing shank pivots about its fixed foot
 //!   by at most its turn and a thigh about its hip, so their pieces near the pivot move less; a
@@ -20,8 +21,9 @@
 //!   angle plus the turn; on the profile a swinging shank's pieces are swept along the tip's
 //!   straight path, a parallelogram each in the x-z plane) and of the body's clearance;
 //! - static stability: the centre of mass moves horizontally at most the mass-weighted bound
-//!   of its parts' horizontal motion (a straight path's level part), and the margin is
-//!   1-Lipschitz in its projection (the feet do not move);
+//!   of its parts' horizontal motion (a straight path's level part; a knee's by its pitch's
+//!   change of cosine and its yaw's change, its vertical motion by the body's tilt), and the
+//!   margin is 1-Lipschitz in its projection (the feet do not move);
 //! - actuator saturation: the one margin without a closed-form bound: the torque ratio's change
 //!   over the last step, times [`TORQUE_RATE_FACTOR`], must fit in what is left below 1. A
 //!   motion's first stretch has no last step: it is certified for everything else, its end
@@ -72,6 +74,10 @@ fn thigh_beside(body: &Obb, hip: &V3, dir: &V3, near: f64, far: f64, turn: f64, 
     }
     above(past, r + POSITION_EPS)
 }
+
+/// What a cone's radius is widened by for the rounding of its axis (whose angles are within
+/// [`ANGLE_ERROR`] already).
+const CONE_SLACK: f64 = 1e-12;
 
 /// `a > b`: false when either is NaN (an unknown margin certifies nothing).
 fn above(a: f64, b: f64) -> bool {
@@ -142,6 +148,9 @@ struct LimbMove {
     thigh_turn: f64,
     /// When the hip moves in a straight line (or stays): its displacement (world).
     hip_path: Option<V3>,
+    /// When the body does not turn: a cone the thigh's directions stay in, tighter than
+    /// `thigh_turn` about the thigh's own.
+    thigh_cone: Option<Cone>,
     /// Bounds on the horizontal motion of hip, knee and tip (world x-y), what static
     /// stability sees: each at most the motion's bound, less where a straight path is level.
     level: [f64; 3],
@@ -163,18 +172,48 @@ impl LimbMove {
     }
 }
 
-/// How far a limb's thigh and shank directions can turn over a stretch (radians).
+/// How far a limb's thigh and shank directions can turn over a stretch (radians), and a cone
+/// about the middle of the thigh's ranges that holds its directions.
 #[derive(Clone, Copy, Debug)]
 struct Turns {
     thigh: f64,
     shank: f64,
+    cone: Cone,
+    /// How far the knee can move horizontally (world x-y) relative to the hip.
+    knee_level: f64,
+}
+
+/// The directions within `radius` radians of an axis whose elevation in the body's frame is
+/// `el` and whose horizontal part points along `across` (a unit vector, body frame x-y).
+///
+/// A thigh's direction in the body's frame is `(cos p cos a, cos p sin a, sin p)` for its
+/// pitch `p` (the elevation) and the azimuth `a` of its hip-to-tip vector. Over a stretch whose
+/// azimuths and pitches lie within half-widths `wa` and `wp` of their middles, every direction
+/// is within `wp + wa` of the middles' direction: along its meridian to the right pitch (an arc
+/// of the pitch's change), then along that pitch's circle (the azimuth's change times `|cos
+/// p|`, at most 1), a path no shorter than the arc between them. From the thigh's own direction,
+/// at a corner of those ranges, the bound is twice that.
+#[derive(Clone, Copy, Debug)]
+struct Cone {
+    across: [f64; 2],
+    el: f64,
+    radius: f64,
+}
+
+impl Cone {
+    /// The axis in the world, the body turned by `rot`.
+    fn axis(&self, rot: &Rotation3<f64>) -> V3 {
+        let (se, ce) = self.el.sin_cos();
+        rot * V3::new(ce * self.across[0], ce * self.across[1], se)
+    }
 }
 
 /// What every certificate asked at one pose shares: the body's box (with the rotation matrix)
 /// and the limbs' interference segments, computed once however many lengths are tried.
-struct Frame {
+struct Frame<'s> {
     body: Obb,
-    segs: super::PerLimb<LimbSegments>,
+    /// Borrowed from the caller's stack (moved into the frame, they would be copied).
+    segs: &'s super::PerLimb<LimbSegments>,
 }
 
 /// What the stretches of one motion carry from step to step: the last step's length in grid
@@ -279,9 +318,10 @@ impl Simulator {
         pace.fresh = false;
         let first = left.min(MOST_STEPS).min(ask.max(2));
         let r = self.robot.limb_model.radius;
+        let segs = super::PerLimb::of(&st.limbs, |l| interference_segments(&l.pose, r));
         let frame = Frame {
             body: self.body_box(st),
-            segs: super::PerLimb::of(&st.limbs, |l| interference_segments(&l.pose, r)),
+            segs: &segs,
         };
         let mut m = first;
         while m > 1 {
@@ -301,7 +341,7 @@ impl Simulator {
     fn certifies(
         &self,
         st: &State,
-        frame: &Frame,
+        frame: &Frame<'_>,
         motion: Motion,
         ds: f64,
         torque_rate: f64,
@@ -390,33 +430,35 @@ impl Simulator {
                 sweep: (phi == 0.0).then_some(delta),
                 thigh_turn: phi,
                 hip_path: (phi == 0.0).then_some(delta),
+                thigh_cone: None,
                 level: [hip_level, knee_rigid_level, tip_level],
             };
             return Some(Some(mv));
         }
         let reach = t + phi * (l.tip - st.body_pos).norm();
         let (l1, l2) = (self.robot.limb_model.thigh, self.robot.limb_model.shank);
-        let (knee_rel, knee, knee_level, shank_turn, thigh_turn) = if phi == 0.0 {
+        let (knee_rel, knee, knee_level, shank_turn, thigh_turn, thigh_cone) = if phi == 0.0 {
             // The hip moves in a straight line, the foot stays: so does the hip-to-tip vector.
             // The knee moves with the hip and the thigh's turn, and at most the shank's turn
             // about the foot: whichever is less.
             let turns = self.joint_span_linear(st, rot, k, -delta)?;
             let knee_rel = l1 * turns.thigh;
             let knee = (knee_rigid + knee_rel).min(l2 * turns.shank);
-            let knee_level = (knee_rigid_level + knee_rel).min(knee);
+            let knee_level = (knee_rigid_level + turns.knee_level).min(knee);
             (
                 knee_rel,
                 knee,
                 knee_level,
                 turns.shank.min(knee / l2),
                 turns.thigh,
+                Some(turns.cone),
             )
         } else {
             let turn = self.joint_turn(st, k, reach)?;
             let knee_rel = l1 * turn;
             let knee = knee_rigid + knee_rel;
             // In the world the thigh turns with its joints and with the body.
-            (knee_rel, knee, knee, knee / l2, turn + phi)
+            (knee_rel, knee, knee, knee / l2, turn + phi, None)
         };
         Some(Some(LimbMove {
             hip,
@@ -428,6 +470,7 @@ impl Simulator {
             sweep: None,
             thigh_turn,
             hip_path: (phi == 0.0).then_some(delta),
+            thigh_cone,
             level: [hip_level, knee_level, 0.0],
         }))
     }
@@ -453,8 +496,9 @@ impl Simulator {
             sweep: Some(delta),
             thigh_turn: turns.thigh,
             hip_path: Some(V3::zeros()),
+            thigh_cone: Some(turns.cone),
             // The hip stays; the tip moves along its path's level part.
-            level: [0.0, knee, delta.xy().norm()],
+            level: [0.0, turns.knee_level.min(knee), delta.xy().norm()],
         }))
     }
 
@@ -523,10 +567,34 @@ impl Simulator {
             && inside(p_lo, p_hi, &model.hip_pitch)
             && d_lo >= d_folded
             && d_hi <= d_open)
-            .then_some(Turns {
-                thigh: (p_hi - p_lo) + (y_hi - y_lo),
-                // The shank's elevation is the line's less the shank's angle below it.
-                shank: (a_hi - a_lo) + (c_hi - c_lo) + (y_hi - y_lo),
+            .then(|| {
+                // The azimuths' middle bisects the ends' (the segment keeps clear of the yaw
+                // axis, so they are less than a half turn apart).
+                let (h0, h1) = (p0.xy() / p0.xy().norm(), p1.xy() / p1.xy().norm());
+                let mid = h0 + h1;
+                let across = mid / mid.norm();
+                // The knee relative to the hip is `l1 (cos p h(a), sin p)` in the body's frame
+                // (`h` the unit horizontal of azimuth `a`): its horizontal part moves at most
+                // `l1 (|cos p - cos p0| + |cos p0| |a - a0|)`, its vertical at most `l1 |p -
+                // p0|`, which the body's tilt turns into the world's horizontal by its sine.
+                // Without trigonometry: `|cos p - cos p0| = 2 |sin((p + p0) / 2) sin((p - p0) /
+                // 2)|` is at most `|p - p0|` times the largest `|p + p0| / 2` (and 1).
+                let p0 = q[1];
+                let dp = p_hi - p_lo;
+                let cos_change = dp * (0.5 * (p_lo + p0).abs().max((p_hi + p0).abs())).min(1.0);
+                let tilt = (rot[(0, 2)] * rot[(0, 2)] + rot[(1, 2)] * rot[(1, 2)]).sqrt();
+                let knee_level = l1 * (cos_change + (y_hi - y_lo) + dp * tilt);
+                Turns {
+                    knee_level,
+                    thigh: (p_hi - p_lo) + (y_hi - y_lo),
+                    // The shank's elevation is the line's less the shank's angle below it.
+                    shank: (a_hi - a_lo) + (c_hi - c_lo) + (y_hi - y_lo),
+                    cone: Cone {
+                        across: [across.x, across.y],
+                        el: 0.5 * (p_lo + p_hi),
+                        radius: 0.5 * ((p_hi - p_lo) + (y_hi - y_lo)) + CONE_SLACK,
+                    },
+                }
             })
     }
 
@@ -602,7 +670,7 @@ impl Simulator {
     }
 
     /// Limb `k`, moving within `mv`, keeps its margins to the terrain and the body.
-    fn limb_clear(&self, st: &State, frame: &Frame, k: usize, mv: &LimbMove) -> bool {
+    fn limb_clear(&self, st: &State, frame: &Frame<'_>, k: usize, mv: &LimbMove) -> bool {
         let r = self.robot.limb_model.radius;
         let least = r - self.cfg.contact_tolerance - POSITION_EPS;
         let clearance = self.cfg.limb_clearance;
@@ -636,7 +704,18 @@ impl Simulator {
             };
         let l1 = self.robot.limb_model.thigh;
         let hip_slack = if mv.hip_path.is_some() { 0.0 } else { mv.hip };
-        if !moving_clear(&p.hip, &p.knee, l1, mv.hip_path, hip_slack, mv.thigh_turn)
+        // The thigh's directions, in the world and relative to the body: within a turn of its
+        // own, or within the cone's radius of the cone's axis where that is less (the cone
+        // holds both when the body does not turn).
+        let own = (p.knee - p.hip) / l1.max(1e-12);
+        let axis = mv.thigh_cone.map(|c| (c.axis(&body.rot), c.radius));
+        let tighter = |turn: f64| match axis {
+            Some((dir, radius)) if radius < turn => (dir, radius),
+            _ => (own, turn),
+        };
+        let (world_dir, world_turn) = tighter(mv.thigh_turn);
+        let thigh_end = p.hip + world_dir * l1;
+        if !moving_clear(&p.hip, &thigh_end, l1, mv.hip_path, hip_slack, world_turn)
             && within(&p.hip, &p.knee, least + mv.hip.max(mv.knee))
         {
             return false;
@@ -735,16 +814,14 @@ impl Simulator {
             // The thigh turns about its hip, fixed to the body: a point l from the hip moves l
             // / l1 of the knee's bound. Pieces from where the test starts, each tested with
             // its far end's bound.
-            let l1 = self.robot.limb_model.thigh;
-            let d = p.knee - p.hip;
-            let n = d.norm().max(1e-12);
-            let dir = d / n;
+            let n = (p.knee - p.hip).norm().max(1e-12);
+            let (dir, turn) = tighter(mv.knee_rel / l1);
             let mut near = HIP_CLEARANCE_RADII * r;
-            if near < n && !thigh_beside(body, &p.hip, &dir, near, n, mv.knee_rel / l1, r) {
+            if near < n && !thigh_beside(body, &p.hip, &dir, near, n, turn, r) {
                 for far in [2.0 * near, 4.0 * near, n] {
                     let far = far.min(n);
                     let (a, c) = (p.hip + dir * near, p.hip + dir * far);
-                    let bound = mv.knee_rel * (far / l1);
+                    let bound = turn * far;
                     if crate::geometry::segment_obb_within(&a, &c, body, r + bound) {
                         return false;
                     }
@@ -771,7 +848,7 @@ impl Simulator {
     /// and where that refuses, per segment the lesser of the world's and the body frame's bound
     /// (a rigid motion keeps distances, so the body's own motion cancels; a thigh's hip is
     /// fixed there). Two limbs rigid with the body keep theirs.
-    fn pairs_clear(&self, frame: &Frame, moves: &[Option<LimbMove>]) -> bool {
+    fn pairs_clear(&self, frame: &Frame<'_>, moves: &[Option<LimbMove>]) -> bool {
         let r = self.robot.limb_model.radius;
         let rigid = |k: usize| moves[k].is_some_and(|m| m.knee_rel == 0.0 && m.tip_rel == 0.0);
         let most = |m: &Option<LimbMove>| m.map_or(0.0, |m| m.most());
@@ -859,6 +936,77 @@ mod tests {
                         segment_obb_distance(&(hip + toward * near), &(hip + toward * far), &body);
                     prop_assert!(d >= r, "distance {d} turned {turn} towards face {k} {sign}");
                 }
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 512,
+            max_global_rejects: 1_000_000,
+            ..ProptestConfig::default()
+        })]
+        /// Along a straight hip-to-tip path that `joint_span_linear` passes, every pose (65 of
+        /// them, solved exactly) has its thigh within the cone's radius of its axis, and its
+        /// knee within the knee's level bound of where it started, horizontally in the world,
+        /// the body tilted.
+        #[test]
+        fn a_thigh_stays_in_its_cone_and_its_knee_within_its_level_bound(
+            k in 0usize..6,
+            (roll, pitch, yaw) in (-0.4f64..0.4, -0.4f64..0.4, -3.2f64..3.2),
+            (ox, oy, oz) in (-0.1f64..0.1, -0.1f64..0.1, -0.2f64..0.05),
+            (dx, dy, dz) in (-0.08f64..0.08, -0.08f64..0.08, -0.08f64..0.08),
+        ) {
+            let sim = Simulator::new(
+                crate::robot::RobotModel::paper(),
+                crate::config::SimConfig::with_goal(0.6),
+                &[],
+                &selfplan_proto::Inventory::paper(),
+            )
+            .expect("the paper's robot");
+            let model = &sim.robot.limb_model;
+            let mount = &sim.robot.limbs[k];
+            let rot = (UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
+                * UnitQuaternion::from_axis_angle(&V3::y_axis(), pitch)
+                * UnitQuaternion::from_axis_angle(&V3::x_axis(), roll))
+            .to_rotation_matrix();
+            let body_pos = V3::new(0.1, -0.05, 0.2);
+            let hip = body_pos + rot * V3::from(mount.mount);
+            let [hx, hy, _] = mount.home;
+            let tip0 = hip + rot * V3::new(hx + ox, hy + oy, oz - 0.08);
+            let solve = |tip: &V3| {
+                crate::kinematics::solve_limb(model, mount, &body_pos, &rot, tip).ok()
+            };
+            let pose = solve(&tip0);
+            prop_assume!(pose.is_some());
+            let mut st = sim.start.clone();
+            st.body_pos = body_pos;
+            st.body_rot = UnitQuaternion::from_rotation_matrix(&rot);
+            st.limbs[k].pose = pose.expect("solved");
+            st.limbs[k].tip = tip0;
+            let delta = V3::new(dx, dy, dz);
+            let turns = sim.joint_span_linear(&st, &rot, k, delta);
+            prop_assume!(turns.is_some());
+            let turns = turns.expect("within range");
+            let axis = turns.cone.axis(&rot);
+            let knee0 = st.limbs[k].pose.knee;
+            for i in 0..=64 {
+                let tip = tip0 + delta * (f64::from(i) / 64.0);
+                let at = solve(&tip);
+                prop_assert!(at.is_some(), "the joints leave their ranges at {i}/64");
+                let at = at.expect("solved");
+                let dir = (at.knee - at.hip).normalize();
+                let angle = dir.dot(&axis).clamp(-1.0, 1.0).acos();
+                prop_assert!(
+                    angle <= turns.cone.radius + 1e-9,
+                    "thigh {angle} from the axis at {i}/64, radius {}", turns.cone.radius
+                );
+                prop_assert!(turns.cone.radius <= 0.5 * turns.thigh + 1e-9);
+                let moved = (at.knee - knee0).xy().norm();
+                prop_assert!(
+                    moved <= turns.knee_level + 1e-12,
+                    "knee moved {moved} horizontally at {i}/64, bound {}", turns.knee_level
+                );
             }
         }
     }

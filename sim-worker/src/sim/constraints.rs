@@ -76,15 +76,55 @@ fn moved(scope: Scope, k: usize) -> bool {
     }
 }
 
-/// What the checks of one module reuse from pose to pose, each entry keyed by the bits of what
-/// it was computed from (so a reuse is the same bits as computing it again): the support
-/// polygon, which changes only when a foot lifts or lands.
+/// What the checks of a run reuse from pose to pose and module to module, each entry keyed by
+/// the bits of what it was computed from (so a reuse is the same bits as computing it again):
+/// the support polygon, which changes only when a foot lifts or lands, and each limb's load map
+/// (how its joint torques depend on its contact force), which changes only when it moves.
 #[derive(Debug, Default)]
 pub(super) struct Memo {
     support: Option<(SmallVec<[V3; INLINE_LIMBS]>, Option<Hull>)>,
+    loads: [Option<(LoadKey, LoadMap)>; INLINE_LIMBS],
 }
 
+/// What a load map is computed from: the limb's points and joint axes, and where it is loaded.
+type LoadKey = [V3; 6];
+/// A load map: torque `j` is `w[j] . F + g[j]`.
+type LoadMap = ([V3; 3], [f64; 3]);
+
 impl Memo {
+    /// Limb `k`'s load map at `pose`, loaded at `at` (see [`LimbPose::load_map`]).
+    fn load_map(
+        &mut self,
+        k: usize,
+        pose: &crate::kinematics::LimbPose,
+        at: &V3,
+        model: &crate::robot::LimbModel,
+        g: f64,
+    ) -> LoadMap {
+        let key = [
+            pose.hip,
+            pose.knee,
+            pose.tip,
+            pose.yaw_axis,
+            pose.pitch_axis,
+            *at,
+        ];
+        let same = |a: &LoadKey| {
+            a.iter()
+                .zip(&key)
+                .all(|(p, q)| (0..3).all(|i| p[i].to_bits() == q[i].to_bits()))
+        };
+        match self.loads.get_mut(k) {
+            Some(Some((kept, map))) if same(kept) => *map,
+            Some(slot) => {
+                let map = pose.load_map(model, at, g);
+                *slot = Some((key, map));
+                map
+            }
+            None => pose.load_map(model, at, g),
+        }
+    }
+
     /// The support polygon of these footholds (see [`support_hull`]).
     fn support_hull(&mut self, support: &[V3]) -> Option<&Hull> {
         let same = |a: &[V3], b: &[V3]| {
@@ -313,13 +353,13 @@ impl Simulator {
         next: &mut State,
         mass: f64,
         fig: &mut Figures,
+        memo: &mut Memo,
     ) -> Result<(), Violation> {
         let model = &self.robot.limb_model;
         let com = next.com;
         let g = self.cfg.gravity;
-        let n_support = next.limbs.iter().filter(|l| l.contact).count();
-        let mut feet: SmallVec<[Foot; INLINE_LIMBS]> = SmallVec::with_capacity(n_support);
-        let mut owners: SmallVec<[usize; INLINE_LIMBS]> = SmallVec::with_capacity(n_support);
+        let mut feet: SmallVec<[Foot; INLINE_LIMBS]> = SmallVec::new();
+        let mut owners: SmallVec<[usize; INLINE_LIMBS]> = SmallVec::new();
         let mut free_ratio = (0.0f64, 0usize, 0usize);
         let limits = [
             model.hip_yaw.torque,
@@ -327,7 +367,7 @@ impl Simulator {
             model.knee.torque,
         ];
         for (k, l) in next.limbs.iter_mut().enumerate() {
-            let (w, gt) = l.pose.load_map(model, &l.foothold, g);
+            let (w, gt) = memo.load_map(k, &l.pose, &l.foothold, model, g);
             if l.contact {
                 feet.push(Foot {
                     at: l.foothold,

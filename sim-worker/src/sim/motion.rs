@@ -10,12 +10,13 @@ use crate::kinematics::V3;
 use nalgebra::UnitQuaternion;
 
 /// A stretch of `m` of a motion's `n` grid steps, from a pose whose torque ratio was `ratio`;
-/// `start` is that pose when the stretch may be taken back ([`Pace::pending`]).
-struct Stretch {
+/// `start` is that pose when the stretch may be taken back ([`Pace::pending`]), borrowed (a
+/// state moved into every stretch would be copied whether it is there or not).
+struct Stretch<'s> {
     m: usize,
     n: usize,
     ratio: f64,
-    start: Option<State>,
+    start: Option<&'s State>,
 }
 
 impl Simulator {
@@ -28,18 +29,18 @@ impl Simulator {
         next: &mut State,
         scope: Scope,
         prev: &Before,
-        stretch: Stretch,
+        stretch: Stretch<'_>,
         pace: &mut Pace,
         ctx: &mut Ctx<'_, '_>,
     ) -> Result<bool, Failed> {
-        let checked = self.checked(next, scope, prev, &mut ctx.memo);
+        let checked = self.checked(next, scope, prev, ctx.memo);
         let after = checked
             .as_ref()
             .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
         if !pace.verdict(stretch.m, stretch.n, stretch.ratio, after)
             && let Some(start) = stretch.start
         {
-            *next = start;
+            next.clone_from(start);
             return Ok(false);
         }
         checked.map(|()| true)
@@ -96,6 +97,7 @@ impl Simulator {
                     l.tip = pos + rot * tip;
                 }
             }
+            let start = start.as_ref();
             let stretch = Stretch { m, n, ratio, start };
             let kept = self.check_stretch(next, Scope::All, &prev, stretch, &mut pace, ctx);
             if let Ok(false) = kept {
@@ -149,6 +151,7 @@ impl Simulator {
                 } else {
                     a + (to - a) * (k as f64 / n as f64)
                 };
+                let start = start.as_ref();
                 let stretch = Stretch { m, n, ratio, start };
                 let kept = self.check_stretch(next, Scope::Limb(i), &prev, stretch, &mut pace, ctx);
                 if let Ok(false) = kept {
