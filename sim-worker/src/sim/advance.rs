@@ -555,7 +555,12 @@ impl Simulator {
             (lo - e, hi + e)
         };
         let (b_lo, b_hi) = range_over(l1, l2);
-        let (c_lo, c_hi) = range_over(l2, l1);
+        // Equal segments (the paper's robot): the same triangle's base angles, the same bits.
+        let (c_lo, c_hi) = if l1 == l2 {
+            (b_lo, b_hi)
+        } else {
+            range_over(l2, l1)
+        };
         // The elevation atan2(z, rho) rises with z; with rho it falls above the hip and rises
         // below: its extremes are at two corners of the (z, rho) box.
         let (z_lo, z_hi) = (p0.z.min(p1.z), p0.z.max(p1.z));
