@@ -2,7 +2,9 @@
 //! `workload` bench's `PLANS`: the scenario's islands in process, seed 1, `EVALS` evaluations
 //! (default 20,000), not stopping at the goal, every plan simulated from the start: the run
 //! `speed-sim` times. The plans depend on this build's simulator (its fitness bits steer the
-//! search), so two builds are compared on the plans one of them recorded.
+//! search), so two builds are compared on the plans one of them recorded. Its scenario loading
+//! repeats the workload bench's on purpose: that file stays self-contained, to build at the
+//! reference too.
 //!
 //! Run: `cargo bench -p selfplan-coordinator --bench record_plans --features process,pictures
 //! --no-run`, then `SC=step-5in OUT=plans.txt target/release/deps/record_plans-*`.
