@@ -613,24 +613,14 @@ impl Simulator {
         id: ModuleId,
         observe: &mut Observer<'_>,
     ) -> Result<State, Violation> {
-        self.apply_memo(state, id, observe, &mut Memo::default())
-    }
-
-    /// [`Simulator::apply_observed`] with what the checks of earlier modules left to reuse
-    /// (keyed by bits, so the same result as a fresh memo).
-    fn apply_memo(
-        &self,
-        state: &State,
-        id: ModuleId,
-        observe: &mut Observer<'_>,
-        memo: &mut Memo,
-    ) -> Result<State, Violation> {
         let mut next = state.clone();
-        self.apply_memo_into(state, &mut next, id, observe, memo)
+        self.apply_memo_into(state, &mut next, id, observe, &mut Memo::default())
             .map(|()| next)
     }
 
-    /// [`Simulator::apply_memo`] into `next`, a copy of `state` (left as the module left it).
+    /// [`Simulator::apply_observed`] into `next`, a copy of `state` (left as the module left
+    /// it), with what the checks of earlier modules left to reuse (keyed by bits, so the same
+    /// result as a fresh memo).
     fn apply_memo_into(
         &self,
         state: &State,

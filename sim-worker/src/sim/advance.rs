@@ -589,15 +589,16 @@ impl Simulator {
                 let cos_change = dp * (0.5 * (p_lo + p0).abs().max((p_hi + p0).abs())).min(1.0);
                 let tilt = (rot[(0, 2)] * rot[(0, 2)] + rot[(1, 2)] * rot[(1, 2)]).sqrt();
                 let knee_level = l1 * (cos_change + (y_hi - y_lo) + dp * tilt);
+                let thigh = dp + (y_hi - y_lo);
                 Turns {
                     knee_level,
-                    thigh: (p_hi - p_lo) + (y_hi - y_lo),
+                    thigh,
                     // The shank's elevation is the line's less the shank's angle below it.
                     shank: (a_hi - a_lo) + (c_hi - c_lo) + (y_hi - y_lo),
                     cone: Cone {
                         across: [across.x, across.y],
                         el: 0.5 * (p_lo + p_hi),
-                        radius: 0.5 * ((p_hi - p_lo) + (y_hi - y_lo)) + CONE_SLACK,
+                        radius: 0.5 * thigh + CONE_SLACK,
                     },
                 }
             })
