@@ -222,6 +222,9 @@ pub struct Simulator {
     advance: bool,
     /// The hip-to-tip distances of the knee at the ends of its range: most folded, most open.
     knee_reach: (f64, f64),
+    /// Where a thigh's interference segment starts, as a fraction of the thigh from the hip
+    /// ([`HIP_CLEARANCE_RADII`] radii, at most the whole thigh).
+    thigh_start: f64,
 }
 
 impl Simulator {
@@ -291,8 +294,14 @@ impl Simulator {
             substep,
             advance: true,
             knee_reach: (0.0, 0.0),
+            thigh_start: 0.0,
         };
         let m = &sim.robot.limb_model;
+        sim.thigh_start = if m.thigh > 0.0 {
+            (HIP_CLEARANCE_RADII * m.radius).min(m.thigh) / m.thigh
+        } else {
+            1.0
+        };
         let reach = |k: f64| {
             (m.thigh * m.thigh + m.shank * m.shank + 2.0 * m.thigh * m.shank * k.cos())
                 .max(0.0)

@@ -317,8 +317,9 @@ impl Simulator {
         let ask = if pace.fresh { left } else { 2 * pace.last };
         pace.fresh = false;
         let first = left.min(MOST_STEPS).min(ask.max(2));
-        let r = self.robot.limb_model.radius;
-        let segs = super::PerLimb::of(&st.limbs, |l| interference_segments(&l.pose, r));
+        let segs = super::PerLimb::of(&st.limbs, |l| {
+            interference_segments(&l.pose, self.thigh_start)
+        });
         let frame = Frame {
             body: self.body_box(st),
             segs: &segs,

@@ -3,9 +3,7 @@
 //! interference, static stability, actuator saturation, power. The module semantics that
 //! produce the poses are `apply` in the parent module; [`Simulator::check`] calls these.
 
-use super::{
-    Figures, HIP_CLEARANCE_RADII, POSITION_EPS, Scope, Simulator, State, Violation, violation,
-};
+use super::{Figures, POSITION_EPS, Scope, Simulator, State, Violation, violation};
 use super::{INLINE_LIMBS, PerLimb};
 use crate::geometry::{Hull, Obb, V2, convex_hull, segment_obb_within, segment_segment_distance};
 use crate::kinematics::{V3, solve_limb};
@@ -24,11 +22,11 @@ pub(super) struct LimbSegments {
     hi: [f64; 3],
 }
 
-/// The segments limb interference tests of a limb in pose `p` (capsule radius `r`).
-pub(super) fn interference_segments(p: &crate::kinematics::LimbPose, r: f64) -> LimbSegments {
-    let d = p.knee - p.hip;
-    let n = d.norm().max(1e-12);
-    let start = p.hip + d * ((HIP_CLEARANCE_RADII * r).min(n) / n);
+/// The segments limb interference tests of a limb in pose `p`, its thigh's segment starting
+/// `start` of the thigh from the hip ([`Simulator::thigh_start`]: the knee is a thigh's length
+/// from the hip, so the fraction needs no square root or division per pose).
+pub(super) fn interference_segments(p: &crate::kinematics::LimbPose, start: f64) -> LimbSegments {
+    let start = p.hip + (p.knee - p.hip) * start;
     let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
     for k in 0..3 {
         // Plain comparisons: nalgebra's componentwise `inf`/`sup` cost several times more.
@@ -83,7 +81,7 @@ fn moved(scope: Scope, k: usize) -> bool {
 #[derive(Debug, Default)]
 pub(super) struct Memo {
     support: Option<(SmallVec<[V3; INLINE_LIMBS]>, Option<Hull>)>,
-    loads: [Option<(LoadKey, LoadMap)>; INLINE_LIMBS],
+    loads: SmallVec<[Option<(LoadKey, LoadMap)>; INLINE_LIMBS]>,
 }
 
 /// What a load map is computed from: the limb's points and joint axes, and where it is loaded.
@@ -100,7 +98,7 @@ impl Memo {
         at: &V3,
         model: &crate::robot::LimbModel,
         g: f64,
-    ) -> LoadMap {
+    ) -> &LoadMap {
         let key = [
             pose.hip,
             pose.knee,
@@ -114,15 +112,18 @@ impl Memo {
                 .zip(&key)
                 .all(|(p, q)| (0..3).all(|i| p[i].to_bits() == q[i].to_bits()))
         };
-        match self.loads.get_mut(k) {
-            Some(Some((kept, map))) if same(kept) => *map,
-            Some(slot) => {
-                let map = pose.load_map(model, at, g);
-                *slot = Some((key, map));
-                map
-            }
-            None => pose.load_map(model, at, g),
+        // The entry is read in place (a map returned by value is copied twice on its way to
+        // the feet, and the second copy stalls on the first's stores).
+        if k >= self.loads.len() {
+            self.loads.resize(k + 1, None);
         }
+        let slot = &mut self.loads[k];
+        if !slot.as_ref().is_some_and(|(kept, _)| same(kept)) {
+            *slot = None;
+        }
+        &slot
+            .get_or_insert_with(|| (key, pose.load_map(model, at, g)))
+            .1
     }
 
     /// The support polygon of these footholds (see [`support_hull`]).
@@ -216,8 +217,15 @@ impl Simulator {
                 continue;
             }
             let p = &l.pose;
+            // A thigh clear by `limb_clearance` is clear by the contact tolerance's lesser
+            // threshold: its first test decides both (the violations reported stay in order).
+            let thigh_clear = clearance > 0.0
+                && r + clearance >= least
+                && !self
+                    .terrain
+                    .segment_within(&p.hip, &p.knee, r + clearance - POSITION_EPS);
             for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
-                if self.terrain.segment_within(&a, &c, least) {
+                if (name == "shank" || !thigh_clear) && self.terrain.segment_within(&a, &c, least) {
                     let d = self.terrain.segment_distance(&a, &c);
                     return Err(violation(
                         Constraint::TerrainInterference,
@@ -231,7 +239,9 @@ impl Simulator {
                 let short = clearance_end(p, r + clearance);
                 let want = r + clearance - POSITION_EPS;
                 for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, short)] {
-                    if self.terrain.segment_within(&a, &c, want) {
+                    if (name == "shank" || !thigh_clear)
+                        && self.terrain.segment_within(&a, &c, want)
+                    {
                         let d = self.terrain.segment_distance(&a, &c) - r;
                         return Err(violation(
                             Constraint::TerrainInterference,
@@ -258,7 +268,9 @@ impl Simulator {
             return Ok(());
         }
         let r = self.robot.limb_model.radius;
-        let segs = PerLimb::of(&next.limbs, |l| interference_segments(&l.pose, r));
+        let segs = PerLimb::of(&next.limbs, |l| {
+            interference_segments(&l.pose, self.thigh_start)
+        });
         for (k, (m, s)) in self.robot.limbs.iter().zip(segs.iter()).enumerate() {
             if !moved(scope, k) {
                 continue;
@@ -371,12 +383,13 @@ impl Simulator {
             if l.contact {
                 feet.push(Foot {
                     at: l.foothold,
-                    w,
-                    g: gt,
+                    w: *w,
+                    g: *gt,
                     normal: l.normal,
                 });
                 owners.push(k);
             } else {
+                let gt = *gt;
                 l.tau = gt;
                 l.force = V3::zeros();
                 for j in 0..3 {
