@@ -193,6 +193,18 @@ pub(crate) enum Scope {
     All,
 }
 
+/// What a check of a pose must establish.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Proof {
+    /// Nothing: every constraint is tested.
+    Unknown,
+    /// A certificate covers the pose (it ends a stretch [`advance`] certified): terrain and
+    /// limb interference are proved, so their tests are skipped; the check solves the limbs,
+    /// measures every figure (the body's clearance among them) and tests stability and
+    /// actuator saturation, whose figures it computes anyway.
+    Certified,
+}
+
 type Observer<'o> = dyn FnMut(&Probe) + 'o;
 
 /// A ready simulator for one robot, terrain and settings.
@@ -424,7 +436,7 @@ impl Simulator {
                 self.check_foothold(&state, i).map_err(bad)?;
             }
         }
-        self.check(&mut state, Scope::All, &mut Memo::default())
+        self.check(&mut state, Scope::All, Proof::Unknown, &mut Memo::default())
             .map_err(|(v, _)| bad(v))?;
         Ok(state)
     }
@@ -782,14 +794,26 @@ impl Simulator {
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
                     * V3::new(sign.factor() * inc.drive, 0.0, 0.0);
                 self.move_whole(next, delta, UnitQuaternion::identity());
-                self.checked(next, Scope::All, &Before::of(state), ctx.memo)?;
+                self.checked(
+                    next,
+                    Scope::All,
+                    Proof::Unknown,
+                    &Before::of(state),
+                    ctx.memo,
+                )?;
             }
             ModuleKind::Turn { sign } => {
                 self.need(self.robot.equipment.wheels, "wheels")
                     .map_err(plain)?;
                 let r = UnitQuaternion::from_axis_angle(&V3::z_axis(), sign.factor() * inc.turn);
                 self.move_whole(next, V3::zeros(), r);
-                self.checked(next, Scope::All, &Before::of(state), ctx.memo)?;
+                self.checked(
+                    next,
+                    Scope::All,
+                    Proof::Unknown,
+                    &Before::of(state),
+                    ctx.memo,
+                )?;
             }
             ModuleKind::Grasp | ModuleKind::Release => {
                 self.need(self.robot.equipment.gripper, "a gripper")
@@ -887,10 +911,11 @@ impl Simulator {
         &self,
         next: &mut State,
         scope: Scope,
+        proof: Proof,
         prev: &Before,
         memo: &mut Memo,
     ) -> Result<(), Failed> {
-        match self.check(next, scope, memo) {
+        match self.check(next, scope, proof, memo) {
             Ok(()) => {
                 next.energy += self.work(prev, next);
                 Ok(())
@@ -906,7 +931,7 @@ impl Simulator {
     fn lift_off(&self, next: &mut State, i: usize, ctx: &mut Ctx<'_, '_>) -> Result<(), Failed> {
         next.limbs[i].contact = false;
         let limb = self.robot.limbs[i].id;
-        self.check(next, Scope::Support, ctx.memo)
+        self.check(next, Scope::Support, Proof::Unknown, ctx.memo)
             .map_err(|(v, f)| {
                 let v = Violation {
                     detail: format!("lifting limb {limb}: {}", v.detail),
@@ -945,7 +970,7 @@ impl Simulator {
         next.limbs[i].contact = true;
         next.limbs[i].foothold = foothold_of(&tip, &normal, r);
         next.limbs[i].normal = normal;
-        self.check(next, Scope::Support, ctx.memo)
+        self.check(next, Scope::Support, Proof::Unknown, ctx.memo)
             .map_err(|(v, f)| (v, Some(Box::new((next.clone(), f)))))
     }
 
@@ -1032,13 +1057,14 @@ impl Simulator {
         joints.max(self.robot.mass() * self.cfg.gravity * rise)
     }
 
-    /// Solves the limbs in `scope` and runs the checks of [`constraints`] in order; on success
-    /// the poses, torques, centre of mass and figures of `next` are current. On a violation, the
-    /// figures known so far.
+    /// Solves the limbs in `scope` and runs the checks of [`constraints`] in order (those
+    /// `proof` leaves to test); on success the poses, torques, centre of mass and figures of
+    /// `next` are current. On a violation, the figures known so far.
     fn check(
         &self,
         next: &mut State,
         scope: Scope,
+        proof: Proof,
         memo: &mut Memo,
     ) -> Result<(), (Violation, Figures)> {
         let mut fig = Figures {
@@ -1050,10 +1076,17 @@ impl Simulator {
         let body = self.body_box(next);
         self.kinematic_limits(next, scope, &body)
             .map_err(|v| at(v, fig))?;
-        self.terrain_interference(next, scope, &body, &mut fig)
-            .map_err(|v| at(v, fig))?;
-        self.limb_interference(next, scope, &body)
-            .map_err(|v| at(v, fig))?;
+        match proof {
+            Proof::Unknown => {
+                self.terrain_interference(next, scope, &body, &mut fig)
+                    .map_err(|v| at(v, fig))?;
+                self.limb_interference(next, scope, &body)
+                    .map_err(|v| at(v, fig))?;
+            }
+            Proof::Certified => self
+                .body_interference(scope, &body, &mut fig)
+                .map_err(|v| at(v, fig))?,
+        }
         let mass = self
             .static_stability(next, &mut fig, memo)
             .map_err(|v| at(v, fig))?;

@@ -285,6 +285,8 @@ impl Simulator {
 
     /// How many grid steps (1 to `left`) the motion may take from the checked pose `st`, the
     /// poses in between certified to pass every check; `n` is the motion's grid steps in all.
+    /// With whether a certificate covers them (the stretch's end among them): a single step
+    /// may come without one.
     pub(super) fn certified_steps(
         &self,
         st: &State,
@@ -292,9 +294,9 @@ impl Simulator {
         n: usize,
         left: usize,
         pace: &mut Pace,
-    ) -> usize {
+    ) -> (usize, bool) {
         if !self.advance || left <= 1 {
-            return 1;
+            return (1, false);
         }
         // A motion's first stretch goes before the rate is known, its torque judged by its own
         // change once its end is checked (and taken back if that fails); after a take-back,
@@ -306,11 +308,11 @@ impl Simulator {
                 pace.fresh = true;
                 0.0
             }
-            None => return 1,
+            None => return (1, false),
         };
         if pace.wait > 0 {
             pace.wait -= 1;
-            return 1;
+            return (1, false);
         }
         // At the start (and after the first stretch), ask for the rest; after another, for
         // twice the last.
@@ -329,13 +331,13 @@ impl Simulator {
             if self.certifies(st, &frame, motion, m as f64 / n as f64, rate) {
                 pace.waited = 0;
                 pace.pending = pace.torque_rate.is_none();
-                return m;
+                return (m, true);
             }
             m /= 2;
         }
         pace.waited = (2 * pace.waited).clamp(1, MOST_WAIT);
         pace.wait = pace.waited;
-        1
+        (1, false)
     }
 
     /// Whether every pose of the next `ds` of the motion from `st` passes the checks.

@@ -184,8 +184,9 @@ impl Simulator {
         }
     }
 
-    /// Terrain interference: the body `body_clearance` from the terrain (when it moved), each
-    /// moved limb's segments at least their radius less the contact tolerance from it.
+    /// Terrain interference: the body `body_clearance` from the terrain (when it moved, see
+    /// [`Simulator::body_interference`]), each moved limb's segments at least their radius less
+    /// the contact tolerance from it.
     pub(super) fn terrain_interference(
         &self,
         next: &State,
@@ -193,7 +194,18 @@ impl Simulator {
         body: &Obb,
         fig: &mut Figures,
     ) -> Result<(), Violation> {
-        let r = self.robot.limb_model.radius;
+        self.body_interference(scope, body, fig)?;
+        self.limbs_terrain_interference(next, scope)
+    }
+
+    /// The body's part of terrain interference: its clearance measured (a figure) when it
+    /// moved, at least `body_clearance`.
+    pub(super) fn body_interference(
+        &self,
+        scope: Scope,
+        body: &Obb,
+        fig: &mut Figures,
+    ) -> Result<(), Violation> {
         if scope == Scope::All {
             let hull = body_outline(body);
             // Boxes and maps are measured up to 2 mm past the clearance asked for (a body further
@@ -210,6 +222,14 @@ impl Simulator {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The limbs' part of terrain interference: each moved limb's segments at least their
+    /// radius less the contact tolerance from the terrain, and `limb_clearance` but for the
+    /// foot.
+    fn limbs_terrain_interference(&self, next: &State, scope: Scope) -> Result<(), Violation> {
+        let r = self.robot.limb_model.radius;
         let least = r - self.cfg.contact_tolerance - POSITION_EPS;
         let clearance = self.cfg.limb_clearance;
         for (k, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {

@@ -4,7 +4,8 @@
 
 use super::advance::{Motion, Pace};
 use super::{
-    Before, Ctx, Failed, Figures, INLINE_LIMBS, Phase, Probe, Scope, Simulator, State, Violation,
+    Before, Ctx, Failed, Figures, INLINE_LIMBS, Phase, Probe, Proof, Scope, Simulator, State,
+    Violation,
 };
 use crate::kinematics::V3;
 use nalgebra::UnitQuaternion;
@@ -15,6 +16,8 @@ use nalgebra::UnitQuaternion;
 struct Stretch<'s> {
     m: usize,
     n: usize,
+    /// Whether a certificate covers it (its end among them: see [`Proof::Certified`]).
+    certified: bool,
     ratio: f64,
     start: Option<&'s State>,
 }
@@ -33,7 +36,12 @@ impl Simulator {
         pace: &mut Pace,
         ctx: &mut Ctx<'_, '_>,
     ) -> Result<bool, Failed> {
-        let checked = self.checked(next, scope, prev, ctx.memo);
+        let proof = if stretch.certified {
+            Proof::Certified
+        } else {
+            Proof::Unknown
+        };
+        let checked = self.checked(next, scope, proof, prev, ctx.memo);
         let after = checked
             .as_ref()
             .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
@@ -82,7 +90,7 @@ impl Simulator {
             .collect();
         let (mut k, mut pace) = (0, Pace::default());
         while k < n {
-            let m = self.certified_steps(next, motion, n, n - k, &mut pace);
+            let (m, certified) = self.certified_steps(next, motion, n, n - k, &mut pace);
             let start = pace.pending().then(|| next.clone());
             k += m;
             let s = k as f64 / n as f64;
@@ -98,7 +106,13 @@ impl Simulator {
                 }
             }
             let start = start.as_ref();
-            let stretch = Stretch { m, n, ratio, start };
+            let stretch = Stretch {
+                m,
+                n,
+                certified,
+                ratio,
+                start,
+            };
             let kept = self.check_stretch(next, Scope::All, &prev, stretch, &mut pace, ctx);
             if let Ok(false) = kept {
                 k -= m;
@@ -141,7 +155,7 @@ impl Simulator {
             };
             let mut k = 0;
             while k < n {
-                let m = self.certified_steps(next, motion, n, n - k, &mut pace);
+                let (m, certified) = self.certified_steps(next, motion, n, n - k, &mut pace);
                 let start = pace.pending().then(|| next.clone());
                 k += m;
                 let prev = Before::of(next);
@@ -152,7 +166,13 @@ impl Simulator {
                     a + (to - a) * (k as f64 / n as f64)
                 };
                 let start = start.as_ref();
-                let stretch = Stretch { m, n, ratio, start };
+                let stretch = Stretch {
+                    m,
+                    n,
+                    certified,
+                    ratio,
+                    start,
+                };
                 let kept = self.check_stretch(next, Scope::Limb(i), &prev, stretch, &mut pace, ctx);
                 if let Ok(false) = kept {
                     k -= m;
