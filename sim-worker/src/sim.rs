@@ -1048,7 +1048,11 @@ impl Simulator {
     /// the work against gravity.
     fn work(&self, a: &Before, b: &State) -> f64 {
         let mut joints = 0.0;
-        for ((tau, q), lb) in a.joints.iter().zip(&b.limbs) {
+        let limbs = match a.only {
+            Some(i) => &b.limbs[i..=i],
+            None => &b.limbs[..],
+        };
+        for ((tau, q), lb) in a.joints.iter().zip(limbs) {
             for k in 0..3 {
                 joints += (0.5 * (tau[k] + lb.tau[k]) * (lb.pose.q[k] - q[k])).abs();
             }
@@ -1111,9 +1115,12 @@ impl Simulator {
 }
 
 /// What the work of a motion needs of the pose it starts from: each limb's joint torques and
-/// angles, and the centre of mass's height.
+/// angles (or only those of the one limb that moves), and the centre of mass's height.
 struct Before {
     joints: PerLimb<([f64; 3], [f64; 3])>,
+    /// The one limb that moves, when only one does: the others' joints keep their angles (the
+    /// same bits), so their terms of the work are zero and adding them changes nothing.
+    only: Option<usize>,
     com_z: f64,
 }
 
@@ -1121,6 +1128,16 @@ impl Before {
     fn of(s: &State) -> Before {
         Before {
             joints: PerLimb::of(&s.limbs, |l| (l.tau, l.pose.q)),
+            only: None,
+            com_z: s.com.z,
+        }
+    }
+
+    /// Before a motion of limb `i` alone.
+    fn of_limb(s: &State, i: usize) -> Before {
+        Before {
+            joints: PerLimb::of(&s.limbs[i..=i], |l| (l.tau, l.pose.q)),
+            only: Some(i),
             com_z: s.com.z,
         }
     }

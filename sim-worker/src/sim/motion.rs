@@ -158,7 +158,7 @@ impl Simulator {
                 let (m, certified) = self.certified_steps(next, motion, n, n - k, &mut pace);
                 let start = pace.pending().then(|| next.clone());
                 k += m;
-                let prev = Before::of(next);
+                let prev = Before::of_limb(next, i);
                 let ratio = next.figures.max_torque_ratio;
                 next.limbs[i].tip = if k == n {
                     to
