@@ -113,15 +113,26 @@ fn run_simplex(
     allowed: usize,
 ) -> Result<(), LpError> {
     let rhs = width - 1;
+    // Which columns are basic, and the rows whose basic column costs something: a row of zero
+    // cost takes a zero (of either sign) from a reduced cost, which changes none of the
+    // comparisons below, so summing only the costly rows makes the same pivots.
+    let mut basic = vec![false; width];
+    let mut costly: Vec<usize> = Vec::with_capacity(m);
     for _ in 0..MAX_PIVOTS {
+        basic.iter_mut().for_each(|b| *b = false);
+        for &b in basis.iter() {
+            basic[b] = true;
+        }
+        costly.clear();
+        costly.extend((0..m).filter(|&i| cost[basis[i]] != 0.0));
         // Reduced costs: c_j - c_B B^-1 A_j; Bland: the first improving column.
         let mut entering = None;
         for j in 0..allowed {
-            if basis.contains(&j) {
+            if basic[j] {
                 continue;
             }
             let mut r = cost[j];
-            for i in 0..m {
+            for &i in &costly {
                 r -= cost[basis[i]] * t[i * width + j];
             }
             if r < -EPS {
