@@ -186,6 +186,9 @@ fn a_missing_file_is_named() {
     let err = Scenario::load(&p).expect_err("missing");
     assert!(matches!(err, ScenarioError::Read { .. }));
     assert!(err.to_string().contains("nope.toml"));
+    // The chain a binary prints (`{:#}`) says the I/O error once.
+    let chain = format!("{:#}", anyhow::Error::new(err));
+    assert_eq!(chain.matches("No such file").count(), 1, "{chain}");
 }
 
 #[test]

@@ -79,15 +79,17 @@ impl FileKind {
 /// (`cannot read s.toml: not a regular file but a FIFO`).
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
-    #[error("{source}")]
+    // Transparent: the I/O error is the message (a `{source}` message would be printed
+    // twice by a chain that also prints the source).
+    #[error(transparent)]
     Open { source: std::io::Error },
     #[error("not a regular file but {what}")]
     NotRegular { what: &'static str },
     #[error("larger than {limit} bytes, the bound for {}", kind.name())]
     TooLarge { kind: FileKind, limit: u64 },
-    #[error("{source}")]
+    #[error(transparent)]
     Read { source: std::io::Error },
-    #[error("not UTF-8 text: {source}")]
+    #[error("not UTF-8 text")]
     NotUtf8 { source: std::string::FromUtf8Error },
 }
 
