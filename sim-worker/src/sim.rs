@@ -794,26 +794,14 @@ impl Simulator {
                 let delta = UnitQuaternion::from_axis_angle(&V3::z_axis(), yaw)
                     * V3::new(sign.factor() * inc.drive, 0.0, 0.0);
                 self.move_whole(next, delta, UnitQuaternion::identity());
-                self.checked(
-                    next,
-                    Scope::All,
-                    Proof::Unknown,
-                    &Before::of(state),
-                    ctx.memo,
-                )?;
+                self.checked_whole(next, state, ctx.memo)?;
             }
             ModuleKind::Turn { sign } => {
                 self.need(self.robot.equipment.wheels, "wheels")
                     .map_err(plain)?;
                 let r = UnitQuaternion::from_axis_angle(&V3::z_axis(), sign.factor() * inc.turn);
                 self.move_whole(next, V3::zeros(), r);
-                self.checked(
-                    next,
-                    Scope::All,
-                    Proof::Unknown,
-                    &Before::of(state),
-                    ctx.memo,
-                )?;
+                self.checked_whole(next, state, ctx.memo)?;
             }
             ModuleKind::Grasp | ModuleKind::Release => {
                 self.need(self.robot.equipment.gripper, "a gripper")
@@ -925,6 +913,17 @@ impl Simulator {
                 Err((v, Some(Box::new((st, f)))))
             }
         }
+    }
+
+    /// Checks `next`, the whole robot moved from `state` on its wheels (no certificate covers
+    /// it: every constraint is tested).
+    fn checked_whole(
+        &self,
+        next: &mut State,
+        state: &State,
+        memo: &mut Memo,
+    ) -> Result<(), Failed> {
+        self.checked(next, Scope::All, Proof::Unknown, &Before::of(state), memo)
     }
 
     /// A standing foot unloads: the other legs hold the robot in the pose it had.
