@@ -114,109 +114,48 @@ pub type Hull = smallvec::SmallVec<[V2; 10]>;
 /// The convex hull of `pts` in counter-clockwise order (Andrew's monotone chain); collinear and
 /// repeated points are dropped.
 pub fn convex_hull(pts: &mut [V2]) -> Hull {
-    sort_points(pts);
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    // The chains on a plain buffer, on the stack for the few points hulls here have (an inline
+    // vector's length checks on every index and push cost more than the arithmetic): at most
+    // `2 n` points are ever on them.
+    let mut small = [V2::zeros(); 2 * SMALL_HULL];
+    let mut large = Vec::new();
+    let chain = if pts.len() <= SMALL_HULL {
+        &mut small[..]
+    } else {
+        large.resize(2 * pts.len(), V2::zeros());
+        &mut large[..]
+    };
+    let len = monotone_chains(pts, chain);
+    Hull::from_slice(&chain[..len])
+}
+
+/// Andrew's lower then upper chain of the sorted `pts` into `chain` (at least `2 n` long);
+/// returns how many points the hull has.
+fn monotone_chains(pts: &[V2], chain: &mut [V2]) -> usize {
     let cross = |o: V2, a: V2, b: V2| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
-    if pts.len() <= SMALL_HULL {
-        // The same chains on a plain array (the inline vector's length checks on every index
-        // and push cost more than the arithmetic): at most `2 n` points are ever on them.
-        let mut chain = [V2::zeros(); 2 * SMALL_HULL];
-        let mut len = 0;
-        for pass in 0..2 {
-            let start = len;
-            for k in 0..pts.len() {
-                let p = if pass == 0 {
-                    pts[k]
-                } else {
-                    pts[pts.len() - 1 - k]
-                };
-                while len >= start + 2 && cross(chain[len - 2], chain[len - 1], p) <= 0.0 {
-                    len -= 1;
-                }
-                chain[len] = p;
-                len += 1;
-            }
-            len = len.saturating_sub(1);
-        }
-        return Hull::from_slice(&chain[..len]);
-    }
-    // Grown as needed: the chains of a few hull vertices stay inline however many points.
-    let mut hull = Hull::new();
+    let mut len = 0;
     for pass in 0..2 {
-        let start = hull.len();
-        let push = |p: V2, hull: &mut Hull| {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
-            {
-                hull.pop();
+        let start = len;
+        for k in 0..pts.len() {
+            let p = if pass == 0 {
+                pts[k]
+            } else {
+                pts[pts.len() - 1 - k]
+            };
+            while len >= start + 2 && cross(chain[len - 2], chain[len - 1], p) <= 0.0 {
+                len -= 1;
             }
-            hull.push(p);
-        };
-        if pass == 0 {
-            for &p in pts.iter() {
-                push(p, &mut hull);
-            }
-        } else {
-            for &p in pts.iter().rev() {
-                push(p, &mut hull);
-            }
+            chain[len] = p;
+            len += 1;
         }
-        hull.pop();
+        len = len.saturating_sub(1);
     }
-    hull
-}
-
-/// Sorts points by x, then y, in `f64::total_cmp`'s order. Eight points (a box's corners, the
-/// body's outline at every checked pose of a body motion) go through a fixed network of 19
-/// compare-exchanges, which keeps no branch on the data the way an insertion sort does; the
-/// order is the same (points equal in that order have the same bits).
-fn sort_points(pts: &mut [V2]) {
-    let key = |p: &V2| (total_key(p.x), total_key(p.y));
-    match <&mut [V2; 8]>::try_from(&mut *pts) {
-        Ok(pts) => {
-            let mut keyed: [((i64, i64), V2); 8] = pts.map(|p| (key(&p), p));
-            for (i, j) in SORT_8 {
-                let (a, b) = (keyed[i], keyed[j]);
-                let swap = b.0 < a.0;
-                keyed[i] = if swap { b } else { a };
-                keyed[j] = if swap { a } else { b };
-            }
-            *pts = keyed.map(|(_, p)| p);
-        }
-        Err(_) => pts.sort_by_key(key),
-    }
-}
-
-/// `f64::total_cmp`'s order as integers: the bits, the magnitude's flipped below zero.
-fn total_key(x: f64) -> i64 {
-    let bits = x.to_bits() as i64;
-    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
+    len
 }
 
 /// Hulls of up to this many points are built on the stack ([`convex_hull`]).
 const SMALL_HULL: usize = 8;
-
-/// An optimal sorting network for eight inputs (19 comparators, depth 6).
-const SORT_8: [(usize, usize); 19] = [
-    (0, 2),
-    (1, 3),
-    (4, 6),
-    (5, 7),
-    (0, 4),
-    (1, 5),
-    (2, 6),
-    (3, 7),
-    (0, 1),
-    (2, 3),
-    (4, 5),
-    (6, 7),
-    (2, 4),
-    (3, 5),
-    (1, 4),
-    (3, 6),
-    (1, 2),
-    (3, 4),
-    (5, 6),
-];
 
 /// Signed distance between a convex polygon (counter-clockwise, as from [`convex_hull`]) and a
 /// rectangle: the gap when they are apart, minus the least penetration depth over the separating
@@ -458,7 +397,8 @@ pub fn segment_obb_distance(a: &V3, b: &V3, obb: &Obb) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    /// The general chains alone (the inline vector's), for the small hulls' property.
+    /// The chains on an inline vector (how hulls were built before the stack buffer), the
+    /// reference for the buffer's property.
     fn hull_chains(mut pts: Vec<super::V2>) -> super::Hull {
         use super::{Hull, V2};
         pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
@@ -484,21 +424,10 @@ mod tests {
         hull
     }
 
-    #[test]
-    fn the_network_sorts_every_sequence_of_zeros_and_ones() {
-        // The 0-1 principle: a comparator network that sorts every 0-1 input sorts every input.
-        for bits in 0u32..256 {
-            let mut v: Vec<super::V2> = (0..8)
-                .map(|k| super::V2::new(f64::from((bits >> k) & 1), 0.0))
-                .collect();
-            super::sort_points(&mut v);
-            assert!(v.windows(2).all(|w| w[0].x <= w[1].x), "{bits:08b}: {v:?}");
-        }
-    }
-
     proptest::proptest! {
-        /// Up to eight points (the stack's chains) give the same hull as the inline vector's,
-        /// bit for bit: on a coarse lattice, so that collinear and repeated points are common.
+        /// Hulls on the buffer (on the stack up to eight points, past them on the heap) are the
+        /// inline vector's, bit for bit: on a coarse lattice, so that collinear and repeated
+        /// points are common.
         #[test]
         fn small_hulls_match_the_general_chains(
             raw in proptest::collection::vec((-3i8..3, -3i8..3), 0..12),
@@ -512,27 +441,6 @@ mod tests {
             let ours = super::convex_hull(&mut a);
             let general = hull_chains(pts);
             proptest::prop_assert_eq!(bits(&ours), bits(&general));
-        }
-
-        /// Eight points sort as `total_cmp` on x then y sorts them, bit for bit (signed zeros,
-        /// ties in x, repeated points among them).
-        #[test]
-        fn eight_points_sort_as_total_cmp_sorts_them(
-            raw in proptest::collection::vec((-3i8..3, -3i8..3, proptest::bool::ANY), 8),
-        ) {
-            let pts: Vec<super::V2> = raw
-                .iter()
-                .map(|&(x, y, neg)| {
-                    let x = if x == 0 && neg { -0.0 } else { f64::from(x) * 0.5 };
-                    super::V2::new(x, f64::from(y) / 3.0)
-                })
-                .collect();
-            let mut ours = pts.clone();
-            super::sort_points(&mut ours);
-            let mut std = pts;
-            std.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-            let bits = |v: &[super::V2]| v.iter().map(|p| (p.x.to_bits(), p.y.to_bits())).collect::<Vec<_>>();
-            proptest::prop_assert_eq!(bits(&ours), bits(&std));
         }
     }
 

@@ -35,7 +35,7 @@
 //! incremental evaluation exact.
 
 use super::constraints::{LimbSegments, body_outline, interference_segments, segments_apart};
-use super::{HIP_CLEARANCE_RADII, POSITION_EPS, Simulator, State};
+use super::{HIP_CLEARANCE_RADII, POSITION_EPS, Proof, Simulator, State};
 use crate::angle::{self, ANGLE_ERROR};
 use crate::geometry::{Obb, V2, segment_segment_distance};
 use crate::kinematics::V3;
@@ -285,8 +285,8 @@ impl Simulator {
 
     /// How many grid steps (1 to `left`) the motion may take from the checked pose `st`, the
     /// poses in between certified to pass every check; `n` is the motion's grid steps in all.
-    /// With whether a certificate covers them (the stretch's end among them): a single step
-    /// may come without one.
+    /// With what is known of them: [`Proof::Certified`] when a certificate covers them (the
+    /// stretch's end among them); a single step may come without one.
     pub(super) fn certified_steps(
         &self,
         st: &State,
@@ -294,9 +294,9 @@ impl Simulator {
         n: usize,
         left: usize,
         pace: &mut Pace,
-    ) -> (usize, bool) {
+    ) -> (usize, Proof) {
         if !self.advance || left <= 1 {
-            return (1, false);
+            return (1, Proof::Unknown);
         }
         // A motion's first stretch goes before the rate is known, its torque judged by its own
         // change once its end is checked (and taken back if that fails); after a take-back,
@@ -308,11 +308,11 @@ impl Simulator {
                 pace.fresh = true;
                 0.0
             }
-            None => return (1, false),
+            None => return (1, Proof::Unknown),
         };
         if pace.wait > 0 {
             pace.wait -= 1;
-            return (1, false);
+            return (1, Proof::Unknown);
         }
         // At the start (and after the first stretch), ask for the rest; after another, for
         // twice the last.
@@ -331,13 +331,13 @@ impl Simulator {
             if self.certifies(st, &frame, motion, m as f64 / n as f64, rate) {
                 pace.waited = 0;
                 pace.pending = pace.torque_rate.is_none();
-                return (m, true);
+                return (m, Proof::Certified);
             }
             m /= 2;
         }
         pace.waited = (2 * pace.waited).clamp(1, MOST_WAIT);
         pace.wait = pace.waited;
-        (1, false)
+        (1, Proof::Unknown)
     }
 
     /// Whether every pose of the next `ds` of the motion from `st` passes the checks.

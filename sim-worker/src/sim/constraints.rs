@@ -232,6 +232,7 @@ impl Simulator {
         let r = self.robot.limb_model.radius;
         let least = r - self.cfg.contact_tolerance - POSITION_EPS;
         let clearance = self.cfg.limb_clearance;
+        let want = r + clearance - POSITION_EPS;
         for (k, (m, l)) in self.robot.limbs.iter().zip(&next.limbs).enumerate() {
             if !moved(scope, k) {
                 continue;
@@ -240,12 +241,14 @@ impl Simulator {
             // A thigh clear by `limb_clearance` is clear by the contact tolerance's lesser
             // threshold: its first test decides both (the violations reported stay in order).
             let thigh_clear = clearance > 0.0
-                && r + clearance >= least
-                && !self
-                    .terrain
-                    .segment_within(&p.hip, &p.knee, r + clearance - POSITION_EPS);
-            for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, p.tip)] {
-                if (name == "shank" || !thigh_clear) && self.terrain.segment_within(&a, &c, least) {
+                && want >= least
+                && !self.terrain.segment_within(&p.hip, &p.knee, want);
+            let thigh = !thigh_clear;
+            for (name, a, c, test) in [
+                ("thigh", p.hip, p.knee, thigh),
+                ("shank", p.knee, p.tip, true),
+            ] {
+                if test && self.terrain.segment_within(&a, &c, least) {
                     let d = self.terrain.segment_distance(&a, &c);
                     return Err(violation(
                         Constraint::TerrainInterference,
@@ -257,11 +260,11 @@ impl Simulator {
                 // The segments keep `limb_clearance` but for the shank's last `r +
                 // limb_clearance` (the foot, which rests on the terrain, and what is next to it).
                 let short = clearance_end(p, r + clearance);
-                let want = r + clearance - POSITION_EPS;
-                for (name, a, c) in [("thigh", p.hip, p.knee), ("shank", p.knee, short)] {
-                    if (name == "shank" || !thigh_clear)
-                        && self.terrain.segment_within(&a, &c, want)
-                    {
+                for (name, a, c, test) in [
+                    ("thigh", p.hip, p.knee, thigh),
+                    ("shank", p.knee, short, true),
+                ] {
+                    if test && self.terrain.segment_within(&a, &c, want) {
                         let d = self.terrain.segment_distance(&a, &c) - r;
                         return Err(violation(
                             Constraint::TerrainInterference,

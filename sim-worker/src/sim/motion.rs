@@ -16,8 +16,8 @@ use nalgebra::UnitQuaternion;
 struct Stretch<'s> {
     m: usize,
     n: usize,
-    /// Whether a certificate covers it (its end among them: see [`Proof::Certified`]).
-    certified: bool,
+    /// What is known of its poses, its end among them (see [`Proof::Certified`]).
+    proof: Proof,
     ratio: f64,
     start: Option<&'s State>,
 }
@@ -36,12 +36,7 @@ impl Simulator {
         pace: &mut Pace,
         ctx: &mut Ctx<'_, '_>,
     ) -> Result<bool, Failed> {
-        let proof = if stretch.certified {
-            Proof::Certified
-        } else {
-            Proof::Unknown
-        };
-        let checked = self.checked(next, scope, proof, prev, ctx.memo);
+        let checked = self.checked(next, scope, stretch.proof, prev, ctx.memo);
         let after = checked
             .as_ref()
             .map_or(f64::NAN, |()| next.figures.max_torque_ratio);
@@ -90,7 +85,7 @@ impl Simulator {
             .collect();
         let (mut k, mut pace) = (0, Pace::default());
         while k < n {
-            let (m, certified) = self.certified_steps(next, motion, n, n - k, &mut pace);
+            let (m, proof) = self.certified_steps(next, motion, n, n - k, &mut pace);
             let start = pace.pending().then(|| next.clone());
             k += m;
             let s = k as f64 / n as f64;
@@ -109,7 +104,7 @@ impl Simulator {
             let stretch = Stretch {
                 m,
                 n,
-                certified,
+                proof,
                 ratio,
                 start,
             };
@@ -155,7 +150,7 @@ impl Simulator {
             };
             let mut k = 0;
             while k < n {
-                let (m, certified) = self.certified_steps(next, motion, n, n - k, &mut pace);
+                let (m, proof) = self.certified_steps(next, motion, n, n - k, &mut pace);
                 let start = pace.pending().then(|| next.clone());
                 k += m;
                 let prev = Before::of_limb(next, i);
@@ -169,7 +164,7 @@ impl Simulator {
                 let stretch = Stretch {
                     m,
                     n,
-                    certified,
+                    proof,
                     ratio,
                     start,
                 };
